@@ -1,0 +1,523 @@
+//! Particle advection through a steady field: the integration schemes, a lazy
+//! trajectory (`Track`) and parallel batches of them, the fast path the planner calls
+//! hundreds of times per mission.
+//!
+//! A trajectory yields its start point and then one point per step (`t = k·dt`). It ends at
+//! its duration, at its first point outside the domain (that point is yielded with
+//! `inside = false`, as OpenDrift writes it), or at its first point in a land cell
+//! (stranded; that point is yielded too).
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::{DrifterPhysics, FlowField, OceanError, Point, PointStatus};
+
+/// Integration scheme for `dp/dt = v(p)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Scheme {
+    /// `p += dt·v(p)`; first order.
+    Euler,
+    /// Explicit midpoint; second order.
+    Midpoint,
+    /// OpenDrift's `runge-kutta4`: classic RK4 weights but k4 sampled at `p + ½dt·k3`
+    /// (a half step, not a full one), so only first-order accurate. Kept to reproduce
+    /// OpenDrift's trajectories exactly.
+    OpenDriftRk4,
+    /// Classic fourth-order Runge–Kutta.
+    #[default]
+    Rk4,
+}
+
+impl Scheme {
+    pub const ALL: [Scheme; 4] = [Scheme::Euler, Scheme::Midpoint, Scheme::OpenDriftRk4, Scheme::Rk4];
+
+    /// The name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Euler => "euler",
+            Scheme::Midpoint => "midpoint",
+            Scheme::OpenDriftRk4 => "opendrift-rk4",
+            Scheme::Rk4 => "rk4",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, OceanError> {
+        Scheme::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| OceanError::Advection {
+                name: "scheme",
+                value: s.to_string(),
+                expected: "one of euler, midpoint, opendrift-rk4, rk4",
+            })
+    }
+
+    /// One step of length `dt_s` from `p` under the velocity function `vel`.
+    #[inline(always)]
+    pub fn step(self, p: Point, dt_s: f64, vel: impl Fn(Point) -> [f64; 2]) -> Point {
+        let at = |p: Point, k: [f64; 2], h: f64| Point::new(p.x_m + h * k[0], p.y_m + h * k[1]);
+        match self {
+            Scheme::Euler => at(p, vel(p), dt_s),
+            Scheme::Midpoint => {
+                let k1 = vel(p);
+                at(p, vel(at(p, k1, 0.5 * dt_s)), dt_s)
+            }
+            Scheme::OpenDriftRk4 | Scheme::Rk4 => {
+                let h = 0.5 * dt_s;
+                let k1 = vel(p);
+                let k2 = vel(at(p, k1, h));
+                let k3 = vel(at(p, k2, h));
+                let k4 = vel(at(p, k3, if self == Scheme::Rk4 { dt_s } else { h }));
+                let s = dt_s / 6.0;
+                Point::new(
+                    p.x_m + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+                    p.y_m + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+                )
+            }
+        }
+    }
+}
+
+/// How to integrate: scheme, step and duration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Advection {
+    pub scheme: Scheme,
+    pub dt_s: f64,
+    pub duration_s: f64,
+}
+
+impl Advection {
+    pub fn new(scheme: Scheme, dt_s: f64, duration_s: f64) -> Result<Self, OceanError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(OceanError::Advection {
+                name: "dt_s",
+                value: dt_s.to_string(),
+                expected: "a positive number of seconds",
+            });
+        }
+        if !(duration_s.is_finite() && duration_s >= 0.0) {
+            return Err(OceanError::Advection {
+                name: "duration_s",
+                value: duration_s.to_string(),
+                expected: "a non-negative number of seconds",
+            });
+        }
+        Ok(Self {
+            scheme,
+            dt_s,
+            duration_s,
+        })
+    }
+
+    /// Number of steps: the duration rounded to whole steps.
+    pub fn steps(&self) -> u32 {
+        (self.duration_s / self.dt_s).round() as u32
+    }
+}
+
+/// Why a trajectory ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackEnd {
+    /// It ran for the whole duration (or drifter life).
+    Duration,
+    /// Its last point is outside the domain.
+    LeftDomain,
+    /// Its last point is in a land cell.
+    Stranded,
+}
+
+impl TrackEnd {
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackEnd::Duration => "duration",
+            TrackEnd::LeftDomain => "left-domain",
+            TrackEnd::Stranded => "stranded",
+        }
+    }
+}
+
+/// One point of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    pub t_s: f64,
+    pub p: Point,
+    /// In the domain (hull of the cell centres).
+    pub inside: bool,
+}
+
+/// A whole trajectory and why it ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub points: Vec<TrackPoint>,
+    pub end: TrackEnd,
+}
+
+/// Random walk with diffusivity K: a step of dt adds N(0, 2·K·dt) to each coordinate.
+#[derive(Debug, Clone)]
+struct RandomWalk {
+    sigma_m: f64,
+    rng: ChaCha8Rng,
+}
+
+/// A trajectory computed lazily, one step per `next()`. After it is exhausted, `end()`
+/// says why it ended.
+#[derive(Debug, Clone)]
+pub struct Track<'a> {
+    field: &'a FlowField,
+    cfg: Advection,
+    velocity_factor: f64,
+    slip_mps: [f64; 2],
+    walk: Option<RandomWalk>,
+    p: Point,
+    k: u32,
+    steps: u32,
+    started: bool,
+    end: Option<TrackEnd>,
+}
+
+impl<'a> Track<'a> {
+    /// A pure-advection trajectory (the planner's prediction: no slip, no diffusion).
+    pub fn new(field: &'a FlowField, start: Point, cfg: Advection) -> Self {
+        Self {
+            field,
+            cfg,
+            velocity_factor: 1.0,
+            slip_mps: [0.0, 0.0],
+            walk: None,
+            p: start,
+            k: 0,
+            steps: cfg.steps(),
+            started: false,
+            end: None,
+        }
+    }
+
+    /// A true-drifter trajectory: advection plus slip and horizontal diffusion, random
+    /// walk seeded by `seed` (the same seed gives the same track).
+    pub fn drifter(field: &'a FlowField, start: Point, cfg: Advection, physics: &DrifterPhysics, seed: u64) -> Self {
+        let mut t = Self::new(field, start, cfg);
+        t.velocity_factor = 1.0 + physics.slip_factor;
+        t.slip_mps = physics.slip_velocity_mps;
+        if physics.diffusivity_m2ps > 0.0 {
+            t.walk = Some(RandomWalk {
+                sigma_m: (2.0 * physics.diffusivity_m2ps * cfg.dt_s).sqrt(),
+                rng: ChaCha8Rng::seed_from_u64(seed),
+            });
+        }
+        t
+    }
+
+    /// Why the trajectory ended, once it has.
+    pub fn end(&self) -> Option<TrackEnd> {
+        self.end
+    }
+
+    /// The current position.
+    pub fn position(&self) -> Point {
+        self.p
+    }
+
+    /// Runs the track to its end and collects it.
+    pub fn collect_trajectory(mut self) -> Trajectory {
+        let points: Vec<TrackPoint> = self.by_ref().collect();
+        Trajectory {
+            points,
+            end: self.end.unwrap_or(TrackEnd::Duration),
+        }
+    }
+
+    /// The point at the current position, ending the track if it is outside or on land.
+    #[inline]
+    fn emit(&mut self) -> TrackPoint {
+        let (point, end) = judge(self.field, self.p, self.k, self.steps, self.cfg.dt_s);
+        self.end = end;
+        point
+    }
+}
+
+impl Iterator for Track<'_> {
+    type Item = TrackPoint;
+
+    #[inline]
+    fn next(&mut self) -> Option<TrackPoint> {
+        if !self.started {
+            self.started = true;
+            return Some(self.emit());
+        }
+        if self.end.is_some() {
+            return None;
+        }
+        let field = self.field;
+        let (f, s) = (self.velocity_factor, self.slip_mps);
+        self.p = if f == 1.0 && s == [0.0, 0.0] {
+            self.cfg.scheme.step(self.p, self.cfg.dt_s, |p| field.velocity(p))
+        } else {
+            self.cfg.scheme.step(self.p, self.cfg.dt_s, |p| {
+                let [u, v] = field.velocity(p);
+                [f * u + s[0], f * v + s[1]]
+            })
+        };
+        if let Some(w) = &mut self.walk {
+            let dx: f64 = StandardNormal.sample(&mut w.rng);
+            let dy: f64 = StandardNormal.sample(&mut w.rng);
+            self.p = Point::new(self.p.x_m + w.sigma_m * dx, self.p.y_m + w.sigma_m * dy);
+        }
+        self.k += 1;
+        Some(self.emit())
+    }
+}
+
+/// The point written at step `k` and whether the trajectory ends there. The one place
+/// the stop rules live, for `Track` and for batches alike.
+#[inline(always)]
+fn judge(field: &FlowField, p: Point, k: u32, steps: u32, dt_s: f64) -> (TrackPoint, Option<TrackEnd>) {
+    let status = field.status(p);
+    let end = match status {
+        PointStatus::Outside => Some(TrackEnd::LeftDomain),
+        PointStatus::Land => Some(TrackEnd::Stranded),
+        PointStatus::Water if k >= steps => Some(TrackEnd::Duration),
+        PointStatus::Water => None,
+    };
+    (
+        TrackPoint {
+            t_s: k as f64 * dt_s,
+            p,
+            inside: status != PointStatus::Outside,
+        },
+        end,
+    )
+}
+
+/// Receives one trajectory's points as a batch computes them, so the caller can score or
+/// summarise a trajectory without storing it.
+pub trait TrackSink {
+    type Output;
+    fn point(&mut self, point: TrackPoint);
+    fn finish(self, end: TrackEnd) -> Self::Output;
+}
+
+/// The sink that keeps every point.
+#[derive(Debug, Default)]
+pub struct Collect(pub Vec<TrackPoint>);
+
+impl TrackSink for Collect {
+    type Output = Trajectory;
+
+    fn point(&mut self, point: TrackPoint) {
+        self.0.push(point);
+    }
+
+    fn finish(self, end: TrackEnd) -> Trajectory {
+        Trajectory { points: self.0, end }
+    }
+}
+
+/// Trajectories of many seeds at once, in parallel, in seed order.
+pub fn advect_batch(field: &FlowField, seeds: &[Point], cfg: Advection) -> Vec<Trajectory> {
+    advect_batch_into(field, seeds, cfg, |_| Collect::default())
+}
+
+/// Particles stepped together in one thread. Stepping them stage by stage (every lane's
+/// k1, then every lane's k2, …) gives the CPU independent interpolations to overlap;
+/// one particle alone is a chain of dependent ones.
+const LANES: usize = 8;
+
+/// The fast path: each seed's points go to the sink `make_sink(particle index)` built for
+/// it; the sinks' outputs come back in seed order. Identical points to [`Track::new`].
+pub fn advect_batch_into<S, F>(field: &FlowField, seeds: &[Point], cfg: Advection, make_sink: F) -> Vec<S::Output>
+where
+    S: TrackSink,
+    S::Output: Send,
+    F: Fn(usize) -> S + Sync,
+{
+    // Small batches are split evenly over the threads rather than filling lanes.
+    let per_chunk = seeds.len().div_ceil(rayon::current_num_threads()).clamp(1, LANES);
+    let chunks: Vec<Vec<S::Output>> = seeds
+        .par_chunks(per_chunk)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let sinks = (0..chunk.len()).map(|l| make_sink(c * per_chunk + l)).collect();
+            match cfg.scheme {
+                Scheme::Euler => run_lanes(field, cfg, chunk, sinks, euler_lanes),
+                Scheme::Midpoint => run_lanes(field, cfg, chunk, sinks, midpoint_lanes),
+                Scheme::OpenDriftRk4 => run_lanes(field, cfg, chunk, sinks, rk4_lanes::<false>),
+                Scheme::Rk4 => run_lanes(field, cfg, chunk, sinks, rk4_lanes::<true>),
+            }
+        })
+        .collect();
+    chunks.into_iter().flatten().collect()
+}
+
+type Lanes = [Point; LANES];
+
+#[inline(always)]
+fn velocities(field: &FlowField, p: &Lanes) -> [[f64; 2]; LANES] {
+    std::array::from_fn(|l| field.velocity(p[l]))
+}
+
+#[inline(always)]
+fn offset(p: &Lanes, k: &[[f64; 2]; LANES], h: f64) -> Lanes {
+    std::array::from_fn(|l| Point::new(p[l].x_m + h * k[l][0], p[l].y_m + h * k[l][1]))
+}
+
+#[inline(always)]
+fn euler_lanes(field: &FlowField, p: &Lanes, dt: f64) -> Lanes {
+    offset(p, &velocities(field, p), dt)
+}
+
+#[inline(always)]
+fn midpoint_lanes(field: &FlowField, p: &Lanes, dt: f64) -> Lanes {
+    let k1 = velocities(field, p);
+    offset(p, &velocities(field, &offset(p, &k1, 0.5 * dt)), dt)
+}
+
+/// Classic RK4 when `CLASSIC`, else OpenDrift's variant (k4 at a half step), with the
+/// same arithmetic as [`Scheme::step`].
+#[inline(always)]
+fn rk4_lanes<const CLASSIC: bool>(field: &FlowField, p: &Lanes, dt: f64) -> Lanes {
+    let h = 0.5 * dt;
+    let k1 = velocities(field, p);
+    let k2 = velocities(field, &offset(p, &k1, h));
+    let k3 = velocities(field, &offset(p, &k2, h));
+    let k4 = velocities(field, &offset(p, &k3, if CLASSIC { dt } else { h }));
+    let s = dt / 6.0;
+    std::array::from_fn(|l| {
+        Point::new(
+            p[l].x_m + s * (k1[l][0] + 2.0 * k2[l][0] + 2.0 * k3[l][0] + k4[l][0]),
+            p[l].y_m + s * (k1[l][1] + 2.0 * k2[l][1] + 2.0 * k3[l][1] + k4[l][1]),
+        )
+    })
+}
+
+fn run_lanes<S: TrackSink>(
+    field: &FlowField,
+    cfg: Advection,
+    seeds: &[Point],
+    sinks: Vec<S>,
+    step: impl Fn(&FlowField, &Lanes, f64) -> Lanes,
+) -> Vec<S::Output> {
+    let steps = cfg.steps();
+    let mut sinks: Vec<Option<S>> = sinks.into_iter().map(Some).collect();
+    let mut outputs: Vec<Option<S::Output>> = (0..seeds.len()).map(|_| None).collect();
+    // Unused lanes start outside every domain and stay dead.
+    let mut p: Lanes = [Point::new(f64::NAN, f64::NAN); LANES];
+    let mut alive = [false; LANES];
+    let mut finish = |l: usize, end: TrackEnd, sinks: &mut Vec<Option<S>>| {
+        if let Some(sink) = sinks[l].take() {
+            outputs[l] = Some(sink.finish(end));
+        }
+    };
+    for (l, &s) in seeds.iter().enumerate() {
+        p[l] = s;
+        let (point, end) = judge(field, s, 0, steps, cfg.dt_s);
+        if let Some(sink) = sinks[l].as_mut() {
+            sink.point(point);
+        }
+        match end {
+            Some(e) => finish(l, e, &mut sinks),
+            None => alive[l] = true,
+        }
+    }
+    let mut k = 0;
+    while alive.iter().any(|&a| a) {
+        k += 1;
+        let next = step(field, &p, cfg.dt_s);
+        for l in 0..seeds.len() {
+            if !alive[l] {
+                continue;
+            }
+            p[l] = next[l];
+            let (point, end) = judge(field, p[l], k, steps, cfg.dt_s);
+            if let Some(sink) = sinks[l].as_mut() {
+                sink.point(point);
+            }
+            if let Some(e) = end {
+                alive[l] = false;
+                finish(l, e, &mut sinks);
+            }
+        }
+    }
+    outputs.into_iter().map(|o| o.expect("every lane finishes")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Grid;
+
+    fn uniform(u: f64, v: f64) -> FlowField {
+        let g = Grid::new(20, 10, 5.0, Point::default()).unwrap();
+        FlowField::all_water(g, vec![u; 200], vec![v; 200]).unwrap()
+    }
+
+    #[test]
+    fn uniform_flow_is_integrated_exactly_by_every_scheme() {
+        let f = uniform(0.1, -0.05);
+        for scheme in Scheme::ALL {
+            let cfg = Advection::new(scheme, 5.0, 100.0).unwrap();
+            let t = Track::new(&f, Point::new(20.0, 30.0), cfg).collect_trajectory();
+            assert_eq!(t.points.len(), 21);
+            assert_eq!(t.end, TrackEnd::Duration);
+            let last = t.points.last().unwrap();
+            assert!(
+                (last.p.x_m - 30.0).abs() < 1e-12 && (last.p.y_m - 25.0).abs() < 1e-12,
+                "{scheme:?}"
+            );
+            assert_eq!(last.t_s, 100.0);
+        }
+    }
+
+    #[test]
+    fn leaving_the_domain_ends_the_track_with_an_outside_point() {
+        let f = uniform(1.0, 0.0);
+        let cfg = Advection::new(Scheme::Rk4, 5.0, 1000.0).unwrap();
+        let t = Track::new(&f, Point::new(80.0, 20.0), cfg).collect_trajectory();
+        assert_eq!(t.end, TrackEnd::LeftDomain);
+        let last = t.points.last().unwrap();
+        assert!(!last.inside && last.p.x_m > 97.5);
+        assert!(t.points[..t.points.len() - 1].iter().all(|p| p.inside));
+        // 80 → 95 inside (4 points incl. start), 100 outside.
+        assert_eq!(t.points.len(), 5);
+    }
+
+    #[test]
+    fn entering_land_strands_the_track() {
+        let mut land = vec![false; 200];
+        for j in 0..10 {
+            land[j * 20 + 15] = true;
+        }
+        let f = uniform(1.0, 0.0).with_land(&land).unwrap();
+        let cfg = Advection::new(Scheme::Euler, 1.0, 1000.0).unwrap();
+        let t = Track::new(&f, Point::new(50.0, 20.0), cfg).collect_trajectory();
+        assert_eq!(t.end, TrackEnd::Stranded);
+        let last = t.points.last().unwrap();
+        assert!(last.inside && f.is_land_at(last.p));
+        // A seed on land strands at once.
+        let t = Track::new(&f, Point::new(77.0, 20.0), cfg).collect_trajectory();
+        assert_eq!((t.points.len(), t.end), (1, TrackEnd::Stranded));
+    }
+
+    #[test]
+    fn batch_matches_single_tracks_in_seed_order() {
+        let f = crate::synthetic::double_gyre(&Grid::PAPER, 0.3).unwrap();
+        let seeds: Vec<Point> = (0..37).map(|k| Point::new(10.0 + 19.0 * k as f64, 250.0)).collect();
+        let cfg = Advection::new(Scheme::Rk4, 5.0, 600.0).unwrap();
+        let batch = advect_batch(&f, &seeds, cfg);
+        for (s, t) in seeds.iter().zip(&batch) {
+            assert_eq!(*t, Track::new(&f, *s, cfg).collect_trajectory());
+        }
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        assert!(
+            Advection::new(Scheme::Rk4, 0.0, 10.0)
+                .unwrap_err()
+                .to_string()
+                .contains("dt_s")
+        );
+        assert!(Scheme::parse("rk45").unwrap_err().to_string().contains("rk45"));
+    }
+}

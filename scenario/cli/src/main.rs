@@ -1,0 +1,70 @@
+//! The `driftfleet` command line. It only wires: parse arguments, read files through
+//! `driftfleet-formats`, call the science crates, draw with `driftfleet-figures`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod advect;
+mod field;
+
+/// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a
+/// marine flow field together.
+///
+/// Start with `driftfleet field list` to see the flow fields (the embedded NorKyst-800m
+/// default set and synthetic ones), `driftfleet field show norkyst:0 --out field.png` to
+/// look at one, and `driftfleet advect --field norkyst:0 --out traj.csv --plot traj.png`
+/// to drift particles through it.
+#[derive(Parser)]
+#[command(name = "driftfleet", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List, inspect, draw, import and export flow fields.
+    #[command(subcommand)]
+    Field(field::FieldCommand),
+    /// Drift particles through a field and write their trajectories.
+    Advect(advect::AdvectArgs),
+}
+
+/// Make sure the directory that will hold `path` exists.
+pub(crate) fn ensure_parent(path: &std::path::Path) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("creating directory {}: {e}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// A field named on the command line: a `.csv` file or a catalog spec.
+pub(crate) fn load_field(spec: &str) -> anyhow::Result<driftfleet_ocean::FlowField> {
+    let lower = spec.to_ascii_lowercase();
+    if lower.ends_with(".csv") {
+        return Ok(driftfleet_formats::field_csv::read(&PathBuf::from(spec))?);
+    }
+    if lower.ends_with(".nc") {
+        anyhow::bail!(
+            "{spec}: netCDF files are read with `driftfleet field import {spec} --out field.csv` (choose time, window and cell size there), then use the CSV"
+        );
+    }
+    Ok(driftfleet_ocean::catalog::build(spec)?)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Field(c) => field::run(c),
+        Command::Advect(a) => advect::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,132 @@
+//! The `driftfleet` binary end to end: what a user types and what they get.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use driftfleet_formats::trajectory_csv;
+use driftfleet_system_tests::{max_trajectory_difference_m, opendrift_file};
+
+fn driftfleet(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_driftfleet"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run driftfleet")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails_with(out: &Output, needle: &str) {
+    assert!(!out.status.success(), "should have failed");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(needle), "expected {needle:?} in: {err}");
+}
+
+#[test]
+fn advect_reproduces_opendrift_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let field = opendrift_file("flow_field.csv");
+    let seeds = opendrift_file("seeds.csv");
+    for (scheme, reference) in [("euler", "traj_euler_dt5.csv"), ("opendrift-rk4", "traj_rk4_dt5.csv")] {
+        let out = dir.path().join(format!("{scheme}.csv"));
+        let text = ok(&driftfleet(
+            &[
+                "advect",
+                "--field",
+                field.to_str().unwrap(),
+                "--seeds",
+                seeds.to_str().unwrap(),
+                "--x-column",
+                "x_m_opendrift",
+                "--y-column",
+                "y_m_opendrift",
+                "--scheme",
+                scheme,
+                "--dt",
+                "5",
+                "--duration",
+                "4h",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            dir.path(),
+        ));
+        assert!(text.contains("10 trajectories"), "{text}");
+        let ours = trajectory_csv::read(&out).unwrap();
+        let reference = trajectory_csv::read(&opendrift_file(reference)).unwrap();
+        let d = max_trajectory_difference_m(&ours, &reference).unwrap();
+        assert!(d < 1e-3, "{scheme}: {d} m");
+    }
+}
+
+#[test]
+fn field_commands_show_list_and_describe() {
+    let dir = tempfile::tempdir().unwrap();
+    let list = ok(&driftfleet(&["field", "list"], dir.path()));
+    assert!(
+        list.contains("norkyst:K") && list.contains("random:length") && list.contains("MET Norway"),
+        "{list}"
+    );
+    let info = ok(&driftfleet(&["field", "info", "norkyst:0"], dir.path()));
+    assert!(
+        info.contains("155 columns × 100 rows, 5 m cells") && info.contains("3 land cells"),
+        "{info}"
+    );
+    ok(&driftfleet(
+        &["field", "show", "jet", "--out", "figs/jet.png"],
+        dir.path(),
+    ));
+    let png = std::fs::read(dir.path().join("figs/jet.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    ok(&driftfleet(
+        &["field", "export", "eddies:count=3", "--out", "e.csv"],
+        dir.path(),
+    ));
+    let info = ok(&driftfleet(&["field", "info", "e.csv"], dir.path()));
+    assert!(info.contains("155 columns"), "{info}");
+    ok(&driftfleet(
+        &[
+            "advect",
+            "--field",
+            "e.csv",
+            "--duration",
+            "10min",
+            "--diffusivity",
+            "0.01",
+            "--out",
+            "t.csv",
+            "--plot",
+            "t.png",
+        ],
+        dir.path(),
+    ));
+    assert!(dir.path().join("t.png").exists());
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    fails_with(
+        &driftfleet(&["field", "info", "norkyst:40"], dir.path()),
+        "fields 0 to 24",
+    );
+    fails_with(
+        &driftfleet(&["advect", "--duration", "four hours"], dir.path()),
+        "--duration \"four hours\"",
+    );
+    fails_with(&driftfleet(&["advect", "--scheme", "rk45"], dir.path()), "rk45");
+    fails_with(
+        &driftfleet(&["advect", "--seeds", "nowhere.csv"], dir.path()),
+        "nowhere.csv",
+    );
+    fails_with(&driftfleet(&["advect", "--dt=0"], dir.path()), "dt_s");
+    fails_with(&driftfleet(&["field", "info", "x.nc"], dir.path()), "field import");
+}

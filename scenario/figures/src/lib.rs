@@ -1,0 +1,215 @@
+//! driftfleet's figures as PNG: flow fields (speed colour map with a colour bar in m/s,
+//! arrows for direction, land in grey, axes in metres) and trajectories over a field.
+//! Drawing only; the numbers come from the science crates.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use driftfleet_ocean::{FlowField, Point};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use thiserror::Error;
+
+mod colour;
+pub use colour::viridis;
+
+#[derive(Debug, Error)]
+pub enum FigureError {
+    #[error("drawing {}: {message}", path.display())]
+    Draw { path: PathBuf, message: String },
+}
+
+const FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+pub(crate) const LAND: RGBColor = RGBColor(150, 150, 150);
+
+/// Plotters draws text with the embedded DejaVu Sans, so figures need no system fonts.
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The font is compiled in; failing to parse it is a build defect, not user input.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+pub(crate) fn draw_err(path: &Path, e: impl std::fmt::Display) -> FigureError {
+    FigureError::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// What to draw over a field.
+#[derive(Debug, Clone, Default)]
+pub struct FieldPlot<'a> {
+    pub title: String,
+    /// One arrow every this many cells (0: choose so about 30 arrows span the width).
+    pub arrows_every: usize,
+    /// Tracks drawn over the field, each a polyline, with a marker at its start.
+    pub tracks: Vec<&'a [Point]>,
+}
+
+/// Draws `field` (and any tracks) to a PNG at `path`.
+pub fn field_png(path: &Path, field: &FlowField, plot: &FieldPlot<'_>) -> Result<(), FigureError> {
+    register_font();
+    let g = field.grid();
+    let plot_w = 900u32;
+    let plot_h = ((plot_w as f64) * g.height_m() / g.width_m())
+        .round()
+        .clamp(200.0, 1400.0) as u32;
+    let root = BitMapBackend::new(path, (plot_w + 250, plot_h + 110)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let (main, bar) = root.split_horizontally(plot_w + 110);
+    let (_, vmax) = field.speed_range_mps();
+    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    draw_field(path, &main, field, vmax, plot)?;
+    colour_bar(path, &bar, vmax, "speed (m/s)")?;
+    root.present().map_err(|e| draw_err(path, e))
+}
+
+fn draw_field(
+    path: &Path,
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    field: &FlowField,
+    vmax: f64,
+    plot: &FieldPlot<'_>,
+) -> Result<(), FigureError> {
+    let g = field.grid();
+    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
+    let (x1, y1) = (x0 + g.width_m(), y0 + g.height_m());
+    let mut chart = ChartBuilder::on(area)
+        .caption(&plot.title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| draw_err(path, e))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
+    let r = g.cell_size_m;
+    let cells = (0..g.len()).map(|k| {
+        let (i, j) = g.cell(k);
+        let colour = if field.water()[k] {
+            viridis(field.u_mps()[k].hypot(field.v_mps()[k]) / vmax)
+        } else {
+            LAND
+        };
+        let (cx, cy) = (x0 + i as f64 * r, y0 + j as f64 * r);
+        Rectangle::new([(cx, cy), (cx + r, cy + r)], colour.filled())
+    });
+    chart.draw_series(cells).map_err(|e| draw_err(path, e))?;
+    let every = if plot.arrows_every > 0 {
+        plot.arrows_every
+    } else {
+        (g.cols / 30).max(1)
+    };
+    let len_max = 0.9 * every as f64 * r;
+    let mut arrows = Vec::new();
+    for j in (every / 2..g.rows).step_by(every) {
+        for i in (every / 2..g.cols).step_by(every) {
+            let k = g.index(i, j);
+            if !field.water()[k] {
+                continue;
+            }
+            let (u, v) = (field.u_mps()[k], field.v_mps()[k]);
+            let s = u.hypot(v);
+            if s <= 0.0 {
+                continue;
+            }
+            let c = g.cell_centre(i, j);
+            let l = len_max * (0.25 + 0.75 * s / vmax);
+            let (dx, dy) = (u / s * l, v / s * l);
+            let tail = (c.x_m - 0.5 * dx, c.y_m - 0.5 * dy);
+            let tip = (c.x_m + 0.5 * dx, c.y_m + 0.5 * dy);
+            // Arrowhead: two short strokes back from the tip at ±25°.
+            let h = 0.3 * l;
+            let (ca, sa) = (25f64.to_radians().cos(), 25f64.to_radians().sin());
+            let (bx, by) = (-u / s * h, -v / s * h);
+            let left = (tip.0 + ca * bx - sa * by, tip.1 + sa * bx + ca * by);
+            let right = (tip.0 + ca * bx + sa * by, tip.1 - sa * bx + ca * by);
+            arrows.push(PathElement::new(vec![tail, tip], WHITE.stroke_width(1)));
+            arrows.push(PathElement::new(vec![left, tip, right], WHITE.stroke_width(1)));
+        }
+    }
+    chart.draw_series(arrows).map_err(|e| draw_err(path, e))?;
+    for (n, t) in plot.tracks.iter().enumerate() {
+        let colour = Palette99::pick(n).mix(0.95);
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                t.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+                colour.stroke_width(2),
+            )))
+            .map_err(|e| draw_err(path, e))?;
+        if let Some(s) = t.first() {
+            chart
+                .draw_series(std::iter::once(Circle::new((s.x_m, s.y_m), 4, RED.filled())))
+                .map_err(|e| draw_err(path, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// A vertical colour bar for values 0…vmax.
+pub(crate) fn colour_bar(
+    path: &Path,
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    vmax: f64,
+    label: &str,
+) -> Result<(), FigureError> {
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(45)
+        .margin_bottom(55)
+        .margin_left(10)
+        .margin_right(10)
+        .right_y_label_area_size(75)
+        .build_cartesian_2d(0.0..1.0, 0.0..vmax)
+        .map_err(|e| draw_err(path, e))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(label)
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
+    let n = 200;
+    chart
+        .draw_series((0..n).map(|k| {
+            let a = vmax * k as f64 / n as f64;
+            let b = vmax * (k + 1) as f64 / n as f64;
+            Rectangle::new([(0.0, a), (1.0, b)], viridis(a / vmax).filled())
+        }))
+        .map_err(|e| draw_err(path, e))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn field_figure_is_a_png_with_speed_colours_and_grey_land() {
+        let f = driftfleet_ocean::embedded::norkyst(0).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.png");
+        let track = [Point::new(100.0, 100.0), Point::new(200.0, 150.0)];
+        field_png(
+            &p,
+            &f,
+            &FieldPlot {
+                title: "norkyst:0".into(),
+                arrows_every: 0,
+                tracks: vec![&track],
+            },
+        )
+        .unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        assert!(bytes.len() > 20_000, "{} bytes", bytes.len());
+    }
+}

@@ -1,0 +1,14 @@
+//! The files driftfleet reads and writes, and nothing else: flow fields as CSV
+//! (`i,j,x_m,y_m,u_mps,v_mps`), seeds (`id,x_m,y_m`), trajectories
+//! (`id,t_seconds,x_m,y_m,inside`, OpenDrift's reference layout) and, behind the
+//! `netcdf` feature, CF/ROMS netCDF surface currents. Every error names the file and the
+//! line, field or variable.
+
+mod error;
+pub mod field_csv;
+#[cfg(feature = "netcdf")]
+pub mod roms;
+pub mod seeds_csv;
+pub mod trajectory_csv;
+
+pub use error::FormatError;

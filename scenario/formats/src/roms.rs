@@ -1,0 +1,319 @@
+//! CF/ROMS netCDF surface currents (needs the system libnetcdf; feature `netcdf`).
+//!
+//! Reads `u`, `v` (names configurable) at a time index, a depth level and a window of
+//! rows (Y) × columns (X), and puts the window on a grid of a chosen cell size (the paper
+//! rescales 800 m cells to 5 m with velocities unchanged). int16-packed variables are
+//! unpacked exactly, as packed ÷ (1 / scale_factor) when that is a whole number (0.001 →
+//! ÷ 1000), never in float32 arithmetic. A cell is water only where both u and v are valid
+//! (ROMS staggering makes their masks differ near the coast).
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use driftfleet_ocean::packed::{PackedField, PackedFieldSet};
+use driftfleet_ocean::{FlowField, Grid, Point};
+use netcdf::{AttributeValue, Extent, Variable};
+
+use crate::FormatError;
+
+/// What to import.
+#[derive(Debug, Clone)]
+pub struct RomsRequest {
+    pub path: PathBuf,
+    pub u_var: String,
+    pub v_var: String,
+    pub time_indices: Vec<usize>,
+    /// Index along the depth dimension, for 4-D variables.
+    pub depth_index: usize,
+    /// Window rows (Y index), end excluded.
+    pub rows: Range<usize>,
+    /// Window columns (X index), end excluded.
+    pub cols: Range<usize>,
+    /// Target cell size (m); velocities are kept as they are.
+    pub cell_size_m: f64,
+}
+
+impl RomsRequest {
+    /// The paper's default: `u`, `v` at the surface, rows Y[100:200], columns X[0:155], 5 m.
+    pub fn paper_default(path: impl Into<PathBuf>) -> Self {
+        Self {
+            path: path.into(),
+            u_var: "u".into(),
+            v_var: "v".into(),
+            time_indices: (0..25).collect(),
+            depth_index: 0,
+            rows: 100..200,
+            cols: 0..155,
+            cell_size_m: 5.0,
+        }
+    }
+}
+
+/// One imported time step.
+#[derive(Debug, Clone)]
+pub struct RomsSnapshot {
+    pub time_index: usize,
+    /// The file's time coordinate, seconds since its epoch (`time` variable), if present.
+    pub time_value: Option<f64>,
+    pub field: FlowField,
+    /// The packed int16 values (invalid → `FILL`) and the divisor, when the source is
+    /// int16-packed with a whole-number 1/scale_factor.
+    pub packed: Option<(Vec<i16>, Vec<i16>, f64)>,
+    pub u_invalid: usize,
+    pub v_invalid: usize,
+    /// Cells where u or v (or both) is invalid: the land of the imported field.
+    pub land: usize,
+}
+
+/// The fill value of the packed form.
+pub const FILL: i16 = -32767;
+
+struct Component {
+    values: Vec<f64>,
+    valid: Vec<bool>,
+    packed: Option<(Vec<i16>, f64)>,
+}
+
+fn nc_err(path: &Path, what: impl std::fmt::Display, e: netcdf::Error) -> FormatError {
+    FormatError::content(path, format!("{what}: {e}"))
+}
+
+fn attr_f64(var: &Variable<'_>, name: &str) -> Option<f64> {
+    match var.attribute_value(name)?.ok()? {
+        AttributeValue::Double(x) => Some(x),
+        AttributeValue::Float(x) => Some(x as f64),
+        AttributeValue::Short(x) => Some(x as f64),
+        AttributeValue::Int(x) => Some(x as f64),
+        AttributeValue::Doubles(x) => x.first().copied(),
+        AttributeValue::Floats(x) => x.first().map(|&v| v as f64),
+        AttributeValue::Shorts(x) => x.first().map(|&v| v as f64),
+        _ => None,
+    }
+}
+
+fn read_component(path: &Path, var: &Variable<'_>, extents: Vec<Extent>, n: usize) -> Result<Component, FormatError> {
+    let name = var.name();
+    let scale = attr_f64(var, "scale_factor").unwrap_or(1.0);
+    let offset = attr_f64(var, "add_offset").unwrap_or(0.0);
+    let fill = attr_f64(var, "_FillValue");
+    let missing = attr_f64(var, "missing_value");
+    let is_short = matches!(
+        var.vartype(),
+        netcdf::types::NcVariableType::Int(netcdf::types::IntType::I16)
+    );
+    if is_short {
+        let raw: Vec<i16> = var
+            .get_values(extents)
+            .map_err(|e| nc_err(path, format!("reading `{name}`"), e))?;
+        debug_assert_eq!(raw.len(), n);
+        // netCDF's default fill for short is −32767, which is also this format's.
+        let fill = fill.unwrap_or(-32767.0);
+        let valid: Vec<bool> = raw
+            .iter()
+            .map(|&p| p as f64 != fill && Some(p as f64) != missing)
+            .collect();
+        let divisor = 1.0 / scale;
+        // scale_factor is often float32 (0.001f32 = 0.0010000000475), so compare at float32 precision.
+        let exact = offset == 0.0 && (divisor - divisor.round()).abs() < 1e-6 * divisor.abs();
+        let values = raw
+            .iter()
+            .zip(&valid)
+            .map(|(&p, &ok)| match (ok, exact) {
+                (false, _) => f64::NAN,
+                (true, true) => p as f64 / divisor.round(),
+                (true, false) => p as f64 * scale + offset,
+            })
+            .collect();
+        let packed = exact.then(|| {
+            (
+                raw.iter()
+                    .zip(&valid)
+                    .map(|(&p, &ok)| if ok { p } else { FILL })
+                    .collect(),
+                divisor.round(),
+            )
+        });
+        Ok(Component { values, valid, packed })
+    } else {
+        let raw: Vec<f64> = var
+            .get_values(extents)
+            .map_err(|e| nc_err(path, format!("reading `{name}`"), e))?;
+        let valid: Vec<bool> = raw
+            .iter()
+            .map(|&x| x.is_finite() && Some(x) != fill && Some(x) != missing)
+            .collect();
+        let values = raw
+            .iter()
+            .zip(&valid)
+            .map(|(&x, &ok)| if ok { x * scale + offset } else { f64::NAN })
+            .collect();
+        Ok(Component {
+            values,
+            valid,
+            packed: None,
+        })
+    }
+}
+
+/// Imports the requested time steps.
+pub fn import(req: &RomsRequest) -> Result<Vec<RomsSnapshot>, FormatError> {
+    let path = req.path.as_path();
+    if !path.exists() {
+        return Err(FormatError::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        ));
+    }
+    let file = netcdf::open(path).map_err(|e| nc_err(path, "not a readable netCDF file", e))?;
+    let var = |name: &str| {
+        file.variable(name).ok_or_else(|| {
+            let names: Vec<String> = file.variables().map(|v| v.name()).collect();
+            FormatError::content(path, format!("no variable `{name}`; the file has {}", names.join(", ")))
+        })
+    };
+    let (u, v) = (var(&req.u_var)?, var(&req.v_var)?);
+    let dims = |x: &Variable<'_>| x.dimensions().iter().map(|d| (d.name(), d.len())).collect::<Vec<_>>();
+    let (ud, vd) = (dims(&u), dims(&v));
+    if ud.iter().map(|d| d.1).collect::<Vec<_>>() != vd.iter().map(|d| d.1).collect::<Vec<_>>() {
+        return Err(FormatError::content(
+            path,
+            format!("`{}` has dimensions {ud:?} but `{}` has {vd:?}", req.u_var, req.v_var),
+        ));
+    }
+    let shape = |d: &[(String, usize)]| d.iter().map(|(n, l)| format!("{n}={l}")).collect::<Vec<_>>().join(", ");
+    let (y_len, x_len) = match ud.len() {
+        2..=4 => (ud[ud.len() - 2].1, ud[ud.len() - 1].1),
+        _ => {
+            return Err(FormatError::content(
+                path,
+                format!(
+                    "`{}` has dimensions ({}); expected (time, [depth,] Y, X)",
+                    req.u_var,
+                    shape(&ud)
+                ),
+            ));
+        }
+    };
+    let window_ok = |r: &Range<usize>, len| r.start < r.end && r.end <= len;
+    if !window_ok(&req.rows, y_len) || !window_ok(&req.cols, x_len) {
+        return Err(FormatError::content(
+            path,
+            format!(
+                "window rows {}..{} × columns {}..{} is off the grid ({}); rows must lie in 0..{y_len} and columns in 0..{x_len}",
+                req.rows.start,
+                req.rows.end,
+                req.cols.start,
+                req.cols.end,
+                shape(&ud)
+            ),
+        ));
+    }
+    let (time_len, depth_len) = match ud.len() {
+        4 => (ud[0].1, ud[1].1),
+        3 => (ud[0].1, 1),
+        _ => (1, 1),
+    };
+    if req.depth_index >= depth_len {
+        return Err(FormatError::content(
+            path,
+            format!("depth index {} is off the depth axis (0..{depth_len})", req.depth_index),
+        ));
+    }
+    let times: Option<Vec<f64>> = file.variable("time").and_then(|t| t.get_values::<f64, _>(..).ok());
+    let (rows, cols) = (req.rows.len(), req.cols.len());
+    let grid = Grid::new(cols, rows, req.cell_size_m, Point::default()).map_err(|source| FormatError::Field {
+        path: path.into(),
+        source,
+    })?;
+    let mut out = Vec::new();
+    for &t in &req.time_indices {
+        if t >= time_len {
+            return Err(FormatError::content(
+                path,
+                format!("time index {t} is off the time axis (0..{time_len})"),
+            ));
+        }
+        let mut ext: Vec<Extent> = Vec::new();
+        if ud.len() >= 3 {
+            ext.push(t.into());
+        }
+        if ud.len() == 4 {
+            ext.push(req.depth_index.into());
+        }
+        ext.push(req.rows.clone().into());
+        ext.push(req.cols.clone().into());
+        let cu = read_component(path, &u, ext.clone(), grid.len())?;
+        let cv = read_component(path, &v, ext, grid.len())?;
+        let water: Vec<bool> = cu.valid.iter().zip(&cv.valid).map(|(a, b)| *a && *b).collect();
+        let field = FlowField::new(grid, cu.values.clone(), cv.values.clone(), water.clone()).map_err(|source| {
+            FormatError::Field {
+                path: path.into(),
+                source,
+            }
+        })?;
+        let packed = match (cu.packed, cv.packed) {
+            (Some((pu, du)), Some((pv, dv))) if du == dv => Some((pu, pv, du)),
+            _ => None,
+        };
+        out.push(RomsSnapshot {
+            time_index: t,
+            time_value: times.as_ref().and_then(|ts| ts.get(t).copied()),
+            field,
+            packed,
+            u_invalid: cu.valid.iter().filter(|&&ok| !ok).count(),
+            v_invalid: cv.valid.iter().filter(|&&ok| !ok).count(),
+            land: water.iter().filter(|&&w| !w).count(),
+        });
+    }
+    Ok(out)
+}
+
+/// The packed set of an import, for embedding (`driftfleet field pack`).
+pub fn pack(req: &RomsRequest, snapshots: &[RomsSnapshot], credit: &str) -> Result<PackedFieldSet, FormatError> {
+    let path = req.path.as_path();
+    let first = snapshots
+        .first()
+        .ok_or_else(|| FormatError::content(path, "no time steps to pack"))?;
+    let mut fields = Vec::new();
+    let mut scale = None;
+    for s in snapshots {
+        let (u, v, d) = s.packed.clone().ok_or_else(|| {
+            FormatError::content(
+                path,
+                "velocities are not int16 with a whole-number 1/scale_factor; only such files pack exactly",
+            )
+        })?;
+        if *scale.get_or_insert(d) != d {
+            return Err(FormatError::content(path, "time steps have different packing"));
+        }
+        let name = match s.time_value {
+            Some(t) => format!("time index {} ({t} s since the file's epoch)", s.time_index),
+            None => format!("time index {}", s.time_index),
+        };
+        fields.push(PackedField { name, u, v });
+    }
+    let file_name = path
+        .file_name()
+        .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    Ok(PackedFieldSet {
+        grid: *first.field.grid(),
+        scale: scale.unwrap_or(1.0),
+        fill: FILL,
+        meta: vec![
+            ("source".into(), file_name),
+            (
+                "variables".into(),
+                format!("{}, {} at depth index {}", req.u_var, req.v_var, req.depth_index),
+            ),
+            (
+                "window".into(),
+                format!(
+                    "Y[{}:{}], X[{}:{}]",
+                    req.rows.start, req.rows.end, req.cols.start, req.cols.end
+                ),
+            ),
+            ("credit".into(), credit.into()),
+        ],
+        fields,
+    })
+}

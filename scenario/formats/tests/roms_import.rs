@@ -1,0 +1,148 @@
+//! CF/ROMS netCDF import (feature `netcdf`): the embedded default set equals a fresh
+//! import of the real file, and every malformed input is a clear error.
+#![cfg(feature = "netcdf")]
+
+use std::path::{Path, PathBuf};
+
+use driftfleet_formats::roms::{self, RomsRequest};
+use driftfleet_ocean::embedded;
+
+fn norkyst_file() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/roms/norkyst800_subset_16Nov2015.nc")
+}
+
+#[test]
+fn embedded_default_set_equals_a_fresh_import() {
+    let req = RomsRequest::paper_default(norkyst_file());
+    let snaps = roms::import(&req).unwrap();
+    let fresh = roms::pack(&req, &snaps, embedded::CREDIT).unwrap();
+    assert_eq!(
+        fresh.encode(),
+        embedded::NORKYST_DEFAULT_BYTES,
+        "embedded bytes differ from a fresh import"
+    );
+    for (k, s) in snaps.iter().enumerate() {
+        assert_eq!(s.field, embedded::norkyst(k).unwrap(), "field {k}");
+    }
+}
+
+#[test]
+fn staggered_masks_combine_and_values_unpack_exactly() {
+    let mut req = RomsRequest::paper_default(norkyst_file());
+    req.time_indices = vec![0];
+    let s = roms::import(&req).unwrap().remove(0);
+    // data/roms/README.md: u missing at (row 3, col 153), (3, 154); v at (3, 154), (4, 154).
+    assert_eq!((s.u_invalid, s.v_invalid, s.land), (2, 2, 3));
+    assert!(!s.field.is_water(153, 3) && !s.field.is_water(154, 4) && s.field.is_water(152, 3));
+    // value ÷ 1000 in f64, not int16 × 0.001f32.
+    let (pu, _, d) = s.packed.as_ref().unwrap();
+    assert_eq!(*d, 1000.0);
+    for (k, &p) in pu.iter().enumerate() {
+        if s.field.water()[k] {
+            assert_eq!(s.field.u_mps()[k], p as f64 / 1000.0);
+        }
+    }
+}
+
+fn write_file(path: &Path, build: impl FnOnce(&mut netcdf::FileMut)) {
+    let mut f = netcdf::create(path).unwrap();
+    build(&mut f);
+}
+
+fn small(path: &Path, u_fill_at: &[usize], v_fill_at: &[usize]) {
+    write_file(path, |f| {
+        f.add_dimension("time", 2).unwrap();
+        f.add_dimension("Y", 3).unwrap();
+        f.add_dimension("X", 4).unwrap();
+        for (name, fills, base) in [("u", u_fill_at, 100i16), ("v", v_fill_at, -50i16)] {
+            let mut var = f.add_variable::<i16>(name, &["time", "Y", "X"]).unwrap();
+            var.set_fill_value(-32767i16).unwrap();
+            var.put_attribute("scale_factor", 0.001f32).unwrap();
+            var.put_attribute("add_offset", 0.0f32).unwrap();
+            let mut data: Vec<i16> = (0..24).map(|k| base + k as i16).collect();
+            for &k in fills {
+                data[k] = -32767;
+                data[12 + k] = -32767;
+            }
+            var.put_values(&data, ..).unwrap();
+        }
+    });
+}
+
+fn request(path: &Path) -> RomsRequest {
+    RomsRequest {
+        path: path.into(),
+        u_var: "u".into(),
+        v_var: "v".into(),
+        time_indices: vec![1],
+        depth_index: 0,
+        rows: 0..3,
+        cols: 0..4,
+        cell_size_m: 5.0,
+    }
+}
+
+#[test]
+fn fill_values_and_mismatched_masks_become_land() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("small.nc");
+    small(&p, &[1, 5], &[5, 6]);
+    let s = roms::import(&request(&p)).unwrap().remove(0);
+    assert_eq!((s.u_invalid, s.v_invalid, s.land), (2, 2, 3));
+    let w = s.field.water();
+    assert!(!w[1] && !w[5] && !w[6] && w[0]);
+    // time index 1 of u holds 100 + 12 + k.
+    assert_eq!(s.field.u_mps()[7], 0.119);
+    assert_eq!(s.field.v_mps()[7], (-50 + 12 + 7) as f64 / 1000.0);
+}
+
+#[test]
+fn float_variables_import_with_their_fill() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("float.nc");
+    write_file(&p, |f| {
+        f.add_dimension("Y", 2).unwrap();
+        f.add_dimension("X", 2).unwrap();
+        for name in ["u", "v"] {
+            let mut var = f.add_variable::<f32>(name, &["Y", "X"]).unwrap();
+            var.set_fill_value(1e20f32).unwrap();
+            var.put_values(&[0.25f32, 1e20, -0.5, 0.125], ..).unwrap();
+        }
+    });
+    let mut req = request(&p);
+    req.time_indices = vec![0];
+    req.rows = 0..2;
+    req.cols = 0..2;
+    let s = roms::import(&req).unwrap().remove(0);
+    assert_eq!(s.field.water(), &[true, false, true, true]);
+    assert_eq!(s.field.u_mps()[2], -0.5);
+    assert!(s.packed.is_none());
+}
+
+#[test]
+fn bad_requests_and_files_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("small.nc");
+    small(&p, &[], &[]);
+    let check = |req: RomsRequest, needle: &str| {
+        let e = roms::import(&req).unwrap_err().to_string();
+        assert!(e.contains(needle), "expected {needle:?} in {e}");
+        assert!(
+            e.contains(req.path.file_name().unwrap().to_str().unwrap()),
+            "error should name the file: {e}"
+        );
+    };
+    let mut r = request(&p);
+    r.cols = 2..6;
+    check(r, "off the grid");
+    let mut r = request(&p);
+    r.time_indices = vec![5];
+    check(r, "time index 5 is off the time axis (0..2)");
+    let mut r = request(&p);
+    r.v_var = "vo".into();
+    check(r, "no variable `vo`; the file has u, v");
+    let text = dir.path().join("notes.nc");
+    std::fs::write(&text, "this is not netCDF").unwrap();
+    check(request(&text), "not a readable netCDF file");
+    check(request(&dir.path().join("absent.nc")), "no such file");
+}
