@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod advect;
+mod assimilate;
 mod field;
 
 /// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a
@@ -30,6 +31,8 @@ enum Command {
     Field(field::FieldCommand),
     /// Drift particles through a field and write their trajectories.
     Advect(advect::AdvectArgs),
+    /// Gaussian-process posterior (mean u, v and variance) at every water cell from samples.
+    Assimilate(assimilate::AssimilateArgs),
 }
 
 /// Make sure the directory that will hold `path` exists.
@@ -59,6 +62,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Field(c) => field::run(c),
         Command::Advect(a) => advect::run(a),
+        Command::Assimilate(a) => assimilate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

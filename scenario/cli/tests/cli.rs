@@ -130,3 +130,47 @@ fn bad_input_is_a_clear_error() {
     fails_with(&driftfleet(&["advect", "--dt=0"], dir.path()), "dt_s");
     fails_with(&driftfleet(&["field", "info", "x.nc"], dir.path()), "field import");
 }
+
+#[test]
+fn assimilate_writes_one_row_per_water_cell_and_names_bad_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("s.csv"),
+        "x_m,y_m,u_mps,v_mps\n100,100,0.2,0.1\n102,101,0.21,0.1\n400,250,-0.1,0.3\n",
+    )
+    .unwrap();
+    let text = ok(&driftfleet(
+        &[
+            "assimilate",
+            "--samples",
+            "s.csv",
+            "--exact",
+            "--out",
+            "p.csv",
+            "--plot",
+            "p.png",
+        ],
+        dir.path(),
+    ));
+    assert!(text.contains("15497 water cells from 3 samples"), "{text}");
+    let csv = std::fs::read_to_string(dir.path().join("p.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("i,j,x_m,y_m,u_mean,v_mean,variance"));
+    assert_eq!(lines.count(), 15497);
+    assert!(dir.path().join("p.png").exists());
+    std::fs::write(
+        dir.path().join("bad.csv"),
+        "x_m,y_m,u_mps,v_mps\n100,100,0.2,0.1\n767,17,0.1,0\n1e4,3,0,0\n",
+    )
+    .unwrap();
+    // (767, 17) is in the islet's land cell (153, 3).
+    fails_with(
+        &driftfleet(&["assimilate", "--samples", "bad.csv"], dir.path()),
+        "bad.csv, line 3: sample row 1",
+    );
+    let text = ok(&driftfleet(
+        &["assimilate", "--samples", "bad.csv", "--skip-bad", "--out", "q.csv"],
+        dir.path(),
+    ));
+    assert!(text.contains("1 outside the grid, 1 on land"), "{text}");
+}

@@ -48,6 +48,90 @@ pub struct FieldPlot<'a> {
     pub tracks: Vec<&'a [Point]>,
 }
 
+/// The posterior side by side: the mean field (speed colours, arrows) and the variance
+/// (0 … the prior variance), each with its colour bar.
+pub fn mean_and_variance_png(
+    path: &Path,
+    mean: &FlowField,
+    variance: &[f64],
+    prior_variance: f64,
+    title: &str,
+) -> Result<(), FigureError> {
+    register_font();
+    let g = mean.grid();
+    let panel_w = 700u32;
+    let plot_h = ((panel_w as f64) * g.height_m() / g.width_m())
+        .round()
+        .clamp(200.0, 1200.0) as u32;
+    let root = BitMapBackend::new(path, (2 * (panel_w + 250), plot_h + 110)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let (left, right) = root.split_horizontally(panel_w + 250);
+    let (lmain, lbar) = left.split_horizontally(panel_w + 110);
+    let (rmain, rbar) = right.split_horizontally(panel_w + 110);
+    let (_, vmax) = mean.speed_range_mps();
+    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let plot = FieldPlot {
+        title: format!("{title}: posterior mean"),
+        arrows_every: 0,
+        tracks: vec![],
+    };
+    draw_field(path, &lmain, mean, vmax, &plot)?;
+    colour_bar(path, &lbar, vmax, "speed (m/s)")?;
+    let vmax = if prior_variance > 0.0 { prior_variance } else { 1.0 };
+    draw_scalar(
+        path,
+        &rmain,
+        mean,
+        variance,
+        vmax,
+        &format!("{title}: posterior variance"),
+    )?;
+    colour_bar(path, &rbar, vmax, "variance ((m/s)²)")?;
+    root.present().map_err(|e| draw_err(path, e))
+}
+
+/// A scalar map over `field`'s grid (land grey), values scaled by `vmax`.
+fn draw_scalar(
+    path: &Path,
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    field: &FlowField,
+    values: &[f64],
+    vmax: f64,
+    title: &str,
+) -> Result<(), FigureError> {
+    let g = field.grid();
+    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
+        .map_err(|e| draw_err(path, e))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
+    let r = g.cell_size_m;
+    chart
+        .draw_series((0..g.len()).map(|k| {
+            let (i, j) = g.cell(k);
+            let colour = if field.water()[k] && values[k].is_finite() {
+                viridis(values[k] / vmax)
+            } else {
+                LAND
+            };
+            let (cx, cy) = (x0 + i as f64 * r, y0 + j as f64 * r);
+            Rectangle::new([(cx, cy), (cx + r, cy + r)], colour.filled())
+        }))
+        .map_err(|e| draw_err(path, e))?;
+    Ok(())
+}
+
 /// Draws `field` (and any tracks) to a PNG at `path`.
 pub fn field_png(path: &Path, field: &FlowField, plot: &FieldPlot<'_>) -> Result<(), FigureError> {
     register_font();

@@ -2,12 +2,15 @@
 //! (`i,j,x_m,y_m,u_mps,v_mps`), seeds (`id,x_m,y_m`), trajectories
 //! (`id,t_seconds,x_m,y_m,inside`, OpenDrift's reference layout) and, behind the
 //! `netcdf` feature, CF/ROMS netCDF surface currents. Every error names the file and the
-//! line, field or variable.
+//! line, field or variable. Samples (`x_m,y_m,u_mps,v_mps[,scalar]`) and posteriors
+//! (`i,j,x_m,y_m,u_mean,v_mean,variance`) too.
 
 mod error;
 pub mod field_csv;
+pub mod posterior_csv;
 #[cfg(feature = "netcdf")]
 pub mod roms;
+pub mod samples_csv;
 pub mod seeds_csv;
 pub mod trajectory_csv;
 

@@ -1,0 +1,555 @@
+//! The assimilation engine: an incrementally grown Cholesky factor of K + D over the
+//! observation rows and the whitened cross-covariance to every water cell.
+//!
+//! With L Lᵀ = K_XX + D, z = L⁻¹(y − μ) and W = L⁻¹ K_X*, the posterior at the cells is
+//! mean = μ + Wᵀ z and variance = σ² − colsum(W ∘ W). Appending k rows with
+//! C = K(X_old, X_new) and Z = L⁻¹ C gives L₂₁ = Zᵀ, L₂₂ = chol(K_new + D_new − ZᵀZ),
+//! z_new = L₂₂⁻¹(y_new − μ − Zᵀ z_old) and W_new = L₂₂⁻¹(K_new,* − Zᵀ W_old): O(k·n·cells)
+//! work, the same code path as a build from scratch (n = 0).
+
+use std::collections::HashMap;
+
+use driftfleet_ocean::{Grid, Point};
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Accum, Mat, MatRef, Par, Side};
+use thiserror::Error;
+
+use crate::{Sample, SampleError, SquaredExponential};
+
+/// The GP's prior mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PriorMean {
+    /// Zero (the paper's GPy default).
+    #[default]
+    Zero,
+    /// The mean of every sample received so far, per component.
+    SampleMean,
+}
+
+/// How samples become observation rows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// Every sample a row; bit-identical positions in a batch merged (exact).
+    Exact,
+    /// Samples of a batch merged per square bin of `bin_m` metres at their centroid.
+    Fast { bin_m: f64 },
+}
+
+/// Assimilation settings (SPEC §5 defaults via [`GpConfig::paper`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpConfig {
+    pub kernel: SquaredExponential,
+    /// Observation noise variance σn² ((m/s)²).
+    pub noise_var: f64,
+    pub prior_mean: PriorMean,
+    pub mode: Mode,
+    /// Also assimilate the scalar I.
+    pub with_scalar: bool,
+}
+
+impl GpConfig {
+    /// σ² = 1, l = 4 cells, σn² = 1e-4, zero prior mean, exact.
+    pub fn paper(cell_size_m: f64) -> Self {
+        Self {
+            kernel: SquaredExponential::paper(cell_size_m),
+            noise_var: 1e-4,
+            prior_mean: PriorMean::Zero,
+            mode: Mode::Exact,
+            with_scalar: false,
+        }
+    }
+}
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum GpError {
+    #[error(transparent)]
+    Sample(#[from] SampleError),
+    #[error("invalid GP setting `{name}` = {value}: expected {expected}")]
+    Config {
+        name: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+    #[error("water mask has {got} cells, the grid {expected}")]
+    Mask { got: usize, expected: usize },
+    #[error(
+        "the covariance of the new samples is not positive definite after conditioning (rows {first}..{end}); the noise variance {noise_var} may be too small for these positions"
+    )]
+    NotPositiveDefinite { first: usize, end: usize, noise_var: f64 },
+}
+
+/// The posterior on the grid: NaN at land cells.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Posterior {
+    pub grid: Grid,
+    pub water: Vec<bool>,
+    pub mean_u: Vec<f64>,
+    pub mean_v: Vec<f64>,
+    pub mean_scalar: Option<Vec<f64>>,
+    /// Shared by every component (same inputs, same kernel).
+    pub variance: Vec<f64>,
+    /// Samples and observation rows behind it.
+    pub samples: usize,
+    pub rows: usize,
+}
+
+/// One observation row: a position, its noise and the mean of the samples merged into it.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    p: Point,
+    noise: f64,
+    value: [f64; 3],
+}
+
+/// The engine. Construct with [`Gp::new`], feed with [`Gp::add`], read with
+/// [`Gp::posterior`].
+pub struct Gp {
+    cfg: GpConfig,
+    grid: Grid,
+    water: Vec<bool>,
+    /// Grid index and centre of each water cell, in row-major order.
+    cells: Vec<(usize, Point)>,
+    comps: usize,
+    rows: Vec<Row>,
+    samples: usize,
+    /// Lower factor, `cap × cap` storage, leading `n × n` used.
+    l: Mat<f64>,
+    /// Wᵀ: water cells × rows (`cells × cap` storage).
+    wt: Mat<f64>,
+    /// L⁻¹ y (rows × comps) and L⁻¹ 1 (rows × 1), so any prior mean is applied late.
+    zy: Mat<f64>,
+    z1: Mat<f64>,
+    /// colsum(W ∘ W) per water cell.
+    reduction: Vec<f64>,
+    value_sum: [f64; 3],
+}
+
+/// Type alias kept private: the whole assimilator is the engine plus its mode.
+pub type Assimilator = Gp;
+
+fn par() -> Par {
+    Par::rayon(0)
+}
+
+impl Gp {
+    pub fn new(grid: Grid, water: Vec<bool>, cfg: GpConfig) -> Result<Self, GpError> {
+        let positive = |name, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(GpError::Config {
+                    name,
+                    value,
+                    expected: "a positive finite number",
+                })
+            }
+        };
+        positive("kernel.variance", cfg.kernel.variance)?;
+        positive("kernel.length_scale_m", cfg.kernel.length_scale_m)?;
+        positive("noise_var", cfg.noise_var)?;
+        if let Mode::Fast { bin_m } = cfg.mode {
+            positive("bin_m", bin_m)?;
+        }
+        if water.len() != grid.len() {
+            return Err(GpError::Mask {
+                got: water.len(),
+                expected: grid.len(),
+            });
+        }
+        let cells: Vec<(usize, Point)> = (0..grid.len())
+            .filter(|&k| water[k])
+            .map(|k| {
+                let (i, j) = grid.cell(k);
+                (k, grid.cell_centre(i, j))
+            })
+            .collect();
+        let comps = if cfg.with_scalar { 3 } else { 2 };
+        Ok(Self {
+            cfg,
+            grid,
+            water,
+            l: Mat::zeros(0, 0),
+            wt: Mat::zeros(cells.len(), 0),
+            zy: Mat::zeros(0, comps),
+            z1: Mat::zeros(0, 1),
+            reduction: vec![0.0; cells.len()],
+            cells,
+            comps,
+            rows: Vec::new(),
+            samples: 0,
+            value_sum: [0.0; 3],
+        })
+    }
+
+    pub fn config(&self) -> &GpConfig {
+        &self.cfg
+    }
+
+    /// Samples assimilated so far.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// Observation rows in the factor (≤ samples).
+    pub fn rows(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Bytes held by the factor and the cross-covariance.
+    pub fn memory_bytes(&self) -> usize {
+        8 * (self.l.nrows() * self.l.ncols() + self.wt.nrows() * self.wt.ncols() + self.zy.nrows() * 4)
+    }
+
+    /// Groups a batch into observation rows according to the mode.
+    fn rows_of(&self, batch: &[Sample]) -> Vec<Row> {
+        let mut index: HashMap<(i64, i64), usize> = HashMap::new();
+        let mut acc: Vec<(f64, f64, [f64; 3], usize)> = Vec::new();
+        for s in batch {
+            let key = match self.cfg.mode {
+                Mode::Exact => (s.p.x_m.to_bits() as i64, s.p.y_m.to_bits() as i64),
+                Mode::Fast { bin_m } => ((s.p.x_m / bin_m).floor() as i64, (s.p.y_m / bin_m).floor() as i64),
+            };
+            let v = [s.u_mps, s.v_mps, s.scalar.unwrap_or(0.0)];
+            let k = *index.entry(key).or_insert_with(|| {
+                acc.push((0.0, 0.0, [0.0; 3], 0));
+                acc.len() - 1
+            });
+            let a = &mut acc[k];
+            a.0 += s.p.x_m;
+            a.1 += s.p.y_m;
+            for (sum, x) in a.2.iter_mut().zip(v) {
+                *sum += x;
+            }
+            a.3 += 1;
+        }
+        acc.into_iter()
+            .map(|(x, y, v, n)| {
+                let nf = n as f64;
+                Row {
+                    p: Point::new(x / nf, y / nf),
+                    noise: self.cfg.noise_var / nf,
+                    value: [v[0] / nf, v[1] / nf, v[2] / nf],
+                }
+            })
+            .collect()
+    }
+
+    /// Adds a batch of samples (already validated: see [`crate::validate_samples`]).
+    pub fn add(&mut self, batch: &[Sample]) -> Result<(), GpError> {
+        if batch.is_empty() {
+            return Ok(());
+        }
+        if self.cfg.with_scalar
+            && let Some(row) = batch.iter().position(|s| s.scalar.is_none())
+        {
+            return Err(SampleError::MissingScalar { row }.into());
+        }
+        let new = self.rows_of(batch);
+        self.append(&new)?;
+        for s in batch {
+            self.value_sum[0] += s.u_mps;
+            self.value_sum[1] += s.v_mps;
+            self.value_sum[2] += s.scalar.unwrap_or(0.0);
+        }
+        self.samples += batch.len();
+        Ok(())
+    }
+
+    fn reserve(&mut self, need: usize) {
+        let cap = self.l.nrows();
+        if need <= cap {
+            return;
+        }
+        // Grow by half again plus a margin: a mission appends ~100 rows per update, and each
+        // growth copies the factor and the cell covariances.
+        let new_cap = need.max(cap + cap / 2).max(need + 512);
+        let n = self.rows.len();
+        let mut l = Mat::zeros(new_cap, new_cap);
+        l.as_mut()
+            .submatrix_mut(0, 0, n, n)
+            .copy_from(self.l.as_ref().submatrix(0, 0, n, n));
+        let mut wt = Mat::zeros(self.cells.len(), new_cap);
+        wt.as_mut()
+            .submatrix_mut(0, 0, self.cells.len(), n)
+            .copy_from(self.wt.as_ref().submatrix(0, 0, self.cells.len(), n));
+        let mut zy = Mat::zeros(new_cap, self.comps);
+        zy.as_mut()
+            .submatrix_mut(0, 0, n, self.comps)
+            .copy_from(self.zy.as_ref().submatrix(0, 0, n, self.comps));
+        let mut z1 = Mat::zeros(new_cap, 1);
+        z1.as_mut()
+            .submatrix_mut(0, 0, n, 1)
+            .copy_from(self.z1.as_ref().submatrix(0, 0, n, 1));
+        (self.l, self.wt, self.zy, self.z1) = (l, wt, zy, z1);
+    }
+
+    fn append(&mut self, new: &[Row]) -> Result<(), GpError> {
+        let n = self.rows.len();
+        let k = new.len();
+        self.reserve(n + k);
+        let kern = self.cfg.kernel;
+        let cw = self.cells.len();
+        // Z = L⁻¹ C, C = K(X_old, X_new).
+        let mut z = Mat::from_fn(n, k, |a, b| kern.of_distance2(d2(self.rows[a].p, new[b].p)));
+        if n > 0 {
+            solve_lower_triangular_in_place(self.l.as_ref().submatrix(0, 0, n, n), z.as_mut(), par());
+        }
+        // S = K_new + D_new − ZᵀZ, then L₂₂ = chol(S).
+        let mut s = Mat::from_fn(k, k, |a, b| {
+            kern.of_distance2(d2(new[a].p, new[b].p)) + if a == b { new[a].noise } else { 0.0 }
+        });
+        if n > 0 {
+            matmul(s.as_mut(), Accum::Add, z.transpose(), z.as_ref(), -1.0, par());
+        }
+        let l22 = s.llt(Side::Lower).map_err(|_| GpError::NotPositiveDefinite {
+            first: n,
+            end: n + k,
+            noise_var: self.cfg.noise_var,
+        })?;
+        let l22 = l22.L();
+        self.l.as_mut().submatrix_mut(n, 0, k, n).copy_from(z.transpose());
+        self.l.as_mut().submatrix_mut(n, n, k, k).copy_from(l22);
+        // z_new = L₂₂⁻¹ (y_new − Zᵀ z_old), likewise for the ones vector.
+        let comps = self.comps;
+        let mut zy_new = Mat::from_fn(k, comps, |a, c| new[a].value[c]);
+        let mut z1_new = Mat::from_fn(k, 1, |_, _| 1.0);
+        if n > 0 {
+            matmul(
+                zy_new.as_mut(),
+                Accum::Add,
+                z.transpose(),
+                self.zy.as_ref().submatrix(0, 0, n, comps),
+                -1.0,
+                par(),
+            );
+            matmul(
+                z1_new.as_mut(),
+                Accum::Add,
+                z.transpose(),
+                self.z1.as_ref().submatrix(0, 0, n, 1),
+                -1.0,
+                par(),
+            );
+        }
+        solve_lower_triangular_in_place(l22, zy_new.as_mut(), par());
+        solve_lower_triangular_in_place(l22, z1_new.as_mut(), par());
+        self.zy.as_mut().submatrix_mut(n, 0, k, comps).copy_from(&zy_new);
+        self.z1.as_mut().submatrix_mut(n, 0, k, 1).copy_from(&z1_new);
+        // W_newᵀ = (K_*,new − W_oldᵀ Z) L₂₂⁻ᵀ, built separably: K = σ² f(dx) f(dy).
+        let mut g = cross_covariance(&kern, &self.grid, &self.cells, new);
+        if n > 0 {
+            matmul(
+                g.as_mut(),
+                Accum::Add,
+                self.wt.as_ref().submatrix(0, 0, cw, n),
+                z.as_ref(),
+                -1.0,
+                par(),
+            );
+        }
+        // Solve L₂₂ X = Gᵀ for X = W_new (k × cells), in place on Gᵀ's view.
+        solve_lower_triangular_in_place(l22, g.as_mut().transpose_mut(), par());
+        add_column_squares(&mut self.reduction, g.as_ref());
+        self.wt.as_mut().submatrix_mut(0, n, cw, k).copy_from(&g);
+        self.rows.extend_from_slice(new);
+        Ok(())
+    }
+
+    /// The prior mean per component.
+    fn prior_mean(&self) -> [f64; 3] {
+        match self.cfg.prior_mean {
+            PriorMean::Zero => [0.0; 3],
+            PriorMean::SampleMean if self.samples > 0 => {
+                let n = self.samples as f64;
+                [self.value_sum[0] / n, self.value_sum[1] / n, self.value_sum[2] / n]
+            }
+            PriorMean::SampleMean => [0.0; 3],
+        }
+    }
+
+    /// The posterior at every cell (NaN on land).
+    pub fn posterior(&self) -> Posterior {
+        let n = self.rows.len();
+        let cw = self.cells.len();
+        let mu = self.prior_mean();
+        let mut zc = Mat::from_fn(n, self.comps, |r, c| self.zy[(r, c)] - mu[c] * self.z1[(r, 0)]);
+        if n == 0 {
+            zc = Mat::zeros(0, self.comps);
+        }
+        let mut mean = Mat::from_fn(cw, self.comps, |_, c| mu[c]);
+        if n > 0 {
+            matmul(
+                mean.as_mut(),
+                Accum::Add,
+                self.wt.as_ref().submatrix(0, 0, cw, n),
+                zc.as_ref(),
+                1.0,
+                par(),
+            );
+        }
+        let len = self.grid.len();
+        let mut out = Posterior {
+            grid: self.grid,
+            water: self.water.clone(),
+            mean_u: vec![f64::NAN; len],
+            mean_v: vec![f64::NAN; len],
+            mean_scalar: self.cfg.with_scalar.then(|| vec![f64::NAN; len]),
+            variance: vec![f64::NAN; len],
+            samples: self.samples,
+            rows: n,
+        };
+        for (c, &(k, _)) in self.cells.iter().enumerate() {
+            out.mean_u[k] = mean[(c, 0)];
+            out.mean_v[k] = mean[(c, 1)];
+            if let Some(s) = out.mean_scalar.as_mut() {
+                s[k] = mean[(c, 2)];
+            }
+            // Rounding can push a fully determined cell a hair below zero.
+            out.variance[k] = (self.cfg.kernel.variance - self.reduction[c]).max(0.0);
+        }
+        out
+    }
+}
+
+#[inline]
+fn d2(a: Point, b: Point) -> f64 {
+    (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)
+}
+
+/// K(cells, rows): σ² f(dx) f(dy), with f tabulated per grid column and row.
+fn cross_covariance(kern: &SquaredExponential, grid: &Grid, cells: &[(usize, Point)], rows: &[Row]) -> Mat<f64> {
+    let fx = Mat::from_fn(grid.cols, rows.len(), |i, r| {
+        kern.axis_factor(grid.cell_centre(i, 0).x_m - rows[r].p.x_m)
+    });
+    let fy = Mat::from_fn(grid.rows, rows.len(), |j, r| {
+        kern.axis_factor(grid.cell_centre(0, j).y_m - rows[r].p.y_m)
+    });
+    Mat::from_fn(cells.len(), rows.len(), |c, r| {
+        let (i, j) = grid.cell(cells[c].0);
+        kern.variance * fx[(i, r)] * fy[(j, r)]
+    })
+}
+
+fn add_column_squares(acc: &mut [f64], w: MatRef<'_, f64>) {
+    for r in 0..w.ncols() {
+        let col = w.col(r);
+        for (c, a) in acc.iter_mut().enumerate() {
+            let x = col[c];
+            *a += x * x;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Sample;
+
+    fn small() -> (Grid, Vec<bool>) {
+        let g = Grid::new(12, 8, 5.0, Point::default()).unwrap();
+        let mut water = vec![true; g.len()];
+        water[g.index(11, 7)] = false;
+        (g, water)
+    }
+
+    fn close(a: &Posterior, b: &Posterior, tol: f64) {
+        for k in 0..a.grid.len() {
+            if a.water[k] {
+                assert!(
+                    (a.mean_u[k] - b.mean_u[k]).abs() < tol,
+                    "mean_u at {k}: {} vs {}",
+                    a.mean_u[k],
+                    b.mean_u[k]
+                );
+                assert!((a.mean_v[k] - b.mean_v[k]).abs() < tol);
+                assert!((a.variance[k] - b.variance[k]).abs() < tol);
+            } else {
+                assert!(
+                    a.mean_u[k].is_nan() && a.variance[k].is_nan(),
+                    "land gets no prediction"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn no_samples_is_the_prior_and_land_has_no_prediction() {
+        let (g, water) = small();
+        let gp = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        let p = gp.posterior();
+        close(
+            &p,
+            &Posterior {
+                mean_u: vec![0.0; g.len()],
+                mean_v: vec![0.0; g.len()],
+                variance: vec![1.0; g.len()],
+                ..p.clone()
+            },
+            1e-15,
+        );
+        assert!(p.mean_u[g.index(11, 7)].is_nan());
+    }
+
+    #[test]
+    fn merging_repeats_equals_keeping_them_and_batches_equal_one_build() {
+        let (g, water) = small();
+        let s: Vec<Sample> = (0..30)
+            .map(|k| {
+                let x = 2.5 + 5.0 * (k % 7) as f64;
+                Sample::flow(x, 2.5 + 5.0 * (k % 4) as f64, 0.01 * k as f64, -0.02 * (k % 5) as f64)
+            })
+            .collect();
+        let cfg = GpConfig::paper(5.0);
+        let mut merged = Gp::new(g, water.clone(), cfg).unwrap();
+        merged.add(&s).unwrap();
+        assert!(merged.rows() < s.len(), "repeats at one position become one row");
+        let mut separate = Gp::new(g, water.clone(), cfg).unwrap();
+        for one in &s {
+            separate.add(std::slice::from_ref(one)).unwrap();
+        }
+        assert_eq!(separate.rows(), s.len());
+        close(&merged.posterior(), &separate.posterior(), 1e-9);
+    }
+
+    #[test]
+    fn sample_mean_prior_shifts_far_cells_to_the_mean() {
+        let g = Grid::new(40, 8, 5.0, Point::default()).unwrap();
+        let water = vec![true; g.len()];
+        let cfg = GpConfig {
+            prior_mean: PriorMean::SampleMean,
+            ..GpConfig::paper(5.0)
+        };
+        let mut gp = Gp::new(g, water, cfg).unwrap();
+        gp.add(&[Sample::flow(2.5, 2.5, 0.4, 0.2), Sample::flow(7.5, 2.5, 0.2, 0.0)])
+            .unwrap();
+        let p = gp.posterior();
+        let far = g.index(39, 7);
+        assert!((p.mean_u[far] - 0.3).abs() < 1e-3 && (p.mean_v[far] - 0.1).abs() < 1e-3);
+        let near = g.index(0, 0);
+        assert!((p.mean_u[near] - 0.4).abs() < 1e-2 && p.variance[near] < 1e-3);
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let (g, water) = small();
+        let cfg = GpConfig {
+            noise_var: 0.0,
+            ..GpConfig::paper(5.0)
+        };
+        assert!(
+            Gp::new(g, water.clone(), cfg)
+                .err()
+                .unwrap()
+                .to_string()
+                .contains("noise_var")
+        );
+        assert!(
+            Gp::new(g, vec![true; 3], GpConfig::paper(5.0))
+                .err()
+                .unwrap()
+                .to_string()
+                .contains("3 cells")
+        );
+    }
+}

@@ -1,0 +1,105 @@
+//! The GP against an independent plain dense solve (exact mode), on mission-like samples
+//! on the 155 × 100 NorKyst grid.
+
+use driftfleet_estimate::{Gp, GpConfig, Posterior, Sample, mission_like};
+use driftfleet_ocean::{FlowField, Point, embedded};
+use faer::Mat;
+use faer::linalg::solvers::Solve;
+
+type Values = (Vec<[f64; 2]>, Vec<f64>);
+
+fn d2(a: Point, b: Point) -> f64 {
+    (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)
+}
+
+/// Mean and variance at every water cell from one LU solve of (K + σn² I) X = [y, K_X*],
+/// every sample its own row: no merging, no factor updates.
+fn plain_dense(field: &FlowField, samples: &[Sample], cfg: &GpConfig) -> Values {
+    let g = field.grid();
+    let cells: Vec<Point> = (0..g.len())
+        .filter(|&k| field.water()[k])
+        .map(|k| {
+            let (i, j) = g.cell(k);
+            g.cell_centre(i, j)
+        })
+        .collect();
+    let kern = cfg.kernel;
+    let n = samples.len();
+    let a = Mat::from_fn(n, n, |r, c| {
+        kern.of_distance2(d2(samples[r].p, samples[c].p)) + if r == c { cfg.noise_var } else { 0.0 }
+    });
+    let rhs = Mat::from_fn(n, 2 + cells.len(), |r, c| match c {
+        0 => samples[r].u_mps,
+        1 => samples[r].v_mps,
+        _ => kern.of_distance2(d2(samples[r].p, cells[c - 2])),
+    });
+    let x = a.partial_piv_lu().solve(&rhs);
+    let mut mean = vec![[0.0; 2]; cells.len()];
+    let mut var = vec![0.0; cells.len()];
+    for (ci, c) in cells.iter().enumerate() {
+        let (mut mu, mut mv, mut red) = (0.0, 0.0, 0.0);
+        for r in 0..n {
+            let k = kern.of_distance2(d2(samples[r].p, *c));
+            mu += k * x[(r, 0)];
+            mv += k * x[(r, 1)];
+            red += k * x[(r, 2 + ci)];
+        }
+        mean[ci] = [mu, mv];
+        var[ci] = kern.variance - red;
+    }
+    (mean, var)
+}
+
+fn water_values(p: &Posterior) -> Values {
+    let idx: Vec<usize> = (0..p.grid.len()).filter(|&k| p.water[k]).collect();
+    (
+        idx.iter().map(|&k| [p.mean_u[k], p.mean_v[k]]).collect(),
+        idx.iter().map(|&k| p.variance[k]).collect(),
+    )
+}
+
+fn max_diff(a: &Values, b: &Values) -> (f64, f64) {
+    let dm =
+        a.0.iter()
+            .zip(&b.0)
+            .map(|(x, y)| (x[0] - y[0]).abs().max((x[1] - y[1]).abs()))
+            .fold(0.0, f64::max);
+    let dv = a.1.iter().zip(&b.1).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    (dm, dv)
+}
+
+fn exact_vs_dense(n: usize) {
+    let field = embedded::norkyst(0).unwrap();
+    let samples = mission_like::samples(&field, n, 11);
+    assert_eq!(samples.len(), n);
+    let cfg = GpConfig::paper(5.0);
+    let mut gp = Gp::new(*field.grid(), field.water().to_vec(), cfg).unwrap();
+    // Half at once, then the rest in batches of 100, as a mission feeds it.
+    gp.add(&samples[..n / 2]).unwrap();
+    for chunk in samples[n / 2..].chunks(100) {
+        gp.add(chunk).unwrap();
+    }
+    let ours = water_values(&gp.posterior());
+    let reference = plain_dense(&field, &samples, &cfg);
+    let (dm, dv) = max_diff(&ours, &reference);
+    println!(
+        "N = {n}: rows {}, max |Δmean| {dm:.3e} m/s, max |Δvariance| {dv:.3e}",
+        gp.rows()
+    );
+    assert!(dm <= 1e-6 && dv <= 1e-6, "N = {n}: mean {dm}, variance {dv}");
+}
+
+#[test]
+fn exact_matches_a_plain_dense_solve_n500() {
+    exact_vs_dense(500);
+}
+
+#[test]
+fn exact_matches_a_plain_dense_solve_n2000() {
+    exact_vs_dense(2000);
+}
+
+#[test]
+fn exact_matches_a_plain_dense_solve_n8000() {
+    exact_vs_dense(8000);
+}

@@ -1,0 +1,154 @@
+//! The deploy decision (SPEC §8): compare the adaptive path of B_n steps with, for each
+//! proposal, a path of at most B_n steps through it plus the proposal's trajectory score.
+
+use crate::proposals::Proposal;
+use crate::routes::shortest_path;
+use crate::{Cell, ValueIteration};
+
+/// What the ASV does next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    /// Drive `path` (ending at the proposal cell) and deploy a drifter there.
+    Deploy {
+        proposal: usize,
+        path: Vec<Cell>,
+        score: f64,
+        comparison_score: f64,
+    },
+    /// Drive the first F_n steps of the adaptive path.
+    Adapt {
+        path: Vec<Cell>,
+        comparison_score: f64,
+        best_proposal_score: Option<f64>,
+    },
+}
+
+/// A candidate path through a proposal: the shortest route to it (scored on R, negating
+/// as it goes), then value iteration for the steps left of `b_n`. None if the proposal is
+/// unreachable within `b_n` steps.
+pub fn path_through(vi: &ValueIteration, at: Cell, proposal: &Proposal, b_n: usize) -> Option<(Vec<Cell>, usize, f64)> {
+    let grid = *vi.grid();
+    let water: Vec<bool> = (0..grid.len()).map(|k| vi.is_open(grid.cell(k))).collect();
+    let route = shortest_path(&grid, &water, at, proposal.cell)?;
+    if route.len() > b_n {
+        return None;
+    }
+    let mut vi = vi.clone();
+    let mut score = 0.0;
+    for &c in &route {
+        let r = vi.reward(c);
+        score += r;
+        vi.set_reward(c, -r.abs());
+    }
+    let to_proposal = route.len();
+    let (rest, rest_score) = vi.plan_path(proposal.cell, b_n - to_proposal);
+    let mut path = route;
+    path.extend(rest);
+    Some((path, to_proposal, score + rest_score + proposal.score))
+}
+
+/// Decides at cell `at` with values `vi` (solved for the current reward map). With
+/// `drifters_left == 0` or no proposals the ASV adapts.
+pub fn decide(
+    vi: &ValueIteration,
+    at: Cell,
+    proposals: &[Proposal],
+    b_n: usize,
+    f_n: usize,
+    drifters_left: usize,
+) -> Decision {
+    let (comparison, comparison_score) = vi.clone().plan_path(at, b_n);
+    let mut best: Option<(usize, Vec<Cell>, f64)> = None;
+    if drifters_left > 0 {
+        for (n, p) in proposals.iter().enumerate() {
+            if let Some((path, to_proposal, score)) = path_through(vi, at, p, b_n)
+                && best.as_ref().is_none_or(|b| score > b.2)
+            {
+                best = Some((n, path[..to_proposal].to_vec(), score));
+            }
+        }
+    }
+    match best {
+        Some((proposal, path, score)) if score > comparison_score => Decision::Deploy {
+            proposal,
+            path,
+            score,
+            comparison_score,
+        },
+        other => {
+            let adaptive = if comparison.len() > f_n {
+                comparison[..f_n].to_vec()
+            } else {
+                comparison
+            };
+            Decision::Adapt {
+                path: adaptive,
+                comparison_score,
+                best_proposal_score: other.map(|b| b.2),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ViParams;
+    use driftfleet_ocean::{Grid, Point};
+
+    fn setup() -> (Grid, Vec<bool>, Vec<f64>) {
+        let g = Grid::new(30, 20, 5.0, Point::default()).unwrap();
+        (g, vec![true; g.len()], vec![0.5; g.len()])
+    }
+
+    fn proposal(cell: Cell, score: f64) -> Proposal {
+        Proposal {
+            cell,
+            likelihood: 1.0,
+            score,
+            trajectory_cells: vec![],
+        }
+    }
+
+    #[test]
+    fn deploys_when_a_proposal_is_clearly_better() {
+        let (g, water, r) = setup();
+        let vi = ValueIteration::new(g, &water, &r, ViParams::default());
+        let props = [proposal((20, 10), 5.0), proposal((25, 15), 500.0)];
+        match decide(&vi, (0, 0), &props, 40, 15, 3) {
+            Decision::Deploy {
+                proposal,
+                path,
+                score,
+                comparison_score,
+            } => {
+                assert_eq!(proposal, 1);
+                assert_eq!(path.last(), Some(&(25, 15)));
+                assert!(score > comparison_score);
+            }
+            d => panic!("expected deploy, got {d:?}"),
+        }
+    }
+
+    #[test]
+    fn adapts_when_no_proposal_is_better_or_none_is_left() {
+        let (g, water, r) = setup();
+        let vi = ValueIteration::new(g, &water, &r, ViParams::default());
+        // A proposal worth nothing: its path (a detour) cannot beat the adaptive one.
+        let props = [proposal((25, 15), 0.0)];
+        match decide(&vi, (0, 0), &props, 40, 15, 3) {
+            Decision::Adapt { path, .. } => assert_eq!(path.len(), 15),
+            d => panic!("expected adapt, got {d:?}"),
+        }
+        let props = [proposal((25, 15), 500.0)];
+        assert!(matches!(decide(&vi, (0, 0), &props, 40, 15, 0), Decision::Adapt { .. }));
+        // Out of reach within B_n steps.
+        assert!(matches!(
+            decide(&vi, (0, 0), &props, 10, 5, 3),
+            Decision::Adapt {
+                best_proposal_score: None,
+                ..
+            }
+        ));
+    }
+}

@@ -1,0 +1,361 @@
+//! Value iteration over the grid MDP: states are water cells, 8 deterministic moves to
+//! neighbouring water cells, reward R(s') of the cell entered, discount γ.
+//!
+//! V(s) = max over valid neighbours s' of [R(s') + γ V(s')]. A cold solve runs Jacobi
+//! sweeps (vectorised as 3-cell max filters) until the largest change is below `tol`; then
+//! ‖V − V*‖∞ ≤ tol · γ / (1 − γ) (the standard contraction bound; 1.9e-5 for γ = 0.95 and
+//! tol = 1e-6). After a reward change at a few cells, [`ValueIteration::set_reward`]
+//! re-solves warm by propagating changes from those cells only (asynchronous value
+//! iteration on a work list, same fixed point and bound).
+
+use std::collections::VecDeque;
+
+use driftfleet_ocean::Grid;
+
+/// max without NaN propagation (no NaN can arise here), so it compiles to one instruction
+/// and the sweeps vectorise.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// A grid cell (column i, row j).
+pub type Cell = (usize, usize);
+
+/// Discount and stopping tolerance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViParams {
+    pub gamma: f64,
+    pub tol: f64,
+}
+
+impl Default for ViParams {
+    fn default() -> Self {
+        Self { gamma: 0.95, tol: 1e-6 }
+    }
+}
+
+impl ViParams {
+    /// The bound on ‖V − V*‖∞ once the largest change of a sweep is below `tol`.
+    pub fn error_bound(&self) -> f64 {
+        self.tol * self.gamma / (1.0 - self.gamma)
+    }
+}
+
+/// Values and rewards on a padded grid: a border of blocked cells lets every interior
+/// cell read its 8 neighbours without bounds checks.
+#[derive(Debug, Clone)]
+pub struct ValueIteration {
+    grid: Grid,
+    params: ViParams,
+    /// Padded width (cols + 2).
+    pw: usize,
+    /// R and V at padded indices; blocked cells (land, border) have `open = false`.
+    reward: Vec<f64>,
+    value: Vec<f64>,
+    open: Vec<bool>,
+    offsets: [isize; 8],
+    /// Sweeps of the last cold solve and cell updates of the last warm one.
+    pub last_sweeps: usize,
+    pub last_updates: usize,
+}
+
+impl ValueIteration {
+    /// Solves from cold for reward `reward` (row-major over the grid; land ignored).
+    pub fn new(grid: Grid, water: &[bool], reward: &[f64], params: ViParams) -> Self {
+        let pw = grid.cols + 2;
+        let ph = grid.rows + 2;
+        let mut vi = Self {
+            grid,
+            params,
+            pw,
+            reward: vec![0.0; pw * ph],
+            value: vec![0.0; pw * ph],
+            open: vec![false; pw * ph],
+            offsets: [
+                -(pw as isize) - 1,
+                -(pw as isize),
+                -(pw as isize) + 1,
+                -1,
+                1,
+                pw as isize - 1,
+                pw as isize,
+                pw as isize + 1,
+            ],
+            last_sweeps: 0,
+            last_updates: 0,
+        };
+        for j in 0..grid.rows {
+            for i in 0..grid.cols {
+                let k = grid.index(i, j);
+                let p = vi.padded(i, j);
+                vi.open[p] = water[k];
+                vi.reward[p] = if water[k] { reward[k] } else { 0.0 };
+            }
+        }
+        vi.solve_cold();
+        vi
+    }
+
+    #[inline]
+    fn padded(&self, i: usize, j: usize) -> usize {
+        (j + 1) * self.pw + i + 1
+    }
+
+    /// The Bellman backup at padded index p: best R(s') + γ V(s') over open neighbours, or
+    /// 0 for a cell with no open neighbour.
+    #[inline]
+    fn backup(&self, p: usize) -> f64 {
+        let mut best = f64::NEG_INFINITY;
+        for &o in &self.offsets {
+            let q = (p as isize + o) as usize;
+            if self.open[q] {
+                best = best.max(self.reward[q] + self.params.gamma * self.value[q]);
+            }
+        }
+        if best == f64::NEG_INFINITY { 0.0 } else { best }
+    }
+
+    /// Jacobi sweeps written as array passes the compiler vectorises: Q = R + γV (−∞ at
+    /// blocked cells), H = the max of each cell and its left and right neighbours, then
+    /// V'(p) = max(H above, H below, Q left, Q right): the max over the 8 neighbours.
+    fn solve_cold(&mut self) {
+        let w = self.pw;
+        let len = self.value.len();
+        let gamma = self.params.gamma;
+        let mut q = vec![f64::NEG_INFINITY; len];
+        let mut h = vec![f64::NEG_INFINITY; len];
+        let mut sweeps = 0;
+        loop {
+            for ((q, (&r, &v)), &open) in q.iter_mut().zip(self.reward.iter().zip(&self.value)).zip(&self.open) {
+                *q = if open { r + gamma * v } else { f64::NEG_INFINITY };
+            }
+            for ((h, a), (b, c)) in h[1..len - 1]
+                .iter_mut()
+                .zip(&q[..len - 2])
+                .zip(q[1..len - 1].iter().zip(&q[2..]))
+            {
+                *h = fmax(fmax(*a, *b), *c);
+            }
+            let mut delta = 0.0f64;
+            let inner = w + 1..len - w - 1;
+            let (up, down) = (&h[1..len - 2 * w - 1], &h[2 * w + 1..len - 1]);
+            let (left, right) = (&q[w..len - w - 2], &q[w + 2..len - w]);
+            for ((((v, open), (&u, &d)), (&l, &r)), _) in self.value[inner.clone()]
+                .iter_mut()
+                .zip(&self.open[inner.clone()])
+                .zip(up.iter().zip(down))
+                .zip(left.iter().zip(right))
+                .zip(inner)
+            {
+                let best = fmax(fmax(u, d), fmax(l, r));
+                // Blocked, or no open neighbour: the cell earns nothing.
+                let new = if *open && best > f64::NEG_INFINITY { best } else { 0.0 };
+                delta = fmax(delta, (new - *v).abs());
+                *v = new;
+            }
+            sweeps += 1;
+            if delta < self.params.tol || sweeps > 100_000 {
+                break;
+            }
+        }
+        self.last_sweeps = sweeps;
+    }
+
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    pub fn params(&self) -> ViParams {
+        self.params
+    }
+
+    pub fn is_open(&self, c: Cell) -> bool {
+        c.0 < self.grid.cols && c.1 < self.grid.rows && self.open[self.padded(c.0, c.1)]
+    }
+
+    pub fn value(&self, c: Cell) -> f64 {
+        self.value[self.padded(c.0, c.1)]
+    }
+
+    pub fn reward(&self, c: Cell) -> f64 {
+        self.reward[self.padded(c.0, c.1)]
+    }
+
+    /// Sets R at one cell and re-solves warm from there.
+    pub fn set_reward(&mut self, c: Cell, r: f64) {
+        let p = self.padded(c.0, c.1);
+        if !self.open[p] || self.reward[p] == r {
+            return;
+        }
+        self.reward[p] = r;
+        // Every open neighbour of c may have used c as its best move.
+        let mut queue: VecDeque<usize> = VecDeque::new();
+        let mut queued = vec![false; self.value.len()];
+        for &o in &self.offsets {
+            let q = (p as isize + o) as usize;
+            if self.open[q] && !queued[q] {
+                queued[q] = true;
+                queue.push_back(q);
+            }
+        }
+        let mut updates = 0;
+        while let Some(q) = queue.pop_front() {
+            queued[q] = false;
+            let v = self.backup(q);
+            updates += 1;
+            if (v - self.value[q]).abs() >= self.params.tol {
+                self.value[q] = v;
+                for &o in &self.offsets {
+                    let n = (q as isize + o) as usize;
+                    if self.open[n] && !queued[n] {
+                        queued[n] = true;
+                        queue.push_back(n);
+                    }
+                }
+            } else {
+                self.value[q] = v;
+            }
+        }
+        self.last_updates = updates;
+    }
+
+    /// The open neighbours of c.
+    pub fn neighbours(&self, c: Cell) -> impl Iterator<Item = Cell> + '_ {
+        self.grid.neighbours8(c.0, c.1).filter(move |&n| self.is_open(n))
+    }
+
+    /// The best move from c (largest R + γV), ties broken by neighbour order; None when
+    /// c has no open neighbour.
+    pub fn best_move(&self, c: Cell) -> Option<Cell> {
+        let mut best: Option<(f64, Cell)> = None;
+        for n in self.neighbours(c) {
+            let q = self.reward(n) + self.params.gamma * self.value(n);
+            if best.is_none_or(|(b, _)| q > b) {
+                best = Some((q, n));
+            }
+        }
+        best.map(|(_, n)| n)
+    }
+
+    /// A path of up to `steps` cells from `start` (not included): at each step the best
+    /// move, then R at the cell entered is negated (−|R|, so a visited cell never rewards
+    /// again) and the values re-solved warm. Returns the cells and the sum of R at each
+    /// cell as it was entered (its score).
+    pub fn plan_path(&mut self, start: Cell, steps: usize) -> (Vec<Cell>, f64) {
+        let mut path = Vec::with_capacity(steps);
+        let mut score = 0.0;
+        let mut at = start;
+        for _ in 0..steps {
+            let Some(next) = self.best_move(at) else { break };
+            let r = self.reward(next);
+            score += r;
+            self.set_reward(next, -r.abs());
+            path.push(next);
+            at = next;
+        }
+        (path, score)
+    }
+}
+
+/// Travel time (s) of a path from `start` at `speed_mps`: r per straight move, √2·r per
+/// diagonal one.
+pub fn travel_time_s(grid: &Grid, start: Cell, path: &[Cell], speed_mps: f64) -> f64 {
+    let mut at = start;
+    let mut d = 0.0;
+    for &c in path {
+        let diagonal = at.0 != c.0 && at.1 != c.1;
+        d += if diagonal { std::f64::consts::SQRT_2 } else { 1.0 } * grid.cell_size_m;
+        at = c;
+    }
+    d / speed_mps
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use driftfleet_ocean::Point;
+
+    /// Brute force: the best discounted return over all move sequences of length `depth`
+    /// (rewards fixed), plus the tail bound.
+    fn brute(g: &Grid, water: &[bool], r: &[f64], c: Cell, depth: usize, gamma: f64) -> f64 {
+        if depth == 0 {
+            return 0.0;
+        }
+        let mut best = f64::NEG_INFINITY;
+        for (ni, nj) in g.neighbours8(c.0, c.1) {
+            let k = g.index(ni, nj);
+            if water[k] {
+                best = best.max(r[k] + gamma * brute(g, water, r, (ni, nj), depth - 1, gamma));
+            }
+        }
+        if best == f64::NEG_INFINITY { 0.0 } else { best }
+    }
+
+    #[test]
+    fn values_match_a_brute_force_optimum() {
+        let g = Grid::new(4, 3, 5.0, Point::default()).unwrap();
+        let mut water = vec![true; 12];
+        water[5] = false;
+        let r: Vec<f64> = (0..12).map(|k| ((k * 7) % 5) as f64 * 0.2).collect();
+        let p = ViParams { gamma: 0.5, tol: 1e-12 };
+        let vi = ValueIteration::new(g, &water, &r, p);
+        // With γ = 0.5 the tail after 12 moves is ≤ 0.5¹² · max R / (1 − γ) < 1e-3.
+        for k in 0..12 {
+            if !water[k] {
+                continue;
+            }
+            let c = g.cell(k);
+            let b = brute(&g, &water, &r, c, 12, 0.5);
+            assert!((vi.value(c) - b).abs() < 1e-3, "{c:?}: vi {} brute {b}", vi.value(c));
+        }
+    }
+
+    #[test]
+    fn warm_updates_reach_the_cold_fixed_point() {
+        let g = Grid::new(30, 20, 5.0, Point::default()).unwrap();
+        let water: Vec<bool> = (0..g.len()).map(|k| k % 37 != 5).collect();
+        let r: Vec<f64> = (0..g.len())
+            .map(|k| ((k * 2_654_435_761usize) % 1000) as f64 / 1000.0)
+            .collect();
+        let mut warm = ValueIteration::new(g, &water, &r, ViParams::default());
+        let mut r2 = r.clone();
+        for &c in &[(3, 4), (10, 10), (29, 19)] {
+            let k = g.index(c.0, c.1);
+            r2[k] = -r2[k];
+            warm.set_reward(c, r2[k]);
+        }
+        let cold = ValueIteration::new(g, &water, &r2, ViParams::default());
+        let bound = 2.0 * ViParams::default().error_bound();
+        for k in 0..g.len() {
+            let c = g.cell(k);
+            assert!((warm.value(c) - cold.value(c)).abs() <= bound, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn paths_stay_on_the_grid_and_off_land_and_do_not_revisit_rewarding_cells() {
+        let g = Grid::new(20, 12, 5.0, Point::default()).unwrap();
+        let water: Vec<bool> = (0..g.len()).map(|k| !(g.cell(k).0 == 8 && g.cell(k).1 < 9)).collect();
+        let r = vec![1.0; g.len()];
+        let mut vi = ValueIteration::new(g, &water, &r, ViParams::default());
+        let (path, score) = vi.plan_path((0, 0), 60);
+        assert_eq!(path.len(), 60);
+        let mut at = (0usize, 0usize);
+        for &c in &path {
+            assert!(
+                c.0 < 20 && c.1 < 12 && water[g.index(c.0, c.1)],
+                "{c:?} is off the grid or on land"
+            );
+            assert!(
+                at.0.abs_diff(c.0) <= 1 && at.1.abs_diff(c.1) <= 1 && at != c,
+                "not a move: {at:?} → {c:?}"
+            );
+            at = c;
+        }
+        // All-ones reward: the path keeps finding unvisited cells, each worth 1.
+        assert_eq!(score, 60.0);
+        let t = travel_time_s(&g, (0, 0), &path[..2], 1.0);
+        assert!((10.0..=2.0 * 5.0 * std::f64::consts::SQRT_2).contains(&t));
+    }
+}
