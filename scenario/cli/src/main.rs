@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod advect;
 mod assimilate;
 mod field;
+mod mission;
 
 /// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a
 /// marine flow field together.
@@ -33,6 +34,8 @@ enum Command {
     Advect(advect::AdvectArgs),
     /// Gaussian-process posterior (mean u, v and variance) at every water cell from samples.
     Assimilate(assimilate::AssimilateArgs),
+    /// Run a whole survey mission (the sequential reference loop) and write metrics and figures.
+    Mission(mission::MissionArgs),
 }
 
 /// Make sure the directory that will hold `path` exists.
@@ -63,6 +66,7 @@ fn main() -> ExitCode {
         Command::Field(c) => field::run(c),
         Command::Advect(a) => advect::run(a),
         Command::Assimilate(a) => assimilate::run(a),
+        Command::Mission(a) => mission::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

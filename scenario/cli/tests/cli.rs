@@ -174,3 +174,43 @@ fn assimilate_writes_one_row_per_water_cell_and_names_bad_rows() {
     ));
     assert!(text.contains("1 outside the grid, 1 on land"), "{text}");
 }
+
+#[test]
+fn mission_writes_metrics_summary_and_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = ok(&driftfleet(
+        &[
+            "mission",
+            "--strategy",
+            "adaptive-drifters",
+            "--asv-time",
+            "15min",
+            "--drifter-life",
+            "20min",
+            "--out",
+            "run",
+        ],
+        dir.path(),
+    ));
+    assert!(
+        text.contains("adaptive-drifters:") && text.contains("drifters deployed"),
+        "{text}"
+    );
+    let run = dir.path().join("run");
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert!(metrics.starts_with("t_s,rmse_mps,"));
+    assert!(metrics.lines().count() > 3);
+    let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
+    assert!(
+        summary.contains("\"strategy\": \"adaptive-drifters\"") && summary.contains("final_rmse_mps"),
+        "{summary}"
+    );
+    for f in ["final.png", "rmse.png"] {
+        assert_eq!(&std::fs::read(run.join(f)).unwrap()[1..4], b"PNG", "{f}");
+    }
+    fails_with(
+        &driftfleet(&["mission", "--strategy", "zigzag"], dir.path()),
+        "--strategy \"zigzag\"",
+    );
+    fails_with(&driftfleet(&["mission", "--fn", "0", "--out", "x"], dir.path()), "f_n");
+}

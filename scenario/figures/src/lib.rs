@@ -272,6 +272,255 @@ pub(crate) fn colour_bar(
     Ok(())
 }
 
+/// Curves of RMSE (m/s) against mission time (min), one per named series.
+pub fn rmse_png(path: &Path, title: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<(), FigureError> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let t_max = series.iter().flat_map(|s| s.1.iter().map(|p| p.0)).fold(1.0, f64::max);
+    let r_max = series.iter().flat_map(|s| s.1.iter().map(|p| p.1)).fold(0.01, f64::max) * 1.05;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0.0..t_max, 0.0..r_max)
+        .map_err(|e| draw_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("mission time (min)")
+        .y_desc("RMSE of the flow estimate (m/s)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
+    for (n, (name, pts)) in series.iter().enumerate() {
+        let colour = Palette99::pick(n).to_rgba();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
+            .map_err(|e| draw_err(path, e))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
+    root.present().map_err(|e| draw_err(path, e))
+}
+
+/// A mission's final state, as in the paper's Figure 4: the ASV path with its sample
+/// points over the reward map, the true field, the estimated field, and the error map
+/// |V̂ − V| (m/s).
+pub fn final_state_png(
+    path: &Path,
+    truth: &FlowField,
+    estimate: &FlowField,
+    reward: &[f64],
+    asv_path: &[Point],
+    drifter_tracks: &[Vec<Point>],
+    title: &str,
+) -> Result<(), FigureError> {
+    register_font();
+    let g = truth.grid();
+    let panel_w = 560u32;
+    let plot_h = ((panel_w as f64) * g.height_m() / g.width_m())
+        .round()
+        .clamp(200.0, 1000.0) as u32;
+    let root = BitMapBackend::new(path, (2 * (panel_w + 250), 2 * (plot_h + 110))).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let panels = root.split_evenly((2, 2));
+    let (_, vmax) = truth.speed_range_mps();
+    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    // (a) path over the reward map.
+    let (m, b) = panels[0].split_horizontally(panel_w + 110);
+    let rmax = reward.iter().copied().filter(|x| x.is_finite()).fold(1e-9, f64::max);
+    let rclamped: Vec<f64> = reward.iter().map(|x| x.max(0.0)).collect();
+    draw_scalar(
+        path,
+        &m,
+        truth,
+        &rclamped,
+        rmax,
+        &format!("{title}: ASV path and reward map"),
+    )?;
+    colour_bar(path, &b, rmax, "reward")?;
+    overlay_tracks(path, &m, truth, asv_path, drifter_tracks)?;
+    // (b) true field, (c) estimate.
+    let (m, b) = panels[1].split_horizontally(panel_w + 110);
+    draw_field(
+        path,
+        &m,
+        truth,
+        vmax,
+        &FieldPlot {
+            title: "true field".into(),
+            ..FieldPlot::default()
+        },
+    )?;
+    colour_bar(path, &b, vmax, "speed (m/s)")?;
+    let (m, b) = panels[2].split_horizontally(panel_w + 110);
+    draw_field(
+        path,
+        &m,
+        estimate,
+        vmax,
+        &FieldPlot {
+            title: "estimated field".into(),
+            ..FieldPlot::default()
+        },
+    )?;
+    colour_bar(path, &b, vmax, "speed (m/s)")?;
+    // (d) error magnitude.
+    let err: Vec<f64> = (0..g.len())
+        .map(|k| (estimate.u_mps()[k] - truth.u_mps()[k]).hypot(estimate.v_mps()[k] - truth.v_mps()[k]))
+        .collect();
+    let emax = err.iter().copied().fold(1e-9, f64::max);
+    let (m, b) = panels[3].split_horizontally(panel_w + 110);
+    draw_scalar(path, &m, truth, &err, emax, "error |V̂ − V|")?;
+    colour_bar(path, &b, emax, "error (m/s)")?;
+    root.present().map_err(|e| draw_err(path, e))
+}
+
+/// The ASV path (black) with its sample points and drifter tracks (white) drawn over a
+/// panel already showing the grid.
+fn overlay_tracks(
+    path: &Path,
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    field: &FlowField,
+    asv_path: &[Point],
+    drifter_tracks: &[Vec<Point>],
+) -> Result<(), FigureError> {
+    let g = field.grid();
+    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
+    let mut chart = ChartBuilder::on(area)
+        .caption(" ", ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
+        .map_err(|e| draw_err(path, e))?;
+    for t in drifter_tracks {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                t.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+                WHITE.stroke_width(2),
+            )))
+            .map_err(|e| draw_err(path, e))?;
+    }
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            asv_path.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+            BLACK.stroke_width(1),
+        )))
+        .map_err(|e| draw_err(path, e))?;
+    chart
+        .draw_series(
+            asv_path
+                .iter()
+                .map(|p| Circle::new((p.x_m, p.y_m), 2, MAGENTA.filled())),
+        )
+        .map_err(|e| draw_err(path, e))?;
+    if let Some(p) = asv_path.last() {
+        chart
+            .draw_series(std::iter::once(Circle::new((p.x_m, p.y_m), 5, RED.filled())))
+            .map_err(|e| draw_err(path, e))?;
+    }
+    Ok(())
+}
+
+/// A deployment decision, as in the paper's Figure 3: the estimated field with proposals
+/// (crosses sized by score) and their predicted tracks, and the reward map with the
+/// comparison path (red) and the chosen path (black).
+#[allow(clippy::too_many_arguments)]
+pub fn decision_png(
+    path: &Path,
+    estimate: &FlowField,
+    reward: &[f64],
+    asv: Point,
+    proposals: &[(Point, f64, Vec<Point>)],
+    comparison: &[Point],
+    chosen: &[Point],
+    title: &str,
+) -> Result<(), FigureError> {
+    register_font();
+    let g = estimate.grid();
+    let panel_w = 640u32;
+    let plot_h = ((panel_w as f64) * g.height_m() / g.width_m())
+        .round()
+        .clamp(200.0, 1000.0) as u32;
+    let root = BitMapBackend::new(path, (2 * (panel_w + 250), plot_h + 110)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let (left, right) = root.split_horizontally(panel_w + 250);
+    let (lm, lb) = left.split_horizontally(panel_w + 110);
+    let (rm, rb) = right.split_horizontally(panel_w + 110);
+    let (_, vmax) = estimate.speed_range_mps();
+    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let tracks: Vec<&[Point]> = proposals.iter().map(|p| p.2.as_slice()).collect();
+    draw_field(
+        path,
+        &lm,
+        estimate,
+        vmax,
+        &FieldPlot {
+            title: format!("{title}: proposals"),
+            arrows_every: 0,
+            tracks,
+        },
+    )?;
+    colour_bar(path, &lb, vmax, "speed (m/s)")?;
+    let rmax = reward.iter().copied().filter(|x| x.is_finite()).fold(1e-9, f64::max);
+    let rclamped: Vec<f64> = reward.iter().map(|x| x.max(0.0)).collect();
+    draw_scalar(
+        path,
+        &rm,
+        estimate,
+        &rclamped,
+        rmax,
+        "reward map, comparison (red) and chosen (black) paths",
+    )?;
+    colour_bar(path, &rb, rmax, "reward")?;
+    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
+    let smax = proposals.iter().map(|p| p.1).fold(1e-9, f64::max);
+    for area in [&lm, &rm] {
+        let mut chart = ChartBuilder::on(area)
+            .caption(" ", ("sans-serif", 22))
+            .margin(10)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
+            .map_err(|e| draw_err(path, e))?;
+        chart
+            .draw_series(proposals.iter().map(|p| {
+                Cross::new(
+                    (p.0.x_m, p.0.y_m),
+                    (4.0 + 10.0 * p.1.max(0.0) / smax) as i32,
+                    MAGENTA.stroke_width(3),
+                )
+            }))
+            .map_err(|e| draw_err(path, e))?;
+        for (pts, colour) in [(comparison, RED), (chosen, BLACK)] {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    std::iter::once((asv.x_m, asv.y_m))
+                        .chain(pts.iter().map(|p| (p.x_m, p.y_m)))
+                        .collect::<Vec<_>>(),
+                    colour.stroke_width(3),
+                )))
+                .map_err(|e| draw_err(path, e))?;
+        }
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(asv.x_m - 5.0, asv.y_m - 5.0), (asv.x_m + 5.0, asv.y_m + 5.0)],
+                RED.filled(),
+            )))
+            .map_err(|e| draw_err(path, e))?;
+    }
+    root.present().map_err(|e| draw_err(path, e))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

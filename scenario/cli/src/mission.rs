@@ -1,0 +1,264 @@
+//! `driftfleet mission …`
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use driftfleet_estimate::Mode;
+use driftfleet_mission::{MissionConfig, MissionResult, Strategy, estimate_field, run_mission};
+use driftfleet_ocean::{FlowField, Point};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::{ensure_parent, load_field};
+
+const STRATEGIES: [&str; 5] = [
+    "lawnmower",
+    "adaptive",
+    "adaptive-drifters",
+    "random-drifters",
+    "drifters-at-start",
+];
+
+#[derive(Args)]
+pub struct MissionArgs {
+    /// The ground-truth field: a spec (see `field list`) or a field CSV.
+    #[arg(long, default_value = "norkyst:0")]
+    field: String,
+    /// lawnmower | adaptive | adaptive-drifters | random-drifters | drifters-at-start | all
+    #[arg(long, default_value = "adaptive-drifters")]
+    strategy: String,
+    /// ASV cells between assimilation updates (F_n).
+    #[arg(long = "fn", default_value_t = 15)]
+    f_n: usize,
+    /// Decision-path length in steps (B_n).
+    #[arg(long = "bn", default_value_t = 90)]
+    b_n: usize,
+    /// Drifters carried (N_d).
+    #[arg(long, default_value_t = 5)]
+    drifters: usize,
+    /// ASV mission time, e.g. 2h, 30min.
+    #[arg(long, default_value = "2h")]
+    asv_time: String,
+    /// Drifter life, e.g. 4h.
+    #[arg(long, default_value = "4h")]
+    drifter_life: String,
+    /// Horizontal diffusivity of the true drifters (m²/s).
+    #[arg(long, default_value_t = 0.01)]
+    diffusivity: f64,
+    /// GP observation noise variance σn² ((m/s)²; SPEC default 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    noise_var: f64,
+    /// Exact GP (every sample a row) instead of the fast default.
+    #[arg(long)]
+    exact: bool,
+    /// The scenario's seed: every random choice derives from it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output directory for metrics.csv, summary.json and figures.
+    #[arg(long, default_value = "runs/mission")]
+    out: PathBuf,
+}
+
+fn duration(name: &str, text: &str) -> anyhow::Result<f64> {
+    Ok(humantime::parse_duration(text)
+        .with_context(|| format!("--{name} {text:?}: expected a duration such as 2h or 30min"))?
+        .as_secs_f64())
+}
+
+pub fn run(a: MissionArgs) -> anyhow::Result<()> {
+    let truth = load_field(&a.field)?;
+    let names: Vec<&str> = if a.strategy == "all" {
+        STRATEGIES.to_vec()
+    } else {
+        vec![a.strategy.as_str()]
+    };
+    let mut series = Vec::new();
+    for name in &names {
+        let strategy = Strategy::parse(name)
+            .with_context(|| format!("--strategy {name:?}: expected one of {} or all", STRATEGIES.join(", ")))?;
+        let mut cfg = MissionConfig::paper(strategy, truth.grid().cell_size_m);
+        cfg.f_n = a.f_n;
+        cfg.b_n = a.b_n;
+        cfg.drifters = a.drifters;
+        cfg.asv_time_s = duration("asv-time", &a.asv_time)?;
+        cfg.drifter_life_s = duration("drifter-life", &a.drifter_life)?;
+        cfg.proposals.horizon_s = cfg.drifter_life_s;
+        cfg.physics.diffusivity_m2ps = a.diffusivity;
+        cfg.physics.validate()?;
+        cfg.seed = a.seed;
+        if a.exact {
+            cfg.gp.mode = Mode::Exact;
+        }
+        cfg.gp.noise_var = a.noise_var;
+        let dir = if names.len() > 1 {
+            a.out.join(name)
+        } else {
+            a.out.clone()
+        };
+        let result = run_one(&truth, &cfg, &dir, &a)?;
+        series.push((
+            name.to_string(),
+            result
+                .updates
+                .iter()
+                .map(|u| (u.t_s / 60.0, u.rmse_mps))
+                .collect::<Vec<_>>(),
+        ));
+    }
+    let rmse = a.out.join("rmse.png");
+    ensure_parent(&rmse)?;
+    driftfleet_figures::rmse_png(
+        &rmse,
+        &format!(
+            "{} — RMSE against time (F_n = {}, B_n = {}, seed {})",
+            a.field, a.f_n, a.b_n, a.seed
+        ),
+        &series,
+    )?;
+    println!("wrote {}", rmse.display());
+    Ok(())
+}
+
+fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) -> anyhow::Result<MissionResult> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let pb = ProgressBar::new((cfg.asv_time_s / 60.0).round() as u64).with_style(
+        ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} min of ASV time [{elapsed_precise}]")
+            .expect("static template"),
+    );
+    pb.set_message(cfg.strategy.name());
+    let clock = Instant::now();
+    let stopwatch = || clock.elapsed().as_secs_f64();
+    let mut progress = |t: f64| pb.set_position(((t / 60.0).round() as u64).min(pb.length().unwrap_or(0)));
+    let result = run_mission(truth, cfg, &stopwatch, &mut progress)?;
+    let wall = clock.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    write_metrics(&dir.join("metrics.csv"), &result)?;
+    let last = result.updates.last().context("a mission has at least one update")?;
+    let at = |minutes: f64| {
+        result
+            .updates
+            .iter()
+            .rev()
+            .find(|u| u.t_s <= minutes * 60.0)
+            .map(|u| u.rmse_mps)
+            .unwrap_or(f64::NAN)
+    };
+    let summary = serde_json::json!({
+        "field": a.field,
+        "strategy": cfg.strategy.name(),
+        "seed": cfg.seed,
+        "f_n": cfg.f_n,
+        "b_n": cfg.b_n,
+        "drifters_carried": cfg.drifters,
+        "gp_mode": if a.exact { "exact" } else { "fast" },
+        "gp_noise_var": cfg.gp.noise_var,
+        "diffusivity_m2ps": cfg.physics.diffusivity_m2ps,
+        "updates": result.updates.len(),
+        "end_s": result.end_s,
+        "final_rmse_mps": last.rmse_mps,
+        "rmse_at_30_min_mps": at(30.0),
+        "rmse_at_60_min_mps": at(60.0),
+        "rmse_at_120_min_mps": at(120.0),
+        "samples": last.samples,
+        "gp_rows": last.rows,
+        "drifters_deployed": last.drifters_deployed,
+        "asv_distance_m": last.asv_distance_m,
+        "wall_time_s": wall,
+    });
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")
+        .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
+    let g = *truth.grid();
+    let estimate = estimate_field(&result.final_posterior);
+    let cell_pt = |c: (usize, usize)| g.cell_centre(c.0, c.1);
+    let tracks: Vec<Vec<Point>> = result
+        .drifters
+        .iter()
+        .map(|d| d.fixes.iter().map(|f| f.1).collect())
+        .collect();
+    let reward: Vec<f64> = result
+        .final_posterior
+        .variance
+        .iter()
+        .map(|v| if v.is_finite() { *v } else { 0.0 })
+        .collect();
+    driftfleet_figures::final_state_png(
+        &dir.join("final.png"),
+        truth,
+        &estimate,
+        &reward,
+        &result.asv_path,
+        &tracks,
+        cfg.strategy.name(),
+    )?;
+    for (n, d) in result.decisions.iter().enumerate() {
+        let props: Vec<(Point, f64, Vec<Point>)> = d
+            .proposals
+            .iter()
+            .map(|p| {
+                (
+                    cell_pt(p.cell),
+                    p.score,
+                    p.trajectory_cells.iter().map(|&k| cell_pt(g.cell(k))).collect(),
+                )
+            })
+            .collect();
+        driftfleet_figures::decision_png(
+            &dir.join(format!("decision_{n:02}.png")),
+            &d.estimate,
+            &d.reward,
+            cell_pt(d.asv),
+            &props,
+            &d.comparison_path.iter().map(|&c| cell_pt(c)).collect::<Vec<_>>(),
+            &d.chosen_path.iter().map(|&c| cell_pt(c)).collect::<Vec<_>>(),
+            &format!("t = {:.0} min", d.t_s / 60.0),
+        )?;
+    }
+    println!(
+        "{}: {} updates, {} samples, {} drifters deployed, RMSE {:.3} m/s at 30 min, {:.3} m/s at the end ({:.0} min); {:.1} s wall; wrote {}",
+        cfg.strategy.name(),
+        result.updates.len(),
+        last.samples,
+        last.drifters_deployed,
+        at(30.0),
+        last.rmse_mps,
+        result.end_s / 60.0,
+        wall,
+        dir.display()
+    );
+    Ok(result)
+}
+
+fn write_metrics(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
+    ensure_parent(path)?;
+    let mut w =
+        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    writeln!(
+        w,
+        "t_s,rmse_mps,rmse_u_mps,rmse_v_mps,rmse_speed_mps,samples,gp_rows,drifters_deployed,drifters_active,asv_distance_m,decision,assimilate_s,reward_s,proposals_s,decision_s"
+    )?;
+    for u in &r.updates {
+        writeln!(
+            w,
+            "{:.1},{:.6},{:.6},{:.6},{:.6},{},{},{},{},{:.1},{},{:.6},{:.6},{:.6},{:.6}",
+            u.t_s,
+            u.rmse_mps,
+            u.rmse_u_mps,
+            u.rmse_v_mps,
+            u.rmse_speed_mps,
+            u.samples,
+            u.rows,
+            u.drifters_deployed,
+            u.drifters_active,
+            u.asv_distance_m,
+            u.decision,
+            u.wall.assimilate_s,
+            u.wall.reward_s,
+            u.wall.proposals_s,
+            u.wall.decision_s
+        )?;
+    }
+    w.flush()?;
+    Ok(())
+}
