@@ -531,6 +531,42 @@ mod tests {
     }
 
     #[test]
+    fn a_scalar_is_assimilated_like_a_flow_component() {
+        let (g, water) = small();
+        let cfg = GpConfig {
+            with_scalar: true,
+            ..GpConfig::paper(5.0)
+        };
+        let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
+        let s: Vec<Sample> = (0..12)
+            .map(|k| Sample {
+                scalar: Some(10.0 + k as f64),
+                ..Sample::flow(3.0 + 4.0 * k as f64, 11.0, 0.1, 0.2)
+            })
+            .collect();
+        gp.add(&s).unwrap();
+        let p = gp.posterior();
+        // The same positions with the scalar as u give the same mean.
+        let as_u: Vec<Sample> = s
+            .iter()
+            .map(|x| Sample::flow(x.p.x_m, x.p.y_m, x.scalar.unwrap(), 0.0))
+            .collect();
+        let mut ref_gp = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        ref_gp.add(&as_u).unwrap();
+        let q = ref_gp.posterior();
+        let scalar = p.mean_scalar.as_ref().unwrap();
+        for k in (0..g.len()).filter(|&k| p.water[k]) {
+            assert!((scalar[k] - q.mean_u[k]).abs() < 1e-9 && (p.variance[k] - q.variance[k]).abs() < 1e-12);
+        }
+        // A batch without the scalar is refused, naming the row.
+        let e = gp.add(&[Sample::flow(1.0, 1.0, 0.0, 0.0)]).unwrap_err();
+        assert!(
+            e.to_string().contains("row 0") && e.to_string().contains("scalar"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn bad_settings_are_named() {
         let (g, water) = small();
         let cfg = GpConfig {

@@ -17,10 +17,12 @@
 //! Pure computation: no I/O, no clock.
 
 mod engine;
+pub mod fit;
 mod kernel;
 pub mod mission_like;
 mod sample;
 
 pub use engine::{Assimilator, Gp, GpConfig, GpError, Mode, Posterior, PriorMean};
+pub use fit::{FitResult, fit_hyperparameters};
 pub use kernel::SquaredExponential;
 pub use sample::{RejectPolicy, Sample, SampleError, SampleReport, flow_samples_from_fixes, validate_samples};

@@ -37,6 +37,12 @@ pub struct AssimilateArgs {
     /// Prior mean: zero or sample-mean.
     #[arg(long, default_value = "zero")]
     prior_mean: String,
+    /// Fit σ², l and σn² by maximum likelihood first (Nelder–Mead from the given values) and use them.
+    #[arg(long)]
+    fit: bool,
+    /// Samples the fit uses at most (evenly spaced); each evaluation is a dense Cholesky.
+    #[arg(long, default_value_t = 1500)]
+    fit_max_samples: usize,
     /// Leave out bad samples (NaN, outside the grid, on land) and count them, instead of failing.
     #[arg(long)]
     skip_bad: bool,
@@ -76,7 +82,7 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         "sample-mean" => PriorMean::SampleMean,
         other => anyhow::bail!("--prior-mean {other:?}: expected zero or sample-mean"),
     };
-    let cfg = GpConfig {
+    let mut cfg = GpConfig {
         kernel: SquaredExponential {
             variance: a.kernel_variance,
             length_scale_m: a.length_scale_cells * g.cell_size_m,
@@ -90,6 +96,26 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         },
         with_scalar: false,
     };
+    if a.fit {
+        let fit = driftfleet_estimate::fit_hyperparameters(
+            &samples,
+            prior_mean,
+            (cfg.kernel, cfg.noise_var),
+            a.fit_max_samples,
+        );
+        println!(
+            "fitted on {} samples ({} evaluations): σ² = {:.4}, l = {:.2} m ({:.2} cells), σn² = {:.3e}; log likelihood {:.2}",
+            fit.samples_used,
+            fit.evaluations,
+            fit.kernel.variance,
+            fit.kernel.length_scale_m,
+            fit.kernel.length_scale_m / g.cell_size_m,
+            fit.noise_var,
+            fit.log_likelihood
+        );
+        cfg.kernel = fit.kernel;
+        cfg.noise_var = fit.noise_var;
+    }
     let mut gp = Gp::new(g, field.water().to_vec(), cfg)?;
     let pb = indicatif::ProgressBar::new_spinner().with_message(format!(
         "assimilating {} samples ({})",
