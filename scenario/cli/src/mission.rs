@@ -50,6 +50,9 @@ pub struct MissionArgs {
     /// GP observation noise variance σn² ((m/s)²; SPEC default 1e-4).
     #[arg(long, default_value_t = 1e-4)]
     noise_var: f64,
+    /// GP prior mean: zero (SPEC default) or sample-mean.
+    #[arg(long, default_value = "zero")]
+    prior_mean: String,
     /// Exact GP (every sample a row) instead of the fast default.
     #[arg(long)]
     exact: bool,
@@ -92,6 +95,11 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
             cfg.gp.mode = Mode::Exact;
         }
         cfg.gp.noise_var = a.noise_var;
+        cfg.gp.prior_mean = match a.prior_mean.as_str() {
+            "zero" => driftfleet_estimate::PriorMean::Zero,
+            "sample-mean" => driftfleet_estimate::PriorMean::SampleMean,
+            other => anyhow::bail!("--prior-mean {other:?}: expected zero or sample-mean"),
+        };
         let dir = if names.len() > 1 {
             a.out.join(name)
         } else {
@@ -154,6 +162,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         "drifters_carried": cfg.drifters,
         "gp_mode": if a.exact { "exact" } else { "fast" },
         "gp_noise_var": cfg.gp.noise_var,
+        "gp_prior_mean": a.prior_mean,
         "diffusivity_m2ps": cfg.physics.diffusivity_m2ps,
         "updates": result.updates.len(),
         "end_s": result.end_s,
