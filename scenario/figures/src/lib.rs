@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use driftfleet_ocean::{FlowField, Point};
+use driftfleet_ocean::{FlowField, Grid, Point};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use thiserror::Error;
 
@@ -38,6 +39,67 @@ pub(crate) fn draw_err(path: &Path, e: impl std::fmt::Display) -> FigureError {
     }
 }
 
+type MapChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart over the grid's extent in metres. With `axes`, it draws the title and the
+/// labelled axes; without, it is an overlay that lines up with a chart drawn with axes
+/// on the same area (same margins and label areas).
+fn map_chart<'a, 'b>(
+    path: &Path,
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    g: &Grid,
+    title: &str,
+    axes: bool,
+) -> Result<MapChart<'a, 'b>, FigureError> {
+    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
+    let mut chart = ChartBuilder::on(area)
+        .caption(if axes { title } else { " " }, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
+        .map_err(|e| draw_err(path, e))?;
+    if axes {
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .label_style(("sans-serif", 15))
+            .draw()
+            .map_err(|e| draw_err(path, e))?;
+    }
+    Ok(chart)
+}
+/// Two map panels side by side, each with its colour bar: (root, (left map, left bar),
+/// (right map, right bar)).
+#[allow(clippy::type_complexity)]
+fn side_by_side<'a>(
+    path: &'a Path,
+    g: &Grid,
+    panel_w: u32,
+    max_h: f64,
+) -> Result<
+    (
+        DrawingArea<BitMapBackend<'a>, Shift>,
+        [(
+            DrawingArea<BitMapBackend<'a>, Shift>,
+            DrawingArea<BitMapBackend<'a>, Shift>,
+        ); 2],
+    ),
+    FigureError,
+> {
+    let plot_h = ((panel_w as f64) * g.height_m() / g.width_m())
+        .round()
+        .clamp(200.0, max_h) as u32;
+    let root = BitMapBackend::new(path, (2 * (panel_w + 250), plot_h + 110)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let (left, right) = root.split_horizontally(panel_w + 250);
+    let l = left.split_horizontally(panel_w + 110);
+    let r = right.split_horizontally(panel_w + 110);
+    Ok((root, [l, r]))
+}
+
 /// What to draw over a field.
 #[derive(Debug, Clone, Default)]
 pub struct FieldPlot<'a> {
@@ -58,16 +120,7 @@ pub fn mean_and_variance_png(
     title: &str,
 ) -> Result<(), FigureError> {
     register_font();
-    let g = mean.grid();
-    let panel_w = 700u32;
-    let plot_h = ((panel_w as f64) * g.height_m() / g.width_m())
-        .round()
-        .clamp(200.0, 1200.0) as u32;
-    let root = BitMapBackend::new(path, (2 * (panel_w + 250), plot_h + 110)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
-    let (left, right) = root.split_horizontally(panel_w + 250);
-    let (lmain, lbar) = left.split_horizontally(panel_w + 110);
-    let (rmain, rbar) = right.split_horizontally(panel_w + 110);
+    let (root, [(lmain, lbar), (rmain, rbar)]) = side_by_side(path, mean.grid(), 700, 1200.0)?;
     let (_, vmax) = mean.speed_range_mps();
     let vmax = if vmax > 0.0 { vmax } else { 1.0 };
     let plot = FieldPlot {
@@ -101,21 +154,7 @@ fn draw_scalar(
 ) -> Result<(), FigureError> {
     let g = field.grid();
     let (x0, y0) = (g.origin.x_m, g.origin.y_m);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
-        .map_err(|e| draw_err(path, e))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(|e| draw_err(path, e))?;
+    let mut chart = map_chart(path, area, g, title, true)?;
     let r = g.cell_size_m;
     chart
         .draw_series((0..g.len()).map(|k| {
@@ -159,22 +198,7 @@ fn draw_field(
 ) -> Result<(), FigureError> {
     let g = field.grid();
     let (x0, y0) = (g.origin.x_m, g.origin.y_m);
-    let (x1, y1) = (x0 + g.width_m(), y0 + g.height_m());
-    let mut chart = ChartBuilder::on(area)
-        .caption(&plot.title, ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| draw_err(path, e))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(|e| draw_err(path, e))?;
+    let mut chart = map_chart(path, area, g, &plot.title, true)?;
     let r = g.cell_size_m;
     let cells = (0..g.len()).map(|k| {
         let (i, j) = g.cell(k);
@@ -393,15 +417,7 @@ fn overlay_tracks(
     asv_path: &[Point],
     drifter_tracks: &[Vec<Point>],
 ) -> Result<(), FigureError> {
-    let g = field.grid();
-    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
-    let mut chart = ChartBuilder::on(area)
-        .caption(" ", ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
-        .map_err(|e| draw_err(path, e))?;
+    let mut chart = map_chart(path, area, field.grid(), "", false)?;
     for t in drifter_tracks {
         chart
             .draw_series(std::iter::once(PathElement::new(
@@ -447,15 +463,7 @@ pub fn decision_png(
 ) -> Result<(), FigureError> {
     register_font();
     let g = estimate.grid();
-    let panel_w = 640u32;
-    let plot_h = ((panel_w as f64) * g.height_m() / g.width_m())
-        .round()
-        .clamp(200.0, 1000.0) as u32;
-    let root = BitMapBackend::new(path, (2 * (panel_w + 250), plot_h + 110)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
-    let (left, right) = root.split_horizontally(panel_w + 250);
-    let (lm, lb) = left.split_horizontally(panel_w + 110);
-    let (rm, rb) = right.split_horizontally(panel_w + 110);
+    let (root, [(lm, lb), (rm, rb)]) = side_by_side(path, g, 640, 1000.0)?;
     let (_, vmax) = estimate.speed_range_mps();
     let vmax = if vmax > 0.0 { vmax } else { 1.0 };
     let tracks: Vec<&[Point]> = proposals.iter().map(|p| p.2.as_slice()).collect();
@@ -482,16 +490,9 @@ pub fn decision_png(
         "reward map, comparison (red) and chosen (black) paths",
     )?;
     colour_bar(path, &rb, rmax, "reward")?;
-    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
     let smax = proposals.iter().map(|p| p.1).fold(1e-9, f64::max);
     for area in [&lm, &rm] {
-        let mut chart = ChartBuilder::on(area)
-            .caption(" ", ("sans-serif", 22))
-            .margin(10)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x0 + g.width_m(), y0..y0 + g.height_m())
-            .map_err(|e| draw_err(path, e))?;
+        let mut chart = map_chart(path, area, g, "", false)?;
         chart
             .draw_series(proposals.iter().map(|p| {
                 Cross::new(
