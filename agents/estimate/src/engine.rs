@@ -125,9 +125,6 @@ pub struct Gp {
     value_sum: [f64; 3],
 }
 
-/// Type alias kept private: the whole assimilator is the engine plus its mode.
-pub type Assimilator = Gp;
-
 fn par() -> Par {
     Par::rayon(0)
 }

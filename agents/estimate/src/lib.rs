@@ -22,7 +22,7 @@ mod kernel;
 pub mod mission_like;
 mod sample;
 
-pub use engine::{Assimilator, Gp, GpConfig, GpError, Mode, Posterior, PriorMean};
+pub use engine::{Gp, GpConfig, GpError, Mode, Posterior, PriorMean};
 pub use fit::{FitResult, fit_hyperparameters};
 pub use kernel::SquaredExponential;
 pub use sample::{RejectPolicy, Sample, SampleError, SampleReport, flow_samples_from_fixes, validate_samples};

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use driftfleet_ocean::{Grid, Point, embedded};
+use driftfleet_ocean::{Grid, embedded};
 use driftfleet_plan::proposals::{ProposalParams, propose};
 use driftfleet_plan::{ValueIteration, ViParams};
 use rand::SeedableRng;
@@ -96,5 +96,4 @@ fn main() {
         median * 1e3,
         props.len()
     );
-    let _ = Point::default();
 }
