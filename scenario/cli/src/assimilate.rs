@@ -64,7 +64,9 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         RejectPolicy::Error
     };
     // Report bad rows by their file line.
-    let (samples, report) = validate_samples(&samples, &g, field.water(), false, policy).map_err(|e| {
+    // A `scalar` column switches on the scalar phenomenon I.
+    let with_scalar = samples.iter().any(|s| s.scalar.is_some());
+    let (samples, report) = validate_samples(&samples, &g, field.water(), with_scalar, policy).map_err(|e| {
         let row = match &e {
             SampleError::NotFinite { row, .. }
             | SampleError::OutsideGrid { row, .. }
@@ -94,7 +96,7 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         } else {
             Mode::Fast { bin_m: a.fast_bin }
         },
-        with_scalar: false,
+        with_scalar,
     };
     if a.fit {
         let fit = driftfleet_estimate::fit_hyperparameters(

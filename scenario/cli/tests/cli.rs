@@ -214,3 +214,32 @@ fn mission_writes_metrics_summary_and_figures() {
     );
     fails_with(&driftfleet(&["mission", "--fn", "0", "--out", "x"], dir.path()), "f_n");
 }
+
+#[test]
+fn assimilate_takes_a_scalar_column() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("s.csv"),
+        "x_m,y_m,u_mps,v_mps,scalar\n100,100,0.2,0.1,8.5\n300,200,0.1,0.0,9.0\n",
+    )
+    .unwrap();
+    ok(&driftfleet(
+        &["assimilate", "--samples", "s.csv", "--exact", "--out", "p.csv"],
+        dir.path(),
+    ));
+    let csv = std::fs::read_to_string(dir.path().join("p.csv")).unwrap();
+    assert!(
+        csv.starts_with("i,j,x_m,y_m,u_mean,v_mean,variance,scalar_mean\n"),
+        "{}",
+        &csv[..80]
+    );
+    std::fs::write(
+        dir.path().join("t.csv"),
+        "x_m,y_m,u_mps,v_mps,scalar\n100,100,0.2,0.1,8.5\n300,200,0.1,0.0,\n",
+    )
+    .unwrap();
+    fails_with(
+        &driftfleet(&["assimilate", "--samples", "t.csv"], dir.path()),
+        "t.csv, line 3: sample row 1: no scalar value",
+    );
+}

@@ -53,7 +53,8 @@ impl RomsRequest {
 #[derive(Debug, Clone)]
 pub struct RomsSnapshot {
     pub time_index: usize,
-    /// The file's time coordinate, seconds since its epoch (`time` variable), if present.
+    /// The file's time coordinate in seconds since 1970-01-01 (`time` variable), when it
+    /// has that unit.
     pub time_value: Option<f64>,
     pub field: FlowField,
     /// The packed int16 values (invalid → `FILL`) and the divisor, when the source is
@@ -219,7 +220,12 @@ pub fn import(req: &RomsRequest) -> Result<Vec<RomsSnapshot>, FormatError> {
             format!("depth index {} is off the depth axis (0..{depth_len})", req.depth_index),
         ));
     }
-    let times: Option<Vec<f64>> = file.variable("time").and_then(|t| t.get_values::<f64, _>(..).ok());
+    // Times are kept only when they are CF seconds since the Unix epoch, the unit these
+    // files use; anything else is left unlabelled rather than mislabelled.
+    let times: Option<Vec<f64>> = file.variable("time").and_then(|t| {
+        let unix = matches!(t.attribute_value("units"), Some(Ok(AttributeValue::Str(u))) if u.trim().starts_with("seconds since 1970-01-01"));
+        if unix { t.get_values::<f64, _>(..).ok() } else { None }
+    });
     let (rows, cols) = (req.rows.len(), req.cols.len());
     let grid = Grid::new(cols, rows, req.cell_size_m, Point::default()).map_err(|source| FormatError::Field {
         path: path.into(),
@@ -268,6 +274,29 @@ pub fn import(req: &RomsRequest) -> Result<Vec<RomsSnapshot>, FormatError> {
     Ok(out)
 }
 
+/// `seconds since 1970-01-01` as an ISO date and hour (CF's usual time unit for these
+/// files; the civil-from-days conversion is exact for the Gregorian calendar).
+pub fn utc_label(seconds: f64) -> String {
+    let secs = seconds.floor() as i64;
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    // Howard Hinnant's days-to-civil algorithm.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60
+    )
+}
+
 /// The packed set of an import, for embedding (`driftfleet field pack`).
 pub fn pack(req: &RomsRequest, snapshots: &[RomsSnapshot], credit: &str) -> Result<PackedFieldSet, FormatError> {
     let path = req.path.as_path();
@@ -287,7 +316,7 @@ pub fn pack(req: &RomsRequest, snapshots: &[RomsSnapshot], credit: &str) -> Resu
             return Err(FormatError::content(path, "time steps have different packing"));
         }
         let name = match s.time_value {
-            Some(t) => format!("time index {} ({t} s since the file's epoch)", s.time_index),
+            Some(t) => format!("time index {} ({})", s.time_index, utc_label(t)),
             None => format!("time index {}", s.time_index),
         };
         fields.push(PackedField { name, u, v });

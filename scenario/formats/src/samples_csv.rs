@@ -24,8 +24,9 @@ pub fn read(path: &Path) -> Result<(Vec<Sample>, Vec<u64>), FormatError> {
             p: Point::new(f(0, "x_m")?, f(1, "y_m")?),
             u_mps: f(2, "u_mps")?,
             v_mps: f(3, "v_mps")?,
-            scalar: match scalar {
-                Some(c) => Some(number(path, line, "scalar", rec.get(c).unwrap_or(""))?),
+            // An empty scalar cell is a missing value (validation names the row).
+            scalar: match scalar.and_then(|c| rec.get(c)).filter(|t| !t.is_empty()) {
+                Some(t) => Some(number(path, line, "scalar", t)?),
                 None => None,
             },
         });

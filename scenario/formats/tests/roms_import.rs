@@ -27,6 +27,13 @@ fn embedded_default_set_equals_a_fresh_import() {
 }
 
 #[test]
+fn times_are_labelled_in_utc() {
+    assert_eq!(roms::utc_label(1_447_632_000.0), "2015-11-16T00:00Z");
+    assert_eq!(roms::utc_label(0.0), "1970-01-01T00:00Z");
+    assert_eq!(roms::utc_label(951_782_400.0 + 3600.0), "2000-02-29T01:00Z");
+}
+
+#[test]
 fn staggered_masks_combine_and_values_unpack_exactly() {
     let mut req = RomsRequest::paper_default(norkyst_file());
     req.time_indices = vec![0];
