@@ -43,7 +43,7 @@ fn main() {
         let samples = mission_like::samples(&field, n + 100, 3);
         let (base, extra) = samples.split_at(n);
         let mut exact_post: Option<Posterior> = None;
-        for mode in [Mode::Exact, Mode::Fast { bin_m: 2.5 }] {
+        for mode in [Mode::Exact, Mode::Fast { bin_m: 2.5 }, Mode::Fast { bin_m: 5.0 }] {
             let name = match mode {
                 Mode::Exact => "exact".to_string(),
                 Mode::Fast { bin_m } => format!("fast bin {bin_m} m"),

@@ -101,9 +101,7 @@ impl MissionConfig {
             asv_noise_mps: 0.0,
             gps_noise_m: 0.0,
             gp: GpConfig {
-                mode: Mode::Fast {
-                    bin_m: 0.5 * cell_size_m,
-                },
+                mode: Mode::Fast { bin_m: cell_size_m },
                 ..GpConfig::paper(cell_size_m)
             },
             vi: ViParams::default(),

@@ -22,9 +22,9 @@ pub struct AssimilateArgs {
     /// Exact mode: every sample its own row (the reference). Default: fast mode.
     #[arg(long)]
     exact: bool,
-    /// Fast mode's merging bin (m).
-    #[arg(long, default_value_t = 2.5)]
-    fast_bin: f64,
+    /// Fast mode's merging bin (m; default one cell of the grid).
+    #[arg(long)]
+    fast_bin: Option<f64>,
     /// Kernel length scale in cells (the paper: 4).
     #[arg(long, default_value_t = 4.0)]
     length_scale_cells: f64,
@@ -94,7 +94,9 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         mode: if a.exact {
             Mode::Exact
         } else {
-            Mode::Fast { bin_m: a.fast_bin }
+            Mode::Fast {
+                bin_m: a.fast_bin.unwrap_or(g.cell_size_m),
+            }
         },
         with_scalar,
     };

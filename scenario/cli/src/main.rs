@@ -61,6 +61,13 @@ pub(crate) fn load_field(spec: &str) -> anyhow::Result<driftfleet_ocean::FlowFie
 }
 
 fn main() -> ExitCode {
+    // Die quietly when the reader of our output goes away (`driftfleet … | head`), as
+    // command-line tools do, instead of panicking in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Field(c) => field::run(c),

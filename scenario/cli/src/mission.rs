@@ -53,6 +53,9 @@ pub struct MissionArgs {
     /// GP prior mean: zero (SPEC default) or sample-mean.
     #[arg(long, default_value = "zero")]
     prior_mean: String,
+    /// The fast GP's merging bin (m; default one cell).
+    #[arg(long)]
+    fast_bin: Option<f64>,
     /// Exact GP (every sample a row) instead of the fast default.
     #[arg(long)]
     exact: bool,
@@ -91,6 +94,9 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         cfg.physics.diffusivity_m2ps = a.diffusivity;
         cfg.physics.validate()?;
         cfg.seed = a.seed;
+        if let Some(bin_m) = a.fast_bin {
+            cfg.gp.mode = Mode::Fast { bin_m };
+        }
         if a.exact {
             cfg.gp.mode = Mode::Exact;
         }
@@ -160,7 +166,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         "f_n": cfg.f_n,
         "b_n": cfg.b_n,
         "drifters_carried": cfg.drifters,
-        "gp_mode": if a.exact { "exact" } else { "fast" },
+        "gp_mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Fast { bin_m } => format!("fast, {bin_m} m bins") },
         "gp_noise_var": cfg.gp.noise_var,
         "gp_prior_mean": a.prior_mean,
         "diffusivity_m2ps": cfg.physics.diffusivity_m2ps,
