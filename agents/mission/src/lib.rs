@@ -239,6 +239,15 @@ impl World<'_> {
         }
     }
 
+    /// Drives to the end of `route` and deploys there, unless the ASV's time runs out on
+    /// the way (then it keeps its drifter).
+    fn drive_and_deploy(&mut self, route: &[Cell]) {
+        self.drive(route);
+        if route.last().is_none_or(|&c| c == self.at) && self.t < self.cfg.asv_time_s {
+            self.deploy();
+        }
+    }
+
     /// Releases a drifter at the ASV's cell (after D_p seconds) and computes its true
     /// life: fixes every period under the true field with slip and diffusion.
     fn deploy(&mut self) {
@@ -482,8 +491,7 @@ pub fn run_mission(
                             if let Some(route) = shortest_path(&g, &water, w.at, target)
                                 && route.len() <= cfg.b_n
                             {
-                                w.drive(&route);
-                                w.deploy();
+                                w.drive_and_deploy(&route);
                                 decision_name = "deploy";
                                 done = true;
                             }
@@ -522,8 +530,7 @@ pub fn run_mission(
                                 chosen_path: path.clone(),
                                 deployed: true,
                             });
-                            w.drive(&path);
-                            w.deploy();
+                            w.drive_and_deploy(&path);
                             decision_name = "deploy";
                         }
                         Decision::Adapt { path, .. } => {
