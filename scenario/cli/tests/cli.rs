@@ -184,7 +184,7 @@ fn mission_writes_metrics_summary_and_figures() {
             "--strategy",
             "adaptive-drifters",
             "--asv-time",
-            "15min",
+            "25min",
             "--drifter-life",
             "20min",
             "--out",
