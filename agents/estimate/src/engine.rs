@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 
-use driftfleet_ocean::{Grid, Point};
+use driftfleet_ocean::{FlowField, Grid, Point};
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, Mat, MatRef, Par, Side};
@@ -92,6 +92,21 @@ pub struct Posterior {
     /// Samples and observation rows behind it.
     pub samples: usize,
     pub rows: usize,
+}
+
+impl Posterior {
+    /// The posterior mean as a flow field (0 at land), e.g. for the planner to advect
+    /// predicted drifters through.
+    pub fn mean_field(&self) -> FlowField {
+        let finite = |x: &f64| if x.is_finite() { *x } else { 0.0 };
+        FlowField::new(
+            self.grid,
+            self.mean_u.iter().map(finite).collect(),
+            self.mean_v.iter().map(finite).collect(),
+            self.water.clone(),
+        )
+        .expect("a posterior's arrays match its grid")
+    }
 }
 
 /// One observation row: a position, its noise and the mean of the samples merged into it.
@@ -370,10 +385,7 @@ impl Gp {
         let n = self.rows.len();
         let cw = self.cells.len();
         let mu = self.prior_mean();
-        let mut zc = Mat::from_fn(n, self.comps, |r, c| self.zy[(r, c)] - mu[c] * self.z1[(r, 0)]);
-        if n == 0 {
-            zc = Mat::zeros(0, self.comps);
-        }
+        let zc = Mat::from_fn(n, self.comps, |r, c| self.zy[(r, c)] - mu[c] * self.z1[(r, 0)]);
         let mut mean = Mat::from_fn(cw, self.comps, |_, c| mu[c]);
         if n > 0 {
             matmul(

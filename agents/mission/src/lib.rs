@@ -117,6 +117,8 @@ impl MissionConfig {
 pub enum MissionError {
     #[error(transparent)]
     Gp(#[from] GpError),
+    #[error(transparent)]
+    Ocean(#[from] driftfleet_ocean::OceanError),
     #[error("invalid mission setting `{name}` = {value}: expected {expected}")]
     Config {
         name: &'static str,
@@ -154,7 +156,7 @@ pub struct UpdateMetrics {
     pub wall: StageTimes,
 }
 
-/// The state at a deployment decision, for the decision-state figure.
+/// The state at a deployment, for the decision-state figure.
 #[derive(Debug, Clone)]
 pub struct DecisionState {
     pub t_s: f64,
@@ -164,7 +166,6 @@ pub struct DecisionState {
     pub proposals: Vec<Proposal>,
     pub comparison_path: Vec<Cell>,
     pub chosen_path: Vec<Cell>,
-    pub deployed: bool,
 }
 
 /// A drifter's whole life.
@@ -269,12 +270,12 @@ impl World<'_> {
         );
         let released = self.t;
         let mut gps = ChaCha8Rng::seed_from_u64(particle_seed(self.cfg.seed, 2000 + n));
-        let noise = Normal::new(0.0, self.cfg.gps_noise_m.max(1e-300)).expect("positive sd");
+        let noise = (self.cfg.gps_noise_m > 0.0).then(|| Normal::new(0.0, self.cfg.gps_noise_m).expect("validated sd"));
         let fixes: Vec<(f64, Point)> = track
             .filter(|p| p.inside && !self.truth.is_land_at(p.p))
             .map(|p| {
                 let mut q = p.p;
-                if self.cfg.gps_noise_m > 0.0 {
+                if let Some(noise) = &noise {
                     q.x_m += noise.sample(&mut gps);
                     q.y_m += noise.sample(&mut gps);
                 }
@@ -351,18 +352,6 @@ fn rmse(truth: &FlowField, post: &Posterior) -> (f64, f64, f64, f64) {
     )
 }
 
-/// The posterior mean as a field the planner can advect through.
-pub fn estimate_field(post: &Posterior) -> FlowField {
-    let fin = |x: &f64| if x.is_finite() { *x } else { 0.0 };
-    FlowField::new(
-        post.grid,
-        post.mean_u.iter().map(fin).collect(),
-        post.mean_v.iter().map(fin).collect(),
-        post.water.clone(),
-    )
-    .expect("posterior arrays match the grid")
-}
-
 /// Runs a whole mission on `truth`. `stopwatch()` returns wall seconds (for stage times
 /// only); `progress(t_s)` is called after every update.
 pub fn run_mission(
@@ -387,15 +376,26 @@ pub fn run_mission(
         ("fix_period_s", cfg.fix_period_s, cfg.fix_period_s > 0.0),
         ("drifter_life_s", cfg.drifter_life_s, cfg.drifter_life_s >= 0.0),
         ("tail_update_s", cfg.tail_update_s, cfg.tail_update_s > 0.0),
+        (
+            "asv_noise_mps",
+            cfg.asv_noise_mps,
+            cfg.asv_noise_mps >= 0.0 && cfg.asv_noise_mps.is_finite(),
+        ),
+        (
+            "gps_noise_m",
+            cfg.gps_noise_m,
+            cfg.gps_noise_m >= 0.0 && cfg.gps_noise_m.is_finite(),
+        ),
     ] {
         if !ok {
             return Err(MissionError::Config {
                 name,
                 value: value.to_string(),
-                expected: "a positive, finite value",
+                expected: "a finite value (noise ≥ 0; counts, speed and periods > 0)",
             });
         }
     }
+    cfg.physics.validate()?;
     let g = *truth.grid();
     let water = truth.water().to_vec();
     if !water[g.index(0, 0)] {
@@ -440,6 +440,9 @@ pub fn run_mission(
         }
     }
     let mut lawn_at = 0;
+    // Where random deployments may go: the proposals' safety buffer, fixed for the run.
+    let buffer = safety_buffer(&g, &water, cfg.proposals.margin_cells);
+    let buffered: Vec<usize> = (0..g.len()).filter(|&k| buffer[k]).collect();
     let mut updates = Vec::new();
     let mut decisions = Vec::new();
     let prior_var = cfg.gp.kernel.variance;
@@ -459,9 +462,9 @@ pub fn run_mission(
         let mut decision_name = "none";
         let t_before = w.t;
         if !asv_done {
-            let estimate = estimate_field(&post);
+            let estimate = post.mean_field();
             let reward = reward_map(&estimate, &post.variance, prior_var, &w.known_drifters(), &cfg.coverage);
-            let vi = ValueIteration::new(g, &water, &reward, cfg.vi);
+            let mut vi = ValueIteration::new(g, &water, &reward, cfg.vi);
             let t2 = stopwatch();
             wall.reward_s = t2 - t1;
             match cfg.strategy {
@@ -477,28 +480,24 @@ pub fn run_mission(
                     decision_name = "lawnmower";
                 }
                 Strategy::Adaptive | Strategy::DriftersAtStart => {
-                    let (path, _) = vi.clone().plan_path(w.at, cfg.f_n);
+                    let (path, _) = vi.plan_path(w.at, cfg.f_n);
                     w.drive(&path);
                     decision_name = "adapt";
                 }
                 Strategy::RandomDrifters => {
-                    let buffer = safety_buffer(&g, &water, cfg.proposals.margin_cells);
                     let mut done = false;
-                    if w.on_board > 0 && w.rng.random::<f64>() < 0.5 {
-                        let open: Vec<usize> = (0..g.len()).filter(|&k| buffer[k]).collect();
-                        if !open.is_empty() {
-                            let target = g.cell(open[w.rng.random_range(0..open.len())]);
-                            if let Some(route) = shortest_path(&g, &water, w.at, target)
-                                && route.len() <= cfg.b_n
-                            {
-                                w.drive_and_deploy(&route);
-                                decision_name = "deploy";
-                                done = true;
-                            }
+                    if w.on_board > 0 && w.rng.random::<f64>() < 0.5 && !buffered.is_empty() {
+                        let target = g.cell(buffered[w.rng.random_range(0..buffered.len())]);
+                        if let Some(route) = shortest_path(&g, &water, w.at, target)
+                            && route.len() <= cfg.b_n
+                        {
+                            w.drive_and_deploy(&route);
+                            decision_name = "deploy";
+                            done = true;
                         }
                     }
                     if !done {
-                        let (path, _) = vi.clone().plan_path(w.at, cfg.f_n);
+                        let (path, _) = vi.plan_path(w.at, cfg.f_n);
                         w.drive(&path);
                         decision_name = "adapt";
                     }
@@ -513,22 +512,16 @@ pub fn run_mission(
                     wall.proposals_s = t3 - t2;
                     let d = decide(&vi, w.at, &proposals, cfg.b_n, cfg.f_n, w.on_board);
                     wall.decision_s = stopwatch() - t3;
-                    let comparison = if w.on_board > 0 {
-                        vi.clone().plan_path(w.at, cfg.b_n).0
-                    } else {
-                        Vec::new()
-                    };
                     match d {
-                        Decision::Deploy { path, .. } => {
+                        Decision::Deploy { path, comparison, .. } => {
                             decisions.push(DecisionState {
                                 t_s: w.t,
                                 asv: w.at,
-                                estimate: estimate.clone(),
-                                reward: reward.clone(),
-                                proposals: proposals.clone(),
+                                estimate,
+                                reward,
+                                proposals,
                                 comparison_path: comparison,
                                 chosen_path: path.clone(),
-                                deployed: true,
                             });
                             w.drive_and_deploy(&path);
                             decision_name = "deploy";

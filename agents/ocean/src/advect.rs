@@ -47,7 +47,7 @@ impl Scheme {
         Scheme::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| OceanError::Advection {
+            .ok_or_else(|| OceanError::Setting {
                 name: "scheme",
                 value: s.to_string(),
                 expected: "one of euler, midpoint, opendrift-rk4, rk4",
@@ -91,14 +91,14 @@ pub struct Advection {
 impl Advection {
     pub fn new(scheme: Scheme, dt_s: f64, duration_s: f64) -> Result<Self, OceanError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(OceanError::Advection {
+            return Err(OceanError::Setting {
                 name: "dt_s",
                 value: dt_s.to_string(),
                 expected: "a positive number of seconds",
             });
         }
         if !(duration_s.is_finite() && duration_s >= 0.0) {
-            return Err(OceanError::Advection {
+            return Err(OceanError::Setting {
                 name: "duration_s",
                 value: duration_s.to_string(),
                 expected: "a non-negative number of seconds",

@@ -49,14 +49,14 @@ impl DrifterPhysics {
 
     pub fn validate(&self) -> Result<(), OceanError> {
         if !(self.diffusivity_m2ps.is_finite() && self.diffusivity_m2ps >= 0.0) {
-            return Err(OceanError::Advection {
+            return Err(OceanError::Setting {
                 name: "diffusivity_m2ps",
                 value: self.diffusivity_m2ps.to_string(),
                 expected: "a non-negative diffusivity in m²/s",
             });
         }
         if !(self.slip_factor.is_finite() && self.slip_velocity_mps.iter().all(|s| s.is_finite())) {
-            return Err(OceanError::Advection {
+            return Err(OceanError::Setting {
                 name: "slip",
                 value: format!("{} / {:?}", self.slip_factor, self.slip_velocity_mps),
                 expected: "finite slip factor and slip velocity",

@@ -22,8 +22,9 @@ pub enum OceanError {
         j: usize,
         value: f64,
     },
-    #[error("invalid advection setting `{name}` = {value}: expected {expected}")]
-    Advection {
+    /// A parameter of advection, the drifter model or a synthetic field out of range.
+    #[error("invalid setting `{name}` = {value}: expected {expected}")]
+    Setting {
         name: &'static str,
         value: String,
         expected: &'static str,

@@ -14,7 +14,7 @@ fn check(name: &'static str, value: f64, positive: bool) -> Result<(), OceanErro
     if ok {
         Ok(())
     } else {
-        Err(OceanError::Advection {
+        Err(OceanError::Setting {
             name,
             value: value.to_string(),
             expected: if positive {

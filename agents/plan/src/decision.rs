@@ -8,11 +8,13 @@ use crate::{Cell, ValueIteration};
 /// What the ASV does next.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Decision {
-    /// Drive `path` (ending at the proposal cell) and deploy a drifter there.
+    /// Drive `path` (ending at the proposal cell) and deploy a drifter there. The
+    /// comparison path it beat comes along for the decision-state figure.
     Deploy {
         proposal: usize,
         path: Vec<Cell>,
         score: f64,
+        comparison: Vec<Cell>,
         comparison_score: f64,
     },
     /// Drive the first F_n steps of the adaptive path.
@@ -26,10 +28,14 @@ pub enum Decision {
 /// A candidate path through a proposal: the shortest route to it (scored on R, negating
 /// as it goes), then value iteration for the steps left of `b_n`. None if the proposal is
 /// unreachable within `b_n` steps.
-pub fn path_through(vi: &ValueIteration, at: Cell, proposal: &Proposal, b_n: usize) -> Option<(Vec<Cell>, usize, f64)> {
-    let grid = *vi.grid();
-    let water: Vec<bool> = (0..grid.len()).map(|k| vi.is_open(grid.cell(k))).collect();
-    let route = shortest_path(&grid, &water, at, proposal.cell)?;
+pub fn path_through(
+    vi: &ValueIteration,
+    water: &[bool],
+    at: Cell,
+    proposal: &Proposal,
+    b_n: usize,
+) -> Option<(Vec<Cell>, usize, f64)> {
+    let route = shortest_path(vi.grid(), water, at, proposal.cell)?;
     if route.len() > b_n {
         return None;
     }
@@ -60,8 +66,10 @@ pub fn decide(
     let (comparison, comparison_score) = vi.clone().plan_path(at, b_n);
     let mut best: Option<(usize, Vec<Cell>, f64)> = None;
     if drifters_left > 0 {
+        let grid = *vi.grid();
+        let water: Vec<bool> = (0..grid.len()).map(|k| vi.is_open(grid.cell(k))).collect();
         for (n, p) in proposals.iter().enumerate() {
-            if let Some((path, to_proposal, score)) = path_through(vi, at, p, b_n)
+            if let Some((path, to_proposal, score)) = path_through(vi, &water, at, p, b_n)
                 && best.as_ref().is_none_or(|b| score > b.2)
             {
                 best = Some((n, path[..to_proposal].to_vec(), score));
@@ -73,6 +81,7 @@ pub fn decide(
             proposal,
             path,
             score,
+            comparison,
             comparison_score,
         },
         other => {
@@ -121,6 +130,7 @@ mod tests {
                 path,
                 score,
                 comparison_score,
+                ..
             } => {
                 assert_eq!(proposal, 1);
                 assert_eq!(path.last(), Some(&(25, 15)));

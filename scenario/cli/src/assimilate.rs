@@ -2,12 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 use driftfleet_estimate::{
     Gp, GpConfig, Mode, PriorMean, RejectPolicy, SampleError, SquaredExponential, validate_samples,
 };
-use driftfleet_ocean::FlowField;
 
 use crate::{ensure_parent, load_field};
 
@@ -143,19 +141,7 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         report.on_land
     );
     if let Some(plot) = &a.plot {
-        let mean = FlowField::new(
-            g,
-            post.mean_u
-                .iter()
-                .map(|x| if x.is_finite() { *x } else { 0.0 })
-                .collect(),
-            post.mean_v
-                .iter()
-                .map(|x| if x.is_finite() { *x } else { 0.0 })
-                .collect(),
-            post.water.clone(),
-        )
-        .context("posterior mean as a field")?;
+        let mean = post.mean_field();
         ensure_parent(plot)?;
         driftfleet_figures::mean_and_variance_png(plot, &mean, &post.variance, cfg.kernel.variance, &a.grid)?;
         println!("wrote {}", plot.display());

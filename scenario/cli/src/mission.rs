@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use driftfleet_estimate::Mode;
-use driftfleet_mission::{MissionConfig, MissionResult, Strategy, estimate_field, run_mission};
+use driftfleet_mission::{MissionConfig, MissionResult, Strategy, run_mission};
 use driftfleet_ocean::{FlowField, Point};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -185,7 +185,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
     let g = *truth.grid();
-    let estimate = estimate_field(&result.final_posterior);
+    let estimate = result.final_posterior.mean_field();
     let cell_pt = |c: (usize, usize)| g.cell_centre(c.0, c.1);
     let tracks: Vec<Vec<Point>> = result
         .drifters

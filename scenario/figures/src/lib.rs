@@ -121,8 +121,7 @@ pub fn mean_and_variance_png(
 ) -> Result<(), FigureError> {
     register_font();
     let (root, [(lmain, lbar), (rmain, rbar)]) = side_by_side(path, mean.grid(), 700, 1200.0)?;
-    let (_, vmax) = mean.speed_range_mps();
-    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let vmax = speed_scale(mean);
     let plot = FieldPlot {
         title: format!("{title}: posterior mean"),
         arrows_every: 0,
@@ -153,14 +152,26 @@ fn draw_scalar(
     title: &str,
 ) -> Result<(), FigureError> {
     let g = field.grid();
-    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
     let mut chart = map_chart(path, area, g, title, true)?;
-    let r = g.cell_size_m;
+    paint_cells(path, &mut chart, field, |k| values[k], vmax)
+}
+
+/// One rectangle per cell, coloured by `value(k) / vmax`; land and non-finite values grey.
+fn paint_cells(
+    path: &Path,
+    chart: &mut MapChart<'_, '_>,
+    field: &FlowField,
+    value: impl Fn(usize) -> f64,
+    vmax: f64,
+) -> Result<(), FigureError> {
+    let g = field.grid();
+    let (x0, y0, r) = (g.origin.x_m, g.origin.y_m, g.cell_size_m);
     chart
         .draw_series((0..g.len()).map(|k| {
             let (i, j) = g.cell(k);
-            let colour = if field.water()[k] && values[k].is_finite() {
-                viridis(values[k] / vmax)
+            let v = value(k);
+            let colour = if field.water()[k] && v.is_finite() {
+                viridis(v / vmax)
             } else {
                 LAND
             };
@@ -169,6 +180,29 @@ fn draw_scalar(
         }))
         .map_err(|e| draw_err(path, e))?;
     Ok(())
+}
+
+/// The reward map (negative rewards shown as 0) with its colour bar.
+fn reward_panel(
+    path: &Path,
+    (map, bar): (
+        &DrawingArea<BitMapBackend<'_>, Shift>,
+        &DrawingArea<BitMapBackend<'_>, Shift>,
+    ),
+    field: &FlowField,
+    reward: &[f64],
+    title: &str,
+) -> Result<(), FigureError> {
+    let rmax = reward.iter().copied().filter(|x| x.is_finite()).fold(1e-9, f64::max);
+    let shown: Vec<f64> = reward.iter().map(|x| x.max(0.0)).collect();
+    draw_scalar(path, map, field, &shown, rmax, title)?;
+    colour_bar(path, bar, rmax, "reward")
+}
+
+/// The top of a speed colour scale: the field's fastest speed (1 m/s for still water).
+fn speed_scale(field: &FlowField) -> f64 {
+    let (_, vmax) = field.speed_range_mps();
+    if vmax > 0.0 { vmax } else { 1.0 }
 }
 
 /// Draws `field` (and any tracks) to a PNG at `path`.
@@ -182,8 +216,7 @@ pub fn field_png(path: &Path, field: &FlowField, plot: &FieldPlot<'_>) -> Result
     let root = BitMapBackend::new(path, (plot_w + 250, plot_h + 110)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
     let (main, bar) = root.split_horizontally(plot_w + 110);
-    let (_, vmax) = field.speed_range_mps();
-    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let vmax = speed_scale(field);
     draw_field(path, &main, field, vmax, plot)?;
     colour_bar(path, &bar, vmax, "speed (m/s)")?;
     root.present().map_err(|e| draw_err(path, e))
@@ -197,20 +230,15 @@ fn draw_field(
     plot: &FieldPlot<'_>,
 ) -> Result<(), FigureError> {
     let g = field.grid();
-    let (x0, y0) = (g.origin.x_m, g.origin.y_m);
     let mut chart = map_chart(path, area, g, &plot.title, true)?;
+    paint_cells(
+        path,
+        &mut chart,
+        field,
+        |k| field.u_mps()[k].hypot(field.v_mps()[k]),
+        vmax,
+    )?;
     let r = g.cell_size_m;
-    let cells = (0..g.len()).map(|k| {
-        let (i, j) = g.cell(k);
-        let colour = if field.water()[k] {
-            viridis(field.u_mps()[k].hypot(field.v_mps()[k]) / vmax)
-        } else {
-            LAND
-        };
-        let (cx, cy) = (x0 + i as f64 * r, y0 + j as f64 * r);
-        Rectangle::new([(cx, cy), (cx + r, cy + r)], colour.filled())
-    });
-    chart.draw_series(cells).map_err(|e| draw_err(path, e))?;
     let every = if plot.arrows_every > 0 {
         plot.arrows_every
     } else {
@@ -356,21 +384,16 @@ pub fn final_state_png(
     let root = BitMapBackend::new(path, (2 * (panel_w + 250), 2 * (plot_h + 110))).into_drawing_area();
     root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
     let panels = root.split_evenly((2, 2));
-    let (_, vmax) = truth.speed_range_mps();
-    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let vmax = speed_scale(truth);
     // (a) path over the reward map.
     let (m, b) = panels[0].split_horizontally(panel_w + 110);
-    let rmax = reward.iter().copied().filter(|x| x.is_finite()).fold(1e-9, f64::max);
-    let rclamped: Vec<f64> = reward.iter().map(|x| x.max(0.0)).collect();
-    draw_scalar(
+    reward_panel(
         path,
-        &m,
+        (&m, &b),
         truth,
-        &rclamped,
-        rmax,
+        reward,
         &format!("{title}: ASV path and reward map"),
     )?;
-    colour_bar(path, &b, rmax, "reward")?;
     overlay_tracks(path, &m, truth, asv_path, drifter_tracks)?;
     // (b) true field, (c) estimate.
     let (m, b) = panels[1].split_horizontally(panel_w + 110);
@@ -464,8 +487,7 @@ pub fn decision_png(
     register_font();
     let g = estimate.grid();
     let (root, [(lm, lb), (rm, rb)]) = side_by_side(path, g, 640, 1000.0)?;
-    let (_, vmax) = estimate.speed_range_mps();
-    let vmax = if vmax > 0.0 { vmax } else { 1.0 };
+    let vmax = speed_scale(estimate);
     let tracks: Vec<&[Point]> = proposals.iter().map(|p| p.2.as_slice()).collect();
     draw_field(
         path,
@@ -479,17 +501,13 @@ pub fn decision_png(
         },
     )?;
     colour_bar(path, &lb, vmax, "speed (m/s)")?;
-    let rmax = reward.iter().copied().filter(|x| x.is_finite()).fold(1e-9, f64::max);
-    let rclamped: Vec<f64> = reward.iter().map(|x| x.max(0.0)).collect();
-    draw_scalar(
+    reward_panel(
         path,
-        &rm,
+        (&rm, &rb),
         estimate,
-        &rclamped,
-        rmax,
+        reward,
         "reward map, comparison (red) and chosen (black) paths",
     )?;
-    colour_bar(path, &rb, rmax, "reward")?;
     let smax = proposals.iter().map(|p| p.1).fold(1e-9, f64::max);
     for area in [&lm, &rm] {
         let mut chart = map_chart(path, area, g, "", false)?;
