@@ -8,8 +8,9 @@
 
 use std::time::Instant;
 
-use driftfleet_estimate::{Gp, GpConfig, Mode, Posterior, mission_like};
+use driftfleet_estimate::{Gp, GpConfig, Mode, Posterior, PriorMean, fit_hyperparameters, mission_like};
 use driftfleet_ocean::embedded;
+use faer::{Mat, Side};
 
 fn max_abs(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
@@ -39,11 +40,47 @@ fn main() {
         "{:>7} {:<14} {:>6} {:>14} {:>16} {:>10} {:>14} {:>14}",
         "N", "mode", "rows", "scratch (ms)", "+100 inc. (ms)", "held (MiB)", "max|Δmean|", "max|Δvar|"
     );
+    // How the data sit with the model, at N = 2,000: the condition number of K + σn²I and
+    // the maximum-likelihood hyper-parameters.
+    {
+        let cfg = GpConfig::paper(5.0);
+        let samples = mission_like::samples(&field, 2000, 3);
+        let k = Mat::from_fn(samples.len(), samples.len(), |r, c| {
+            let (a, b) = (samples[r].p, samples[c].p);
+            cfg.kernel
+                .of_distance2((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2))
+                + if r == c { cfg.noise_var } else { 0.0 }
+        });
+        let eig = k.self_adjoint_eigenvalues(Side::Lower).expect("symmetric");
+        let (lo, hi) = eig
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
+        println!(
+            "N = 2000: condition number of K + σn²I {:.2e} (eigenvalues {lo:.2e} … {hi:.2e})",
+            hi / lo
+        );
+        let t = Instant::now();
+        let fit = fit_hyperparameters(&samples, PriorMean::Zero, (cfg.kernel, cfg.noise_var), 1000);
+        println!(
+            "N = 2000: maximum-likelihood fit on {} samples: σ² = {:.4}, l = {:.1} m, σn² = {:.2e} ({} evaluations, {:.1} s)",
+            fit.samples_used,
+            fit.kernel.variance,
+            fit.kernel.length_scale_m,
+            fit.noise_var,
+            fit.evaluations,
+            t.elapsed().as_secs_f64()
+        );
+    }
     for &n in &sizes {
         let samples = mission_like::samples(&field, n + 100, 3);
         let (base, extra) = samples.split_at(n);
         let mut exact_post: Option<Posterior> = None;
-        for mode in [Mode::Exact, Mode::Fast { bin_m: 2.5 }, Mode::Fast { bin_m: 5.0 }] {
+        for mode in [
+            Mode::Exact,
+            Mode::Fast { bin_m: 1.25 },
+            Mode::Fast { bin_m: 2.5 },
+            Mode::Fast { bin_m: 5.0 },
+        ] {
             let name = match mode {
                 Mode::Exact => "exact".to_string(),
                 Mode::Fast { bin_m } => format!("fast bin {bin_m} m"),
