@@ -10,6 +10,7 @@
 use std::collections::HashMap;
 
 use driftfleet_ocean::{FlowField, Grid, Point};
+use faer::linalg::cholesky::llt::factor::LltError;
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, Mat, MatRef, Par, Side};
@@ -71,12 +72,23 @@ pub enum GpError {
         value: f64,
         expected: &'static str,
     },
+    #[error(
+        "{rows} observation rows would need {:.1} GiB for the factor and cell covariances, over the limit of {:.0} GiB; use the fast mode or fewer samples",
+        *bytes as f64 / (1u64 << 30) as f64,
+        *limit as f64 / (1u64 << 30) as f64
+    )]
+    TooLarge { rows: usize, bytes: usize, limit: usize },
     #[error("water mask has {got} cells, the grid {expected}")]
     Mask { got: usize, expected: usize },
     #[error(
-        "the covariance of the new samples is not positive definite after conditioning (rows {first}..{end}); the noise variance {noise_var} may be too small for these positions"
+        "sample row {sample} makes the covariance not positive definite (observation row {row}): it is too close to earlier samples for the noise variance {noise_var}"
     )]
-    NotPositiveDefinite { first: usize, end: usize, noise_var: f64 },
+    NotPositiveDefinite {
+        /// The offending sample: its index in the batch given to [`Gp::add`].
+        sample: usize,
+        row: usize,
+        noise_var: f64,
+    },
 }
 
 /// The posterior on the grid: NaN at land cells.
@@ -115,6 +127,8 @@ struct Row {
     p: Point,
     noise: f64,
     value: [f64; 3],
+    /// Index in its batch of the first sample merged into it (for error messages).
+    first_sample: usize,
 }
 
 /// The engine. Construct with [`Gp::new`], feed with [`Gp::add`], read with
@@ -216,15 +230,15 @@ impl Gp {
     /// Groups a batch into observation rows according to the mode.
     fn rows_of(&self, batch: &[Sample]) -> Vec<Row> {
         let mut index: HashMap<(i64, i64), usize> = HashMap::new();
-        let mut acc: Vec<(f64, f64, [f64; 3], usize)> = Vec::new();
-        for s in batch {
+        let mut acc: Vec<(f64, f64, [f64; 3], usize, usize)> = Vec::new();
+        for (n, s) in batch.iter().enumerate() {
             let key = match self.cfg.mode {
                 Mode::Exact => (s.p.x_m.to_bits() as i64, s.p.y_m.to_bits() as i64),
                 Mode::Fast { bin_m } => ((s.p.x_m / bin_m).floor() as i64, (s.p.y_m / bin_m).floor() as i64),
             };
             let v = [s.u_mps, s.v_mps, s.scalar.unwrap_or(0.0)];
             let k = *index.entry(key).or_insert_with(|| {
-                acc.push((0.0, 0.0, [0.0; 3], 0));
+                acc.push((0.0, 0.0, [0.0; 3], 0, n));
                 acc.len() - 1
             });
             let a = &mut acc[k];
@@ -236,12 +250,13 @@ impl Gp {
             a.3 += 1;
         }
         acc.into_iter()
-            .map(|(x, y, v, n)| {
+            .map(|(x, y, v, n, first_sample)| {
                 let nf = n as f64;
                 Row {
                     p: Point::new(x / nf, y / nf),
                     noise: self.cfg.noise_var / nf,
                     value: [v[0] / nf, v[1] / nf, v[2] / nf],
+                    first_sample,
                 }
             })
             .collect()
@@ -268,14 +283,41 @@ impl Gp {
         Ok(())
     }
 
-    fn reserve(&mut self, need: usize) {
+    /// The most memory the engine's state and one append's temporaries may take (16 GiB):
+    /// the factor grows as rows², the cell covariances as cells × rows, and a request
+    /// beyond this is refused with an error instead of aborting on allocation.
+    pub const MEMORY_LIMIT_BYTES: usize = 16 << 30;
+
+    /// Bytes held with `cap` rows of capacity while appending `k` rows to `n`.
+    fn bytes_for(&self, cap: usize, n: usize, k: usize) -> Option<usize> {
+        let cells = self.cells.len();
+        let words = cap
+            .checked_mul(cap)?
+            .checked_add(cells.checked_mul(cap)?)?
+            .checked_add(k.checked_mul(k + n + cells)?)?;
+        words.checked_mul(8)
+    }
+
+    fn reserve(&mut self, need: usize, k: usize) -> Result<(), GpError> {
         let cap = self.l.nrows();
+        let n = self.rows.len();
+        let fits = |bytes: Option<usize>| bytes.is_some_and(|b| b <= Self::MEMORY_LIMIT_BYTES);
+        if !fits(self.bytes_for(need.max(cap), n, k)) {
+            return Err(GpError::TooLarge {
+                rows: need,
+                bytes: self.bytes_for(need, n, k).unwrap_or(usize::MAX),
+                limit: Self::MEMORY_LIMIT_BYTES,
+            });
+        }
         if need <= cap {
-            return;
+            return Ok(());
         }
         // Grow by half again plus a margin: a mission appends ~100 rows per update, and each
-        // growth copies the factor and the cell covariances.
-        let new_cap = need.max(cap + cap / 2).max(need + 512);
+        // growth copies the factor and the cell covariances. Near the limit, exactly.
+        let mut new_cap = need.max(cap + cap / 2).max(need + 512);
+        if !fits(self.bytes_for(new_cap, n, k)) {
+            new_cap = need;
+        }
         let n = self.rows.len();
         let mut l = Mat::zeros(new_cap, new_cap);
         l.as_mut()
@@ -294,12 +336,13 @@ impl Gp {
             .submatrix_mut(0, 0, n, 1)
             .copy_from(self.z1.as_ref().submatrix(0, 0, n, 1));
         (self.l, self.wt, self.zy, self.z1) = (l, wt, zy, z1);
+        Ok(())
     }
 
     fn append(&mut self, new: &[Row]) -> Result<(), GpError> {
         let n = self.rows.len();
         let k = new.len();
-        self.reserve(n + k);
+        self.reserve(n + k, k)?;
         let kern = self.cfg.kernel;
         let cw = self.cells.len();
         // Z = L⁻¹ C, C = K(X_old, X_new).
@@ -314,10 +357,13 @@ impl Gp {
         if n > 0 {
             matmul(s.as_mut(), Accum::Add, z.transpose(), z.as_ref(), -1.0, par());
         }
-        let l22 = s.llt(Side::Lower).map_err(|_| GpError::NotPositiveDefinite {
-            first: n,
-            end: n + k,
-            noise_var: self.cfg.noise_var,
+        let l22 = s.llt(Side::Lower).map_err(|e| {
+            let LltError::NonPositivePivot { index } = e;
+            GpError::NotPositiveDefinite {
+                sample: new[index].first_sample,
+                row: n + index,
+                noise_var: self.cfg.noise_var,
+            }
         })?;
         let l22 = l22.L();
         self.l.as_mut().submatrix_mut(n, 0, k, n).copy_from(z.transpose());
@@ -573,6 +619,43 @@ mod tests {
             e.to_string().contains("row 0") && e.to_string().contains("scalar"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_covariance_that_is_not_positive_definite_names_the_sample() {
+        let (g, water) = small();
+        let cfg = GpConfig {
+            noise_var: 1e-30,
+            ..GpConfig::paper(5.0)
+        };
+        let mut gp = Gp::new(g, water, cfg).unwrap();
+        gp.add(&[Sample::flow(30.0, 20.0, 0.1, 0.0)]).unwrap();
+        // Samples a tenth of a millimetre apart are numerically one point.
+        let batch: Vec<Sample> = (0..4)
+            .map(|k| Sample::flow(10.0 + 1e-4 * k as f64, 20.0, 0.1, 0.0))
+            .collect();
+        match gp.add(&batch) {
+            Err(GpError::NotPositiveDefinite { sample, row, .. }) => {
+                assert!((1..4).contains(&sample), "sample {sample}");
+                assert_eq!(row, 1 + sample, "one earlier row, one row per sample");
+            }
+            other => panic!("expected a named failure, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_batch_too_large_for_memory_is_refused_before_allocating() {
+        let field = driftfleet_ocean::embedded::norkyst(0).unwrap();
+        let g = *field.grid();
+        let mut gp = Gp::new(g, field.water().to_vec(), GpConfig::paper(5.0)).unwrap();
+        // 40,000 distinct positions in exact mode: the factor alone would be 12.8 GB.
+        let batch: Vec<Sample> = (0..40_000)
+            .map(|k| Sample::flow(10.0 + (k % 700) as f64, 10.0 + (k / 700) as f64 * 0.5, 0.1, 0.0))
+            .collect();
+        let e = gp.add(&batch).unwrap_err();
+        assert!(matches!(e, GpError::TooLarge { rows: 40_000, .. }), "{e}");
+        assert!(e.to_string().contains("over the limit of 16 GiB"), "{e}");
+        assert_eq!((gp.rows(), gp.samples()), (0, 0), "nothing was half-added");
     }
 
     #[test]

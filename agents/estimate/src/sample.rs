@@ -89,13 +89,15 @@ pub enum RejectPolicy {
     Skip,
 }
 
-/// Counts of what validation left out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Counts of what validation left out, and which rows it kept.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct SampleReport {
     pub accepted: usize,
     pub not_finite: usize,
     pub outside_grid: usize,
     pub on_land: usize,
+    /// The input row of each accepted sample, in order (to name a row in later errors).
+    pub kept_rows: Vec<usize>,
 }
 
 /// Checks samples against the grid and water mask; rows are numbered from 0 in `samples`
@@ -155,7 +157,10 @@ pub fn validate_samples(
             Ok(())
         };
         match check() {
-            Ok(()) => out.push(*s),
+            Ok(()) => {
+                out.push(*s);
+                report.kept_rows.push(row);
+            }
             Err(e) if policy == RejectPolicy::Error => return Err(e),
             Err(SampleError::OutsideGrid { .. }) => report.outside_grid += 1,
             Err(SampleError::OnLand { .. }) => report.on_land += 1,
@@ -195,7 +200,8 @@ mod tests {
                 accepted: 1,
                 not_finite: 1,
                 outside_grid: 1,
-                on_land: 1
+                on_land: 1,
+                kept_rows: vec![0],
             }
         );
     }

@@ -1,50 +1,82 @@
 //! Whole-mission cost on NorKyst field 0 (adaptive ASV + 5 drifters, 2 h ASV time, fast
-//! GP): the per-update stage times and the whole mission with F_n = 15 and F_n = 1.
+//! GP): the whole mission with F_n = 15 and F_n = 1, and each stage's mean cost per call
+//! (over the updates where that stage ran).
 //!
 //! Run: `cargo bench -p driftfleet-mission --bench mission`
+//! With `-- --against-exact` it also runs the same mission with the exact GP (about 1.5
+//! minutes) and prints how far the fast mission's RMSE curve is from the exact one.
 
 use std::time::Instant;
 
-use driftfleet_mission::{MissionConfig, Strategy, run_mission};
+use driftfleet_estimate::Mode;
+use driftfleet_mission::{MissionConfig, MissionResult, Strategy, UpdateMetrics, run_mission};
 use driftfleet_ocean::embedded;
 
-fn main() {
+fn mission(f_n: usize, mode: Option<Mode>) -> (MissionResult, f64) {
     let truth = embedded::norkyst(0).expect("embedded");
-    println!(
-        "mission benchmark: norkyst:0, adaptive-drifters, 5 drifters, B_n = 90, fast GP, {} threads",
-        rayon_threads()
-    );
-    for f_n in [15usize, 1] {
-        let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, 5.0);
-        cfg.f_n = f_n;
-        let clock = Instant::now();
-        let stopwatch = || clock.elapsed().as_secs_f64();
-        let r = run_mission(&truth, &cfg, &stopwatch, &mut |_| {}).expect("mission");
-        let wall = clock.elapsed().as_secs_f64();
-        let n = r.updates.len() as f64;
-        let sum = |f: &dyn Fn(&driftfleet_mission::UpdateMetrics) -> f64| r.updates.iter().map(f).sum::<f64>();
-        let asv_updates: Vec<_> = r.updates.iter().filter(|u| u.decision != "none").collect();
-        let per_update = |f: &dyn Fn(&driftfleet_mission::UpdateMetrics) -> f64| {
-            asv_updates.iter().map(|u| f(u)).sum::<f64>() / asv_updates.len().max(1) as f64 * 1e3
-        };
-        println!(
-            "F_n = {f_n:>2}: whole mission {wall:.2} s wall, {} updates ({} while the ASV sails), {} samples, final RMSE {:.3} m/s",
-            r.updates.len(),
-            asv_updates.len(),
-            r.updates.last().map_or(0, |u| u.samples),
-            r.updates.last().map_or(f64::NAN, |u| u.rmse_mps)
-        );
-        println!(
-            "         per ASV update (mean): assimilate {:.1} ms, reward + VI {:.1} ms, proposals {:.1} ms, decision {:.1} ms; all updates' assimilation {:.2} s of {n} updates",
-            per_update(&|u| u.wall.assimilate_s),
-            per_update(&|u| u.wall.reward_s),
-            per_update(&|u| u.wall.proposals_s),
-            per_update(&|u| u.wall.decision_s),
-            sum(&|u| u.wall.assimilate_s),
-        );
+    let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, 5.0);
+    cfg.f_n = f_n;
+    if let Some(mode) = mode {
+        cfg.gp.mode = mode;
     }
+    let clock = Instant::now();
+    let stopwatch = || clock.elapsed().as_secs_f64();
+    let r = run_mission(&truth, &cfg, &stopwatch, &mut |_| {}).expect("mission");
+    (r, clock.elapsed().as_secs_f64())
 }
 
-fn rayon_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+/// Mean (ms) and count of a stage's time over the updates where it ran.
+fn per_call(r: &MissionResult, stage: impl Fn(&UpdateMetrics) -> Option<f64>) -> (f64, usize) {
+    let ran: Vec<f64> = r.updates.iter().filter_map(stage).collect();
+    (ran.iter().sum::<f64>() / ran.len().max(1) as f64 * 1e3, ran.len())
+}
+
+/// The fast curve against the exact one at the fast mission's update times (the exact
+/// curve held constant between its own updates, as `rmse_at` reads it): relative
+/// differences' median and maximum.
+fn curve_difference(fast: &MissionResult, exact: &MissionResult) -> (f64, f64) {
+    let mut d: Vec<f64> = fast
+        .updates
+        .iter()
+        .filter_map(|u| {
+            let e = exact.rmse_at(u.t_s)?;
+            Some((u.rmse.vector_mps - e).abs() / e)
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    (d[d.len() / 2], d[d.len() - 1])
+}
+
+fn main() {
+    println!(
+        "mission benchmark: norkyst:0, adaptive-drifters, 5 drifters, B_n = 90, fast GP, {} threads",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    let against_exact = std::env::args().any(|a| a == "--against-exact");
+    for f_n in [15usize, 1] {
+        let (r, wall) = mission(f_n, None);
+        println!(
+            "F_n = {f_n:>2}: whole mission {wall:.2} s wall, {} updates, {} samples, final RMSE {:.3} m/s",
+            r.updates.len(),
+            r.updates.last().map_or(0, |u| u.samples),
+            r.updates.last().map_or(f64::NAN, |u| u.rmse.vector_mps)
+        );
+        let (a, na) = per_call(&r, |u| Some(u.wall.assimilate_s));
+        let (v, nv) = per_call(&r, |u| u.wall.reward_s);
+        let (p, np) = per_call(&r, |u| u.wall.proposals_s);
+        let (d, nd) = per_call(&r, |u| u.wall.decision_s);
+        println!(
+            "         per call (mean): assimilate {a:.1} ms ({na} calls), reward + VI {v:.1} ms ({nv}), proposals {p:.1} ms ({np}), decision {d:.1} ms ({nd})"
+        );
+        if against_exact && f_n == 15 {
+            let (e, ewall) = mission(f_n, Some(Mode::Exact));
+            let (median, max) = curve_difference(&r, &e);
+            println!(
+                "         exact GP: {ewall:.1} s wall, final RMSE {:.3} m/s; fast vs exact RMSE curve: median {:.1} %, max {:.1} % relative difference",
+                e.updates.last().map_or(f64::NAN, |u| u.rmse.vector_mps),
+                median * 100.0,
+                max * 100.0
+            );
+        }
+    }
 }

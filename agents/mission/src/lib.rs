@@ -55,7 +55,7 @@ impl Strategy {
         }
     }
 
-    fn uses_drifters(&self) -> bool {
+    pub fn uses_drifters(&self) -> bool {
         !matches!(self, Strategy::Lawnmower { .. } | Strategy::Adaptive)
     }
 }
@@ -123,30 +123,43 @@ pub enum MissionError {
     Config {
         name: &'static str,
         value: String,
-        expected: &'static str,
+        expected: String,
     },
     #[error("the start cell (0, 0) is land or boxed in; the ASV cannot move")]
     Stuck,
 }
 
-/// Wall time of each stage of one update (s), from the caller's stopwatch.
+/// Wall time of each stage of one update (s), from the caller's stopwatch; `None` for a
+/// stage that did not run at that update (no planning after the ASV has stopped, no
+/// proposals without drifters on board), so averages can be taken per call.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StageTimes {
     pub assimilate_s: f64,
-    pub reward_s: f64,
-    pub proposals_s: f64,
-    pub decision_s: f64,
+    pub reward_s: Option<f64>,
+    pub proposals_s: Option<f64>,
+    pub decision_s: Option<f64>,
 }
 
-/// One row of `metrics.csv`.
+/// RMSE of an estimate against the truth over water cells (m/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rmse {
+    /// Of the vector error |V̂ − V|.
+    pub vector_mps: f64,
+    pub u_mps: f64,
+    pub v_mps: f64,
+    /// Of the speed error |V̂| − |V|.
+    pub speed_mps: f64,
+}
+
+/// One row of `metrics.csv`: the state at one assimilation update, at time `t_s`. The
+/// RMSE and sample counts are those of the posterior computed at `t_s` from every
+/// sample delivered by then; the drifter counts and the ASV distance are at the same
+/// instant; `decision` is what the planner chose at this update (the leg it starts at
+/// `t_s`), and `wall` what each stage of the update cost.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UpdateMetrics {
     pub t_s: f64,
-    pub rmse_u_mps: f64,
-    pub rmse_v_mps: f64,
-    pub rmse_speed_mps: f64,
-    /// RMSE of the vector error |V̂ − V| over water cells.
-    pub rmse_mps: f64,
+    pub rmse: Rmse,
     pub samples: usize,
     pub rows: usize,
     pub drifters_deployed: usize,
@@ -154,6 +167,22 @@ pub struct UpdateMetrics {
     pub asv_distance_m: f64,
     pub decision: &'static str,
     pub wall: StageTimes,
+}
+
+/// Who made a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleSource {
+    Asv,
+    /// Drifter n, in order of deployment.
+    Drifter(usize),
+}
+
+/// A sample and the simulated time at which it reached the planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeliveredSample {
+    pub t_s: f64,
+    pub source: SampleSource,
+    pub sample: Sample,
 }
 
 /// The state at a deployment, for the decision-state figure.
@@ -182,45 +211,69 @@ pub struct MissionResult {
     pub strategy: &'static str,
     pub updates: Vec<UpdateMetrics>,
     pub asv_path: Vec<Point>,
-    pub asv_samples: Vec<Point>,
+    /// Every sample in the order it reached the planner, with when and from whom.
+    pub delivered: Vec<DeliveredSample>,
     pub drifters: Vec<DrifterRun>,
     pub decisions: Vec<DecisionState>,
     pub final_posterior: Posterior,
+    /// The reward map at the end (variance / σ², minus the predicted coverage of drifters
+    /// still sampling), as the planner would have seen it.
+    pub final_reward: Vec<f64>,
     pub end_s: f64,
+}
+
+impl MissionResult {
+    /// The RMSE of the posterior in force at `t_s`: the last update at or before it. None
+    /// when the mission had not made its first update by then or had ended before it.
+    pub fn rmse_at(&self, t_s: f64) -> Option<f64> {
+        if t_s > self.end_s {
+            return None;
+        }
+        self.updates
+            .iter()
+            .rev()
+            .find(|u| u.t_s <= t_s)
+            .map(|u| u.rmse.vector_mps)
+    }
 }
 
 struct World<'a> {
     truth: &'a FlowField,
     cfg: &'a MissionConfig,
     rng: ChaCha8Rng,
-    gp: Gp,
+    asv_noise: Option<Normal<f64>>,
     t: f64,
     at: Cell,
     distance_m: f64,
     path: Vec<Point>,
+    /// Samples that reached the planner and are not yet assimilated.
     pending: Vec<Sample>,
-    asv_samples: Vec<Point>,
+    delivered: Vec<DeliveredSample>,
     drifters: Vec<DrifterRun>,
-    /// Drifter samples already handed to the GP, per drifter.
-    delivered: Vec<usize>,
+    /// Per drifter: its samples stamped with the time they become known, and how many
+    /// have reached the planner.
     drifter_samples: Vec<Vec<(f64, Sample)>>,
+    drifter_delivered: Vec<usize>,
     on_board: usize,
 }
 
 impl World<'_> {
+    fn deliver(&mut self, t_s: f64, source: SampleSource, sample: Sample) {
+        self.pending.push(sample);
+        self.delivered.push(DeliveredSample { t_s, source, sample });
+    }
+
     fn sample_here(&mut self) {
         let g = *self.truth.grid();
         let c = g.cell_centre(self.at.0, self.at.1);
         let k = g.index(self.at.0, self.at.1);
         let mut u = self.truth.u_mps()[k];
         let mut v = self.truth.v_mps()[k];
-        if self.cfg.asv_noise_mps > 0.0 {
-            let n = Normal::new(0.0, self.cfg.asv_noise_mps).expect("positive sd");
+        if let Some(n) = &self.asv_noise {
             u += n.sample(&mut self.rng);
             v += n.sample(&mut self.rng);
         }
-        self.pending.push(Sample::flow(c.x_m, c.y_m, u, v));
-        self.asv_samples.push(c);
+        self.deliver(self.t, SampleSource::Asv, Sample::flow(c.x_m, c.y_m, u, v));
     }
 
     /// Drives `cells` in order, sampling each, until the ASV's time runs out.
@@ -242,25 +295,26 @@ impl World<'_> {
 
     /// Drives to the end of `route` and deploys there, unless the ASV's time runs out on
     /// the way (then it keeps its drifter).
-    fn drive_and_deploy(&mut self, route: &[Cell]) {
+    fn drive_and_deploy(&mut self, route: &[Cell]) -> Result<(), MissionError> {
         self.drive(route);
         if route.last().is_none_or(|&c| c == self.at) && self.t < self.cfg.asv_time_s {
-            self.deploy();
+            self.deploy()?;
         }
+        Ok(())
     }
 
     /// Releases a drifter at the ASV's cell (after D_p seconds) and computes its true
     /// life: fixes every period under the true field with slip and diffusion.
-    fn deploy(&mut self) {
+    fn deploy(&mut self) -> Result<(), MissionError> {
         if self.on_board == 0 {
-            return;
+            return Ok(());
         }
         self.t = (self.t + self.cfg.deploy_time_s).min(self.cfg.asv_time_s);
         self.on_board -= 1;
         let g = *self.truth.grid();
         let start = g.cell_centre(self.at.0, self.at.1);
         let n = self.drifters.len() as u64;
-        let cfg = Advection::new(Scheme::Rk4, self.cfg.fix_period_s, self.cfg.drifter_life_s).expect("validated");
+        let cfg = Advection::new(Scheme::Rk4, self.cfg.fix_period_s, self.cfg.drifter_life_s)?;
         let track = Track::drifter(
             self.truth,
             start,
@@ -270,7 +324,7 @@ impl World<'_> {
         );
         let released = self.t;
         let mut gps = ChaCha8Rng::seed_from_u64(particle_seed(self.cfg.seed, 2000 + n));
-        let noise = (self.cfg.gps_noise_m > 0.0).then(|| Normal::new(0.0, self.cfg.gps_noise_m).expect("validated sd"));
+        let noise = gps_noise(self.cfg.gps_noise_m);
         let fixes: Vec<(f64, Point)> = track
             .filter(|p| p.inside && !self.truth.is_land_at(p.p))
             .map(|p| {
@@ -293,17 +347,24 @@ impl World<'_> {
             fixes,
         });
         self.drifter_samples.push(samples);
-        self.delivered.push(0);
+        self.drifter_delivered.push(0);
+        Ok(())
     }
 
-    /// Moves every drifter sample known by now into the pending batch.
+    /// Hands every drifter sample known by now to the planner.
     fn collect_drifter_samples(&mut self) {
-        for (d, samples) in self.drifter_samples.iter().enumerate() {
-            while self.delivered[d] < samples.len() && samples[self.delivered[d]].0 <= self.t {
-                self.pending.push(samples[self.delivered[d]].1);
-                self.delivered[d] += 1;
+        for d in 0..self.drifter_samples.len() {
+            while let Some(&(t, s)) = self.drifter_samples[d].get(self.drifter_delivered[d])
+                && t <= self.t
+            {
+                self.deliver(t, SampleSource::Drifter(d), s);
+                self.drifter_delivered[d] += 1;
             }
         }
+    }
+
+    fn deployed_by_now(&self) -> usize {
+        self.drifters.iter().filter(|d| d.released_s <= self.t).count()
     }
 
     fn active_drifters(&self) -> usize {
@@ -330,7 +391,13 @@ impl World<'_> {
     }
 }
 
-fn rmse(truth: &FlowField, post: &Posterior) -> (f64, f64, f64, f64) {
+fn gps_noise(sd_m: f64) -> Option<Normal<f64>> {
+    // Validated finite and non-negative, so `Normal::new` cannot fail.
+    (sd_m > 0.0).then(|| Normal::new(0.0, sd_m)).and_then(Result::ok)
+}
+
+/// The RMSE of `post`'s mean against `truth` over water cells.
+pub fn rmse(truth: &FlowField, post: &Posterior) -> Rmse {
     let (mut su, mut sv, mut ss, mut n) = (0.0, 0.0, 0.0, 0usize);
     for k in 0..truth.grid().len() {
         if !truth.water()[k] {
@@ -344,12 +411,223 @@ fn rmse(truth: &FlowField, post: &Posterior) -> (f64, f64, f64, f64) {
         n += 1;
     }
     let n = n.max(1) as f64;
-    (
-        (su / n).sqrt(),
-        (sv / n).sqrt(),
-        (ss / n).sqrt(),
-        ((su + sv) / n).sqrt(),
-    )
+    Rmse {
+        vector_mps: ((su + sv) / n).sqrt(),
+        u_mps: (su / n).sqrt(),
+        v_mps: (sv / n).sqrt(),
+        speed_mps: (ss / n).sqrt(),
+    }
+}
+
+/// |V̂ − V| at every cell (m/s; NaN on land), the final-state figure's error map.
+pub fn error_map_mps(truth: &FlowField, post: &Posterior) -> Vec<f64> {
+    (0..truth.grid().len())
+        .map(|k| {
+            if truth.water()[k] {
+                (post.mean_u[k] - truth.u_mps()[k]).hypot(post.mean_v[k] - truth.v_mps()[k])
+            } else {
+                f64::NAN
+            }
+        })
+        .collect()
+}
+
+/// The longest mission time, drifter life and prediction horizon accepted (7 days): beyond
+/// it the run would take days of computing and its tracks gigabytes.
+pub const MAX_DURATION_S: f64 = 7.0 * 86_400.0;
+/// The most fixes one drifter may take in its life (life / fix period).
+pub const MAX_FIXES_PER_DRIFTER: f64 = 1_000_000.0;
+/// The most drifters a mission may carry.
+pub const MAX_DRIFTERS: usize = 10_000;
+
+fn setting(name: &'static str, value: impl ToString, expected: impl Into<String>) -> MissionError {
+    MissionError::Config {
+        name,
+        value: value.to_string(),
+        expected: expected.into(),
+    }
+}
+
+impl MissionConfig {
+    /// The bound on any path length the ASV is asked to plan (F_n, B_n): the moves it can
+    /// make in its mission time or the grid's cell count, whichever is larger.
+    pub fn max_moves(&self, grid: &driftfleet_ocean::Grid) -> usize {
+        let moves = (self.asv_time_s * self.asv_speed_mps / grid.cell_size_m).ceil();
+        let moves = if moves.is_finite() { moves as usize } else { 0 };
+        moves.max(grid.len())
+    }
+
+    /// Checks every setting against its range, the grid and the mission time, naming the
+    /// setting (its field name here; the CLI reports its flag) and what was expected.
+    pub fn validate(&self, grid: &driftfleet_ocean::Grid) -> Result<(), MissionError> {
+        let finite_in = |name: &'static str, x: f64, lo: f64, hi: f64, what: &str| {
+            if x.is_finite() && x >= lo && x <= hi {
+                Ok(())
+            } else {
+                Err(setting(name, x, what))
+            }
+        };
+        finite_in(
+            "asv_speed_mps",
+            self.asv_speed_mps,
+            1e-6,
+            f64::MAX,
+            "a positive speed in m/s",
+        )?;
+        finite_in(
+            "asv_time_s",
+            self.asv_time_s,
+            0.0,
+            MAX_DURATION_S,
+            "a duration from 0 to 7 days",
+        )?;
+        finite_in(
+            "drifter_life_s",
+            self.drifter_life_s,
+            0.0,
+            MAX_DURATION_S,
+            "a duration from 0 to 7 days",
+        )?;
+        finite_in(
+            "fix_period_s",
+            self.fix_period_s,
+            1e-3,
+            f64::MAX,
+            "a positive period in seconds",
+        )?;
+        if self.drifter_life_s / self.fix_period_s > MAX_FIXES_PER_DRIFTER {
+            return Err(setting(
+                "drifter_life_s",
+                self.drifter_life_s,
+                format!(
+                    "at most {MAX_FIXES_PER_DRIFTER} fixes per drifter ({} s at a fix every {} s)",
+                    MAX_FIXES_PER_DRIFTER * self.fix_period_s,
+                    self.fix_period_s
+                ),
+            ));
+        }
+        finite_in(
+            "deploy_time_s",
+            self.deploy_time_s,
+            0.0,
+            MAX_DURATION_S,
+            "a duration from 0 to 7 days",
+        )?;
+        finite_in(
+            "tail_update_s",
+            self.tail_update_s,
+            1.0,
+            MAX_DURATION_S,
+            "a period from 1 s to 7 days",
+        )?;
+        finite_in(
+            "asv_noise_mps",
+            self.asv_noise_mps,
+            0.0,
+            f64::MAX,
+            "a standard deviation ≥ 0 in m/s",
+        )?;
+        finite_in(
+            "gps_noise_m",
+            self.gps_noise_m,
+            0.0,
+            f64::MAX,
+            "a standard deviation ≥ 0 in m",
+        )?;
+        let moves = self.max_moves(grid);
+        let moves_expected = format!(
+            "1 to {moves} (the larger of the grid's {} cells and the moves the ASV can make in {} s at {} m/s on {} m cells)",
+            grid.len(),
+            self.asv_time_s,
+            self.asv_speed_mps,
+            grid.cell_size_m
+        );
+        for (name, n) in [("f_n", self.f_n), ("b_n", self.b_n)] {
+            if n == 0 || n > moves {
+                return Err(setting(name, n, moves_expected.clone()));
+            }
+        }
+        let deployments = if self.deploy_time_s > 0.0 {
+            ((self.asv_time_s / self.deploy_time_s).floor() as usize).min(MAX_DRIFTERS)
+        } else {
+            MAX_DRIFTERS
+        };
+        if self.strategy.uses_drifters() && self.drifters > deployments {
+            return Err(setting(
+                "drifters",
+                self.drifters,
+                format!(
+                    "0 to {deployments} (one deployment per {} s of the {} s of ASV time, at most {MAX_DRIFTERS})",
+                    self.deploy_time_s, self.asv_time_s
+                ),
+            ));
+        }
+        finite_in(
+            "proposals.noise_sigma",
+            self.proposals.noise_sigma,
+            0.0,
+            f64::MAX,
+            "a standard deviation ≥ 0",
+        )?;
+        finite_in(
+            "proposals.horizon_s",
+            self.proposals.horizon_s,
+            0.0,
+            MAX_DURATION_S,
+            "a duration from 0 to 7 days",
+        )?;
+        finite_in(
+            "proposals.dt_s",
+            self.proposals.dt_s,
+            1e-3,
+            f64::MAX,
+            "a positive period in seconds",
+        )?;
+        finite_in(
+            "proposals.nms_radius_cells",
+            self.proposals.nms_radius_cells,
+            0.0,
+            f64::MAX,
+            "a radius ≥ 0 in cells",
+        )?;
+        finite_in(
+            "coverage.radius_m",
+            self.coverage.radius_m,
+            0.0,
+            f64::MAX,
+            "a radius ≥ 0 in m",
+        )?;
+        finite_in(
+            "coverage.dt_s",
+            self.coverage.dt_s,
+            1e-3,
+            f64::MAX,
+            "a positive period in seconds",
+        )?;
+        if self.coverage.seeds == 0 || self.coverage.seeds > 1000 {
+            return Err(setting(
+                "coverage.seeds",
+                self.coverage.seeds,
+                "1 to 1000 seeds per drifter",
+            ));
+        }
+        for (name, dt) in [
+            ("proposals.dt_s", self.proposals.dt_s),
+            ("coverage.dt_s", self.coverage.dt_s),
+        ] {
+            if self.drifter_life_s.max(self.proposals.horizon_s) / dt > MAX_FIXES_PER_DRIFTER {
+                return Err(setting(
+                    name,
+                    dt,
+                    format!("at most {MAX_FIXES_PER_DRIFTER} predicted points per track"),
+                ));
+            }
+        }
+        finite_in("vi.gamma", self.vi.gamma, 0.0, 0.999_999, "a discount in [0, 1)")?;
+        finite_in("vi.tol", self.vi.tol, 1e-15, f64::MAX, "a positive tolerance")?;
+        self.physics.validate()?;
+        Ok(())
+    }
 }
 
 /// Runs a whole mission on `truth`. `stopwatch()` returns wall seconds (for stage times
@@ -360,43 +638,8 @@ pub fn run_mission(
     stopwatch: &dyn Fn() -> f64,
     progress: &mut dyn FnMut(f64),
 ) -> Result<MissionResult, MissionError> {
-    for (name, value, ok) in [
-        ("f_n", cfg.f_n as f64, cfg.f_n >= 1),
-        ("b_n", cfg.b_n as f64, cfg.b_n >= 1),
-        (
-            "asv_speed_mps",
-            cfg.asv_speed_mps,
-            cfg.asv_speed_mps > 0.0 && cfg.asv_speed_mps.is_finite(),
-        ),
-        (
-            "asv_time_s",
-            cfg.asv_time_s,
-            cfg.asv_time_s >= 0.0 && cfg.asv_time_s.is_finite(),
-        ),
-        ("fix_period_s", cfg.fix_period_s, cfg.fix_period_s > 0.0),
-        ("drifter_life_s", cfg.drifter_life_s, cfg.drifter_life_s >= 0.0),
-        ("tail_update_s", cfg.tail_update_s, cfg.tail_update_s > 0.0),
-        (
-            "asv_noise_mps",
-            cfg.asv_noise_mps,
-            cfg.asv_noise_mps >= 0.0 && cfg.asv_noise_mps.is_finite(),
-        ),
-        (
-            "gps_noise_m",
-            cfg.gps_noise_m,
-            cfg.gps_noise_m >= 0.0 && cfg.gps_noise_m.is_finite(),
-        ),
-    ] {
-        if !ok {
-            return Err(MissionError::Config {
-                name,
-                value: value.to_string(),
-                expected: "a finite value (noise ≥ 0; counts, speed and periods > 0)",
-            });
-        }
-    }
-    cfg.physics.validate()?;
     let g = *truth.grid();
+    cfg.validate(&g)?;
     let water = truth.water().to_vec();
     if !water[g.index(0, 0)] {
         return Err(MissionError::Stuck);
@@ -405,18 +648,19 @@ pub fn run_mission(
         truth,
         cfg,
         rng: ChaCha8Rng::seed_from_u64(cfg.seed),
-        gp: Gp::new(g, water.clone(), cfg.gp)?,
+        asv_noise: gps_noise(cfg.asv_noise_mps),
         t: 0.0,
         at: (0, 0),
         distance_m: 0.0,
         path: vec![g.cell_centre(0, 0)],
         pending: Vec::new(),
-        asv_samples: Vec::new(),
-        drifters: Vec::new(),
         delivered: Vec::new(),
+        drifters: Vec::new(),
         drifter_samples: Vec::new(),
+        drifter_delivered: Vec::new(),
         on_board: if cfg.strategy.uses_drifters() { cfg.drifters } else { 0 },
     };
+    let mut gp = Gp::new(g, water.clone(), cfg.gp)?;
     w.sample_here();
     let mut lawn: Vec<Cell> = Vec::new();
     match cfg.strategy {
@@ -428,11 +672,11 @@ pub fn run_mission(
                 for (k, chunk) in start.chunks(every).enumerate() {
                     w.drive(chunk);
                     if k < cfg.drifters {
-                        w.deploy();
+                        w.deploy()?;
                     }
                 }
                 while w.on_board > 0 {
-                    w.deploy();
+                    w.deploy()?;
                 }
             } else {
                 w.drive(&start);
@@ -447,26 +691,36 @@ pub fn run_mission(
     let mut decisions = Vec::new();
     let prior_var = cfg.gp.kernel.variance;
     loop {
+        // The update at time t: assimilate what has arrived by t, measure, then plan the
+        // leg that starts at t. The row describes the instant t.
         let asv_done = w.t >= cfg.asv_time_s;
         w.collect_drifter_samples();
         let t0 = stopwatch();
         let batch = std::mem::take(&mut w.pending);
-        w.gp.add(&batch)?;
-        let post = w.gp.posterior();
+        gp.add(&batch)?;
+        let post = gp.posterior();
         let t1 = stopwatch();
-        let (ru, rv, rs, r) = rmse(truth, &post);
-        let mut wall = StageTimes {
-            assimilate_s: t1 - t0,
-            ..StageTimes::default()
+        let mut row = UpdateMetrics {
+            t_s: w.t,
+            rmse: rmse(truth, &post),
+            samples: gp.samples(),
+            rows: gp.rows(),
+            drifters_deployed: w.deployed_by_now(),
+            drifters_active: w.active_drifters(),
+            asv_distance_m: w.distance_m,
+            decision: "none",
+            wall: StageTimes {
+                assimilate_s: t1 - t0,
+                ..StageTimes::default()
+            },
         };
-        let mut decision_name = "none";
         let t_before = w.t;
         if !asv_done {
             let estimate = post.mean_field();
             let reward = reward_map(&estimate, &post.variance, prior_var, &w.known_drifters(), &cfg.coverage);
             let mut vi = ValueIteration::new(g, &water, &reward, cfg.vi);
             let t2 = stopwatch();
-            wall.reward_s = t2 - t1;
+            row.wall.reward_s = Some(t2 - t1);
             match cfg.strategy {
                 Strategy::Lawnmower { .. } => {
                     let end = (lawn_at + cfg.f_n).min(lawn.len());
@@ -477,12 +731,12 @@ pub fn run_mission(
                         lawn_at = 0;
                     }
                     w.drive(&leg);
-                    decision_name = "lawnmower";
+                    row.decision = "lawnmower";
                 }
                 Strategy::Adaptive | Strategy::DriftersAtStart => {
                     let (path, _) = vi.plan_path(w.at, cfg.f_n);
                     w.drive(&path);
-                    decision_name = "adapt";
+                    row.decision = "adapt";
                 }
                 Strategy::RandomDrifters => {
                     let mut done = false;
@@ -491,27 +745,28 @@ pub fn run_mission(
                         if let Some(route) = shortest_path(&g, &water, w.at, target)
                             && route.len() <= cfg.b_n
                         {
-                            w.drive_and_deploy(&route);
-                            decision_name = "deploy";
+                            w.drive_and_deploy(&route)?;
+                            row.decision = "deploy";
                             done = true;
                         }
                     }
                     if !done {
                         let (path, _) = vi.plan_path(w.at, cfg.f_n);
                         w.drive(&path);
-                        decision_name = "adapt";
+                        row.decision = "adapt";
                     }
                 }
                 Strategy::AdaptiveDrifters => {
                     let proposals = if w.on_board > 0 {
-                        propose(&estimate, &reward, &cfg.proposals, &mut w.rng)
+                        let p = propose(&estimate, &reward, &cfg.proposals, &mut w.rng);
+                        row.wall.proposals_s = Some(stopwatch() - t2);
+                        p
                     } else {
                         Vec::new()
                     };
                     let t3 = stopwatch();
-                    wall.proposals_s = t3 - t2;
                     let d = decide(&vi, w.at, &proposals, cfg.b_n, cfg.f_n, w.on_board);
-                    wall.decision_s = stopwatch() - t3;
+                    row.wall.decision_s = Some(stopwatch() - t3);
                     match d {
                         Decision::Deploy { path, comparison, .. } => {
                             decisions.push(DecisionState {
@@ -523,31 +778,18 @@ pub fn run_mission(
                                 comparison_path: comparison,
                                 chosen_path: path.clone(),
                             });
-                            w.drive_and_deploy(&path);
-                            decision_name = "deploy";
+                            w.drive_and_deploy(&path)?;
+                            row.decision = "deploy";
                         }
                         Decision::Adapt { path, .. } => {
                             w.drive(&path);
-                            decision_name = "adapt";
+                            row.decision = "adapt";
                         }
                     }
                 }
             }
         }
-        updates.push(UpdateMetrics {
-            t_s: w.t,
-            rmse_u_mps: ru,
-            rmse_v_mps: rv,
-            rmse_speed_mps: rs,
-            rmse_mps: r,
-            samples: w.gp.samples(),
-            rows: w.gp.rows(),
-            drifters_deployed: w.drifters.len(),
-            drifters_active: w.active_drifters(),
-            asv_distance_m: w.distance_m,
-            decision: decision_name,
-            wall,
-        });
+        updates.push(row);
         progress(w.t);
         if asv_done {
             // The ASV has stopped; drifters sample on until the last one ends.
@@ -565,12 +807,21 @@ pub fn run_mission(
             w.t = (w.t + cfg.f_n as f64 * g.cell_size_m / cfg.asv_speed_mps).min(cfg.asv_time_s);
         }
     }
+    let final_posterior = gp.posterior();
+    let final_reward = reward_map(
+        &final_posterior.mean_field(),
+        &final_posterior.variance,
+        prior_var,
+        &w.known_drifters(),
+        &cfg.coverage,
+    );
     Ok(MissionResult {
         strategy: cfg.strategy.name(),
-        final_posterior: w.gp.posterior(),
+        final_posterior,
+        final_reward,
         updates,
         asv_path: w.path,
-        asv_samples: w.asv_samples,
+        delivered: w.delivered,
         drifters: w.drifters,
         decisions,
         end_s: w.t,

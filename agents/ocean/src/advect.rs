@@ -89,6 +89,10 @@ pub struct Advection {
 }
 
 impl Advection {
+    /// The most steps one trajectory may take (duration / dt): 579 days at 5 s. Bounding
+    /// it keeps the step counter exact and a stored trajectory allocatable.
+    pub const MAX_STEPS: u32 = 10_000_000;
+
     pub fn new(scheme: Scheme, dt_s: f64, duration_s: f64) -> Result<Self, OceanError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(OceanError::Setting {
@@ -102,6 +106,13 @@ impl Advection {
                 name: "duration_s",
                 value: duration_s.to_string(),
                 expected: "a non-negative number of seconds",
+            });
+        }
+        if (duration_s / dt_s).round() > Self::MAX_STEPS as f64 {
+            return Err(OceanError::Setting {
+                name: "duration_s",
+                value: format!("{duration_s} s at a step of {dt_s} s ({:.3e} steps)", duration_s / dt_s),
+                expected: "at most 10,000,000 steps",
             });
         }
         Ok(Self {
@@ -118,7 +129,7 @@ impl Advection {
 }
 
 /// Why a trajectory ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TrackEnd {
     /// It ran for the whole duration (or drifter life).
     Duration,
@@ -500,13 +511,34 @@ mod tests {
     }
 
     #[test]
-    fn batch_matches_single_tracks_in_seed_order() {
-        let f = crate::synthetic::double_gyre(&Grid::PAPER, 0.3).unwrap();
-        let seeds: Vec<Point> = (0..37).map(|k| Point::new(10.0 + 19.0 * k as f64, 250.0)).collect();
-        let cfg = Advection::new(Scheme::Rk4, 5.0, 600.0).unwrap();
-        let batch = advect_batch(&f, &seeds, cfg);
-        for (s, t) in seeds.iter().zip(&batch) {
-            assert_eq!(*t, Track::new(&f, *s, cfg).collect_trajectory());
+    fn batch_matches_single_tracks_in_seed_order_for_every_scheme() {
+        // Each scheme has its own lane copy of the arithmetic: every one must give the
+        // single track's points, through land strandings and exits as well as full runs.
+        let mut land = vec![false; Grid::PAPER.len()];
+        for j in 40..60 {
+            land[Grid::PAPER.index(100, j)] = true;
+        }
+        let f = crate::synthetic::double_gyre(&Grid::PAPER, 0.3)
+            .unwrap()
+            .with_land(&land)
+            .unwrap();
+        let seeds: Vec<Point> = (0..37)
+            .map(|k| Point::new(10.0 + 19.0 * k as f64, 30.0 + 12.0 * (k % 9) as f64))
+            .chain([Point::new(502.5, 252.5), Point::new(-1.0, 3.0)])
+            .collect();
+        for scheme in Scheme::ALL {
+            let cfg = Advection::new(scheme, 5.0, 3000.0).unwrap();
+            let batch = advect_batch(&f, &seeds, cfg);
+            let mut ends = std::collections::HashSet::new();
+            for (s, t) in seeds.iter().zip(&batch) {
+                assert_eq!(
+                    *t,
+                    Track::new(&f, *s, cfg).collect_trajectory(),
+                    "{scheme:?} from {s:?}"
+                );
+                ends.insert(t.end);
+            }
+            assert_eq!(ends.len(), 3, "{scheme:?}: the seeds cover all three endings: {ends:?}");
         }
     }
 
@@ -519,5 +551,11 @@ mod tests {
                 .contains("dt_s")
         );
         assert!(Scheme::parse("rk45").unwrap_err().to_string().contains("rk45"));
+        let e = Advection::new(Scheme::Rk4, 1e-3, 1e9).unwrap_err().to_string();
+        assert!(
+            e.contains("duration_s") && e.contains("at most 10,000,000 steps"),
+            "{e}"
+        );
+        assert!(Advection::new(Scheme::Rk4, 5.0, f64::INFINITY).is_err());
     }
 }

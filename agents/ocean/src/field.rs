@@ -220,7 +220,7 @@ impl FlowField {
     pub fn status(&self, p: Point) -> PointStatus {
         let fx = (p.x_m - self.x0_m) * self.inv_cell;
         let fy = (p.y_m - self.y0_m) * self.inv_cell;
-        if !(fx >= 0.0 && fx <= self.max_fx && fy >= 0.0 && fy <= self.max_fy) {
+        if !((fx >= 0.0) & (fx <= self.max_fx) & (fy >= 0.0) & (fy <= self.max_fy)) {
             return PointStatus::Outside;
         }
         if self.any_land {
@@ -239,7 +239,7 @@ impl FlowField {
     pub fn velocity(&self, p: Point) -> [f64; 2] {
         let fx = (p.x_m - self.x0_m) * self.inv_cell;
         let fy = (p.y_m - self.y0_m) * self.inv_cell;
-        if !(fx >= 0.0 && fx <= self.max_fx && fy >= 0.0 && fy <= self.max_fy) {
+        if !((fx >= 0.0) & (fx <= self.max_fx) & (fy >= 0.0) & (fy <= self.max_fy)) {
             return [0.0, 0.0];
         }
         let cols = self.grid.cols;

@@ -39,10 +39,21 @@ impl Grid {
         origin: Point::new(0.0, 0.0),
     };
 
+    /// The most cells a grid may have (4096 × 4096): every per-cell array of a field, the
+    /// GP and the planner is allocated at this size, so larger requests are refused up
+    /// front rather than aborting on allocation.
+    pub const MAX_CELLS: usize = 1 << 24;
+
     pub fn new(cols: usize, rows: usize, cell_size_m: f64, origin: Point) -> Result<Self, OceanError> {
         if cols < 2 || rows < 2 {
             return Err(OceanError::Grid(format!(
                 "{cols} columns × {rows} rows; bilinear interpolation needs at least 2 × 2 cells"
+            )));
+        }
+        if cols.checked_mul(rows).is_none_or(|n| n > Self::MAX_CELLS) {
+            return Err(OceanError::Grid(format!(
+                "{cols} columns × {rows} rows; at most {} cells (e.g. 4096 × 4096) are supported",
+                Self::MAX_CELLS
             )));
         }
         if !(cell_size_m.is_finite() && cell_size_m > 0.0) {
@@ -170,5 +181,10 @@ mod tests {
         assert!(e.to_string().contains("1 columns"), "{e}");
         let e = Grid::new(10, 10, -5.0, Point::default()).unwrap_err();
         assert!(e.to_string().contains("-5"), "{e}");
+        let e = Grid::new(usize::MAX, 3, 5.0, Point::default()).unwrap_err();
+        assert!(e.to_string().contains("at most 16777216 cells"), "{e}");
+        let e = Grid::new(4097, 4096, 5.0, Point::default()).unwrap_err();
+        assert!(e.to_string().contains("4097 columns"), "{e}");
+        assert!(Grid::new(4096, 4096, 5.0, Point::default()).is_ok());
     }
 }

@@ -243,7 +243,9 @@ impl ValueIteration {
     /// again) and the values re-solved warm. Returns the cells and the sum of R at each
     /// cell as it was entered (its score).
     pub fn plan_path(&mut self, start: Cell, steps: usize) -> (Vec<Cell>, f64) {
-        let mut path = Vec::with_capacity(steps);
+        // A caller may ask for more steps than it will get (the ASV's time runs out first);
+        // reserve no more than the grid could hold.
+        let mut path = Vec::with_capacity(steps.min(self.grid.len()));
         let mut score = 0.0;
         let mut at = start;
         for _ in 0..steps {

@@ -12,7 +12,11 @@ use driftfleet_ocean::{
 };
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::flags::by_flag;
 use crate::{ensure_parent, load_field};
+
+/// The most trajectory points one `advect` writes (≈ 3 GB in memory, 5 GB of CSV).
+const MAX_POINTS: f64 = 1e8;
 
 #[derive(Args)]
 pub struct AdvectArgs {
@@ -102,17 +106,26 @@ pub fn run(a: AdvectArgs) -> anyhow::Result<()> {
             a.duration
         )
     })?;
-    let cfg = Advection::new(scheme, a.dt, duration.as_secs_f64())?;
+    let cfg = Advection::new(scheme, a.dt, duration.as_secs_f64()).map_err(by_flag)?;
     let seeds = match &a.seeds {
         Some(p) => seeds_csv::read(p, &a.x_column, &a.y_column)?,
         None => default_seeds(&field),
     };
+    // Every point is kept for the output: bound their count before computing any.
+    let points = seeds.len() as f64 * (cfg.steps() as f64 + 1.0);
+    anyhow::ensure!(
+        points <= MAX_POINTS,
+        "--duration {} at --dt {} for {} seeds is {points:.3e} trajectory points; at most {MAX_POINTS:e} are written (shorten the duration, lengthen dt or use fewer seeds)",
+        a.duration,
+        a.dt,
+        seeds.len()
+    );
     let physics = DrifterPhysics {
         slip_factor: a.slip_factor,
         slip_velocity_mps: [0.0, 0.0],
         diffusivity_m2ps: a.diffusivity,
     };
-    physics.validate()?;
+    physics.validate().map_err(by_flag)?;
     let starts: Vec<Point> = seeds.iter().map(|s| s.p).collect();
     let pb = ProgressBar::new(starts.len() as u64).with_style(
         ProgressStyle::with_template("{spinner} advecting {pos}/{len} particles [{elapsed_precise}]")

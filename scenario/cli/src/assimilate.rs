@@ -4,10 +4,14 @@ use std::path::PathBuf;
 
 use clap::Args;
 use driftfleet_estimate::{
-    Gp, GpConfig, Mode, PriorMean, RejectPolicy, SampleError, SquaredExponential, validate_samples,
+    Gp, GpConfig, GpError, Mode, PriorMean, RejectPolicy, SampleError, SquaredExponential, validate_samples,
 };
 
+use crate::flags::by_flag;
 use crate::{ensure_parent, load_field};
+
+/// The most samples the maximum-likelihood fit uses (a 5,000² matrix is 200 MB).
+const MAX_FIT_SAMPLES: usize = 5000;
 
 #[derive(Args)]
 pub struct AssimilateArgs {
@@ -98,6 +102,11 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         },
         with_scalar,
     };
+    anyhow::ensure!(
+        (1..=MAX_FIT_SAMPLES).contains(&a.fit_max_samples),
+        "--fit-max-samples {}: expected 1 to {MAX_FIT_SAMPLES} (each evaluation factors a dense matrix of that size)",
+        a.fit_max_samples
+    );
     if a.fit {
         let fit = driftfleet_estimate::fit_hyperparameters(
             &samples,
@@ -118,14 +127,28 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         cfg.kernel = fit.kernel;
         cfg.noise_var = fit.noise_var;
     }
-    let mut gp = Gp::new(g, field.water().to_vec(), cfg)?;
+    let mut gp = Gp::new(g, field.water().to_vec(), cfg).map_err(by_flag)?;
     let pb = indicatif::ProgressBar::new_spinner().with_message(format!(
         "assimilating {} samples ({})",
         samples.len(),
         if a.exact { "exact" } else { "fast" }
     ));
     pb.enable_steady_tick(std::time::Duration::from_millis(100));
-    gp.add(&samples)?;
+    gp.add(&samples).map_err(|e| {
+        pb.finish_and_clear();
+        match e {
+            // Name the sample by its file line, as validation does.
+            GpError::NotPositiveDefinite { sample, noise_var, .. } => {
+                let row = report.kept_rows[sample];
+                anyhow::anyhow!(
+                    "{}, line {}: sample row {row} is too close to earlier samples for the noise variance {noise_var:e} (the covariance is not positive definite); raise --noise-var",
+                    a.samples.display(),
+                    lines[row],
+                )
+            }
+            e => anyhow::Error::new(e).context(format!("assimilating {}", a.samples.display())),
+        }
+    })?;
     let post = gp.posterior();
     pb.finish_and_clear();
     ensure_parent(&a.out)?;

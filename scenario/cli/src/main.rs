@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod advect;
 mod assimilate;
 mod field;
+mod flags;
 mod mission;
 
 /// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a

@@ -7,10 +7,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use driftfleet_estimate::Mode;
-use driftfleet_mission::{MissionConfig, MissionResult, Strategy, run_mission};
+use driftfleet_mission::{MissionConfig, MissionResult, Strategy, error_map_mps, run_mission};
 use driftfleet_ocean::{FlowField, Point};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::flags::by_flag;
 use crate::{ensure_parent, load_field};
 
 const STRATEGIES: [&str; 5] = [
@@ -92,7 +93,6 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         cfg.drifter_life_s = duration("drifter-life", &a.drifter_life)?;
         cfg.proposals.horizon_s = cfg.drifter_life_s;
         cfg.physics.diffusivity_m2ps = a.diffusivity;
-        cfg.physics.validate()?;
         cfg.seed = a.seed;
         if let Some(bin_m) = a.fast_bin {
             cfg.gp.mode = Mode::Fast { bin_m };
@@ -117,7 +117,7 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
             result
                 .updates
                 .iter()
-                .map(|u| (u.t_s / 60.0, u.rmse_mps))
+                .map(|u| (u.t_s / 60.0, u.rmse.vector_mps))
                 .collect::<Vec<_>>(),
         ));
     }
@@ -145,20 +145,13 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     let clock = Instant::now();
     let stopwatch = || clock.elapsed().as_secs_f64();
     let mut progress = |t: f64| pb.set_position(((t / 60.0).round() as u64).min(pb.length().unwrap_or(0)));
-    let result = run_mission(truth, cfg, &stopwatch, &mut progress)?;
+    let result = run_mission(truth, cfg, &stopwatch, &mut progress).map_err(by_flag)?;
     let wall = clock.elapsed().as_secs_f64();
     pb.finish_and_clear();
     write_metrics(&dir.join("metrics.csv"), &result)?;
     let last = result.updates.last().context("a mission has at least one update")?;
-    let at = |minutes: f64| {
-        result
-            .updates
-            .iter()
-            .rev()
-            .find(|u| u.t_s <= minutes * 60.0)
-            .map(|u| u.rmse_mps)
-            .unwrap_or(f64::NAN)
-    };
+    // Only times the mission reached have an RMSE (null in the summary otherwise).
+    let at = |minutes: f64| result.rmse_at(minutes * 60.0);
     let summary = serde_json::json!({
         "field": a.field,
         "strategy": cfg.strategy.name(),
@@ -172,7 +165,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         "diffusivity_m2ps": cfg.physics.diffusivity_m2ps,
         "updates": result.updates.len(),
         "end_s": result.end_s,
-        "final_rmse_mps": last.rmse_mps,
+        "final_rmse_mps": last.rmse.vector_mps,
         "rmse_at_30_min_mps": at(30.0),
         "rmse_at_60_min_mps": at(60.0),
         "rmse_at_120_min_mps": at(120.0),
@@ -192,17 +185,12 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         .iter()
         .map(|d| d.fixes.iter().map(|f| f.1).collect())
         .collect();
-    let reward: Vec<f64> = result
-        .final_posterior
-        .variance
-        .iter()
-        .map(|v| if v.is_finite() { *v } else { 0.0 })
-        .collect();
     driftfleet_figures::final_state_png(
         &dir.join("final.png"),
         truth,
         &estimate,
-        &reward,
+        &result.final_reward,
+        &error_map_mps(truth, &result.final_posterior),
         &result.asv_path,
         &tracks,
         cfg.strategy.name(),
@@ -230,14 +218,17 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
             &format!("t = {:.0} min", d.t_s / 60.0),
         )?;
     }
+    let at_30 = match at(30.0) {
+        Some(r) => format!("RMSE {r:.3} m/s at 30 min, "),
+        None => "no RMSE at 30 min (the mission ended before), ".to_string(),
+    };
     println!(
-        "{}: {} updates, {} samples, {} drifters deployed, RMSE {:.3} m/s at 30 min, {:.3} m/s at the end ({:.0} min); {:.1} s wall; wrote {}",
+        "{}: {} updates, {} samples, {} drifters deployed, {at_30}{:.3} m/s at the end ({:.0} min); {:.1} s wall; wrote {}",
         cfg.strategy.name(),
         result.updates.len(),
         last.samples,
         last.drifters_deployed,
-        at(30.0),
-        last.rmse_mps,
+        last.rmse.vector_mps,
         result.end_s / 60.0,
         wall,
         dir.display()
@@ -253,15 +244,17 @@ fn write_metrics(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
         w,
         "t_s,rmse_mps,rmse_u_mps,rmse_v_mps,rmse_speed_mps,samples,gp_rows,drifters_deployed,drifters_active,asv_distance_m,decision,assimilate_s,reward_s,proposals_s,decision_s"
     )?;
+    // A stage that did not run at an update has an empty cell, not a zero.
+    let secs = |x: Option<f64>| x.map_or(String::new(), |s| format!("{s:.6}"));
     for u in &r.updates {
         writeln!(
             w,
-            "{:.1},{:.6},{:.6},{:.6},{:.6},{},{},{},{},{:.1},{},{:.6},{:.6},{:.6},{:.6}",
+            "{:.1},{:.6},{:.6},{:.6},{:.6},{},{},{},{},{:.1},{},{:.6},{},{},{}",
             u.t_s,
-            u.rmse_mps,
-            u.rmse_u_mps,
-            u.rmse_v_mps,
-            u.rmse_speed_mps,
+            u.rmse.vector_mps,
+            u.rmse.u_mps,
+            u.rmse.v_mps,
+            u.rmse.speed_mps,
             u.samples,
             u.rows,
             u.drifters_deployed,
@@ -269,9 +262,9 @@ fn write_metrics(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
             u.asv_distance_m,
             u.decision,
             u.wall.assimilate_s,
-            u.wall.reward_s,
-            u.wall.proposals_s,
-            u.wall.decision_s
+            secs(u.wall.reward_s),
+            secs(u.wall.proposals_s),
+            secs(u.wall.decision_s)
         )?;
     }
     w.flush()?;

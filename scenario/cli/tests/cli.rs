@@ -24,9 +24,17 @@ fn ok(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// A user error: exit code 1 (not a panic's 101 or an abort's signal) and a message
+/// containing `needle`.
 fn fails_with(out: &Output, needle: &str) {
-    assert!(!out.status.success(), "should have failed");
     let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "expected a clean failure, got {:?}: {err}",
+        out.status
+    );
+    assert!(!err.contains("panicked"), "{err}");
     assert!(err.contains(needle), "expected {needle:?} in: {err}");
 }
 
@@ -127,7 +135,7 @@ fn bad_input_is_a_clear_error() {
         &driftfleet(&["advect", "--seeds", "nowhere.csv"], dir.path()),
         "nowhere.csv",
     );
-    fails_with(&driftfleet(&["advect", "--dt=0"], dir.path()), "dt_s");
+    fails_with(&driftfleet(&["advect", "--dt=0"], dir.path()), "--dt 0 s: expected");
     fails_with(&driftfleet(&["field", "info", "x.nc"], dir.path()), "field import");
 }
 
@@ -212,7 +220,10 @@ fn mission_writes_metrics_summary_and_figures() {
         &driftfleet(&["mission", "--strategy", "zigzag"], dir.path()),
         "--strategy \"zigzag\"",
     );
-    fails_with(&driftfleet(&["mission", "--fn", "0", "--out", "x"], dir.path()), "f_n");
+    fails_with(
+        &driftfleet(&["mission", "--fn", "0", "--out", "x"], dir.path()),
+        "--fn 0: expected 1 to 15500",
+    );
 }
 
 #[test]
@@ -241,5 +252,119 @@ fn assimilate_takes_a_scalar_column() {
     fails_with(
         &driftfleet(&["assimilate", "--samples", "t.csv"], dir.path()),
         "t.csv, line 3: sample row 1: no scalar value",
+    );
+}
+
+#[test]
+fn sizes_and_counts_beyond_what_can_be_run_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A field CSV whose largest index would make an impossible grid (or wrap it).
+    std::fs::write(
+        d.join("huge.csv"),
+        "i,j,x_m,y_m,u_mps,v_mps\n0,0,2.5,2.5,0,0\n1,1,7.5,7.5,0,0\n18446744073709551615,1,2.5,7.5,0,0\n",
+    )
+    .unwrap();
+    fails_with(
+        &driftfleet(&["field", "info", "huge.csv"], d),
+        "huge.csv, line 4: cell (i=18446744073709551615, j=1) makes the grid",
+    );
+    std::fs::write(
+        d.join("tall.csv"),
+        "i,j,x_m,y_m,u_mps,v_mps\n0,0,2.5,2.5,0,0\n1,40000000,7.5,200000002.5,0,0\n",
+    )
+    .unwrap();
+    fails_with(&driftfleet(&["field", "info", "tall.csv"], d), "at most 16777216 cells");
+    fails_with(
+        &driftfleet(&["field", "info", "uniform:cols=100000000,rows=100000000"], d),
+        "at most 16777216 cells",
+    );
+    // Path lengths, drifter counts and durations the mission cannot use.
+    fails_with(
+        &driftfleet(&["mission", "--bn", "100000000000000", "--out", "m"], d),
+        "--bn 100000000000000: expected 1 to 15500",
+    );
+    fails_with(
+        &driftfleet(&["mission", "--fn", "1000000000000", "--out", "m"], d),
+        "--fn 1000000000000: expected 1 to 15500",
+    );
+    fails_with(
+        &driftfleet(&["mission", "--drifters", "1000000", "--out", "m"], d),
+        "--drifters 1000000: expected 0 to 720",
+    );
+    fails_with(
+        &driftfleet(&["mission", "--drifter-life", "100000000h", "--out", "m"], d),
+        "--drifter-life 360000000000 s: expected a duration from 0 to 7 days",
+    );
+    fails_with(
+        &driftfleet(&["mission", "--asv-time", "30d", "--out", "m"], d),
+        "--asv-time 2592000 s: expected a duration from 0 to 7 days",
+    );
+    fails_with(
+        &driftfleet(&["mission", "--noise-var=-1", "--out", "m"], d),
+        "--noise-var -1: expected a positive finite number",
+    );
+    // Trajectories too long to step or to store.
+    fails_with(
+        &driftfleet(&["advect", "--duration", "100000h", "--dt", "0.001"], d),
+        "--duration 360000000 s",
+    );
+    fails_with(
+        &driftfleet(&["advect", "--duration", "2000h", "--dt", "1"], d),
+        "trajectory points; at most 1e8",
+    );
+    assert!(
+        !d.join("m").join("metrics.csv").exists(),
+        "nothing written for a refused mission"
+    );
+}
+
+#[test]
+fn a_gp_failure_names_the_samples_file_and_row() {
+    let dir = tempfile::tempdir().unwrap();
+    // Four samples a tenth of a millimetre apart, with a vanishing noise variance.
+    std::fs::write(
+        dir.path().join("close.csv"),
+        "x_m,y_m,u_mps,v_mps\n300,200,0.1,0\n100,100,0.2,0.1\n100.0001,100,0.2,0.1\n100.0002,100,0.2,0.1\n100.0003,100,0.2,0.1\n",
+    )
+    .unwrap();
+    let out = driftfleet(
+        &[
+            "assimilate",
+            "--samples",
+            "close.csv",
+            "--exact",
+            "--noise-var",
+            "1e-30",
+        ],
+        dir.path(),
+    );
+    fails_with(&out, "close.csv, line ");
+    fails_with(&out, "is too close to earlier samples for the noise variance 1e-30");
+    let err = String::from_utf8_lossy(&out.stderr);
+    // The failing sample is one of the close ones (file lines 4–6), named by its line.
+    let line: usize = err
+        .split("line ")
+        .nth(1)
+        .unwrap()
+        .split(':')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((4..=6).contains(&line), "{err}");
+    assert!(err.contains(&format!("sample row {}", line - 2)), "{err}");
+    fails_with(
+        &driftfleet(
+            &[
+                "assimilate",
+                "--samples",
+                "close.csv",
+                "--fit-max-samples",
+                "100000000000",
+            ],
+            dir.path(),
+        ),
+        "--fit-max-samples 100000000000: expected 1 to 5000",
     );
 }

@@ -364,13 +364,15 @@ pub fn rmse_png(path: &Path, title: &str, series: &[(String, Vec<(f64, f64)>)]) 
 }
 
 /// A mission's final state, as in the paper's Figure 4: the ASV path with its sample
-/// points over the reward map, the true field, the estimated field, and the error map
-/// |V̂ − V| (m/s).
+/// points over the final reward map, the true field, the estimated field, and the error
+/// map `error_mps` (|V̂ − V|, m/s, computed by the caller).
+#[allow(clippy::too_many_arguments)]
 pub fn final_state_png(
     path: &Path,
     truth: &FlowField,
     estimate: &FlowField,
     reward: &[f64],
+    error_mps: &[f64],
     asv_path: &[Point],
     drifter_tracks: &[Vec<Point>],
     title: &str,
@@ -392,7 +394,7 @@ pub fn final_state_png(
         (&m, &b),
         truth,
         reward,
-        &format!("{title}: ASV path and reward map"),
+        &format!("{title}: ASV path over the final reward map"),
     )?;
     overlay_tracks(path, &m, truth, asv_path, drifter_tracks)?;
     // (b) true field, (c) estimate.
@@ -421,12 +423,9 @@ pub fn final_state_png(
     )?;
     colour_bar(path, &b, vmax, "speed (m/s)")?;
     // (d) error magnitude.
-    let err: Vec<f64> = (0..g.len())
-        .map(|k| (estimate.u_mps()[k] - truth.u_mps()[k]).hypot(estimate.v_mps()[k] - truth.v_mps()[k]))
-        .collect();
-    let emax = err.iter().copied().fold(1e-9, f64::max);
+    let emax = error_mps.iter().copied().filter(|e| e.is_finite()).fold(1e-9, f64::max);
     let (m, b) = panels[3].split_horizontally(panel_w + 110);
-    draw_scalar(path, &m, truth, &err, emax, "error |V̂ − V|")?;
+    draw_scalar(path, &m, truth, error_mps, emax, "error |V̂ − V|")?;
     colour_bar(path, &b, emax, "error (m/s)")?;
     root.present().map_err(|e| draw_err(path, e))
 }

@@ -99,8 +99,30 @@ pub fn read(path: &Path) -> Result<FlowField, FormatError> {
             "no cells: the file has a header and no rows",
         ));
     }
-    let cols = rows.iter().map(|r| r.i).max().unwrap_or(0) + 1;
-    let nrows = rows.iter().map(|r| r.j).max().unwrap_or(0) + 1;
+    // The largest indices set the grid's size: bound it before anything is allocated, so
+    // a stray huge index is an error naming its line, not an abort or a wrapped size.
+    let widest = rows.iter().max_by_key(|r| r.i).expect("rows is not empty");
+    let tallest = rows.iter().max_by_key(|r| r.j).expect("rows is not empty");
+    let size = widest
+        .i
+        .checked_add(1)
+        .zip(tallest.j.checked_add(1))
+        .filter(|&(c, r)| c.checked_mul(r).is_some_and(|n| n <= Grid::MAX_CELLS));
+    let Some((cols, nrows)) = size else {
+        let far = if widest.i >= tallest.j { widest } else { tallest };
+        return Err(FormatError::line(
+            path,
+            far.line,
+            format!(
+                "cell (i={}, j={}) makes the grid {} × {} cells; at most {} cells (e.g. 4096 × 4096) are supported",
+                far.i,
+                far.j,
+                widest.i as u128 + 1,
+                tallest.j as u128 + 1,
+                Grid::MAX_CELLS
+            ),
+        ));
+    };
     if cols < 2 || nrows < 2 {
         return Err(FormatError::content(
             path,
@@ -230,6 +252,14 @@ mod tests {
             ),
             ("i,j,x_m,y_m,u_mps,v_mps\n", "no cells"),
             ("i,j,x_m,y_m,u_mps,v_mps\n-1,0,2.5,2.5,0,0\n", "not a cell index"),
+            (
+                "i,j,x_m,y_m,u_mps,v_mps\n0,0,2.5,2.5,0,0\n18446744073709551615,1,2.5,7.5,0,0\n",
+                "line 3: cell (i=18446744073709551615, j=1) makes the grid 18446744073709551616 × 2 cells",
+            ),
+            (
+                "i,j,x_m,y_m,u_mps,v_mps\n0,0,2.5,2.5,0,0\n1,9000000,7.5,2.5,0,0\n",
+                "at most 16777216 cells",
+            ),
         ];
         for (text, needle) in cases {
             std::fs::write(&p, text).unwrap();

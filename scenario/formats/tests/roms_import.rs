@@ -1,6 +1,5 @@
 //! CF/ROMS netCDF import (feature `netcdf`): the embedded default set equals a fresh
 //! import of the real file, and every malformed input is a clear error.
-#![cfg(feature = "netcdf")]
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,59 @@
+//! Library errors about a setting, reported by the command-line flag that set it: the
+//! science crates name their settings (`f_n`, `noise_var`), the user typed `--fn`.
+
+use driftfleet_estimate::GpError;
+use driftfleet_mission::MissionError;
+use driftfleet_ocean::OceanError;
+
+/// The command-line flag of a setting the library names.
+fn flag(setting: &str) -> Option<&'static str> {
+    Some(match setting {
+        "f_n" => "--fn",
+        "b_n" => "--bn",
+        "drifters" => "--drifters",
+        "asv_time_s" => "--asv-time",
+        "drifter_life_s" => "--drifter-life",
+        "diffusivity_m2ps" => "--diffusivity",
+        "noise_var" => "--noise-var",
+        "bin_m" => "--fast-bin",
+        "kernel.variance" => "--kernel-variance",
+        "kernel.length_scale_m" => "--length-scale-cells",
+        "dt_s" => "--dt",
+        "duration_s" => "--duration",
+        _ => return None,
+    })
+}
+
+/// The setting an error is about: (name, value, expected).
+fn setting_of(e: &(dyn std::error::Error + 'static)) -> Option<(&'static str, String, String)> {
+    if let Some(e) = e.downcast_ref::<MissionError>() {
+        return match e {
+            MissionError::Config { name, value, expected } => Some((name, value.clone(), expected.clone())),
+            MissionError::Gp(e) => setting_of(e),
+            MissionError::Ocean(e) => setting_of(e),
+            _ => None,
+        };
+    }
+    if let Some(GpError::Config { name, value, expected }) = e.downcast_ref::<GpError>() {
+        return Some((name, value.to_string(), expected.to_string()));
+    }
+    if let Some(OceanError::Setting { name, value, expected }) = e.downcast_ref::<OceanError>() {
+        return Some((name, value.clone(), expected.to_string()));
+    }
+    None
+}
+
+/// `e`, with a setting the command line exposes reported as `--flag value: expected …`.
+pub fn by_flag<E: std::error::Error + Send + Sync + 'static>(e: E) -> anyhow::Error {
+    match setting_of(&e).and_then(|(name, value, expected)| Some((flag(name)?, name, value, expected))) {
+        Some((flag, name, value, expected)) => {
+            let unit = if name.ends_with("_s") && !value.contains(' ') {
+                " s"
+            } else {
+                ""
+            };
+            anyhow::anyhow!("{flag} {value}{unit}: expected {expected}")
+        }
+        None => e.into(),
+    }
+}
