@@ -567,6 +567,115 @@ mod tests {
         close(&merged.posterior(), &separate.posterior(), 1e-9);
     }
 
+    fn fast() -> GpConfig {
+        GpConfig {
+            mode: Mode::Fast { bin_m: 5.0 },
+            ..GpConfig::paper(5.0)
+        }
+    }
+
+    #[test]
+    fn fast_mode_with_one_sample_per_bin_is_exact() {
+        let (g, water) = small();
+        // One sample in each of 20 different 5 m bins, anywhere inside its bin.
+        let s: Vec<Sample> = (0..20)
+            .map(|k| {
+                let (i, j) = (k % 10, k / 10 * 3);
+                Sample::flow(
+                    5.0 * i as f64 + 0.7 + 0.2 * j as f64,
+                    5.0 * j as f64 + 4.1,
+                    0.03 * k as f64,
+                    -0.01,
+                )
+            })
+            .collect();
+        let mut f = Gp::new(g, water.clone(), fast()).unwrap();
+        f.add(&s).unwrap();
+        assert_eq!(f.rows(), 20);
+        let mut e = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        e.add(&s).unwrap();
+        close(&f.posterior(), &e.posterior(), 1e-12);
+    }
+
+    #[test]
+    fn fast_mode_merges_a_bins_samples_at_their_centroid_with_noise_over_n() {
+        let (g, water) = small();
+        // Three bins holding 1, 2 and 4 samples of a batch.
+        let groups: [&[(f64, f64, f64, f64)]; 3] = [
+            &[(12.0, 3.0, 0.2, 0.1)],
+            &[(21.0, 11.0, 0.3, 0.0), (24.0, 14.0, 0.1, 0.2)],
+            &[
+                (31.0, 31.0, 0.0, 0.0),
+                (34.5, 31.5, 0.4, -0.2),
+                (30.5, 34.0, 0.2, 0.1),
+                (33.0, 33.0, -0.1, 0.3),
+            ],
+        ];
+        let batch: Vec<Sample> = groups
+            .iter()
+            .flat_map(|g| g.iter().map(|&(x, y, u, v)| Sample::flow(x, y, u, v)))
+            .collect();
+        let mut f = Gp::new(g, water.clone(), fast()).unwrap();
+        f.add(&batch).unwrap();
+        assert_eq!((f.rows(), f.samples()), (3, 7));
+        // The same as a dense GP, written out here from the formulas, with one
+        // observation per bin at the centroid, of the mean value, with noise σn²/n.
+        let cfg = fast();
+        let rows: Vec<(Point, [f64; 2], f64)> = groups
+            .iter()
+            .map(|g| {
+                let n = g.len() as f64;
+                let mean = |f: fn(&(f64, f64, f64, f64)) -> f64| g.iter().map(f).sum::<f64>() / n;
+                (
+                    Point::new(mean(|s| s.0), mean(|s| s.1)),
+                    [mean(|s| s.2), mean(|s| s.3)],
+                    cfg.noise_var / n,
+                )
+            })
+            .collect();
+        let (s2, l) = (cfg.kernel.variance, cfg.kernel.length_scale_m);
+        let k = |a: Point, b: Point| s2 * (-((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)) / (2.0 * l * l)).exp();
+        let a = Mat::from_fn(3, 3, |r, c| {
+            k(rows[r].0, rows[c].0) + if r == c { rows[r].2 } else { 0.0 }
+        });
+        let chol = a.llt(Side::Lower).unwrap();
+        let y = Mat::from_fn(3, 2, |r, c| rows[r].1[c]);
+        let alpha = faer::linalg::solvers::Solve::solve(&chol, &y);
+        let p = f.posterior();
+        for c in (0..g.len()).filter(|&c| water[c]) {
+            let (i, j) = g.cell(c);
+            let at = g.cell_centre(i, j);
+            let kx = Mat::from_fn(3, 1, |r, _| k(rows[r].0, at));
+            let w = faer::linalg::solvers::Solve::solve(&chol, &kx);
+            let mean_u: f64 = (0..3).map(|r| kx[(r, 0)] * alpha[(r, 0)]).sum();
+            let var = s2 - (0..3).map(|r| kx[(r, 0)] * w[(r, 0)]).sum::<f64>();
+            assert!(
+                (p.mean_u[c] - mean_u).abs() < 1e-9,
+                "cell {c}: {} vs {mean_u}",
+                p.mean_u[c]
+            );
+            assert!(
+                (p.variance[c] - var).abs() < 1e-9,
+                "cell {c}: {} vs {var}",
+                p.variance[c]
+            );
+        }
+    }
+
+    #[test]
+    fn fast_mode_merges_within_a_batch_only() {
+        let (g, water) = small();
+        let s = [Sample::flow(11.0, 11.0, 0.2, 0.0), Sample::flow(13.0, 12.0, 0.4, 0.1)];
+        let mut one_by_one = Gp::new(g, water.clone(), fast()).unwrap();
+        for x in &s {
+            one_by_one.add(std::slice::from_ref(x)).unwrap();
+        }
+        assert_eq!(one_by_one.rows(), 2, "samples of different updates stay separate rows");
+        let mut e = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        e.add(&s).unwrap();
+        close(&one_by_one.posterior(), &e.posterior(), 1e-12);
+    }
+
     #[test]
     fn sample_mean_prior_shifts_far_cells_to_the_mean() {
         let g = Grid::new(40, 8, 5.0, Point::default()).unwrap();

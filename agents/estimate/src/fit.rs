@@ -151,14 +151,11 @@ mod tests {
         let pts: Vec<Point> = (0..400)
             .map(|_| Point::new(rng.random::<f64>() * 300.0, rng.random::<f64>() * 200.0))
             .collect();
-        let truth = SquaredExponential {
-            variance: 0.5,
-            length_scale_m: 15.0,
-        };
+        // The covariance from the formula, not from the code under test.
         let n = pts.len();
         let k = Mat::from_fn(n, n, |r, c| {
-            truth.of_distance2((pts[r].x_m - pts[c].x_m).powi(2) + (pts[r].y_m - pts[c].y_m).powi(2))
-                + if r == c { 0.01 } else { 0.0 }
+            let d2 = (pts[r].x_m - pts[c].x_m).powi(2) + (pts[r].y_m - pts[c].y_m).powi(2);
+            0.5 * (-d2 / (2.0 * 15.0 * 15.0)).exp() + if r == c { 0.01 } else { 0.0 }
         });
         let l = k.llt(Side::Lower).unwrap();
         let z = Mat::from_fn(n, 2, |_, _| -> f64 { StandardNormal.sample(&mut rng) });

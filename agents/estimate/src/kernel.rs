@@ -27,3 +27,32 @@ impl SquaredExponential {
         (-0.5 * d * d / (self.length_scale_m * self.length_scale_m)).exp()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_are_the_formula_worked_by_hand() {
+        let k = SquaredExponential {
+            variance: 0.5,
+            length_scale_m: 20.0,
+        };
+        // σ² exp(−d²/(2l²)) at d = 0, l, 2l: 0.5, 0.5·e^(−1/2), 0.5·e^(−2).
+        for (d, want) in [
+            (0.0, 0.5),
+            (20.0, 0.303_265_329_856_316_7),
+            (40.0, 0.067_667_641_618_306_35),
+        ] {
+            let got = k.of_distance2(d * d);
+            assert!((got - want).abs() < 1e-15, "K({d}) = {got}, by hand {want}");
+        }
+        // Separable: σ² f(dx) f(dy) = K(dx² + dy²).
+        for (dx, dy) in [(3.0, 4.0), (-12.5, 7.0), (0.0, 31.0)] {
+            let a = k.variance * k.axis_factor(dx) * k.axis_factor(dy);
+            let b = k.of_distance2(dx * dx + dy * dy);
+            assert!((a - b).abs() < 1e-15, "({dx}, {dy}): {a} vs {b}");
+        }
+        assert_eq!(SquaredExponential::paper(5.0).length_scale_m, 20.0);
+    }
+}

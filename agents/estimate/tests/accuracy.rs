@@ -8,8 +8,11 @@ use faer::linalg::solvers::Solve;
 
 type Values = (Vec<[f64; 2]>, Vec<f64>);
 
-fn d2(a: Point, b: Point) -> f64 {
-    (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)
+/// The kernel written out from its formula, σ² exp(−|a − b|² / (2 l²)), so the reference
+/// shares no code with the engine.
+fn kernel(cfg: &GpConfig, a: Point, b: Point) -> f64 {
+    let (s2, l) = (cfg.kernel.variance, cfg.kernel.length_scale_m);
+    s2 * (-((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)) / (2.0 * l * l)).exp()
 }
 
 /// Mean and variance at every water cell from one LU solve of (K + σn² I) X = [y, K_X*],
@@ -23,15 +26,14 @@ fn plain_dense(field: &FlowField, samples: &[Sample], cfg: &GpConfig) -> Values 
             g.cell_centre(i, j)
         })
         .collect();
-    let kern = cfg.kernel;
     let n = samples.len();
     let a = Mat::from_fn(n, n, |r, c| {
-        kern.of_distance2(d2(samples[r].p, samples[c].p)) + if r == c { cfg.noise_var } else { 0.0 }
+        kernel(cfg, samples[r].p, samples[c].p) + if r == c { cfg.noise_var } else { 0.0 }
     });
     let rhs = Mat::from_fn(n, 2 + cells.len(), |r, c| match c {
         0 => samples[r].u_mps,
         1 => samples[r].v_mps,
-        _ => kern.of_distance2(d2(samples[r].p, cells[c - 2])),
+        _ => kernel(cfg, samples[r].p, cells[c - 2]),
     });
     let x = a.partial_piv_lu().solve(&rhs);
     let mut mean = vec![[0.0; 2]; cells.len()];
@@ -39,13 +41,13 @@ fn plain_dense(field: &FlowField, samples: &[Sample], cfg: &GpConfig) -> Values 
     for (ci, c) in cells.iter().enumerate() {
         let (mut mu, mut mv, mut red) = (0.0, 0.0, 0.0);
         for r in 0..n {
-            let k = kern.of_distance2(d2(samples[r].p, *c));
+            let k = kernel(cfg, samples[r].p, *c);
             mu += k * x[(r, 0)];
             mv += k * x[(r, 1)];
             red += k * x[(r, 2 + ci)];
         }
         mean[ci] = [mu, mv];
-        var[ci] = kern.variance - red;
+        var[ci] = cfg.kernel.variance - red;
     }
     (mean, var)
 }

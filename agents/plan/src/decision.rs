@@ -142,14 +142,38 @@ mod tests {
 
     #[test]
     fn adapts_when_no_proposal_is_better_or_none_is_left() {
-        let (g, water, r) = setup();
+        let (g, water, _) = setup();
+        // Rich water near the start, poor water far away: a detour to a proposal worth
+        // nothing is clearly worse than the adaptive path, not merely equal to it.
+        let r: Vec<f64> = (0..g.len()).map(|k| if g.cell(k).0 < 10 { 1.0 } else { 0.1 }).collect();
         let vi = ValueIteration::new(g, &water, &r, ViParams::default());
-        // A proposal worth nothing: its path (a detour) cannot beat the adaptive one.
         let props = [proposal((25, 15), 0.0)];
         match decide(&vi, (0, 0), &props, 40, 15, 3) {
-            Decision::Adapt { path, .. } => assert_eq!(path.len(), 15),
+            Decision::Adapt {
+                path,
+                comparison_score,
+                best_proposal_score,
+            } => {
+                assert_eq!(path.len(), 15);
+                let detour = best_proposal_score.expect("the proposal is reachable");
+                assert!(comparison_score > detour + 10.0, "{comparison_score} vs {detour}");
+            }
             d => panic!("expected adapt, got {d:?}"),
         }
+        // A proposal worth the difference and a little more wins.
+        let Decision::Adapt {
+            comparison_score,
+            best_proposal_score: Some(detour),
+            ..
+        } = decide(&vi, (0, 0), &props, 40, 15, 3)
+        else {
+            unreachable!()
+        };
+        let worth = comparison_score - detour + 0.5;
+        assert!(matches!(
+            decide(&vi, (0, 0), &[proposal((25, 15), worth)], 40, 15, 3),
+            Decision::Deploy { .. }
+        ));
         let props = [proposal((25, 15), 500.0)];
         assert!(matches!(decide(&vi, (0, 0), &props, 40, 15, 0), Decision::Adapt { .. }));
         // Out of reach within B_n steps.
@@ -160,5 +184,21 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn an_exact_tie_keeps_sampling() {
+        // Uniform reward: any 40 unvisited cells score the same, so a proposal worth 0 ties
+        // with the adaptive path, and a tie does not justify a detour.
+        let (g, water, r) = setup();
+        let vi = ValueIteration::new(g, &water, &r, ViParams::default());
+        match decide(&vi, (0, 0), &[proposal((25, 15), 0.0)], 40, 15, 3) {
+            Decision::Adapt {
+                comparison_score,
+                best_proposal_score,
+                ..
+            } => assert_eq!(Some(comparison_score), best_proposal_score),
+            d => panic!("expected adapt on a tie, got {d:?}"),
+        }
     }
 }

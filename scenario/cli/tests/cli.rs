@@ -24,6 +24,16 @@ fn ok(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Width, height and the number of distinct colours of a PNG figure.
+fn figure(path: &Path) -> (u32, u32, usize) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let colours: std::collections::HashSet<&[u8]> = buf[..info.buffer_size()].chunks(3).collect();
+    (info.width, info.height, colours.len())
+}
+
 /// A user error: exit code 1 (not a panic's 101 or an abort's signal) and a message
 /// containing `needle`.
 fn fails_with(out: &Output, needle: &str) {
@@ -92,8 +102,14 @@ fn field_commands_show_list_and_describe() {
         &["field", "show", "jet", "--out", "figs/jet.png"],
         dir.path(),
     ));
-    let png = std::fs::read(dir.path().join("figs/jet.png")).unwrap();
-    assert_eq!(&png[1..4], b"PNG");
+    // A map with a colour scale, arrows and text: many colours, the field's aspect.
+    let (w, h, colours) = figure(&dir.path().join("figs/jet.png"));
+    assert_eq!(
+        (w, h),
+        (1150, 691),
+        "155 × 100 cells: a 900 × 581 map plus bar and margins"
+    );
+    assert!(colours > 100, "{colours} colours");
     ok(&driftfleet(
         &["field", "export", "eddies:count=3", "--out", "e.csv"],
         dir.path(),
@@ -116,7 +132,7 @@ fn field_commands_show_list_and_describe() {
         ],
         dir.path(),
     ));
-    assert!(dir.path().join("t.png").exists());
+    assert!(figure(&dir.path().join("t.png")).2 > 100);
 }
 
 #[test]
@@ -165,7 +181,7 @@ fn assimilate_writes_one_row_per_water_cell_and_names_bad_rows() {
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("i,j,x_m,y_m,u_mean,v_mean,variance"));
     assert_eq!(lines.count(), 15497);
-    assert!(dir.path().join("p.png").exists());
+    assert!(figure(&dir.path().join("p.png")).2 > 100, "mean and variance maps");
     std::fs::write(
         dir.path().join("bad.csv"),
         "x_m,y_m,u_mps,v_mps\n100,100,0.2,0.1\n767,17,0.1,0\n1e4,3,0,0\n",
@@ -200,22 +216,56 @@ fn mission_writes_metrics_summary_and_figures() {
         ],
         dir.path(),
     ));
+    let run = dir.path().join("run");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["strategy"], "adaptive-drifters");
+    let deployed = summary["drifters_deployed"].as_u64().unwrap();
+    assert!((1..=5).contains(&deployed), "{deployed} drifters deployed");
     assert!(
-        text.contains("adaptive-drifters:") && text.contains("drifters deployed"),
+        text.contains(&format!("adaptive-drifters: ")) && text.contains(&format!(", {deployed} drifters deployed")),
         "{text}"
     );
-    let run = dir.path().join("run");
-    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
-    assert!(metrics.starts_with("t_s,rmse_mps,"));
-    assert!(metrics.lines().count() > 3);
-    let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
+    // The mission ends when its last drifter does (about 45 min): no RMSE at 60 min.
     assert!(
-        summary.contains("\"strategy\": \"adaptive-drifters\"") && summary.contains("final_rmse_mps"),
+        summary["rmse_at_30_min_mps"].is_f64() && summary["rmse_at_60_min_mps"].is_null(),
         "{summary}"
     );
-    for f in ["final.png", "rmse.png"] {
-        assert_eq!(&std::fs::read(run.join(f)).unwrap()[1..4], b"PNG", "{f}");
+    let final_rmse = summary["final_rmse_mps"].as_f64().unwrap();
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = metrics.lines();
+    assert!(lines.next().unwrap().starts_with("t_s,rmse_mps,"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.len() > 3);
+    let last: f64 = rows.last().unwrap()[1].parse().unwrap();
+    assert!((last - final_rmse).abs() < 1e-6, "the last row is the final state");
+    // Each deploy decision left a decision-state figure (a detour cut short by the end of
+    // the ASV's time keeps its drifter); the final state and the RMSE curve too.
+    let deploys = rows.iter().filter(|r| r[10] == "deploy").count();
+    assert!(deploys as u64 >= deployed, "{deploys} deploy decisions");
+    assert!(!run.join(format!("decision_{deploys:02}.png")).exists());
+    for n in 0..deploys {
+        assert!(figure(&run.join(format!("decision_{n:02}.png"))).2 > 100);
     }
+    for f in ["final.png", "rmse.png"] {
+        assert!(figure(&run.join(f)).2 > 50, "{f}");
+    }
+    // A mission over before 30 minutes reports no RMSE for them.
+    let text = ok(&driftfleet(
+        &[
+            "mission",
+            "--strategy",
+            "adaptive",
+            "--asv-time",
+            "5min",
+            "--out",
+            "brief",
+        ],
+        dir.path(),
+    ));
+    assert!(text.contains("no RMSE at 30 min (the mission ended before)"), "{text}");
+    let brief = std::fs::read_to_string(dir.path().join("brief/summary.json")).unwrap();
+    assert!(brief.contains("\"rmse_at_30_min_mps\": null"), "{brief}");
     fails_with(
         &driftfleet(&["mission", "--strategy", "zigzag"], dir.path()),
         "--strategy \"zigzag\"",

@@ -543,24 +543,79 @@ pub fn decision_png(
 mod tests {
     use super::*;
 
+    /// Width, height and RGB pixels of a PNG.
+    fn decode(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+        let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        let px = buf[..info.buffer_size()]
+            .chunks(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        (info.width, info.height, px)
+    }
+
+    fn count(px: &[[u8; 3]], c: RGBColor) -> usize {
+        px.iter().filter(|p| **p == [c.0, c.1, c.2]).count()
+    }
+
     #[test]
-    fn field_figure_is_a_png_with_speed_colours_and_grey_land() {
-        let f = driftfleet_ocean::embedded::norkyst(0).unwrap();
+    fn field_figure_colours_cells_by_speed_and_land_grey() {
+        // 40 × 20 cells: the west half still water, the east half 0.3 m/s (the fastest,
+        // so the top of the scale), a 10 × 10 block of land in the east.
+        let g = Grid::new(40, 20, 5.0, Point::default()).unwrap();
+        let u: Vec<f64> = (0..g.len()).map(|k| if g.cell(k).0 < 20 { 0.0 } else { 0.3 }).collect();
+        let land: Vec<bool> = (0..g.len()).map(|k| g.cell(k).0 >= 30 && g.cell(k).1 < 10).collect();
+        let f = FlowField::all_water(g, u, vec![0.0; g.len()])
+            .unwrap()
+            .with_land(&land)
+            .unwrap();
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("f.png");
-        let track = [Point::new(100.0, 100.0), Point::new(200.0, 150.0)];
+        let track = [Point::new(20.0, 20.0), Point::new(150.0, 80.0)];
         field_png(
             &p,
             &f,
             &FieldPlot {
-                title: "norkyst:0".into(),
-                arrows_every: 0,
+                title: "test".into(),
+                arrows_every: 10,
                 tracks: vec![&track],
             },
         )
         .unwrap();
-        let bytes = std::fs::read(&p).unwrap();
-        assert_eq!(&bytes[1..4], b"PNG");
-        assert!(bytes.len() > 20_000, "{} bytes", bytes.len());
+        let (w, h, px) = decode(&p);
+        assert_eq!((w, h), (900 + 250, 450 + 110));
+        let still = count(&px, viridis(0.0)) as f64;
+        let fast = count(&px, viridis(1.0)) as f64;
+        let grey = count(&px, LAND) as f64;
+        // Areas: 400 still cells, 300 fast water cells (arrows and the track cover a
+        // few), 100 land cells.
+        assert!(still > 50_000.0, "{still} still pixels");
+        assert!((grey / still - 0.25).abs() < 0.03, "land/still = {}", grey / still);
+        assert!((0.6..0.78).contains(&(fast / still)), "fast/still = {}", fast / still);
+    }
+
+    #[test]
+    fn rmse_figure_draws_every_series_in_its_own_colour() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.png");
+        let series = vec![
+            ("a".to_string(), vec![(0.0, 0.5), (60.0, 0.3), (120.0, 0.2)]),
+            ("b".to_string(), vec![(0.0, 0.4), (60.0, 0.35), (120.0, 0.1)]),
+        ];
+        rmse_png(&p, "test", &series).unwrap();
+        let (w, h, px) = decode(&p);
+        assert_eq!((w, h), (1000, 650));
+        let series_colour = |n: usize| {
+            let c = Palette99::pick(n).to_rgba();
+            RGBColor(c.0, c.1, c.2)
+        };
+        for n in 0..2 {
+            let c = count(&px, series_colour(n));
+            assert!(c > 500, "series {n}: {c} pixels");
+        }
+        assert_eq!(count(&px, series_colour(2)), 0, "no third series");
     }
 }

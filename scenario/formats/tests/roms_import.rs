@@ -40,14 +40,29 @@ fn staggered_masks_combine_and_values_unpack_exactly() {
     // data/roms/README.md: u missing at (row 3, col 153), (3, 154); v at (3, 154), (4, 154).
     assert_eq!((s.u_invalid, s.v_invalid, s.land), (2, 2, 3));
     assert!(!s.field.is_water(153, 3) && !s.field.is_water(154, 4) && s.field.is_water(152, 3));
-    // value ÷ 1000 in f64, not int16 × 0.001f32.
-    let (pu, _, d) = s.packed.as_ref().unwrap();
-    assert_eq!(*d, 1000.0);
-    for (k, &p) in pu.iter().enumerate() {
-        if s.field.water()[k] {
-            assert_eq!(s.field.u_mps()[k], p as f64 / 1000.0);
+    // Against the file's own int16 values, read here straight from netCDF: every water
+    // cell is packed ÷ 1000 in f64, not packed × the float32 scale factor 0.001.
+    let file = netcdf::open(norkyst_file()).unwrap();
+    let mut float32_differs = 0;
+    for (name, field) in [("u", s.field.u_mps()), ("v", s.field.v_mps())] {
+        let var = file.variable(name).unwrap();
+        let raw: Vec<i16> = var.get_values::<i16, _>((0, 0, 100..200, 0..155)).unwrap();
+        assert_eq!(raw.len(), field.len());
+        for (k, &p) in raw.iter().enumerate() {
+            if s.field.water()[k] {
+                assert_eq!(field[k], p as f64 / 1000.0, "{name} at {k}");
+                float32_differs += usize::from(field[k] != (p as f32 * 0.001f32) as f64);
+            } else {
+                assert_eq!(field[k], 0.0, "{name} at land cell {k}");
+            }
         }
     }
+    assert!(
+        float32_differs > 10_000,
+        "float32 unpacking would differ ({float32_differs} values)"
+    );
+    let (_, _, d) = s.packed.as_ref().unwrap();
+    assert_eq!(*d, 1000.0);
 }
 
 fn write_file(path: &Path, build: impl FnOnce(&mut netcdf::FileMut)) {
