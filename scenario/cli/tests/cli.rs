@@ -223,7 +223,7 @@ fn mission_writes_metrics_summary_and_figures() {
     let deployed = summary["drifters_deployed"].as_u64().unwrap();
     assert!((1..=5).contains(&deployed), "{deployed} drifters deployed");
     assert!(
-        text.contains(&format!("adaptive-drifters: ")) && text.contains(&format!(", {deployed} drifters deployed")),
+        text.contains("adaptive-drifters: ") && text.contains(&format!(", {deployed} drifters deployed")),
         "{text}"
     );
     // The mission ends when its last drifter does (about 45 min): no RMSE at 60 min.
