@@ -116,50 +116,153 @@ impl ValueIteration {
         if best == f64::NEG_INFINITY { 0.0 } else { best }
     }
 
-    /// Jacobi sweeps written as array passes the compiler vectorises: Q = R + γV (−∞ at
-    /// blocked cells), H = the max of each cell and its left and right neighbours, then
-    /// V'(p) = max(H above, H below, Q left, Q right): the max over the 8 neighbours.
+    /// Jacobi sweeps until the largest change is below `tol`, from the best-2-cycle lower
+    /// bound. On x86-64 machines with AVX2 the same code is compiled for it (the
+    /// operations are exact IEEE max, add and multiply, so both paths give identical
+    /// values).
     fn solve_cold(&mut self) {
-        let w = self.pw;
-        let len = self.value.len();
-        let gamma = self.params.gamma;
-        let mut q = vec![f64::NEG_INFINITY; len];
-        let mut h = vec![f64::NEG_INFINITY; len];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { self.solve_cold_avx2() };
+            return;
+        }
+        self.solve_cold_body();
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn solve_cold_avx2(&mut self) {
+        self.solve_cold_body();
+    }
+
+    #[inline(always)]
+    fn solve_cold_body(&mut self) {
+        self.start_from_best_cycle();
         let mut sweeps = 0;
         loop {
-            for ((q, (&r, &v)), &open) in q.iter_mut().zip(self.reward.iter().zip(&self.value)).zip(&self.open) {
-                *q = if open { r + gamma * v } else { f64::NEG_INFINITY };
-            }
-            for ((h, a), (b, c)) in h[1..len - 1]
-                .iter_mut()
-                .zip(&q[..len - 2])
-                .zip(q[1..len - 1].iter().zip(&q[2..]))
-            {
-                *h = fmax(fmax(*a, *b), *c);
-            }
-            let mut delta = 0.0f64;
-            let inner = w + 1..len - w - 1;
-            let (up, down) = (&h[1..len - 2 * w - 1], &h[2 * w + 1..len - 1]);
-            let (left, right) = (&q[w..len - w - 2], &q[w + 2..len - w]);
-            for ((((v, open), (&u, &d)), (&l, &r)), _) in self.value[inner.clone()]
-                .iter_mut()
-                .zip(&self.open[inner.clone()])
-                .zip(up.iter().zip(down))
-                .zip(left.iter().zip(right))
-                .zip(inner)
-            {
-                let best = fmax(fmax(u, d), fmax(l, r));
-                // Blocked, or no open neighbour: the cell earns nothing.
-                let new = if *open && best > f64::NEG_INFINITY { best } else { 0.0 };
-                delta = fmax(delta, (new - *v).abs());
-                *v = new;
-            }
+            let delta = self.sweep();
             sweeps += 1;
             if delta < self.params.tol || sweeps > 100_000 {
                 break;
             }
         }
         self.last_sweeps = sweeps;
+    }
+
+    /// V₀(s) = max over open neighbours s' of (R(s') + γR(s)) / (1 − γ²), the value of
+    /// shuttling between s and its best neighbour for ever: a policy's value, so a lower
+    /// bound on V* with V₀ ≤ T V₀, and close to V* wherever the best cycle is local (all of
+    /// an unexplored region). Starting there saves the sweeps that would build it up from 0.
+    #[inline(always)]
+    fn start_from_best_cycle(&mut self) {
+        let w = self.pw;
+        let len = self.value.len();
+        let g = self.params.gamma;
+        let scale = 1.0 / (1.0 - g * g);
+        let r: Vec<f64> = self
+            .reward
+            .iter()
+            .zip(&self.open)
+            .map(|(&r, &o)| if o { r } else { f64::NEG_INFINITY })
+            .collect();
+        let mut h = vec![f64::NEG_INFINITY; len];
+        for ((h, a), (b, c)) in h[1..len - 1]
+            .iter_mut()
+            .zip(&r[..len - 2])
+            .zip(r[1..len - 1].iter().zip(&r[2..]))
+        {
+            *h = fmax(fmax(*a, *b), *c);
+        }
+        let inner = w + 1..len - w - 1;
+        let (up, down) = (&h[1..len - 2 * w - 1], &h[2 * w + 1..len - 1]);
+        let (left, right) = (&r[w..len - w - 2], &r[w + 2..len - w]);
+        for (((v, (&open, &own)), (&u, &d)), (&l, &rt)) in self.value[inner.clone()]
+            .iter_mut()
+            .zip(self.open[inner.clone()].iter().zip(&self.reward[inner]))
+            .zip(up.iter().zip(down))
+            .zip(left.iter().zip(right))
+        {
+            let best = fmax(fmax(u, d), fmax(l, rt));
+            *v = if open && best > f64::NEG_INFINITY {
+                (best + g * own) * scale
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// One Jacobi sweep, V'(s) = max over open neighbours s' of R(s') + γV(s'), row by row
+    /// with rolling three-row buffers so the sweep reads R and V once from memory: Q = R +
+    /// γV (−∞ at blocked cells) for the rows above, at and below; H = the max of each Q
+    /// and its left and right neighbours; V' = max(H above, H below, Q left, Q right).
+    /// The buffers hold values from before the sweep, so it is exactly Jacobi. Returns the
+    /// largest change.
+    #[inline(always)]
+    fn sweep(&mut self) -> f64 {
+        let w = self.pw;
+        let rows = self.value.len() / w;
+        let gamma = self.params.gamma;
+        let q_of = |reward: &[f64], value: &[f64], open: &[bool], q: &mut [f64]| {
+            for ((q, (&r, &v)), &o) in q.iter_mut().zip(reward.iter().zip(value)).zip(open) {
+                *q = if o { r + gamma * v } else { f64::NEG_INFINITY };
+            }
+        };
+        let h_of = |q: &[f64], h: &mut [f64]| {
+            for ((h, a), (b, c)) in h[1..w - 1]
+                .iter_mut()
+                .zip(&q[..w - 2])
+                .zip(q[1..w - 1].iter().zip(&q[2..]))
+            {
+                *h = fmax(fmax(*a, *b), *c);
+            }
+        };
+        let blocked = vec![f64::NEG_INFINITY; w];
+        // Row 0 is border: Q and H there are −∞.
+        let mut h_up = blocked.clone();
+        let mut q_here = blocked.clone();
+        let mut q_down = blocked.clone();
+        let mut h_down = blocked.clone();
+        q_of(
+            &self.reward[w..2 * w],
+            &self.value[w..2 * w],
+            &self.open[w..2 * w],
+            &mut q_here,
+        );
+        let mut delta = 0.0f64;
+        for row in 1..rows - 1 {
+            let below = (row + 1) * w..(row + 2) * w;
+            if row + 1 < rows - 1 {
+                q_of(
+                    &self.reward[below.clone()],
+                    &self.value[below.clone()],
+                    &self.open[below],
+                    &mut q_down,
+                );
+                h_of(&q_down, &mut h_down);
+            } else {
+                q_down.copy_from_slice(&blocked);
+                h_down.copy_from_slice(&blocked);
+            }
+            let at = row * w + 1..(row + 1) * w - 1;
+            for ((((v, &open), (&u, &d)), (&l, &r)), _) in self.value[at.clone()]
+                .iter_mut()
+                .zip(&self.open[at.clone()])
+                .zip(h_up[1..w - 1].iter().zip(&h_down[1..w - 1]))
+                .zip(q_here[..w - 2].iter().zip(&q_here[2..]))
+                .zip(at)
+            {
+                let best = fmax(fmax(u, d), fmax(l, r));
+                // Blocked, or no open neighbour: the cell earns nothing.
+                let new = if open && best > f64::NEG_INFINITY { best } else { 0.0 };
+                delta = fmax(delta, (new - *v).abs());
+                *v = new;
+            }
+            // Move down a row: this row's Q (from its old values) gives H above.
+            h_of(&q_here, &mut h_up);
+            std::mem::swap(&mut q_here, &mut q_down);
+        }
+        delta
     }
 
     pub fn grid(&self) -> &Grid {
@@ -310,6 +413,78 @@ mod tests {
             let c = g.cell(k);
             let b = brute(&g, &water, &r, c, 12, 0.5);
             assert!((vi.value(c) - b).abs() < 1e-3, "{c:?}: vi {} brute {b}", vi.value(c));
+        }
+    }
+
+    /// Plain Jacobi from V = 0 over the unpadded grid, iterated far below the solver's
+    /// tolerance: the reference fixed point.
+    fn plain_jacobi(g: &Grid, water: &[bool], r: &[f64], gamma: f64) -> Vec<f64> {
+        let mut v = vec![0.0; g.len()];
+        loop {
+            let mut next = vec![0.0; g.len()];
+            let mut delta = 0.0f64;
+            for k in (0..g.len()).filter(|&k| water[k]) {
+                let (i, j) = g.cell(k);
+                let best = g
+                    .neighbours8(i, j)
+                    .map(|(a, b)| g.index(a, b))
+                    .filter(|&n| water[n])
+                    .map(|n| r[n] + gamma * v[n])
+                    .fold(f64::NEG_INFINITY, f64::max);
+                next[k] = if best.is_finite() { best } else { 0.0 };
+                delta = delta.max((next[k] - v[k]).abs());
+            }
+            v = next;
+            if delta < 1e-13 {
+                return v;
+            }
+        }
+    }
+
+    #[test]
+    fn cold_solves_reach_plain_jacobis_fixed_point_within_the_bound() {
+        let g = Grid::new(30, 20, 5.0, Point::default()).unwrap();
+        let water: Vec<bool> = (0..g.len()).map(|k| k % 23 != 4 && g.cell(k) != (7, 7)).collect();
+        for (name, r) in [
+            (
+                "noise",
+                (0..g.len())
+                    .map(|k| ((k * 2_654_435_761usize) % 1000) as f64 / 1000.0)
+                    .collect::<Vec<f64>>(),
+            ),
+            (
+                "signed",
+                (0..g.len())
+                    .map(|k| ((k * 40_503usize) % 997) as f64 / 498.0 - 1.2)
+                    .collect(),
+            ),
+            (
+                "smooth",
+                (0..g.len()).map(|k| (g.cell(k).0 as f64 / 30.0).powi(2)).collect(),
+            ),
+        ] {
+            let p = ViParams::default();
+            let vi = ValueIteration::new(g, &water, &r, p);
+            let reference = plain_jacobi(&g, &water, &r, p.gamma);
+            for k in (0..g.len()).filter(|&k| water[k]) {
+                let c = g.cell(k);
+                assert!(
+                    (vi.value(c) - reference[k]).abs() <= p.error_bound(),
+                    "{name} {c:?}: {} vs {}",
+                    vi.value(c),
+                    reference[k]
+                );
+            }
+            // The portable build of the solver gives the same values bit for bit.
+            let mut portable = vi.clone();
+            portable.solve_cold_body();
+            for k in 0..g.len() {
+                assert_eq!(
+                    vi.value(g.cell(k)).to_bits(),
+                    portable.value(g.cell(k)).to_bits(),
+                    "{name} {k}"
+                );
+            }
         }
     }
 
