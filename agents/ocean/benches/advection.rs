@@ -3,7 +3,8 @@
 //!
 //! Run: `cargo bench -p driftfleet-ocean --bench advection`
 //! Each case runs the fast path (`advect_batch_into`, every step's point handed to a sink
-//! that keeps only the last one) several times and reports the best and median run.
+//! that keeps only the last one) several times and reports the best and median run; the
+//! rate is particle-steps per second of the median run (the figure targets are set on).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -42,8 +43,8 @@ fn main() {
         rayon::current_num_threads()
     );
     println!(
-        "{:<8} {:>10} {:>14} {:>14} {:>22}",
-        "scheme", "particles", "best (ms)", "median (ms)", "particle-steps/s (best)"
+        "{:<8} {:>10} {:>14} {:>14} {:>24}",
+        "scheme", "particles", "best (ms)", "median (ms)", "particle-steps/s (median)"
     );
     for scheme in [Scheme::Rk4, Scheme::Euler] {
         for n in [10usize, 10_000] {
@@ -68,12 +69,12 @@ fn main() {
             times.sort_by(f64::total_cmp);
             let (best, median) = (times[0], times[times.len() / 2]);
             println!(
-                "{:<8} {:>10} {:>14.2} {:>14.2} {:>22.3e}   ({} particle-steps; particles that leave the domain stop early)",
+                "{:<8} {:>10} {:>14.2} {:>14.2} {:>24.3e}   ({} particle-steps; particles that leave the domain stop early)",
                 scheme.name(),
                 n,
                 best * 1e3,
                 median * 1e3,
-                steps as f64 / best,
+                steps as f64 / median,
                 steps
             );
         }

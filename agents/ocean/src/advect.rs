@@ -280,11 +280,16 @@ impl Iterator for Track<'_> {
     }
 }
 
-/// The point written at step `k` and whether the trajectory ends there. The one place
-/// the stop rules live, for `Track` and for batches alike.
+/// The point written at step `k` and whether the trajectory ends there.
 #[inline(always)]
 fn judge(field: &FlowField, p: Point, k: u32, steps: u32, dt_s: f64) -> (TrackPoint, Option<TrackEnd>) {
-    let status = field.status(p);
+    judged(field.status(p), p, k, steps, dt_s)
+}
+
+/// [`judge`] for a point whose status is known. The one place the stop rules live, for
+/// `Track` and for batches alike.
+#[inline(always)]
+fn judged(status: PointStatus, p: Point, k: u32, steps: u32, dt_s: f64) -> (TrackPoint, Option<TrackEnd>) {
     let end = match status {
         PointStatus::Outside => Some(TrackEnd::LeftDomain),
         PointStatus::Land => Some(TrackEnd::Stranded),
@@ -343,114 +348,167 @@ where
     S::Output: Send,
     F: Fn(usize) -> S + Sync,
 {
-    // Small batches are split evenly over the threads rather than filling lanes.
-    let per_chunk = seeds.len().div_ceil(rayon::current_num_threads()).clamp(1, LANES);
+    // Small batches are split evenly over the threads rather than filling lanes; large
+    // ones in blocks of several lanes' worth, each block refilling a lane with its next
+    // seed when a particle ends, and enough blocks per thread to even out the work.
+    let threads = rayon::current_num_threads();
+    let per_chunk = if seeds.len() <= threads * LANES {
+        seeds.len().div_ceil(threads).clamp(1, LANES)
+    } else {
+        seeds.len().div_ceil(threads * 16).max(LANES)
+    };
     let chunks: Vec<Vec<S::Output>> = seeds
         .par_chunks(per_chunk)
         .enumerate()
         .map(|(c, chunk)| {
             let sinks = (0..chunk.len()).map(|l| make_sink(c * per_chunk + l)).collect();
-            match cfg.scheme {
-                Scheme::Euler => run_lanes(field, cfg, chunk, sinks, euler_lanes),
-                Scheme::Midpoint => run_lanes(field, cfg, chunk, sinks, midpoint_lanes),
-                Scheme::OpenDriftRk4 => run_lanes(field, cfg, chunk, sinks, rk4_lanes::<false>),
-                Scheme::Rk4 => run_lanes(field, cfg, chunk, sinks, rk4_lanes::<true>),
-            }
+            run_scheme(field, cfg, chunk, sinks)
         })
         .collect();
     chunks.into_iter().flatten().collect()
 }
 
 type Lanes = [Point; LANES];
+type Velocities = [[f64; 2]; LANES];
 
 #[inline(always)]
-fn velocities(field: &FlowField, p: &Lanes) -> [[f64; 2]; LANES] {
+fn velocities(field: &FlowField, p: &Lanes) -> Velocities {
     std::array::from_fn(|l| field.velocity(p[l]))
 }
 
 #[inline(always)]
-fn offset(p: &Lanes, k: &[[f64; 2]; LANES], h: f64) -> Lanes {
+fn offset(p: &Lanes, k: &Velocities, h: f64) -> Lanes {
     std::array::from_fn(|l| Point::new(p[l].x_m + h * k[l][0], p[l].y_m + h * k[l][1]))
 }
 
-#[inline(always)]
-fn euler_lanes(field: &FlowField, p: &Lanes, dt: f64) -> Lanes {
-    offset(p, &velocities(field, p), dt)
+/// One step of all lanes from their positions `p` and the velocities `k1` there (the
+/// loop has them already, from judging `p`). A trait on zero-sized types rather than a
+/// function value, so the step is inlined into the loop.
+trait LaneStep {
+    fn step(field: &FlowField, p: &Lanes, k1: &Velocities, dt: f64) -> Lanes;
 }
 
-#[inline(always)]
-fn midpoint_lanes(field: &FlowField, p: &Lanes, dt: f64) -> Lanes {
-    let k1 = velocities(field, p);
-    offset(p, &velocities(field, &offset(p, &k1, 0.5 * dt)), dt)
+struct EulerLanes;
+struct MidpointLanes;
+/// Classic RK4 when `CLASSIC`, else OpenDrift's variant (k4 at a half step).
+struct Rk4Lanes<const CLASSIC: bool>;
+
+impl LaneStep for EulerLanes {
+    #[inline(always)]
+    fn step(_: &FlowField, p: &Lanes, k1: &Velocities, dt: f64) -> Lanes {
+        offset(p, k1, dt)
+    }
 }
 
-/// Classic RK4 when `CLASSIC`, else OpenDrift's variant (k4 at a half step), with the
-/// same arithmetic as [`Scheme::step`].
-#[inline(always)]
-fn rk4_lanes<const CLASSIC: bool>(field: &FlowField, p: &Lanes, dt: f64) -> Lanes {
-    let h = 0.5 * dt;
-    let k1 = velocities(field, p);
-    let k2 = velocities(field, &offset(p, &k1, h));
-    let k3 = velocities(field, &offset(p, &k2, h));
-    let k4 = velocities(field, &offset(p, &k3, if CLASSIC { dt } else { h }));
-    let s = dt / 6.0;
-    std::array::from_fn(|l| {
-        Point::new(
-            p[l].x_m + s * (k1[l][0] + 2.0 * k2[l][0] + 2.0 * k3[l][0] + k4[l][0]),
-            p[l].y_m + s * (k1[l][1] + 2.0 * k2[l][1] + 2.0 * k3[l][1] + k4[l][1]),
-        )
-    })
+impl LaneStep for MidpointLanes {
+    #[inline(always)]
+    fn step(field: &FlowField, p: &Lanes, k1: &Velocities, dt: f64) -> Lanes {
+        offset(p, &velocities(field, &offset(p, k1, 0.5 * dt)), dt)
+    }
 }
 
-fn run_lanes<S: TrackSink>(
+/// The same arithmetic as [`Scheme::step`].
+impl<const CLASSIC: bool> LaneStep for Rk4Lanes<CLASSIC> {
+    #[inline(always)]
+    fn step(field: &FlowField, p: &Lanes, k1: &Velocities, dt: f64) -> Lanes {
+        let h = 0.5 * dt;
+        let k2 = velocities(field, &offset(p, k1, h));
+        let k3 = velocities(field, &offset(p, &k2, h));
+        let k4 = velocities(field, &offset(p, &k3, if CLASSIC { dt } else { h }));
+        let s = dt / 6.0;
+        std::array::from_fn(|l| {
+            Point::new(
+                p[l].x_m + s * (k1[l][0] + 2.0 * k2[l][0] + 2.0 * k3[l][0] + k4[l][0]),
+                p[l].y_m + s * (k1[l][1] + 2.0 * k2[l][1] + 2.0 * k3[l][1] + k4[l][1]),
+            )
+        })
+    }
+}
+
+/// [`run_lanes`] with the scheme's step.
+#[inline(always)]
+fn run_scheme<S: TrackSink>(field: &FlowField, cfg: Advection, seeds: &[Point], sinks: Vec<S>) -> Vec<S::Output> {
+    match cfg.scheme {
+        Scheme::Euler => run_lanes::<S, EulerLanes>(field, cfg, seeds, sinks),
+        Scheme::Midpoint => run_lanes::<S, MidpointLanes>(field, cfg, seeds, sinks),
+        Scheme::OpenDriftRk4 => run_lanes::<S, Rk4Lanes<false>>(field, cfg, seeds, sinks),
+        Scheme::Rk4 => run_lanes::<S, Rk4Lanes<true>>(field, cfg, seeds, sinks),
+    }
+}
+
+/// Advects `seeds` through up to [`LANES`] lanes: each lane holds one particle, and when
+/// it ends the lane takes the next seed, so lanes do not idle while one long-lived
+/// particle finishes.
+#[inline(always)]
+fn run_lanes<S: TrackSink, St: LaneStep>(
     field: &FlowField,
     cfg: Advection,
     seeds: &[Point],
     sinks: Vec<S>,
-    step: impl Fn(&FlowField, &Lanes, f64) -> Lanes,
 ) -> Vec<S::Output> {
     let steps = cfg.steps();
     let mut sinks: Vec<Option<S>> = sinks.into_iter().map(Some).collect();
     let mut outputs: Vec<Option<S::Output>> = (0..seeds.len()).map(|_| None).collect();
-    // Unused lanes start outside every domain and stay dead.
+    // Empty lanes sit outside every domain (NaN) and are never judged.
     let mut p: Lanes = [Point::new(f64::NAN, f64::NAN); LANES];
-    let mut alive = [false; LANES];
-    let mut finish = |l: usize, end: TrackEnd, sinks: &mut Vec<Option<S>>| {
-        if let Some(sink) = sinks[l].take() {
-            outputs[l] = Some(sink.finish(end));
-        }
-    };
-    for (l, &s) in seeds.iter().enumerate() {
-        p[l] = s;
-        let (point, end) = judge(field, s, 0, steps, cfg.dt_s);
-        if let Some(sink) = sinks[l].as_mut() {
+    let mut k1: Velocities = [[0.0; 2]; LANES];
+    // Per lane: the seed it carries and that particle's step.
+    let mut carries: [Option<usize>; LANES] = [None; LANES];
+    let mut step = [0u32; LANES];
+    let mut next_seed = 0;
+    // Judges lane l's particle at p[l] and its current step, keeping the velocity there for
+    // the next step's first stage. Returns whether the particle goes on.
+    let mut judge_lane = |l: usize, p: Point, k: u32, seed: usize, k1: &mut Velocities| -> bool {
+        let (v, status) = field.velocity_and_status(p);
+        k1[l] = v;
+        let (point, end) = judged(status, p, k, steps, cfg.dt_s);
+        if let Some(sink) = sinks[seed].as_mut() {
             sink.point(point);
         }
         match end {
-            Some(e) => finish(l, e, &mut sinks),
-            None => alive[l] = true,
+            Some(e) => {
+                if let Some(sink) = sinks[seed].take() {
+                    outputs[seed] = Some(sink.finish(e));
+                }
+                false
+            }
+            None => true,
+        }
+    };
+    loop {
+        // Fill empty lanes with the next seeds (a seed may end at its start).
+        for l in 0..LANES {
+            while carries[l].is_none() && next_seed < seeds.len() {
+                let seed = next_seed;
+                next_seed += 1;
+                p[l] = seeds[seed];
+                step[l] = 0;
+                if judge_lane(l, p[l], 0, seed, &mut k1) {
+                    carries[l] = Some(seed);
+                }
+            }
+            if carries[l].is_none() {
+                p[l] = Point::new(f64::NAN, f64::NAN);
+            }
+        }
+        if carries.iter().all(Option::is_none) {
+            break;
+        }
+        let next = St::step(field, &p, &k1, cfg.dt_s);
+        for l in 0..LANES {
+            if let Some(seed) = carries[l] {
+                p[l] = next[l];
+                step[l] += 1;
+                if !judge_lane(l, p[l], step[l], seed, &mut k1) {
+                    carries[l] = None;
+                }
+            }
         }
     }
-    let mut k = 0;
-    while alive.iter().any(|&a| a) {
-        k += 1;
-        let next = step(field, &p, cfg.dt_s);
-        for l in 0..seeds.len() {
-            if !alive[l] {
-                continue;
-            }
-            p[l] = next[l];
-            let (point, end) = judge(field, p[l], k, steps, cfg.dt_s);
-            if let Some(sink) = sinks[l].as_mut() {
-                sink.point(point);
-            }
-            if let Some(e) = end {
-                alive[l] = false;
-                finish(l, e, &mut sinks);
-            }
-        }
-    }
-    outputs.into_iter().map(|o| o.expect("every lane finishes")).collect()
+    outputs
+        .into_iter()
+        .map(|o| o.expect("every particle finishes"))
+        .collect()
 }
 
 #[cfg(test)]
@@ -522,13 +580,17 @@ mod tests {
             .unwrap()
             .with_land(&land)
             .unwrap();
-        let seeds: Vec<Point> = (0..37)
-            .map(|k| Point::new(10.0 + 19.0 * k as f64, 30.0 + 12.0 * (k % 9) as f64))
-            .chain([Point::new(502.5, 252.5), Point::new(-1.0, 3.0)])
+        // Enough seeds that lanes are refilled as particles end, in any thread count.
+        let mut seeds: Vec<Point> = (0..300)
+            .map(|k| Point::new(10.0 + 2.5 * k as f64, 30.0 + 12.0 * (k % 37) as f64))
             .collect();
+        seeds.insert(3, Point::new(502.5, 252.5));
+        seeds.insert(50, Point::new(-1.0, 3.0));
+        let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         for scheme in Scheme::ALL {
             let cfg = Advection::new(scheme, 5.0, 3000.0).unwrap();
             let batch = advect_batch(&f, &seeds, cfg);
+            assert_eq!(batch, one_thread.install(|| advect_batch(&f, &seeds, cfg)));
             let mut ends = std::collections::HashSet::new();
             for (s, t) in seeds.iter().zip(&batch) {
                 assert_eq!(

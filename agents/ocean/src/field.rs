@@ -36,6 +36,8 @@ pub struct FlowField {
     /// `[c0u, c0v, c1u, c1v, c2u, c2v, c3u, c3v]` with value = c0 + c1·tx + (c2 + c3·tx)·ty:
     /// one 64-byte line per evaluation instead of four corner loads and weights.
     quads: Vec<[f64; 8]>,
+    /// Per interval: whether all four of its corner cells are water.
+    quad_water: Vec<bool>,
     // Interpolation constants, precomputed because `velocity` is the hot loop of every
     // trajectory.
     inv_cell: f64,
@@ -84,6 +86,7 @@ impl FlowField {
             water,
             land_fill: LandFill::Zero,
             quads: Vec::new(),
+            quad_water: Vec::new(),
             inv_cell: 1.0 / grid.cell_size_m,
             any_land: false,
             x0_m: grid.origin.x_m + half,
@@ -139,6 +142,7 @@ impl FlowField {
         }
         let g = self.grid;
         self.quads = Vec::with_capacity((g.cols - 1) * (g.rows - 1));
+        self.quad_water = Vec::with_capacity((g.cols - 1) * (g.rows - 1));
         for j in 0..g.rows - 1 {
             for i in 0..g.cols - 1 {
                 let (k00, k10, k01, k11) = (
@@ -152,6 +156,8 @@ impl FlowField {
                     [a, b - a, c - a, d - b - c + a]
                 };
                 let (cu, cv) = (coeffs(&u), coeffs(&v));
+                let w = &self.water;
+                self.quad_water.push(w[k00] && w[k10] && w[k01] && w[k11]);
                 self.quads
                     .push([cu[0], cv[0], cu[1], cv[1], cu[2], cv[2], cu[3], cv[3]]);
             }
@@ -242,9 +248,35 @@ impl FlowField {
         if !((fx >= 0.0) & (fx <= self.max_fx) & (fy >= 0.0) & (fy <= self.max_fy)) {
             return [0.0, 0.0];
         }
+        self.bilinear(fx, fy).0
+    }
+
+    /// [`FlowField::velocity`] and [`FlowField::status`] at `p` from one lookup: a point in
+    /// an interval whose four corner cells are all water is in water, since its cell is one
+    /// of those corners. The batch advection path judges each new point this way with the
+    /// lookup the next step's first stage needs anyway. Identical results to the two calls.
+    #[inline(always)]
+    pub(crate) fn velocity_and_status(&self, p: Point) -> ([f64; 2], PointStatus) {
+        let fx = (p.x_m - self.x0_m) * self.inv_cell;
+        let fy = (p.y_m - self.y0_m) * self.inv_cell;
+        if !((fx >= 0.0) & (fx <= self.max_fx) & (fy >= 0.0) & (fy <= self.max_fy)) {
+            return ([0.0, 0.0], PointStatus::Outside);
+        }
+        let (vel, k) = self.bilinear(fx, fy);
+        // SAFETY: k < quads.len() = quad_water.len() (see `bilinear`).
+        if !self.any_land || unsafe { *self.quad_water.get_unchecked(k) } {
+            (vel, PointStatus::Water)
+        } else {
+            (vel, self.status(p))
+        }
+    }
+
+    /// The bilinear form at grid coordinates (fx, fy) inside the hull, and its interval.
+    #[inline(always)]
+    fn bilinear(&self, fx: f64, fy: f64) -> ([f64; 2], usize) {
         let cols = self.grid.cols;
-        // SAFETY: fx ∈ [0, cols − 1] and fy ∈ [0, rows − 1] (checked above, NaN excluded),
-        // so the truncations are in range of usize.
+        // SAFETY: both callers have checked fx ∈ [0, cols − 1] and fy ∈ [0, rows − 1] (NaN
+        // excluded), so the truncations are in range of usize.
         let (i, j) = unsafe { (fx.to_int_unchecked::<usize>(), fy.to_int_unchecked::<usize>()) };
         // The far edge belongs to the last interval, with weight 1 on its upper corners.
         let i = i.min(cols - 2);
@@ -259,7 +291,7 @@ impl FlowField {
         // c0 + c1·tx + (c2 + c3·tx)·ty: the bilinear form, u and v side by side.
         let a = [q[0] + q[2] * tx, q[1] + q[3] * tx];
         let b = [q[4] + q[6] * tx, q[5] + q[7] * tx];
-        [a[0] + b[0] * ty, a[1] + b[1] * ty]
+        ([a[0] + b[0] * ty, a[1] + b[1] * ty], k)
     }
 }
 
