@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use driftfleet_estimate::{Gp, GpConfig, Mode, Posterior, PriorMean, fit_hyperparameters, mission_like};
 use driftfleet_ocean::embedded;
-use faer::{Mat, Side};
+use faer::Side;
 
 fn max_abs(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
@@ -40,23 +40,24 @@ fn main() {
         "{:>7} {:<14} {:>6} {:>14} {:>16} {:>10} {:>14} {:>14}",
         "N", "mode", "rows", "scratch (ms)", "+100 inc. (ms)", "held (MiB)", "max|Δmean|", "max|Δvar|"
     );
-    // How the data sit with the model, at N = 2,000: the condition number of K + σn²I and
-    // the maximum-likelihood hyper-parameters.
+    // How the data sit with the model, at N = 2,000: the condition number of the matrix
+    // the exact engine factors (K + D over its rows, repeats merged), and the
+    // maximum-likelihood hyper-parameters.
     {
         let cfg = GpConfig::paper(5.0);
         let samples = mission_like::samples(&field, 2000, 3);
-        let k = Mat::from_fn(samples.len(), samples.len(), |r, c| {
-            let (a, b) = (samples[r].p, samples[c].p);
-            cfg.kernel
-                .of_distance2((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2))
-                + if r == c { cfg.noise_var } else { 0.0 }
-        });
-        let eig = k.self_adjoint_eigenvalues(Side::Lower).expect("symmetric");
+        let mut gp = Gp::new(g, field.water().to_vec(), cfg).unwrap();
+        gp.add(&samples).unwrap();
+        let eig = gp
+            .observation_covariance()
+            .self_adjoint_eigenvalues(Side::Lower)
+            .expect("symmetric");
         let (lo, hi) = eig
             .iter()
             .fold((f64::INFINITY, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
         println!(
-            "N = 2000: condition number of K + σn²I {:.2e} (eigenvalues {lo:.2e} … {hi:.2e})",
+            "N = 2000 ({} rows after merging repeats): condition number of K + D {:.2e} (eigenvalues {lo:.2e} … {hi:.2e})",
+            gp.rows(),
             hi / lo
         );
         let t = Instant::now();

@@ -222,6 +222,16 @@ impl Gp {
         self.rows.len()
     }
 
+    /// K + D over the engine's observation rows (after merging), the matrix it factors:
+    /// for diagnostics such as its condition number.
+    pub fn observation_covariance(&self) -> Mat<f64> {
+        let kern = self.cfg.kernel;
+        Mat::from_fn(self.rows.len(), self.rows.len(), |a, b| {
+            let (ra, rb) = (&self.rows[a], &self.rows[b]);
+            kern.of_distance2(d2(ra.p, rb.p)) + if a == b { ra.noise } else { 0.0 }
+        })
+    }
+
     /// Bytes held by the factor and the cross-covariance.
     pub fn memory_bytes(&self) -> usize {
         8 * (self.l.nrows() * self.l.ncols() + self.wt.nrows() * self.wt.ncols() + self.zy.nrows() * 4)
