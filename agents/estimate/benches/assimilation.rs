@@ -44,7 +44,7 @@ fn main() {
     // the exact engine factors (K + D over its rows, repeats merged), and the
     // maximum-likelihood hyper-parameters.
     {
-        let cfg = GpConfig::paper(5.0);
+        let cfg = GpConfig::new(5.0);
         let samples = mission_like::samples(&field, 2000, 3);
         let mut gp = Gp::new(g, field.water().to_vec(), cfg).unwrap();
         gp.add(&samples).unwrap();
@@ -61,7 +61,7 @@ fn main() {
             hi / lo
         );
         let t = Instant::now();
-        let fit = fit_hyperparameters(&samples, PriorMean::Zero, (cfg.kernel, cfg.noise_var), 1000);
+        let fit = fit_hyperparameters(&samples, PriorMean::Zero, (cfg.kernel, 4e-3), 1000);
         println!(
             "N = 2000: maximum-likelihood fit on {} samples: σ² = {:.4}, l = {:.1} m, σn² = {:.2e} ({} evaluations, {:.1} s)",
             fit.samples_used,
@@ -92,7 +92,7 @@ fn main() {
             }
             let cfg = GpConfig {
                 mode,
-                ..GpConfig::paper(5.0)
+                ..GpConfig::new(5.0)
             };
             let t0 = Instant::now();
             let mut gp = Gp::new(g, field.water().to_vec(), cfg).unwrap();

@@ -19,13 +19,29 @@ use thiserror::Error;
 use crate::{Sample, SampleError, SquaredExponential};
 
 /// The GP's prior mean.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PriorMean {
     /// Zero (the paper's GPy default).
-    #[default]
     Zero,
-    /// The mean of every sample received so far, per component.
+    /// The mean of every sample received so far, per component (the default: the
+    /// embedded fields' means reach 0.44 m/s, their tidal flow).
     SampleMean,
+}
+
+impl PriorMean {
+    /// The names used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            PriorMean::Zero => "zero",
+            PriorMean::SampleMean => "sample-mean",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        [PriorMean::Zero, PriorMean::SampleMean]
+            .into_iter()
+            .find(|p| p.name() == s)
+    }
 }
 
 /// How samples become observation rows.
@@ -37,12 +53,10 @@ pub enum Mode {
     Fast { bin_m: f64 },
 }
 
-/// Assimilation settings (SPEC §5 defaults via [`GpConfig::paper`]).
+/// Assimilation settings. Observation noise is not here: every sample carries its own.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpConfig {
     pub kernel: SquaredExponential,
-    /// Observation noise variance σn² ((m/s)²).
-    pub noise_var: f64,
     pub prior_mean: PriorMean,
     pub mode: Mode,
     /// Also assimilate the scalar I.
@@ -50,12 +64,13 @@ pub struct GpConfig {
 }
 
 impl GpConfig {
-    /// σ² = 1, l = 4 cells, σn² = 1e-4, zero prior mean, exact.
-    pub fn paper(cell_size_m: f64) -> Self {
+    /// The project's defaults (`docs/assimilation.md`): σ² = 0.025 (m/s)², l = 4 cells, the
+    /// sample-mean prior, exact mode. σ² is the embedded fields' component variance about
+    /// their mean (median 0.0225, range 0.011–0.050 (m/s)², `driftfleet field stats`).
+    pub fn new(cell_size_m: f64) -> Self {
         Self {
-            kernel: SquaredExponential::paper(cell_size_m),
-            noise_var: 1e-4,
-            prior_mean: PriorMean::Zero,
+            kernel: SquaredExponential::new(cell_size_m),
+            prior_mean: PriorMean::SampleMean,
             mode: Mode::Exact,
             with_scalar: false,
         }
@@ -81,7 +96,7 @@ pub enum GpError {
     #[error("water mask has {got} cells, the grid {expected}")]
     Mask { got: usize, expected: usize },
     #[error(
-        "sample row {sample} makes the covariance not positive definite (observation row {row}): it is too close to earlier samples for the noise variance {noise_var}"
+        "sample row {sample} makes the covariance not positive definite (observation row {row}): it is too close to earlier samples for its noise variance {noise_var}"
     )]
     NotPositiveDefinite {
         /// The offending sample: its index in the batch given to [`Gp::add`].
@@ -173,7 +188,6 @@ impl Gp {
         };
         positive("kernel.variance", cfg.kernel.variance)?;
         positive("kernel.length_scale_m", cfg.kernel.length_scale_m)?;
-        positive("noise_var", cfg.noise_var)?;
         if let Mode::Fast { bin_m } = cfg.mode {
             positive("bin_m", bin_m)?;
         }
@@ -237,37 +251,54 @@ impl Gp {
         8 * (self.l.nrows() * self.l.ncols() + self.wt.nrows() * self.wt.ncols() + self.zy.nrows() * 4)
     }
 
-    /// Groups a batch into observation rows according to the mode.
+    /// Groups a batch into observation rows according to the mode. Samples merged into one
+    /// row combine by inverse-variance weights (w = 1/σ²): the row's value is Σwy/Σw with
+    /// noise 1/Σw, which for samples at one position is exactly the information they carry;
+    /// in fast mode the row sits at the weighted centroid.
     fn rows_of(&self, batch: &[Sample]) -> Vec<Row> {
+        struct Acc {
+            weight: f64,
+            x: f64,
+            y: f64,
+            value: [f64; 3],
+            first: usize,
+        }
         let mut index: HashMap<(i64, i64), usize> = HashMap::new();
-        let mut acc: Vec<(f64, f64, [f64; 3], usize, usize)> = Vec::new();
+        let mut acc: Vec<Acc> = Vec::new();
         for (n, s) in batch.iter().enumerate() {
             let key = match self.cfg.mode {
                 Mode::Exact => (s.p.x_m.to_bits() as i64, s.p.y_m.to_bits() as i64),
                 Mode::Fast { bin_m } => ((s.p.x_m / bin_m).floor() as i64, (s.p.y_m / bin_m).floor() as i64),
             };
-            let v = [s.u_mps, s.v_mps, s.scalar.unwrap_or(0.0)];
             let k = *index.entry(key).or_insert_with(|| {
-                acc.push((0.0, 0.0, [0.0; 3], 0, n));
+                acc.push(Acc {
+                    weight: 0.0,
+                    x: 0.0,
+                    y: 0.0,
+                    value: [0.0; 3],
+                    first: n,
+                });
                 acc.len() - 1
             });
+            let w = 1.0 / s.noise_var;
             let a = &mut acc[k];
-            a.0 += s.p.x_m;
-            a.1 += s.p.y_m;
-            for (sum, x) in a.2.iter_mut().zip(v) {
-                *sum += x;
+            a.weight += w;
+            a.x += w * s.p.x_m;
+            a.y += w * s.p.y_m;
+            for (sum, x) in a.value.iter_mut().zip([s.u_mps, s.v_mps, s.scalar.unwrap_or(0.0)]) {
+                *sum += w * x;
             }
-            a.3 += 1;
         }
         acc.into_iter()
-            .map(|(x, y, v, n, first_sample)| {
-                let nf = n as f64;
-                Row {
-                    p: Point::new(x / nf, y / nf),
-                    noise: self.cfg.noise_var / nf,
-                    value: [v[0] / nf, v[1] / nf, v[2] / nf],
-                    first_sample,
-                }
+            .map(|a| Row {
+                // Exact mode merges only bit-identical positions: keep that position.
+                p: match self.cfg.mode {
+                    Mode::Exact => batch[a.first].p,
+                    Mode::Fast { .. } => Point::new(a.x / a.weight, a.y / a.weight),
+                },
+                noise: 1.0 / a.weight,
+                value: a.value.map(|v| v / a.weight),
+                first_sample: a.first,
             })
             .collect()
     }
@@ -283,7 +314,15 @@ impl Gp {
             return Err(SampleError::MissingScalar { row }.into());
         }
         let new = self.rows_of(batch);
-        self.append(&new)?;
+        self.append(&new).map_err(|e| match e {
+            // Name the sample's own noise rather than its merged row's.
+            GpError::NotPositiveDefinite { sample, row, .. } => GpError::NotPositiveDefinite {
+                sample,
+                row,
+                noise_var: batch[sample].noise_var,
+            },
+            e => e,
+        })?;
         for s in batch {
             self.value_sum[0] += s.u_mps;
             self.value_sum[1] += s.v_mps;
@@ -372,7 +411,7 @@ impl Gp {
             GpError::NotPositiveDefinite {
                 sample: new[index].first_sample,
                 row: n + index,
-                noise_var: self.cfg.noise_var,
+                noise_var: new[index].noise,
             }
         })?;
         let l22 = l22.L();
@@ -511,6 +550,21 @@ mod tests {
     use super::*;
     use crate::Sample;
 
+    /// Every test sample's noise variance.
+    const NOISE: f64 = 1e-4;
+
+    /// σ² = 1, l = 4 cells of 5 m, zero prior, exact: simple numbers to check against.
+    fn unit() -> GpConfig {
+        GpConfig {
+            kernel: SquaredExponential {
+                variance: 1.0,
+                length_scale_m: 20.0,
+            },
+            prior_mean: PriorMean::Zero,
+            ..GpConfig::new(5.0)
+        }
+    }
+
     fn small() -> (Grid, Vec<bool>) {
         let g = Grid::new(12, 8, 5.0, Point::default()).unwrap();
         let mut water = vec![true; g.len()];
@@ -541,7 +595,7 @@ mod tests {
     #[test]
     fn no_samples_is_the_prior_and_land_has_no_prediction() {
         let (g, water) = small();
-        let gp = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        let gp = Gp::new(g, water, unit()).unwrap();
         let p = gp.posterior();
         close(
             &p,
@@ -562,10 +616,16 @@ mod tests {
         let s: Vec<Sample> = (0..30)
             .map(|k| {
                 let x = 2.5 + 5.0 * (k % 7) as f64;
-                Sample::flow(x, 2.5 + 5.0 * (k % 4) as f64, 0.01 * k as f64, -0.02 * (k % 5) as f64)
+                Sample::flow(
+                    x,
+                    2.5 + 5.0 * (k % 4) as f64,
+                    0.01 * k as f64,
+                    -0.02 * (k % 5) as f64,
+                    NOISE,
+                )
             })
             .collect();
-        let cfg = GpConfig::paper(5.0);
+        let cfg = unit();
         let mut merged = Gp::new(g, water.clone(), cfg).unwrap();
         merged.add(&s).unwrap();
         assert!(merged.rows() < s.len(), "repeats at one position become one row");
@@ -580,7 +640,7 @@ mod tests {
     fn fast() -> GpConfig {
         GpConfig {
             mode: Mode::Fast { bin_m: 5.0 },
-            ..GpConfig::paper(5.0)
+            ..unit()
         }
     }
 
@@ -596,50 +656,52 @@ mod tests {
                     5.0 * j as f64 + 4.1,
                     0.03 * k as f64,
                     -0.01,
+                    NOISE,
                 )
             })
             .collect();
         let mut f = Gp::new(g, water.clone(), fast()).unwrap();
         f.add(&s).unwrap();
         assert_eq!(f.rows(), 20);
-        let mut e = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        let mut e = Gp::new(g, water, unit()).unwrap();
         e.add(&s).unwrap();
         close(&f.posterior(), &e.posterior(), 1e-12);
     }
 
     #[test]
-    fn fast_mode_merges_a_bins_samples_at_their_centroid_with_noise_over_n() {
+    fn fast_mode_merges_a_bins_samples_by_inverse_variance_at_their_centroid() {
         let (g, water) = small();
-        // Three bins holding 1, 2 and 4 samples of a batch.
-        let groups: [&[(f64, f64, f64, f64)]; 3] = [
-            &[(12.0, 3.0, 0.2, 0.1)],
-            &[(21.0, 11.0, 0.3, 0.0), (24.0, 14.0, 0.1, 0.2)],
+        // Three bins holding 1, 2 and 4 samples of a batch, of unequal noise.
+        type S = (f64, f64, f64, f64, f64);
+        let groups: [&[S]; 3] = [
+            &[(12.0, 3.0, 0.2, 0.1, 1e-4)],
+            &[(21.0, 11.0, 0.3, 0.0, 1e-4), (24.0, 14.0, 0.1, 0.2, 4e-3)],
             &[
-                (31.0, 31.0, 0.0, 0.0),
-                (34.5, 31.5, 0.4, -0.2),
-                (30.5, 34.0, 0.2, 0.1),
-                (33.0, 33.0, -0.1, 0.3),
+                (31.0, 31.0, 0.0, 0.0, 4e-3),
+                (34.5, 31.5, 0.4, -0.2, 2e-3),
+                (30.5, 34.0, 0.2, 0.1, 4e-3),
+                (33.0, 33.0, -0.1, 0.3, 1e-3),
             ],
         ];
         let batch: Vec<Sample> = groups
             .iter()
-            .flat_map(|g| g.iter().map(|&(x, y, u, v)| Sample::flow(x, y, u, v)))
+            .flat_map(|g| g.iter().map(|&(x, y, u, v, n)| Sample::flow(x, y, u, v, n)))
             .collect();
         let mut f = Gp::new(g, water.clone(), fast()).unwrap();
         f.add(&batch).unwrap();
         assert_eq!((f.rows(), f.samples()), (3, 7));
-        // The same as a dense GP, written out here from the formulas, with one
-        // observation per bin at the centroid, of the mean value, with noise σn²/n.
+        // The same as a dense GP, written out here from the formulas, with one observation
+        // per bin: weights w = 1/σ², at Σwx/Σw, of value Σwy/Σw, with noise 1/Σw.
         let cfg = fast();
         let rows: Vec<(Point, [f64; 2], f64)> = groups
             .iter()
             .map(|g| {
-                let n = g.len() as f64;
-                let mean = |f: fn(&(f64, f64, f64, f64)) -> f64| g.iter().map(f).sum::<f64>() / n;
+                let w: f64 = g.iter().map(|s| 1.0 / s.4).sum();
+                let mean = |f: fn(&S) -> f64| g.iter().map(|s| f(s) / s.4).sum::<f64>() / w;
                 (
                     Point::new(mean(|s| s.0), mean(|s| s.1)),
                     [mean(|s| s.2), mean(|s| s.3)],
-                    cfg.noise_var / n,
+                    1.0 / w,
                 )
             })
             .collect();
@@ -675,13 +737,16 @@ mod tests {
     #[test]
     fn fast_mode_merges_within_a_batch_only() {
         let (g, water) = small();
-        let s = [Sample::flow(11.0, 11.0, 0.2, 0.0), Sample::flow(13.0, 12.0, 0.4, 0.1)];
+        let s = [
+            Sample::flow(11.0, 11.0, 0.2, 0.0, NOISE),
+            Sample::flow(13.0, 12.0, 0.4, 0.1, NOISE),
+        ];
         let mut one_by_one = Gp::new(g, water.clone(), fast()).unwrap();
         for x in &s {
             one_by_one.add(std::slice::from_ref(x)).unwrap();
         }
         assert_eq!(one_by_one.rows(), 2, "samples of different updates stay separate rows");
-        let mut e = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        let mut e = Gp::new(g, water, unit()).unwrap();
         e.add(&s).unwrap();
         close(&one_by_one.posterior(), &e.posterior(), 1e-12);
     }
@@ -692,11 +757,14 @@ mod tests {
         let water = vec![true; g.len()];
         let cfg = GpConfig {
             prior_mean: PriorMean::SampleMean,
-            ..GpConfig::paper(5.0)
+            ..unit()
         };
         let mut gp = Gp::new(g, water, cfg).unwrap();
-        gp.add(&[Sample::flow(2.5, 2.5, 0.4, 0.2), Sample::flow(7.5, 2.5, 0.2, 0.0)])
-            .unwrap();
+        gp.add(&[
+            Sample::flow(2.5, 2.5, 0.4, 0.2, NOISE),
+            Sample::flow(7.5, 2.5, 0.2, 0.0, NOISE),
+        ])
+        .unwrap();
         let p = gp.posterior();
         let far = g.index(39, 7);
         assert!((p.mean_u[far] - 0.3).abs() < 1e-3 && (p.mean_v[far] - 0.1).abs() < 1e-3);
@@ -709,13 +777,13 @@ mod tests {
         let (g, water) = small();
         let cfg = GpConfig {
             with_scalar: true,
-            ..GpConfig::paper(5.0)
+            ..unit()
         };
         let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
         let s: Vec<Sample> = (0..12)
             .map(|k| Sample {
                 scalar: Some(10.0 + k as f64),
-                ..Sample::flow(3.0 + 4.0 * k as f64, 11.0, 0.1, 0.2)
+                ..Sample::flow(3.0 + 4.0 * k as f64, 11.0, 0.1, 0.2, NOISE)
             })
             .collect();
         gp.add(&s).unwrap();
@@ -723,9 +791,9 @@ mod tests {
         // The same positions with the scalar as u give the same mean.
         let as_u: Vec<Sample> = s
             .iter()
-            .map(|x| Sample::flow(x.p.x_m, x.p.y_m, x.scalar.unwrap(), 0.0))
+            .map(|x| Sample::flow(x.p.x_m, x.p.y_m, x.scalar.unwrap(), 0.0, NOISE))
             .collect();
-        let mut ref_gp = Gp::new(g, water, GpConfig::paper(5.0)).unwrap();
+        let mut ref_gp = Gp::new(g, water, unit()).unwrap();
         ref_gp.add(&as_u).unwrap();
         let q = ref_gp.posterior();
         let scalar = p.mean_scalar.as_ref().unwrap();
@@ -733,7 +801,7 @@ mod tests {
             assert!((scalar[k] - q.mean_u[k]).abs() < 1e-9 && (p.variance[k] - q.variance[k]).abs() < 1e-12);
         }
         // A batch without the scalar is refused, naming the row.
-        let e = gp.add(&[Sample::flow(1.0, 1.0, 0.0, 0.0)]).unwrap_err();
+        let e = gp.add(&[Sample::flow(1.0, 1.0, 0.0, 0.0, NOISE)]).unwrap_err();
         assert!(
             e.to_string().contains("row 0") && e.to_string().contains("scalar"),
             "{e}"
@@ -743,20 +811,18 @@ mod tests {
     #[test]
     fn a_covariance_that_is_not_positive_definite_names_the_sample() {
         let (g, water) = small();
-        let cfg = GpConfig {
-            noise_var: 1e-30,
-            ..GpConfig::paper(5.0)
-        };
-        let mut gp = Gp::new(g, water, cfg).unwrap();
-        gp.add(&[Sample::flow(30.0, 20.0, 0.1, 0.0)]).unwrap();
-        // Samples a tenth of a millimetre apart are numerically one point.
+        let mut gp = Gp::new(g, water, unit()).unwrap();
+        gp.add(&[Sample::flow(30.0, 20.0, 0.1, 0.0, NOISE)]).unwrap();
+        // Samples a tenth of a millimetre apart with a vanishing noise variance are
+        // numerically one point.
         let batch: Vec<Sample> = (0..4)
-            .map(|k| Sample::flow(10.0 + 1e-4 * k as f64, 20.0, 0.1, 0.0))
+            .map(|k| Sample::flow(10.0 + 1e-4 * k as f64, 20.0, 0.1, 0.0, 1e-30))
             .collect();
         match gp.add(&batch) {
-            Err(GpError::NotPositiveDefinite { sample, row, .. }) => {
+            Err(GpError::NotPositiveDefinite { sample, row, noise_var }) => {
                 assert!((1..4).contains(&sample), "sample {sample}");
                 assert_eq!(row, 1 + sample, "one earlier row, one row per sample");
+                assert_eq!(noise_var, 1e-30);
             }
             other => panic!("expected a named failure, got {other:?}"),
         }
@@ -766,10 +832,10 @@ mod tests {
     fn a_batch_too_large_for_memory_is_refused_before_allocating() {
         let field = driftfleet_ocean::embedded::norkyst(0).unwrap();
         let g = *field.grid();
-        let mut gp = Gp::new(g, field.water().to_vec(), GpConfig::paper(5.0)).unwrap();
+        let mut gp = Gp::new(g, field.water().to_vec(), unit()).unwrap();
         // 40,000 distinct positions in exact mode: the factor alone would be 12.8 GB.
         let batch: Vec<Sample> = (0..40_000)
-            .map(|k| Sample::flow(10.0 + (k % 700) as f64, 10.0 + (k / 700) as f64 * 0.5, 0.1, 0.0))
+            .map(|k| Sample::flow(10.0 + (k % 700) as f64, 10.0 + (k / 700) as f64 * 0.5, 0.1, 0.0, NOISE))
             .collect();
         let e = gp.add(&batch).unwrap_err();
         assert!(matches!(e, GpError::TooLarge { rows: 40_000, .. }), "{e}");
@@ -781,18 +847,21 @@ mod tests {
     fn bad_settings_are_named() {
         let (g, water) = small();
         let cfg = GpConfig {
-            noise_var: 0.0,
-            ..GpConfig::paper(5.0)
+            kernel: SquaredExponential {
+                variance: 0.0,
+                length_scale_m: 20.0,
+            },
+            ..unit()
         };
         assert!(
             Gp::new(g, water.clone(), cfg)
                 .err()
                 .unwrap()
                 .to_string()
-                .contains("noise_var")
+                .contains("kernel.variance")
         );
         assert!(
-            Gp::new(g, vec![true; 3], GpConfig::paper(5.0))
+            Gp::new(g, vec![true; 3], unit())
                 .err()
                 .unwrap()
                 .to_string()

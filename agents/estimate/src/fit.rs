@@ -161,7 +161,7 @@ mod tests {
         let z = Mat::from_fn(n, 2, |_, _| -> f64 { StandardNormal.sample(&mut rng) });
         let y = l.L() * &z;
         let samples: Vec<Sample> = (0..n)
-            .map(|r| Sample::flow(pts[r].x_m, pts[r].y_m, y[(r, 0)], y[(r, 1)]))
+            .map(|r| Sample::flow(pts[r].x_m, pts[r].y_m, y[(r, 0)], y[(r, 1)], 0.01))
             .collect();
         let fit = fit_hyperparameters(
             &samples,

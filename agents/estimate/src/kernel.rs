@@ -8,10 +8,14 @@ pub struct SquaredExponential {
 }
 
 impl SquaredExponential {
-    /// The paper's kernel on a grid of `cell_size_m` cells: σ² = 1, l = 4 cells.
-    pub fn paper(cell_size_m: f64) -> Self {
+    /// The default kernel variance ((m/s)²): see [`crate::GpConfig::new`].
+    pub const DEFAULT_VARIANCE: f64 = 0.025;
+
+    /// The default kernel on a grid of `cell_size_m` cells: σ² = 0.025 (m/s)², l = 4 cells
+    /// (the paper's length scale; its σ² = 1 was in normalised units).
+    pub fn new(cell_size_m: f64) -> Self {
         Self {
-            variance: 1.0,
+            variance: Self::DEFAULT_VARIANCE,
             length_scale_m: 4.0 * cell_size_m,
         }
     }
@@ -53,6 +57,6 @@ mod tests {
             let b = k.of_distance2(dx * dx + dy * dy);
             assert!((a - b).abs() < 1e-15, "({dx}, {dy}): {a} vs {b}");
         }
-        assert_eq!(SquaredExponential::paper(5.0).length_scale_m, 20.0);
+        assert_eq!(SquaredExponential::new(5.0).length_scale_m, 20.0);
     }
 }

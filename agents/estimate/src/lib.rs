@@ -25,4 +25,7 @@ mod sample;
 pub use engine::{Gp, GpConfig, GpError, Mode, Posterior, PriorMean};
 pub use fit::{FitResult, fit_hyperparameters};
 pub use kernel::SquaredExponential;
-pub use sample::{RejectPolicy, Sample, SampleError, SampleReport, flow_samples_from_fixes, validate_samples};
+pub use sample::{
+    DrifterSample, Fix, NoiseModel, RejectPolicy, Sample, SampleError, SampleReport, flow_samples_from_fixes,
+    validate_samples,
+};

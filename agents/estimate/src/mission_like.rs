@@ -1,12 +1,13 @@
 //! Mission-like sample sets for tests and benchmarks: an ASV path at cell centres with
 //! many repeats per cell plus drifter tracks sampled every 5 s (flow from consecutive
-//! fixes), on a real field. Deterministic for a seed.
+//! fixes), on a real field, each with the default noise model's variance. Deterministic
+//! for a seed.
 
 use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{Sample, flow_samples_from_fixes};
+use crate::{Fix, NoiseModel, Sample, flow_samples_from_fixes};
 
 /// `n` samples: about a quarter from the ASV (a persistent random walk over 8-neighbour
 /// moves, true field at each cell centre it enters, revisiting cells), the rest from
@@ -14,6 +15,7 @@ use crate::{Sample, flow_samples_from_fixes};
 /// interleaved in time order.
 pub fn samples(field: &FlowField, n: usize, seed: u64) -> Vec<Sample> {
     let g = *field.grid();
+    let noise = NoiseModel::default();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n_asv = (n / 4).max(1);
     let (mut i, mut j) = (0isize, 0isize);
@@ -43,7 +45,13 @@ pub fn samples(field: &FlowField, n: usize, seed: u64) -> Vec<Sample> {
         (i, j) = (ni, nj);
         let k = g.index(i as usize, j as usize);
         let c = g.cell_centre(i as usize, j as usize);
-        asv.push(Sample::flow(c.x_m, c.y_m, field.u_mps()[k], field.v_mps()[k]));
+        asv.push(Sample::flow(
+            c.x_m,
+            c.y_m,
+            field.u_mps()[k],
+            field.v_mps()[k],
+            noise.asv_var(),
+        ));
         if asv.len() % 150 == 0 {
             releases.push(c);
         }
@@ -59,8 +67,16 @@ pub fn samples(field: &FlowField, n: usize, seed: u64) -> Vec<Sample> {
             .copied()
             .unwrap_or_else(|| Point::new(rng.random::<f64>() * g.width_m(), rng.random::<f64>() * g.height_m()));
         let t = physics.drift(field, start, cfg, seed ^ (d as u64 + 1));
-        let fixes: Vec<(f64, Point)> = t.points.iter().filter(|p| p.inside).map(|p| (p.t_s, p.p)).collect();
-        let s = flow_samples_from_fixes(&fixes);
+        let fixes: Vec<Fix> = t
+            .points
+            .iter()
+            .filter(|p| p.inside)
+            .map(|p| Fix::new(p.t_s, p.p))
+            .collect();
+        let s: Vec<Sample> = flow_samples_from_fixes(&fixes, &noise, 5.0)
+            .into_iter()
+            .map(|d| d.sample)
+            .collect();
         have += s.len();
         drifter_tracks.push(s);
         d += 1;

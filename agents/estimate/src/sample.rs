@@ -1,10 +1,11 @@
-//! Samples and their validation: NaN values, positions outside the grid and positions on
-//! land are rejected with the row, or skipped and counted.
+//! Samples, the noise model that gives each its variance, and their validation: NaN
+//! values, positions outside the grid or on land, and impossible noise variances are
+//! rejected with the row, or skipped and counted.
 
 use driftfleet_ocean::{Grid, Point};
 use thiserror::Error;
 
-/// One observation: position (m) and the sampled components.
+/// One observation: position (m), the sampled components and how noisy they are.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
     pub p: Point,
@@ -12,39 +13,152 @@ pub struct Sample {
     pub v_mps: f64,
     /// The scalar phenomenon I, where configured.
     pub scalar: Option<f64>,
+    /// Observation noise variance of each component ((m/s)²), from how the sample was made
+    /// (see [`NoiseModel`]).
+    pub noise_var: f64,
 }
 
 impl Sample {
-    pub fn flow(x_m: f64, y_m: f64, u_mps: f64, v_mps: f64) -> Self {
+    pub fn flow(x_m: f64, y_m: f64, u_mps: f64, v_mps: f64, noise_var: f64) -> Self {
         Self {
             p: Point::new(x_m, y_m),
             u_mps,
             v_mps,
             scalar: None,
+            noise_var,
         }
     }
 }
 
-/// Flow samples from consecutive GPS fixes `(t_s, position)` of one drifter: velocity =
-/// Δposition / Δt, assigned to the midpoint. The one place fixes become flow samples, so a
-/// real GPS-only drifter feeds the same pipeline as a simulated one. Pairs with Δt ≤ 0 are
-/// skipped.
-pub fn flow_samples_from_fixes(fixes: &[(f64, Point)]) -> Vec<Sample> {
-    fixes
-        .windows(2)
-        .filter_map(|w| {
-            let ((t0, a), (t1, b)) = (w[0], w[1]);
-            let dt = t1 - t0;
-            (dt > 0.0).then(|| {
-                Sample::flow(
-                    0.5 * (a.x_m + b.x_m),
-                    0.5 * (a.y_m + b.y_m),
-                    (b.x_m - a.x_m) / dt,
-                    (b.y_m - a.y_m) / dt,
-                )
-            })
-        })
-        .collect()
+/// What the planner assumes about its sensors, from which every sample's noise variance
+/// follows (SPEC §4, §5). The drifter terms are the planner's *assumed* diffusivity and
+/// GPS noise, which a study may set apart from the truth's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// σ_floor (m/s): what the GP cannot resolve (structure below the kernel's length
+    /// scale, model error), added to every sample. Must be positive.
+    pub floor_mps: f64,
+    /// σ_asv (m/s): the ASV's current sensor.
+    pub asv_sd_mps: f64,
+    /// K̂ (m²/s): the drifters' horizontal diffusivity.
+    pub diffusivity_m2ps: f64,
+    /// σ̂_gps (m, per axis): a drifter fix's error, for fixes that report none.
+    pub gps_sd_m: f64,
+}
+
+impl Default for NoiseModel {
+    /// σ_floor = 0.01 m/s; the truth model's defaults for the rest: σ_asv = 0, K = 0.01
+    /// m²/s, σ_gps = 0.
+    fn default() -> Self {
+        Self {
+            floor_mps: 0.01,
+            asv_sd_mps: 0.0,
+            diffusivity_m2ps: 0.01,
+            gps_sd_m: 0.0,
+        }
+    }
+}
+
+impl NoiseModel {
+    /// σ_asv² + σ_floor².
+    pub fn asv_var(&self) -> f64 {
+        self.asv_sd_mps.powi(2) + self.floor_mps.powi(2)
+    }
+
+    /// The variance of Δp/Δt from two fixes `dt_s` apart with per-axis errors `sd_a_m`,
+    /// `sd_b_m`: the random walk's 2K̂/Δt, the fixes' (σa² + σb²)/Δt² (2σ̂_gps²/Δt² for
+    /// equal fixes) and σ_floor².
+    pub fn drifter_var(&self, dt_s: f64, sd_a_m: f64, sd_b_m: f64) -> f64 {
+        2.0 * self.diffusivity_m2ps / dt_s + (sd_a_m.powi(2) + sd_b_m.powi(2)) / (dt_s * dt_s) + self.floor_mps.powi(2)
+    }
+
+    /// Every term finite and non-negative, the floor positive (so no sample is noiseless).
+    pub fn validate(&self) -> Result<(), SampleError> {
+        for (name, value, positive) in [
+            ("noise.floor_mps", self.floor_mps, true),
+            ("noise.asv_sd_mps", self.asv_sd_mps, false),
+            ("noise.diffusivity_m2ps", self.diffusivity_m2ps, false),
+            ("noise.gps_sd_m", self.gps_sd_m, false),
+        ] {
+            let ok = value.is_finite() && if positive { value > 0.0 } else { value >= 0.0 };
+            if !ok {
+                return Err(SampleError::NoiseModel {
+                    name,
+                    value,
+                    expected: if positive {
+                        "a positive finite number"
+                    } else {
+                        "a finite number ≥ 0"
+                    },
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A drifter's GPS fix: when, where, and (for a real receiver that reports it) its
+/// per-axis horizontal error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fix {
+    pub t_s: f64,
+    pub p: Point,
+    /// Per-axis standard deviation (m); `None` takes the noise model's σ̂_gps.
+    pub sd_m: Option<f64>,
+}
+
+impl Fix {
+    pub fn new(t_s: f64, p: Point) -> Self {
+        Self { t_s, p, sd_m: None }
+    }
+}
+
+/// A drifter flow sample and when it became complete (its later fix's time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DrifterSample {
+    pub known_s: f64,
+    pub sample: Sample,
+}
+
+/// Flow samples from one drifter's GPS fixes, the one place fixes become samples, so a
+/// real GPS-only drifter feeds the same pipeline as a simulated one.
+///
+/// Each sample is Δposition / Δt of two fixes at least `window_s` apart (the first later
+/// fix that far on), at their midpoint, with the noise variance [`NoiseModel::drifter_var`]
+/// of its Δt. Windows follow one another: the next starts at this one's later fix, except
+/// when the fixes carry GPS error (σ̂_gps > 0 or a fix reporting its own): then two samples
+/// sharing a fix would have correlated errors (−½ of the GPS part), which a diagonal noise
+/// model cannot express, so the next window starts at the fix after (disjoint windows, each
+/// fix used once). Fixes must come in time order; pairs with Δt ≤ 0 are skipped.
+pub fn flow_samples_from_fixes(fixes: &[Fix], model: &NoiseModel, window_s: f64) -> Vec<DrifterSample> {
+    let mut out = Vec::new();
+    let mut a = 0;
+    while a < fixes.len() {
+        let start = fixes[a];
+        // Fixes within a hair of the window count as there: fix times carry rounding.
+        let reach = start.t_s + window_s * (1.0 - 1e-9);
+        let Some(b) = (a + 1..fixes.len()).find(|&b| fixes[b].t_s >= reach) else {
+            break;
+        };
+        let end = fixes[b];
+        let dt = end.t_s - start.t_s;
+        let (sa, sb) = (start.sd_m.unwrap_or(model.gps_sd_m), end.sd_m.unwrap_or(model.gps_sd_m));
+        if dt > 0.0 {
+            out.push(DrifterSample {
+                known_s: end.t_s,
+                sample: Sample::flow(
+                    0.5 * (start.p.x_m + end.p.x_m),
+                    0.5 * (start.p.y_m + end.p.y_m),
+                    (end.p.x_m - start.p.x_m) / dt,
+                    (end.p.y_m - start.p.y_m) / dt,
+                    model.drifter_var(dt, sa, sb),
+                ),
+            });
+        }
+        let gps_error = sa > 0.0 || sb > 0.0;
+        a = if gps_error { b + 1 } else { b };
+    }
+    out
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -77,6 +191,28 @@ pub enum SampleError {
     },
     #[error("sample row {row}: no scalar value, but the assimilation is configured with a scalar")]
     MissingScalar { row: usize },
+    #[error("sample row {row}: `noise_var` is {value}, expected a positive finite variance in (m/s)²")]
+    NoiseVar { row: usize, value: f64 },
+    #[error("invalid noise model setting `{name}` = {value}: expected {expected}")]
+    NoiseModel {
+        name: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+}
+
+impl SampleError {
+    /// The sample row the error is about, if any.
+    pub fn row(&self) -> Option<usize> {
+        match self {
+            SampleError::NotFinite { row, .. }
+            | SampleError::OutsideGrid { row, .. }
+            | SampleError::OnLand { row, .. }
+            | SampleError::MissingScalar { row }
+            | SampleError::NoiseVar { row, .. } => Some(*row),
+            SampleError::NoiseModel { .. } => None,
+        }
+    }
 }
 
 /// What to do with a bad sample.
@@ -96,6 +232,8 @@ pub struct SampleReport {
     pub not_finite: usize,
     pub outside_grid: usize,
     pub on_land: usize,
+    /// Samples whose noise variance was not a positive finite number.
+    pub bad_noise: usize,
     /// The input row of each accepted sample, in order (to name a row in later errors).
     pub kept_rows: Vec<usize>,
 }
@@ -122,6 +260,12 @@ pub fn validate_samples(
                 if !value.is_finite() {
                     return Err(SampleError::NotFinite { row, column, value });
                 }
+            }
+            if !(s.noise_var.is_finite() && s.noise_var > 0.0) {
+                return Err(SampleError::NoiseVar {
+                    row,
+                    value: s.noise_var,
+                });
             }
             match (with_scalar, s.scalar) {
                 (true, None) => return Err(SampleError::MissingScalar { row }),
@@ -164,6 +308,7 @@ pub fn validate_samples(
             Err(e) if policy == RejectPolicy::Error => return Err(e),
             Err(SampleError::OutsideGrid { .. }) => report.outside_grid += 1,
             Err(SampleError::OnLand { .. }) => report.on_land += 1,
+            Err(SampleError::NoiseVar { .. }) => report.bad_noise += 1,
             Err(_) => report.not_finite += 1,
         }
     }
@@ -181,10 +326,12 @@ mod tests {
         let mut water = vec![true; 16];
         water[5] = false;
         let samples = [
-            Sample::flow(2.0, 2.0, 0.1, 0.0),
-            Sample::flow(f64::NAN, 2.0, 0.1, 0.0),
-            Sample::flow(30.0, 2.0, 0.1, 0.0),
-            Sample::flow(7.0, 7.0, 0.1, 0.0),
+            Sample::flow(2.0, 2.0, 0.1, 0.0, 1e-3),
+            Sample::flow(f64::NAN, 2.0, 0.1, 0.0, 1e-3),
+            Sample::flow(30.0, 2.0, 0.1, 0.0, 1e-3),
+            Sample::flow(7.0, 7.0, 0.1, 0.0, 1e-3),
+            Sample::flow(2.0, 2.0, 0.1, 0.0, -1e-3),
+            Sample::flow(2.0, 2.0, 0.1, 0.0, f64::NAN),
         ];
         let e = validate_samples(&samples, &g, &water, false, RejectPolicy::Error).unwrap_err();
         assert!(e.to_string().contains("row 1: `x_m` is NaN"), "{e}");
@@ -192,6 +339,10 @@ mod tests {
         assert!(e.to_string().contains("outside the grid"), "{e}");
         let e = validate_samples(&samples[3..], &g, &water, false, RejectPolicy::Error).unwrap_err();
         assert!(e.to_string().contains("on land (cell i=1, j=1)"), "{e}");
+        let e = validate_samples(&samples[4..], &g, &water, false, RejectPolicy::Error).unwrap_err();
+        assert!(e.to_string().contains("row 0: `noise_var` is -0.001"), "{e}");
+        let e = validate_samples(&samples[5..], &g, &water, false, RejectPolicy::Error).unwrap_err();
+        assert!(e.to_string().contains("`noise_var` is NaN"), "{e}");
         let (ok, r) = validate_samples(&samples, &g, &water, false, RejectPolicy::Skip).unwrap();
         assert_eq!(ok.len(), 1);
         assert_eq!(
@@ -201,8 +352,80 @@ mod tests {
                 not_finite: 1,
                 outside_grid: 1,
                 on_land: 1,
+                bad_noise: 2,
                 kept_rows: vec![0],
             }
         );
+    }
+
+    fn track(period_s: f64, n: usize, speed: f64) -> Vec<Fix> {
+        (0..n)
+            .map(|k| {
+                Fix::new(
+                    k as f64 * period_s,
+                    Point::new(10.0 + speed * period_s * k as f64, 20.0),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn drifter_samples_carry_the_noise_of_how_they_were_made() {
+        let model = NoiseModel::default();
+        let fixes = track(5.0, 11, 0.3);
+        // One period: every consecutive pair, chained, at the midpoint.
+        let s = flow_samples_from_fixes(&fixes, &model, 5.0);
+        assert_eq!(s.len(), 10);
+        assert_eq!(s[0].known_s, 5.0);
+        assert!((s[0].sample.u_mps - 0.3).abs() < 1e-12 && s[0].sample.v_mps == 0.0);
+        assert!((s[0].sample.p.x_m - (10.0 + 0.75)).abs() < 1e-12);
+        // 2K/Δt + σ_floor² = 0.02/5 + 1e-4.
+        assert!((s[0].sample.noise_var - (0.004 + 1e-4)).abs() < 1e-15);
+        // A window of 4 periods: samples 20 s apart, a quarter of the random-walk noise.
+        let s = flow_samples_from_fixes(&fixes, &model, 20.0);
+        assert_eq!(s.iter().map(|d| d.known_s).collect::<Vec<_>>(), vec![20.0, 40.0]);
+        assert!((s[0].sample.noise_var - (0.001 + 1e-4)).abs() < 1e-15);
+        // With GPS error the windows are disjoint: no fix serves two samples.
+        let gps = NoiseModel { gps_sd_m: 0.5, ..model };
+        let s = flow_samples_from_fixes(&fixes, &gps, 5.0);
+        assert_eq!(
+            s.iter().map(|d| d.known_s).collect::<Vec<_>>(),
+            vec![5.0, 15.0, 25.0, 35.0, 45.0]
+        );
+        assert!((s[0].sample.noise_var - (0.004 + 2.0 * 0.25 / 25.0 + 1e-4)).abs() < 1e-15);
+        // A fix reporting its own accuracy overrides σ̂_gps.
+        let mut own = fixes.clone();
+        own[0].sd_m = Some(2.0);
+        let s = flow_samples_from_fixes(&own, &model, 5.0);
+        assert!((s[0].sample.noise_var - (0.004 + 4.0 / 25.0 + 1e-4)).abs() < 1e-15);
+        assert_eq!(s[1].known_s, 15.0, "the fix with error is not shared");
+        // Irregular fixes: the first later fix at least a window away; repeated times skipped.
+        let odd = [
+            Fix::new(0.0, Point::new(0.0, 0.0)),
+            Fix::new(0.0, Point::new(0.0, 0.0)),
+            Fix::new(3.0, Point::new(1.0, 0.0)),
+            Fix::new(7.0, Point::new(2.0, 0.0)),
+        ];
+        let s = flow_samples_from_fixes(&odd, &model, 5.0);
+        assert_eq!(s.len(), 1);
+        assert!((s[0].sample.u_mps - 2.0 / 7.0).abs() < 1e-12 && s[0].known_s == 7.0);
+    }
+
+    #[test]
+    fn an_impossible_noise_model_is_named() {
+        let e = NoiseModel {
+            floor_mps: 0.0,
+            ..NoiseModel::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().contains("`noise.floor_mps` = 0"), "{e}");
+        let e = NoiseModel {
+            gps_sd_m: f64::NAN,
+            ..NoiseModel::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().contains("gps_sd_m"), "{e}");
     }
 }

@@ -1,7 +1,7 @@
-//! The GP against an independent plain dense solve (exact mode), on mission-like samples
-//! on the 155 × 100 NorKyst grid.
+//! The GP against an independent plain dense solve (exact mode) with per-sample noise, on
+//! mission-like samples on the 155 × 100 NorKyst grid.
 
-use driftfleet_estimate::{Gp, GpConfig, Posterior, Sample, mission_like};
+use driftfleet_estimate::{Gp, GpConfig, Posterior, PriorMean, Sample, mission_like};
 use driftfleet_ocean::{FlowField, Point, embedded};
 use faer::Mat;
 use faer::linalg::solvers::Solve;
@@ -15,8 +15,8 @@ fn kernel(cfg: &GpConfig, a: Point, b: Point) -> f64 {
     s2 * (-((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)) / (2.0 * l * l)).exp()
 }
 
-/// Mean and variance at every water cell from one LU solve of (K + σn² I) X = [y, K_X*],
-/// every sample its own row: no merging, no factor updates.
+/// Mean and variance at every water cell from one LU solve of (K + D) X = [y, K_X*], D the
+/// samples' own noise variances, every sample its own row: no merging, no factor updates.
 fn plain_dense(field: &FlowField, samples: &[Sample], cfg: &GpConfig) -> Values {
     let g = field.grid();
     let cells: Vec<Point> = (0..g.len())
@@ -28,25 +28,33 @@ fn plain_dense(field: &FlowField, samples: &[Sample], cfg: &GpConfig) -> Values 
         .collect();
     let n = samples.len();
     let a = Mat::from_fn(n, n, |r, c| {
-        kernel(cfg, samples[r].p, samples[c].p) + if r == c { cfg.noise_var } else { 0.0 }
+        kernel(cfg, samples[r].p, samples[c].p) + if r == c { samples[r].noise_var } else { 0.0 }
     });
+    // The sample-mean prior: the plain mean of each component over all samples.
+    let mu = match cfg.prior_mean {
+        PriorMean::Zero => [0.0, 0.0],
+        PriorMean::SampleMean => [
+            samples.iter().map(|s| s.u_mps).sum::<f64>() / n as f64,
+            samples.iter().map(|s| s.v_mps).sum::<f64>() / n as f64,
+        ],
+    };
     let rhs = Mat::from_fn(n, 2 + cells.len(), |r, c| match c {
-        0 => samples[r].u_mps,
-        1 => samples[r].v_mps,
+        0 => samples[r].u_mps - mu[0],
+        1 => samples[r].v_mps - mu[1],
         _ => kernel(cfg, samples[r].p, cells[c - 2]),
     });
     let x = a.partial_piv_lu().solve(&rhs);
     let mut mean = vec![[0.0; 2]; cells.len()];
     let mut var = vec![0.0; cells.len()];
     for (ci, c) in cells.iter().enumerate() {
-        let (mut mu, mut mv, mut red) = (0.0, 0.0, 0.0);
+        let (mut um, mut vm, mut red) = (0.0, 0.0, 0.0);
         for r in 0..n {
             let k = kernel(cfg, samples[r].p, *c);
-            mu += k * x[(r, 0)];
-            mv += k * x[(r, 1)];
+            um += k * x[(r, 0)];
+            vm += k * x[(r, 1)];
             red += k * x[(r, 2 + ci)];
         }
-        mean[ci] = [mu, mv];
+        mean[ci] = [mu[0] + um, mu[1] + vm];
         var[ci] = cfg.kernel.variance - red;
     }
     (mean, var)
@@ -74,7 +82,8 @@ fn exact_vs_dense(n: usize) {
     let field = embedded::norkyst(0).unwrap();
     let samples = mission_like::samples(&field, n, 11);
     assert_eq!(samples.len(), n);
-    let cfg = GpConfig::paper(5.0);
+    // The defaults: σ² = 0.025, l = 20 m, the sample-mean prior; every sample's own noise.
+    let cfg = GpConfig::new(5.0);
     let mut gp = Gp::new(*field.grid(), field.water().to_vec(), cfg).unwrap();
     // Half at once, then the rest in batches of 100, as a mission feeds it.
     gp.add(&samples[..n / 2]).unwrap();

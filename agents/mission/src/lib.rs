@@ -4,7 +4,9 @@
 //! outside input is a stopwatch the caller passes in for the stage wall times (this crate
 //! reads no clock).
 
-use driftfleet_estimate::{Gp, GpConfig, GpError, Mode, Posterior, Sample, flow_samples_from_fixes};
+use driftfleet_estimate::{
+    Fix, Gp, GpConfig, GpError, Mode, NoiseModel, Posterior, Sample, SampleError, flow_samples_from_fixes,
+};
 use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track, drifter::particle_seed};
 use driftfleet_plan::decision::{Decision, decide};
 use driftfleet_plan::proposals::{Proposal, ProposalParams, propose, safety_buffer};
@@ -72,10 +74,18 @@ pub struct MissionConfig {
     pub asv_time_s: f64,
     pub drifter_life_s: f64,
     pub fix_period_s: f64,
+    /// The true drifters' physics (slip, diffusion).
     pub physics: DrifterPhysics,
-    /// ASV sensor noise (m/s, Gaussian sd) and drifter GPS noise (m, sd per axis).
+    /// The true sensors: ASV current-sensor noise (m/s, Gaussian sd) and drifter GPS noise
+    /// (m, sd per axis).
     pub asv_noise_mps: f64,
     pub gps_noise_m: f64,
+    /// What the planner assumes about the sensors, from which each sample's noise variance
+    /// follows; its defaults equal the truth's, and a study may set them apart.
+    pub noise: NoiseModel,
+    /// Drifter flow samples come from fixes at least this far apart (s; one fix period by
+    /// default).
+    pub sample_window_s: f64,
     pub gp: GpConfig,
     pub vi: ViParams,
     pub proposals: ProposalParams,
@@ -100,9 +110,11 @@ impl MissionConfig {
             physics: DrifterPhysics::default(),
             asv_noise_mps: 0.0,
             gps_noise_m: 0.0,
+            noise: NoiseModel::default(),
+            sample_window_s: 5.0,
             gp: GpConfig {
                 mode: Mode::Fast { bin_m: cell_size_m },
-                ..GpConfig::paper(cell_size_m)
+                ..GpConfig::new(cell_size_m)
             },
             vi: ViParams::default(),
             proposals: ProposalParams::default(),
@@ -119,6 +131,8 @@ pub enum MissionError {
     Gp(#[from] GpError),
     #[error(transparent)]
     Ocean(#[from] driftfleet_ocean::OceanError),
+    #[error(transparent)]
+    Noise(#[from] SampleError),
     #[error("invalid mission setting `{name}` = {value}: expected {expected}")]
     Config {
         name: &'static str,
@@ -273,7 +287,8 @@ impl World<'_> {
             u += n.sample(&mut self.rng);
             v += n.sample(&mut self.rng);
         }
-        self.deliver(self.t, SampleSource::Asv, Sample::flow(c.x_m, c.y_m, u, v));
+        let noise_var = self.cfg.noise.asv_var();
+        self.deliver(self.t, SampleSource::Asv, Sample::flow(c.x_m, c.y_m, u, v, noise_var));
     }
 
     /// Drives `cells` in order, sampling each, until the ASV's time runs out.
@@ -336,11 +351,11 @@ impl World<'_> {
                 (released + p.t_s, q)
             })
             .collect();
-        // A sample is known once its second fix is: time stamp = the later fix.
-        let samples: Vec<(f64, Sample)> = fixes
-            .windows(2)
-            .zip(flow_samples_from_fixes(&fixes))
-            .map(|(w, s)| (w[1].0, s))
+        // A sample is known once its later fix is.
+        let as_fixes: Vec<Fix> = fixes.iter().map(|&(t, p)| Fix::new(t, p)).collect();
+        let samples: Vec<(f64, Sample)> = flow_samples_from_fixes(&as_fixes, &self.cfg.noise, self.cfg.sample_window_s)
+            .into_iter()
+            .map(|d| (d.known_s, d.sample))
             .collect();
         self.drifters.push(DrifterRun {
             released_s: released,
@@ -623,6 +638,14 @@ impl MissionConfig {
                 ));
             }
         }
+        finite_in(
+            "sample_window_s",
+            self.sample_window_s,
+            0.0,
+            MAX_DURATION_S,
+            "a window from 0 to 7 days",
+        )?;
+        self.noise.validate()?;
         finite_in("vi.gamma", self.vi.gamma, 0.0, 0.999_999, "a discount in [0, 1)")?;
         finite_in("vi.tol", self.vi.tol, 1e-15, f64::MAX, "a positive tolerance")?;
         self.physics.validate()?;

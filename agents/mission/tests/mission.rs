@@ -1,7 +1,7 @@
 //! Whole missions, shortened to keep the tests quick: determinism, budgets, every
 //! strategy, the sensors' noise, and metrics rows that measure their own instant.
 
-use driftfleet_estimate::{Mode, Sample};
+use driftfleet_estimate::{Mode, PriorMean, Sample};
 use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, run_mission};
 use driftfleet_ocean::{DrifterPhysics, FlowField, Point, catalog, embedded};
 use driftfleet_plan::proposals::safety_buffer;
@@ -86,12 +86,17 @@ fn the_drifter_strategy_deploys_and_keeps_to_its_budgets() {
 
 #[test]
 fn the_asv_only_strategies_carry_no_drifters_and_the_lawnmower_improves() {
-    let r = run(&short(Strategy::Lawnmower { lane_spacing_cells: 10 }, 1));
+    // An hour of lanes: the estimate improves once the lanes spread over the region (the
+    // first lane along the bottom edge gives an unrepresentative sample mean).
+    let mut cfg = short(Strategy::Lawnmower { lane_spacing_cells: 10 }, 1);
+    cfg.asv_time_s = 3600.0;
+    let r = run(&cfg);
     assert_eq!(r.drifters.len(), 0);
     let (first, last) = (r.updates.first().unwrap(), r.updates.last().unwrap());
+    let at_20_min = r.rmse_at(1200.0).unwrap();
     assert!(
-        last.rmse.vector_mps < first.rmse.vector_mps,
-        "lawnmower RMSE {} → {}",
+        last.rmse.vector_mps < first.rmse.vector_mps && last.rmse.vector_mps < at_20_min,
+        "lawnmower RMSE {} at the start, {at_20_min} at 20 min, {} at the end",
         first.rmse.vector_mps,
         last.rmse.vector_mps
     );
@@ -101,22 +106,36 @@ fn the_asv_only_strategies_carry_no_drifters_and_the_lawnmower_improves() {
 }
 
 /// The GP posterior mean from scratch with a plain dense solve, every sample its own row
-/// and the kernel written out from its formula: nothing shared with the engine.
+/// with its own noise variance and the kernel written out from its formula: nothing shared
+/// with the engine.
 fn dense_mean(field: &FlowField, samples: &[Sample], cfg: &MissionConfig) -> (Vec<f64>, Vec<f64>) {
     let (s2, l) = (cfg.gp.kernel.variance, cfg.gp.kernel.length_scale_m);
     let k = |a: Point, b: Point| s2 * (-((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)) / (2.0 * l * l)).exp();
     let n = samples.len();
     let a = Mat::from_fn(n, n, |r, c| {
-        k(samples[r].p, samples[c].p) + if r == c { cfg.gp.noise_var } else { 0.0 }
+        k(samples[r].p, samples[c].p) + if r == c { samples[r].noise_var } else { 0.0 }
     });
-    let y = Mat::from_fn(n, 2, |r, c| if c == 0 { samples[r].u_mps } else { samples[r].v_mps });
+    let prior = match cfg.gp.prior_mean {
+        PriorMean::Zero => [0.0, 0.0],
+        PriorMean::SampleMean => [
+            samples.iter().map(|s| s.u_mps).sum::<f64>() / n as f64,
+            samples.iter().map(|s| s.v_mps).sum::<f64>() / n as f64,
+        ],
+    };
+    let y = Mat::from_fn(n, 2, |r, c| {
+        if c == 0 {
+            samples[r].u_mps - prior[0]
+        } else {
+            samples[r].v_mps - prior[1]
+        }
+    });
     let alpha = a.partial_piv_lu().solve(&y);
     let g = field.grid();
     let (mut mu, mut mv) = (vec![f64::NAN; g.len()], vec![f64::NAN; g.len()]);
     for c in (0..g.len()).filter(|&c| field.water()[c]) {
         let (i, j) = g.cell(c);
         let p = g.cell_centre(i, j);
-        let (mut u, mut v) = (0.0, 0.0);
+        let (mut u, mut v) = (prior[0], prior[1]);
         for (r, s) in samples.iter().enumerate() {
             let w = k(s.p, p);
             u += w * alpha[(r, 0)];

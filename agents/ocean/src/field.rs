@@ -23,6 +23,15 @@ pub enum PointStatus {
     Water,
 }
 
+/// Per-component statistics of a field over its water cells: (u, v) pairs, variances in
+/// (m/s)².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ComponentStats {
+    pub mean_mps: [f64; 2],
+    pub var_about_zero: [f64; 2],
+    pub var_about_mean: [f64; 2],
+}
+
 /// A steady flow field: u (grid-x) and v (grid-y) components in m/s at cell centres.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlowField {
@@ -217,6 +226,25 @@ impl FlowField {
             }
         }
         if lo.is_infinite() { (0.0, 0.0) } else { (lo, hi) }
+    }
+
+    /// Mean and variance of u and v over water cells, about zero and about their mean: what
+    /// a GP prior's mean and variance should be matched to.
+    pub fn component_stats(&self) -> ComponentStats {
+        let water: Vec<usize> = (0..self.grid.len()).filter(|&k| self.water[k]).collect();
+        let n = water.len().max(1) as f64;
+        let stats = |a: &[f64]| {
+            let mean = water.iter().map(|&k| a[k]).sum::<f64>() / n;
+            let about_zero = water.iter().map(|&k| a[k] * a[k]).sum::<f64>() / n;
+            let about_mean = water.iter().map(|&k| (a[k] - mean).powi(2)).sum::<f64>() / n;
+            (mean, about_zero, about_mean)
+        };
+        let (u, v) = (stats(&self.u_mps), stats(&self.v_mps));
+        ComponentStats {
+            mean_mps: [u.0, v.0],
+            var_about_zero: [u.1, v.1],
+            var_about_mean: [u.2, v.2],
+        }
     }
 
     /// Where `p` is, for ending trajectories: outside the domain (the hull of the cell

@@ -23,5 +23,5 @@ pub mod synthetic;
 pub use advect::{Advection, Collect, Scheme, Track, TrackEnd, TrackPoint, TrackSink, Trajectory};
 pub use drifter::DrifterPhysics;
 pub use error::OceanError;
-pub use field::{FlowField, LandFill, PointStatus};
+pub use field::{ComponentStats, FlowField, LandFill, PointStatus};
 pub use grid::{Grid, Point};

@@ -2,9 +2,10 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::Args;
 use driftfleet_estimate::{
-    Gp, GpConfig, GpError, Mode, PriorMean, RejectPolicy, SampleError, SquaredExponential, validate_samples,
+    Gp, GpConfig, GpError, Mode, NoiseModel, PriorMean, RejectPolicy, SquaredExponential, validate_samples,
 };
 
 use crate::flags::by_flag;
@@ -15,7 +16,7 @@ const MAX_FIT_SAMPLES: usize = 5000;
 
 #[derive(Args)]
 pub struct AssimilateArgs {
-    /// Samples CSV `x_m,y_m,u_mps,v_mps`.
+    /// Samples CSV `x_m,y_m,u_mps,v_mps[,noise_var][,scalar]`.
     #[arg(long)]
     samples: PathBuf,
     /// The grid and water mask: a field spec (see `field list`) or a field CSV.
@@ -30,14 +31,15 @@ pub struct AssimilateArgs {
     /// Kernel length scale in cells (the paper: 4).
     #[arg(long, default_value_t = 4.0)]
     length_scale_cells: f64,
-    /// Kernel variance σ².
-    #[arg(long, default_value_t = 1.0)]
+    /// Kernel variance σ² ((m/s)²).
+    #[arg(long, default_value_t = SquaredExponential::DEFAULT_VARIANCE)]
     kernel_variance: f64,
-    /// Observation noise variance σn² ((m/s)²).
-    #[arg(long, default_value_t = 1e-4)]
+    /// Noise variance ((m/s)²) of rows without their own `noise_var` (default: a drifter
+    /// sample from fixes 5 s apart under the default noise model, 2K/Δt + σ_floor²).
+    #[arg(long, default_value_t = NoiseModel::default().drifter_var(5.0, 0.0, 0.0))]
     noise_var: f64,
-    /// Prior mean: zero or sample-mean.
-    #[arg(long, default_value = "zero")]
+    /// Prior mean: sample-mean (default) or zero.
+    #[arg(long, default_value = "sample-mean")]
     prior_mean: String,
     /// Fit σ², l and σn² by maximum likelihood first (Nelder–Mead from the given values) and use them.
     #[arg(long)]
@@ -59,39 +61,41 @@ pub struct AssimilateArgs {
 pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
     let field = load_field(&a.grid)?;
     let g = *field.grid();
-    let (samples, lines) = driftfleet_formats::samples_csv::read(&a.samples)?;
+    anyhow::ensure!(
+        a.noise_var.is_finite() && a.noise_var > 0.0,
+        "--noise-var {}: expected a positive variance in (m/s)²",
+        a.noise_var
+    );
+    anyhow::ensure!(
+        (1..=MAX_FIT_SAMPLES).contains(&a.fit_max_samples),
+        "--fit-max-samples {}: expected 1 to {MAX_FIT_SAMPLES} (each evaluation factors a dense matrix of that size)",
+        a.fit_max_samples
+    );
+    let prior_mean = PriorMean::parse(&a.prior_mean)
+        .with_context(|| format!("--prior-mean {:?}: expected sample-mean or zero", a.prior_mean))?;
+    let file = driftfleet_formats::samples_csv::read(&a.samples, a.noise_var)?;
     let policy = if a.skip_bad {
         RejectPolicy::Skip
     } else {
         RejectPolicy::Error
     };
-    // Report bad rows by their file line.
     // A `scalar` column switches on the scalar phenomenon I.
-    let with_scalar = samples.iter().any(|s| s.scalar.is_some());
-    let (samples, report) = validate_samples(&samples, &g, field.water(), with_scalar, policy).map_err(|e| {
-        let row = match &e {
-            SampleError::NotFinite { row, .. }
-            | SampleError::OutsideGrid { row, .. }
-            | SampleError::OnLand { row, .. }
-            | SampleError::MissingScalar { row } => *row,
-        };
+    let with_scalar = file.samples.iter().any(|s| s.scalar.is_some());
+    let (samples, report) = validate_samples(&file.samples, &g, field.water(), with_scalar, policy).map_err(|e| {
+        // Report bad rows by their file line.
+        let line = e
+            .row()
+            .map_or(String::new(), |row| format!(", line {}", file.lines[row]));
         anyhow::anyhow!(
-            "{}, line {}: {e} (use --skip-bad to leave such samples out)",
-            a.samples.display(),
-            lines[row]
+            "{}{line}: {e} (use --skip-bad to leave such samples out)",
+            a.samples.display()
         )
     })?;
-    let prior_mean = match a.prior_mean.as_str() {
-        "zero" => PriorMean::Zero,
-        "sample-mean" => PriorMean::SampleMean,
-        other => anyhow::bail!("--prior-mean {other:?}: expected zero or sample-mean"),
-    };
     let mut cfg = GpConfig {
         kernel: SquaredExponential {
             variance: a.kernel_variance,
             length_scale_m: a.length_scale_cells * g.cell_size_m,
         },
-        noise_var: a.noise_var,
         prior_mean,
         mode: if a.exact {
             Mode::Exact
@@ -102,16 +106,12 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         },
         with_scalar,
     };
-    anyhow::ensure!(
-        (1..=MAX_FIT_SAMPLES).contains(&a.fit_max_samples),
-        "--fit-max-samples {}: expected 1 to {MAX_FIT_SAMPLES} (each evaluation factors a dense matrix of that size)",
-        a.fit_max_samples
-    );
+    let mut samples = samples;
     if a.fit {
         let fit = driftfleet_estimate::fit_hyperparameters(
             &samples,
             prior_mean,
-            (cfg.kernel, cfg.noise_var),
+            (cfg.kernel, a.noise_var),
             a.fit_max_samples,
         );
         println!(
@@ -125,7 +125,12 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
             fit.log_likelihood
         );
         cfg.kernel = fit.kernel;
-        cfg.noise_var = fit.noise_var;
+        // Rows without their own noise take the fitted σn² instead of --noise-var.
+        for (s, &row) in samples.iter_mut().zip(&report.kept_rows) {
+            if !file.own_noise[row] {
+                s.noise_var = fit.noise_var;
+            }
+        }
     }
     let mut gp = Gp::new(g, field.water().to_vec(), cfg).map_err(by_flag)?;
     let pb = indicatif::ProgressBar::new_spinner().with_message(format!(
@@ -141,9 +146,9 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
             GpError::NotPositiveDefinite { sample, noise_var, .. } => {
                 let row = report.kept_rows[sample];
                 anyhow::anyhow!(
-                    "{}, line {}: sample row {row} is too close to earlier samples for the noise variance {noise_var:e} (the covariance is not positive definite); raise --noise-var",
+                    "{}, line {}: sample row {row} is too close to earlier samples for the noise variance {noise_var:e} (the covariance is not positive definite); raise its noise_var",
                     a.samples.display(),
-                    lines[row],
+                    file.lines[row],
                 )
             }
             e => anyhow::Error::new(e).context(format!("assimilating {}", a.samples.display())),
@@ -154,14 +159,15 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
     ensure_parent(&a.out)?;
     driftfleet_formats::posterior_csv::write(&a.out, &post)?;
     println!(
-        "wrote {}: {} water cells from {} samples ({} rows); skipped {} non-finite, {} outside the grid, {} on land",
+        "wrote {}: {} water cells from {} samples ({} rows); skipped {} non-finite, {} outside the grid, {} on land, {} with a bad noise_var",
         a.out.display(),
         post.water.iter().filter(|w| **w).count(),
         report.accepted,
         gp.rows(),
         report.not_finite,
         report.outside_grid,
-        report.on_land
+        report.on_land,
+        report.bad_noise
     );
     if let Some(plot) = &a.plot {
         let mean = post.mean_field();

@@ -18,6 +18,12 @@ pub enum FieldCommand {
         /// A field spec (see `field list`) or a field CSV.
         field: String,
     },
+    /// Per-component mean and variance over water, about zero and about the mean (the
+    /// numbers a GP prior is chosen from); by default every embedded NorKyst field.
+    Stats {
+        /// Field specs or CSVs (default: norkyst:0 … norkyst:24).
+        fields: Vec<String>,
+    },
     /// Draw a field: speed colour map (m/s), arrows for direction, land in grey.
     Show {
         field: String,
@@ -133,6 +139,50 @@ pub fn run(cmd: FieldCommand) -> anyhow::Result<()> {
                 "water        {:.2} % ({} land cells)",
                 100.0 * f.water_fraction(),
                 f.water().iter().filter(|w| !**w).count()
+            );
+            Ok(())
+        }
+        FieldCommand::Stats { fields } => {
+            let fields = if fields.is_empty() {
+                (0..driftfleet_ocean::embedded::NORKYST_DEFAULT_COUNT)
+                    .map(|k| format!("norkyst:{k}"))
+                    .collect()
+            } else {
+                fields
+            };
+            println!(
+                "{:<12} {:>9} {:>9} {:>12} {:>12} {:>12} {:>12}",
+                "field", "mean u", "mean v", "var u (0)", "var v (0)", "var u (mean)", "var v (mean)"
+            );
+            let mut about = (Vec::new(), Vec::new());
+            for name in &fields {
+                let s = load_field(name)?.component_stats();
+                println!(
+                    "{name:<12} {:>9.4} {:>9.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4}",
+                    s.mean_mps[0],
+                    s.mean_mps[1],
+                    s.var_about_zero[0],
+                    s.var_about_zero[1],
+                    s.var_about_mean[0],
+                    s.var_about_mean[1]
+                );
+                about.0.extend(s.var_about_zero);
+                about.1.extend(s.var_about_mean);
+            }
+            let median = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                (v[0], v[v.len() / 2], v[v.len() - 1])
+            };
+            let (z, m) = (median(&mut about.0), median(&mut about.1));
+            println!(
+                "component variance ((m/s)², u and v of {} fields): about zero min {:.4}, median {:.4}, max {:.4}; about the field mean min {:.4}, median {:.4}, max {:.4}",
+                fields.len(),
+                z.0,
+                z.1,
+                z.2,
+                m.0,
+                m.1,
+                m.2
             );
             Ok(())
         }

@@ -1,7 +1,7 @@
 //! Library errors about a setting, reported by the command-line flag that set it: the
 //! science crates name their settings (`f_n`, `noise_var`), the user typed `--fn`.
 
-use driftfleet_estimate::GpError;
+use driftfleet_estimate::{GpError, SampleError};
 use driftfleet_mission::MissionError;
 use driftfleet_ocean::OceanError;
 
@@ -15,6 +15,13 @@ fn flag(setting: &str) -> Option<&'static str> {
         "drifter_life_s" => "--drifter-life",
         "diffusivity_m2ps" => "--diffusivity",
         "noise_var" => "--noise-var",
+        "noise.floor_mps" => "--noise-floor",
+        "noise.asv_sd_mps" => "--assumed-asv-noise",
+        "noise.diffusivity_m2ps" => "--assumed-diffusivity",
+        "noise.gps_sd_m" => "--assumed-gps-noise",
+        "sample_window_s" => "--sample-window",
+        "asv_noise_mps" => "--asv-noise",
+        "gps_noise_m" => "--gps-noise",
         "bin_m" => "--fast-bin",
         "kernel.variance" => "--kernel-variance",
         "kernel.length_scale_m" => "--length-scale-cells",
@@ -31,6 +38,9 @@ fn setting_of(e: &(dyn std::error::Error + 'static)) -> Option<(&'static str, St
             MissionError::Config { name, value, expected } => Some((name, value.clone(), expected.clone())),
             MissionError::Gp(e) => setting_of(e),
             MissionError::Ocean(e) => setting_of(e),
+            MissionError::Noise(SampleError::NoiseModel { name, value, expected }) => {
+                Some((name, value.to_string(), expected.to_string()))
+            }
             _ => None,
         };
     }

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use driftfleet_estimate::Mode;
+use driftfleet_estimate::{Mode, NoiseModel, PriorMean, SquaredExponential};
 use driftfleet_mission::{MissionConfig, MissionResult, Strategy, error_map_mps, run_mission};
 use driftfleet_ocean::{FlowField, Point};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -48,11 +48,37 @@ pub struct MissionArgs {
     /// Horizontal diffusivity of the true drifters (m²/s).
     #[arg(long, default_value_t = 0.01)]
     diffusivity: f64,
-    /// GP observation noise variance σn² ((m/s)²; SPEC default 1e-4).
-    #[arg(long, default_value_t = 1e-4)]
-    noise_var: f64,
-    /// GP prior mean: zero (SPEC default) or sample-mean.
-    #[arg(long, default_value = "zero")]
+    /// Noise of the true ASV current sensor (m/s, sd per component).
+    #[arg(long, default_value_t = 0.0)]
+    asv_noise: f64,
+    /// Noise of the true drifters' GPS fixes (m, sd per axis).
+    #[arg(long, default_value_t = 0.0)]
+    gps_noise: f64,
+    /// The diffusivity the planner assumes for drifter samples' noise (m²/s; default: the
+    /// true --diffusivity).
+    #[arg(long)]
+    assumed_diffusivity: Option<f64>,
+    /// The GPS noise the planner assumes (m; default: the true --gps-noise).
+    #[arg(long)]
+    assumed_gps_noise: Option<f64>,
+    /// The ASV sensor noise the planner assumes (m/s; default: the true --asv-noise).
+    #[arg(long)]
+    assumed_asv_noise: Option<f64>,
+    /// σ_floor, added to every sample's noise (m/s).
+    #[arg(long, default_value_t = 0.01)]
+    noise_floor: f64,
+    /// Drifter flow samples from fixes at least this far apart, e.g. 5s, 30s (default:
+    /// one fix period, 5 s).
+    #[arg(long, default_value = "5s")]
+    sample_window: String,
+    /// GP kernel variance σ² ((m/s)²).
+    #[arg(long, default_value_t = driftfleet_estimate::SquaredExponential::DEFAULT_VARIANCE)]
+    kernel_variance: f64,
+    /// GP kernel length scale l in cells.
+    #[arg(long, default_value_t = 4.0)]
+    length_scale_cells: f64,
+    /// GP prior mean: sample-mean (default) or zero.
+    #[arg(long, default_value = "sample-mean")]
     prior_mean: String,
     /// The fast GP's merging bin (m; default one cell).
     #[arg(long)]
@@ -93,19 +119,28 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         cfg.drifter_life_s = duration("drifter-life", &a.drifter_life)?;
         cfg.proposals.horizon_s = cfg.drifter_life_s;
         cfg.physics.diffusivity_m2ps = a.diffusivity;
+        cfg.asv_noise_mps = a.asv_noise;
+        cfg.gps_noise_m = a.gps_noise;
+        cfg.noise = NoiseModel {
+            floor_mps: a.noise_floor,
+            asv_sd_mps: a.assumed_asv_noise.unwrap_or(a.asv_noise),
+            diffusivity_m2ps: a.assumed_diffusivity.unwrap_or(a.diffusivity),
+            gps_sd_m: a.assumed_gps_noise.unwrap_or(a.gps_noise),
+        };
+        cfg.sample_window_s = duration("sample-window", &a.sample_window)?;
         cfg.seed = a.seed;
+        cfg.gp.kernel = SquaredExponential {
+            variance: a.kernel_variance,
+            length_scale_m: a.length_scale_cells * truth.grid().cell_size_m,
+        };
         if let Some(bin_m) = a.fast_bin {
             cfg.gp.mode = Mode::Fast { bin_m };
         }
         if a.exact {
             cfg.gp.mode = Mode::Exact;
         }
-        cfg.gp.noise_var = a.noise_var;
-        cfg.gp.prior_mean = match a.prior_mean.as_str() {
-            "zero" => driftfleet_estimate::PriorMean::Zero,
-            "sample-mean" => driftfleet_estimate::PriorMean::SampleMean,
-            other => anyhow::bail!("--prior-mean {other:?}: expected zero or sample-mean"),
-        };
+        cfg.gp.prior_mean = PriorMean::parse(&a.prior_mean)
+            .with_context(|| format!("--prior-mean {:?}: expected sample-mean or zero", a.prior_mean))?;
         let dir = if names.len() > 1 {
             a.out.join(name)
         } else {
@@ -152,6 +187,8 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     let last = result.updates.last().context("a mission has at least one update")?;
     // Only times the mission reached have an RMSE (null in the summary otherwise).
     let at = |minutes: f64| result.rmse_at(minutes * 60.0);
+    let (true_lo, true_hi) = truth.speed_range_mps();
+    let (est_lo, est_hi) = result.final_posterior.mean_field().speed_range_mps();
     let summary = serde_json::json!({
         "field": a.field,
         "strategy": cfg.strategy.name(),
@@ -159,16 +196,32 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         "f_n": cfg.f_n,
         "b_n": cfg.b_n,
         "drifters_carried": cfg.drifters,
-        "gp_mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Fast { bin_m } => format!("fast, {bin_m} m bins") },
-        "gp_noise_var": cfg.gp.noise_var,
-        "gp_prior_mean": a.prior_mean,
-        "diffusivity_m2ps": cfg.physics.diffusivity_m2ps,
+        "gp": {
+            "mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Fast { bin_m } => format!("fast, {bin_m} m bins") },
+            "kernel_variance_m2ps2": cfg.gp.kernel.variance,
+            "length_scale_m": cfg.gp.kernel.length_scale_m,
+            "prior_mean": cfg.gp.prior_mean.name(),
+            "noise_floor_mps": cfg.noise.floor_mps,
+            "assumed_asv_noise_mps": cfg.noise.asv_sd_mps,
+            "assumed_diffusivity_m2ps": cfg.noise.diffusivity_m2ps,
+            "assumed_gps_noise_m": cfg.noise.gps_sd_m,
+            "sample_window_s": cfg.sample_window_s,
+            "asv_sample_noise_var": cfg.noise.asv_var(),
+        },
+        "truth": {
+            "diffusivity_m2ps": cfg.physics.diffusivity_m2ps,
+            "asv_noise_mps": cfg.asv_noise_mps,
+            "gps_noise_m": cfg.gps_noise_m,
+        },
         "updates": result.updates.len(),
         "end_s": result.end_s,
         "final_rmse_mps": last.rmse.vector_mps,
+        "rmse_at_15_min_mps": at(15.0),
         "rmse_at_30_min_mps": at(30.0),
         "rmse_at_60_min_mps": at(60.0),
         "rmse_at_120_min_mps": at(120.0),
+        "true_speed_range_mps": [true_lo, true_hi],
+        "estimated_speed_range_mps": [est_lo, est_hi],
         "samples": last.samples,
         "gp_rows": last.rows,
         "drifters_deployed": last.drifters_deployed,
@@ -223,7 +276,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         None => "no RMSE at 30 min (the mission ended before), ".to_string(),
     };
     println!(
-        "{}: {} updates, {} samples, {} drifters deployed, {at_30}{:.3} m/s at the end ({:.0} min); {:.1} s wall; wrote {}",
+        "{}: {} updates, {} samples, {} drifters deployed, {at_30}{:.3} m/s at the end ({:.0} min); estimated speeds {est_lo:.2}–{est_hi:.2} m/s (truth {true_lo:.2}–{true_hi:.2}); {:.1} s wall; wrote {}",
         cfg.strategy.name(),
         result.updates.len(),
         last.samples,

@@ -351,8 +351,8 @@ fn sizes_and_counts_beyond_what_can_be_run_are_clear_errors() {
         "--asv-time 2592000 s: expected a duration from 0 to 7 days",
     );
     fails_with(
-        &driftfleet(&["mission", "--noise-var=-1", "--out", "m"], d),
-        "--noise-var -1: expected a positive finite number",
+        &driftfleet(&["mission", "--noise-floor=-1", "--out", "m"], d),
+        "--noise-floor -1: expected a positive finite number",
     );
     // Trajectories too long to step or to store.
     fails_with(
