@@ -3,13 +3,14 @@
 //! (over the updates where that stage ran).
 //!
 //! Run: `cargo bench -p driftfleet-mission --bench mission`
-//! With `-- --against-exact` it also runs the same mission with the exact GP (about 1.5
-//! minutes) and prints how far the fast mission's RMSE curve is from the exact one.
+//! With `-- --against-exact` it also runs the same mission with the exact GP (about a
+//! minute) and prints how far the tiled mission's RMSE curve is from the exact one, and
+//! how far the tiled GP's curve is on the exact mission's own samples.
 
 use std::time::Instant;
 
-use driftfleet_estimate::Mode;
-use driftfleet_mission::{MissionConfig, MissionResult, Strategy, UpdateMetrics, run_mission};
+use driftfleet_estimate::{Gp, Mode};
+use driftfleet_mission::{MissionConfig, MissionResult, Strategy, UpdateMetrics, rmse, run_mission};
 use driftfleet_ocean::embedded;
 
 fn mission(f_n: usize, mode: Option<Mode>) -> (MissionResult, f64) {
@@ -47,9 +48,36 @@ fn curve_difference(fast: &MissionResult, exact: &MissionResult) -> (f64, f64) {
     (d[d.len() / 2], d[d.len() - 1])
 }
 
+/// The exact mission's own sample stream fed to the tiled GP batch by batch at the
+/// mission's update times: the GP's share of a curve difference, without the planner's
+/// (two missions part ways at their first differing decision).
+fn replay_difference(exact: &MissionResult) -> (f64, f64) {
+    let truth = embedded::norkyst(0).expect("embedded");
+    let cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, 5.0);
+    let mut gp = Gp::new(*truth.grid(), truth.water().to_vec(), cfg.gp).expect("gp");
+    let mut next = 0;
+    let mut d: Vec<f64> = exact
+        .updates
+        .iter()
+        .map(|u| {
+            let batch: Vec<_> = exact.delivered[next..]
+                .iter()
+                .take_while(|s| s.t_s <= u.t_s)
+                .map(|s| s.sample)
+                .collect();
+            next += batch.len();
+            gp.add(&batch).expect("add");
+            let tiled = rmse(&truth, &gp.posterior()).vector_mps;
+            (tiled - u.rmse.vector_mps).abs() / u.rmse.vector_mps
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    (d[d.len() / 2], d[d.len() - 1])
+}
+
 fn main() {
     println!(
-        "mission benchmark: norkyst:0, adaptive-drifters, 5 drifters, B_n = 90, fast GP, {} threads",
+        "mission benchmark: norkyst:0, adaptive-drifters, 5 drifters, B_n = 90, tiled GP, {} threads",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     let against_exact = std::env::args().any(|a| a == "--against-exact");
@@ -72,8 +100,14 @@ fn main() {
             let (e, ewall) = mission(f_n, Some(Mode::Exact));
             let (median, max) = curve_difference(&r, &e);
             println!(
-                "         exact GP: {ewall:.1} s wall, final RMSE {:.3} m/s; fast vs exact RMSE curve: median {:.1} %, max {:.1} % relative difference",
+                "         exact GP: {ewall:.1} s wall, final RMSE {:.3} m/s; two missions, tiled vs exact RMSE curve: median {:.1} %, max {:.1} % relative difference",
                 e.updates.last().map_or(f64::NAN, |u| u.rmse.vector_mps),
+                median * 100.0,
+                max * 100.0
+            );
+            let (median, max) = replay_difference(&e);
+            println!(
+                "         the exact mission's samples replayed into the tiled GP at its update times: median {:.2} %, max {:.2} % relative difference",
                 median * 100.0,
                 max * 100.0
             );

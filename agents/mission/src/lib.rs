@@ -113,7 +113,7 @@ impl MissionConfig {
             noise: NoiseModel::default(),
             sample_window_s: 5.0,
             gp: GpConfig {
-                mode: Mode::Fast { bin_m: cell_size_m },
+                mode: Mode::TILED,
                 ..GpConfig::new(cell_size_m)
             },
             vi: ViParams::default(),

@@ -22,12 +22,16 @@ pub struct AssimilateArgs {
     /// The grid and water mask: a field spec (see `field list`) or a field CSV.
     #[arg(long, default_value = "norkyst:0")]
     grid: String,
-    /// Exact mode: every sample its own row (the reference). Default: fast mode.
+    /// Exact mode: one factor over every sample (the reference). Default: tiled.
     #[arg(long)]
     exact: bool,
-    /// Fast mode's merging bin (m; default one cell of the grid).
-    #[arg(long)]
-    fast_bin: Option<f64>,
+    /// Tiled GP: tile side in kernel length scales (default 5).
+    #[arg(long, default_value_t = 5.0)]
+    tile_l: f64,
+    /// Tiled GP: halo around each tile in kernel length scales (default 5; the error of
+    /// smaller halos is in docs/assimilation.md).
+    #[arg(long, default_value_t = 5.0)]
+    halo_l: f64,
     /// Kernel length scale in cells (the paper: 4).
     #[arg(long, default_value_t = 4.0)]
     length_scale_cells: f64,
@@ -100,8 +104,9 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
         mode: if a.exact {
             Mode::Exact
         } else {
-            Mode::Fast {
-                bin_m: a.fast_bin.unwrap_or(g.cell_size_m),
+            Mode::Tiled {
+                tile_l: a.tile_l,
+                halo_l: a.halo_l,
             }
         },
         with_scalar,
@@ -136,7 +141,7 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
     let pb = indicatif::ProgressBar::new_spinner().with_message(format!(
         "assimilating {} samples ({})",
         samples.len(),
-        if a.exact { "exact" } else { "fast" }
+        if a.exact { "exact" } else { "tiled" }
     ));
     pb.enable_steady_tick(std::time::Duration::from_millis(100));
     gp.add(&samples).map_err(|e| {

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use driftfleet_estimate::{Mode, NoiseModel, PriorMean, SquaredExponential};
-use driftfleet_mission::{MissionConfig, MissionResult, Strategy, error_map_mps, run_mission};
+use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, error_map_mps, run_mission};
 use driftfleet_ocean::{FlowField, Point};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -80,10 +80,14 @@ pub struct MissionArgs {
     /// GP prior mean: sample-mean (default) or zero.
     #[arg(long, default_value = "sample-mean")]
     prior_mean: String,
-    /// The fast GP's merging bin (m; default one cell).
-    #[arg(long)]
-    fast_bin: Option<f64>,
-    /// Exact GP (every sample a row) instead of the fast default.
+    /// Tiled GP: tile side in kernel length scales (default 5).
+    #[arg(long, default_value_t = 5.0)]
+    tile_l: f64,
+    /// Tiled GP: halo around each tile in kernel length scales (default 5; the error of
+    /// smaller halos is in docs/assimilation.md).
+    #[arg(long, default_value_t = 5.0)]
+    halo_l: f64,
+    /// Exact GP (one factor over every sample) instead of the tiled default.
     #[arg(long)]
     exact: bool,
     /// The scenario's seed: every random choice derives from it.
@@ -133,12 +137,14 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
             variance: a.kernel_variance,
             length_scale_m: a.length_scale_cells * truth.grid().cell_size_m,
         };
-        if let Some(bin_m) = a.fast_bin {
-            cfg.gp.mode = Mode::Fast { bin_m };
-        }
-        if a.exact {
-            cfg.gp.mode = Mode::Exact;
-        }
+        cfg.gp.mode = if a.exact {
+            Mode::Exact
+        } else {
+            Mode::Tiled {
+                tile_l: a.tile_l,
+                halo_l: a.halo_l,
+            }
+        };
         cfg.gp.prior_mean = PriorMean::parse(&a.prior_mean)
             .with_context(|| format!("--prior-mean {:?}: expected sample-mean or zero", a.prior_mean))?;
         let dir = if names.len() > 1 {
@@ -184,6 +190,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     let wall = clock.elapsed().as_secs_f64();
     pb.finish_and_clear();
     write_metrics(&dir.join("metrics.csv"), &result)?;
+    write_samples(&dir.join("samples.csv"), &result)?;
     let last = result.updates.last().context("a mission has at least one update")?;
     // Only times the mission reached have an RMSE (null in the summary otherwise).
     let at = |minutes: f64| result.rmse_at(minutes * 60.0);
@@ -197,7 +204,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         "b_n": cfg.b_n,
         "drifters_carried": cfg.drifters,
         "gp": {
-            "mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Fast { bin_m } => format!("fast, {bin_m} m bins") },
+            "mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Tiled { tile_l, halo_l } => format!("tiled: tiles of {tile_l} l, halos of {halo_l} l") },
             "kernel_variance_m2ps2": cfg.gp.kernel.variance,
             "length_scale_m": cfg.gp.kernel.length_scale_m,
             "prior_mean": cfg.gp.prior_mean.name(),
@@ -287,6 +294,28 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         dir.display()
     );
     Ok(result)
+}
+
+/// Every delivered sample, in the samples-CSV layout `assimilate` reads, with when and
+/// from whom it came.
+fn write_samples(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
+    let mut w =
+        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    writeln!(w, "t_s,source,x_m,y_m,u_mps,v_mps,noise_var")?;
+    for d in &r.delivered {
+        let source = match d.source {
+            SampleSource::Asv => "asv".to_string(),
+            SampleSource::Drifter(n) => format!("drifter{n}"),
+        };
+        let s = d.sample;
+        writeln!(
+            w,
+            "{:.3},{source},{},{},{},{},{:e}",
+            d.t_s, s.p.x_m, s.p.y_m, s.u_mps, s.v_mps, s.noise_var
+        )?;
+    }
+    w.flush()?;
+    Ok(())
 }
 
 fn write_metrics(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
