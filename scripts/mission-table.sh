@@ -9,8 +9,9 @@ out="${1:-runs/table}"
 shift || true
 [ "${1:-}" = "--" ] && shift
 cargo build --release --quiet
+bin="${CARGO_TARGET_DIR:-target}/release/driftfleet"
 for field in 0 6 12 18 24; do
-  target/release/driftfleet mission --field "norkyst:$field" --strategy all --seed 1 \
+  "$bin" mission --field "norkyst:$field" --strategy all --seed 1 \
     --out "$out/field$field" "$@" >/dev/null
   echo "field $field done" >&2
 done

@@ -57,10 +57,10 @@ pub enum Mode {
 }
 
 impl Mode {
-    /// The default fast mode: tiles of 5 l with halos of 5 l (100 m each at l = 20 m).
+    /// The default fast mode: tiles of 5 l with halos of 6 l (100 m and 120 m at l = 20 m).
     pub const TILED: Mode = Mode::Tiled {
         tile_l: 5.0,
-        halo_l: 5.0,
+        halo_l: 6.0,
     };
 }
 

@@ -2,9 +2,9 @@
 //! engine over all water cells) or tiled (one exact engine per tile over the samples near
 //! it).
 //!
-//! Tiling is the locality the squared-exponential kernel allows: the kernel is 3.7e-6 of σ²
-//! at 5 l, and the posterior at a cell depends on far samples only through the long-range
-//! weights that near-noiseless ASV samples create. With halos of 5 l the tiled posterior
+//! Tiling is the locality the squared-exponential kernel allows: the kernel is 1.5e-8 of σ²
+//! at 6 l, and the posterior at a cell depends on far samples only through the long-range
+//! weights that near-noiseless ASV samples create. With halos of 6 l the tiled posterior
 //! is within the fast mode's criterion of the exact one on mission samples
 //! (`docs/assimilation.md`, `tests/fast_vs_exact.rs` in `driftfleet-mission`); each new
 //! sample touches only the tiles whose halo holds it.

@@ -13,7 +13,7 @@ use driftfleet_plan::proposals::{Proposal, ProposalParams, propose, safety_buffe
 use driftfleet_plan::reward::{CoverageParams, KnownDrifter, reward_map};
 use driftfleet_plan::routes::{lawnmower, shortest_path, start_manoeuvre};
 use driftfleet_plan::value_iteration::travel_time_s;
-use driftfleet_plan::{Cell, ValueIteration, ViParams};
+use driftfleet_plan::{Cell, ValueIteration, VarianceDrop, ViParams, VisitModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -62,10 +62,49 @@ impl Strategy {
     }
 }
 
+/// How the planner looks ahead along a path between assimilations (SPEC §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Planner {
+    /// The paper's: negate R at each cell the path enters; every move discounted by γ.
+    Paper,
+    /// Lower R over the kernel's disc by the GP's variance drop from each planned sample
+    /// (`driftfleet_plan::visit`), and discount moves by the time they take (a diagonal by
+    /// γ^√2).
+    VarianceDrop,
+}
+
+impl Planner {
+    pub const ALL: [Planner; 2] = [Planner::VarianceDrop, Planner::Paper];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Planner::Paper => "paper",
+            Planner::VarianceDrop => "variance-drop",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == s)
+    }
+
+    /// The value-iteration discount it plans with: the paper's γ = 0.95 sees about 20
+    /// moves ahead, which is enough while only the cell entered loses its reward; once a
+    /// pass empties the whole kernel disc around it, the nearest rewarding water can be
+    /// further than that, and γ = 0.99 (about 100 moves, the region's width) keeps it in
+    /// view (docs/mission.md measures both).
+    pub fn default_gamma(self) -> f64 {
+        match self {
+            Planner::Paper => 0.95,
+            Planner::VarianceDrop => 0.99,
+        }
+    }
+}
+
 /// Every parameter of SPEC §2, with the paper's defaults from [`MissionConfig::paper`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct MissionConfig {
     pub strategy: Strategy,
+    pub planner: Planner,
     pub f_n: usize,
     pub b_n: usize,
     pub drifters: usize,
@@ -99,6 +138,7 @@ impl MissionConfig {
     pub fn paper(strategy: Strategy, cell_size_m: f64) -> Self {
         Self {
             strategy,
+            planner: Planner::VarianceDrop,
             f_n: 15,
             b_n: 90,
             drifters: 5,
@@ -116,7 +156,10 @@ impl MissionConfig {
                 mode: Mode::TILED,
                 ..GpConfig::new(cell_size_m)
             },
-            vi: ViParams::default(),
+            vi: ViParams {
+                gamma: Planner::VarianceDrop.default_gamma(),
+                ..ViParams::default()
+            },
             proposals: ProposalParams::default(),
             coverage: CoverageParams::default(),
             tail_update_s: 600.0,
@@ -209,6 +252,9 @@ pub struct DecisionState {
     pub proposals: Vec<Proposal>,
     pub comparison_path: Vec<Cell>,
     pub chosen_path: Vec<Cell>,
+    /// Where the drifters already deployed are predicted to go (from their last fix,
+    /// under the estimate, for the life they have left).
+    pub deployed_tracks: Vec<Vec<Point>>,
 }
 
 /// A drifter's whole life.
@@ -217,6 +263,9 @@ pub struct DrifterRun {
     pub released_s: f64,
     /// True positions at every fix: (t_s, position), inside the domain.
     pub fixes: Vec<(f64, Point)>,
+    /// Its track as the planner predicted it at release (pure advection under the estimate
+    /// of the time; empty for drifters released before the first assimilation).
+    pub predicted: Vec<Point>,
 }
 
 /// Everything a mission produced.
@@ -234,6 +283,17 @@ pub struct MissionResult {
     /// still sampling), as the planner would have seen it.
     pub final_reward: Vec<f64>,
     pub end_s: f64,
+}
+
+impl DrifterRun {
+    /// Distance (m) between the true drifter `after_s` after release and a predicted track
+    /// with a point every `dt_s` from release; None when either has ended by then.
+    pub fn separation_m(&self, predicted: &[Point], after_s: f64, dt_s: f64) -> Option<f64> {
+        let t = self.released_s + after_s;
+        let truth = self.fixes.iter().find(|(ft, _)| (ft - t).abs() < 0.5 * dt_s)?.1;
+        let p = predicted.get((after_s / dt_s).round() as usize)?;
+        Some(truth.distance_m(*p))
+    }
 }
 
 impl MissionResult {
@@ -269,6 +329,8 @@ struct World<'a> {
     drifter_samples: Vec<Vec<(f64, Sample)>>,
     drifter_delivered: Vec<usize>,
     on_board: usize,
+    /// The latest estimated field, for predicting a released drifter's track.
+    estimate: Option<FlowField>,
 }
 
 impl World<'_> {
@@ -357,9 +419,14 @@ impl World<'_> {
             .into_iter()
             .map(|d| (d.known_s, d.sample))
             .collect();
+        let predicted = match &self.estimate {
+            Some(estimate) => predicted_track(estimate, start, self.cfg.drifter_life_s, self.cfg.fix_period_s),
+            None => Vec::new(),
+        };
         self.drifters.push(DrifterRun {
             released_s: released,
             fixes,
+            predicted,
         });
         self.drifter_samples.push(samples);
         self.drifter_delivered.push(0);
@@ -403,6 +470,19 @@ impl World<'_> {
                 })
             })
             .collect()
+    }
+}
+
+/// The planner's prediction of a drifter released at `start`: pure advection under
+/// `estimate` (RK4 at `dt_s`, a point every step) until `life_s` ends or it leaves the
+/// domain.
+pub fn predicted_track(estimate: &FlowField, start: Point, life_s: f64, dt_s: f64) -> Vec<Point> {
+    match Advection::new(Scheme::Rk4, dt_s, life_s) {
+        Ok(cfg) => Track::new(estimate, start, cfg)
+            .filter(|p| p.inside)
+            .map(|p| p.p)
+            .collect(),
+        Err(_) => Vec::new(),
     }
 }
 
@@ -682,6 +762,7 @@ pub fn run_mission(
         drifter_samples: Vec::new(),
         drifter_delivered: Vec::new(),
         on_board: if cfg.strategy.uses_drifters() { cfg.drifters } else { 0 },
+        estimate: None,
     };
     let mut gp = Gp::new(g, water.clone(), cfg.gp)?;
     w.sample_here();
@@ -740,8 +821,24 @@ pub fn run_mission(
         let t_before = w.t;
         if !asv_done {
             let estimate = post.mean_field();
+            w.estimate = Some(estimate.clone());
             let reward = reward_map(&estimate, &post.variance, prior_var, &w.known_drifters(), &cfg.coverage);
-            let mut vi = ValueIteration::new(g, &water, &reward, cfg.vi);
+            let vi_params = ViParams {
+                discount_by_time: cfg.planner != Planner::Paper,
+                ..cfg.vi
+            };
+            let mut vi = ValueIteration::new(g, &water, &reward, vi_params);
+            let visit = match cfg.planner {
+                Planner::Paper => VisitModel::Negate,
+                Planner::VarianceDrop => VisitModel::VarianceDrop(VarianceDrop::new(
+                    g,
+                    &post.variance,
+                    prior_var,
+                    cfg.gp.kernel.length_scale_m,
+                    cfg.noise.asv_var(),
+                    3.0,
+                )),
+            };
             let t2 = stopwatch();
             row.wall.reward_s = Some(t2 - t1);
             match cfg.strategy {
@@ -757,7 +854,7 @@ pub fn run_mission(
                     row.decision = "lawnmower";
                 }
                 Strategy::Adaptive | Strategy::DriftersAtStart => {
-                    let (path, _) = vi.plan_path(w.at, cfg.f_n);
+                    let (path, _) = vi.plan_path(w.at, cfg.f_n, &mut visit.clone());
                     w.drive(&path);
                     row.decision = "adapt";
                 }
@@ -774,7 +871,7 @@ pub fn run_mission(
                         }
                     }
                     if !done {
-                        let (path, _) = vi.plan_path(w.at, cfg.f_n);
+                        let (path, _) = vi.plan_path(w.at, cfg.f_n, &mut visit.clone());
                         w.drive(&path);
                         row.decision = "adapt";
                     }
@@ -788,11 +885,17 @@ pub fn run_mission(
                         Vec::new()
                     };
                     let t3 = stopwatch();
-                    let d = decide(&vi, w.at, &proposals, cfg.b_n, cfg.f_n, w.on_board);
+                    let d = decide(&vi, w.at, &proposals, cfg.b_n, cfg.f_n, w.on_board, &visit);
                     row.wall.decision_s = Some(stopwatch() - t3);
                     match d {
                         Decision::Deploy { path, comparison, .. } => {
+                            let deployed_tracks = w
+                                .known_drifters()
+                                .iter()
+                                .map(|d| predicted_track(&estimate, d.last_fix, d.remaining_life_s, cfg.fix_period_s))
+                                .collect();
                             decisions.push(DecisionState {
+                                deployed_tracks,
                                 t_s: w.t,
                                 asv: w.at,
                                 estimate,

@@ -10,7 +10,7 @@ use faer::linalg::solvers::Solve;
 
 fn short(strategy: Strategy, seed: u64) -> MissionConfig {
     let mut cfg = MissionConfig::paper(strategy, 5.0);
-    cfg.asv_time_s = 20.0 * 60.0;
+    cfg.asv_time_s = 30.0 * 60.0;
     cfg.drifter_life_s = 30.0 * 60.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
     cfg.seed = seed;
@@ -153,7 +153,7 @@ fn every_metrics_row_measures_the_posterior_of_its_own_time() {
     let truth = catalog::build("norkyst:k=4,cols=60,rows=40").unwrap();
     let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, 5.0);
     cfg.gp.mode = Mode::Exact;
-    cfg.asv_time_s = 12.0 * 60.0;
+    cfg.asv_time_s = 15.0 * 60.0;
     cfg.drifter_life_s = 14.0 * 60.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
     cfg.drifters = 2;

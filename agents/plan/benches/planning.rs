@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use driftfleet_ocean::{Grid, embedded};
 use driftfleet_plan::proposals::{ProposalParams, propose};
-use driftfleet_plan::{ValueIteration, ViParams};
+use driftfleet_plan::{ValueIteration, ViParams, VisitModel};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -80,7 +80,7 @@ fn main() {
             updates[45]
         }
     );
-    let (best, median, _) = time(11, || vi.clone().plan_path((10, 10), 90));
+    let (best, median, _) = time(11, || vi.clone().plan_path((10, 10), 90, &mut VisitModel::Negate));
     println!(
         "path of 90 steps:          best {:.2} ms, median {:.2} ms",
         best * 1e3,

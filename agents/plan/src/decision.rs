@@ -3,7 +3,7 @@
 
 use crate::proposals::Proposal;
 use crate::routes::shortest_path;
-use crate::{Cell, ValueIteration};
+use crate::{Cell, ValueIteration, VisitModel};
 
 /// What the ASV does next.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,7 +17,8 @@ pub enum Decision {
         comparison: Vec<Cell>,
         comparison_score: f64,
     },
-    /// Drive the first F_n steps of the adaptive path.
+    /// Drive the first F_n steps of the adaptive path. `comparison_score` is that of the
+    /// B_n-step comparison path, or of the F_n steps when nothing was compared.
     Adapt {
         path: Vec<Cell>,
         comparison_score: f64,
@@ -25,36 +26,38 @@ pub enum Decision {
     },
 }
 
-/// A candidate path through a proposal: the shortest route to it (scored on R, negating
-/// as it goes), then value iteration for the steps left of `b_n`. None if the proposal is
-/// unreachable within `b_n` steps.
+/// A candidate path through a proposal: the shortest route to it (scored on R, each cell
+/// entered changing R by `visit`), then value iteration for the steps left of `b_n`. None
+/// if the proposal is unreachable within `b_n` steps.
 pub fn path_through(
     vi: &ValueIteration,
     water: &[bool],
     at: Cell,
     proposal: &Proposal,
     b_n: usize,
+    visit: &VisitModel,
 ) -> Option<(Vec<Cell>, usize, f64)> {
     let route = shortest_path(vi.grid(), water, at, proposal.cell)?;
     if route.len() > b_n {
         return None;
     }
     let mut vi = vi.clone();
+    let mut visit = visit.clone();
     let mut score = 0.0;
     for &c in &route {
-        let r = vi.reward(c);
-        score += r;
-        vi.set_reward(c, -r.abs());
+        score += vi.reward(c);
+        visit.visit(&mut vi, c);
     }
     let to_proposal = route.len();
-    let (rest, rest_score) = vi.plan_path(proposal.cell, b_n - to_proposal);
+    let (rest, rest_score) = vi.plan_path(proposal.cell, b_n - to_proposal, &mut visit);
     let mut path = route;
     path.extend(rest);
     Some((path, to_proposal, score + rest_score + proposal.score))
 }
 
-/// Decides at cell `at` with values `vi` (solved for the current reward map). With
-/// `drifters_left == 0` or no proposals the ASV adapts.
+/// Decides at cell `at` with values `vi` (solved for the current reward map), planning
+/// every candidate path with `visit`. With `drifters_left == 0` or no proposals the ASV
+/// adapts.
 pub fn decide(
     vi: &ValueIteration,
     at: Cell,
@@ -62,14 +65,25 @@ pub fn decide(
     b_n: usize,
     f_n: usize,
     drifters_left: usize,
+    visit: &VisitModel,
 ) -> Decision {
-    let (comparison, comparison_score) = vi.clone().plan_path(at, b_n);
+    // With nothing to compare against, only the F_n steps to be driven are needed (a path
+    // is planned greedily, so they are the first F_n of the B_n-step comparison path).
+    if drifters_left == 0 || proposals.is_empty() {
+        let (path, comparison_score) = vi.clone().plan_path(at, f_n.min(b_n), &mut visit.clone());
+        return Decision::Adapt {
+            path,
+            comparison_score,
+            best_proposal_score: None,
+        };
+    }
+    let (comparison, comparison_score) = vi.clone().plan_path(at, b_n, &mut visit.clone());
     let mut best: Option<(usize, Vec<Cell>, f64)> = None;
     if drifters_left > 0 {
         let grid = *vi.grid();
         let water: Vec<bool> = (0..grid.len()).map(|k| vi.is_open(grid.cell(k))).collect();
         for (n, p) in proposals.iter().enumerate() {
-            if let Some((path, to_proposal, score)) = path_through(vi, &water, at, p, b_n)
+            if let Some((path, to_proposal, score)) = path_through(vi, &water, at, p, b_n, visit)
                 && best.as_ref().is_none_or(|b| score > b.2)
             {
                 best = Some((n, path[..to_proposal].to_vec(), score));
@@ -124,7 +138,7 @@ mod tests {
         let (g, water, r) = setup();
         let vi = ValueIteration::new(g, &water, &r, ViParams::default());
         let props = [proposal((20, 10), 5.0), proposal((25, 15), 500.0)];
-        match decide(&vi, (0, 0), &props, 40, 15, 3) {
+        match decide(&vi, (0, 0), &props, 40, 15, 3, &VisitModel::Negate) {
             Decision::Deploy {
                 proposal,
                 path,
@@ -148,7 +162,7 @@ mod tests {
         let r: Vec<f64> = (0..g.len()).map(|k| if g.cell(k).0 < 10 { 1.0 } else { 0.1 }).collect();
         let vi = ValueIteration::new(g, &water, &r, ViParams::default());
         let props = [proposal((25, 15), 0.0)];
-        match decide(&vi, (0, 0), &props, 40, 15, 3) {
+        match decide(&vi, (0, 0), &props, 40, 15, 3, &VisitModel::Negate) {
             Decision::Adapt {
                 path,
                 comparison_score,
@@ -165,20 +179,31 @@ mod tests {
             comparison_score,
             best_proposal_score: Some(detour),
             ..
-        } = decide(&vi, (0, 0), &props, 40, 15, 3)
+        } = decide(&vi, (0, 0), &props, 40, 15, 3, &VisitModel::Negate)
         else {
             unreachable!()
         };
         let worth = comparison_score - detour + 0.5;
         assert!(matches!(
-            decide(&vi, (0, 0), &[proposal((25, 15), worth)], 40, 15, 3),
+            decide(
+                &vi,
+                (0, 0),
+                &[proposal((25, 15), worth)],
+                40,
+                15,
+                3,
+                &VisitModel::Negate
+            ),
             Decision::Deploy { .. }
         ));
         let props = [proposal((25, 15), 500.0)];
-        assert!(matches!(decide(&vi, (0, 0), &props, 40, 15, 0), Decision::Adapt { .. }));
+        assert!(matches!(
+            decide(&vi, (0, 0), &props, 40, 15, 0, &VisitModel::Negate),
+            Decision::Adapt { .. }
+        ));
         // Out of reach within B_n steps.
         assert!(matches!(
-            decide(&vi, (0, 0), &props, 10, 5, 3),
+            decide(&vi, (0, 0), &props, 10, 5, 3, &VisitModel::Negate),
             Decision::Adapt {
                 best_proposal_score: None,
                 ..
@@ -192,7 +217,7 @@ mod tests {
         // with the adaptive path, and a tie does not justify a detour.
         let (g, water, r) = setup();
         let vi = ValueIteration::new(g, &water, &r, ViParams::default());
-        match decide(&vi, (0, 0), &[proposal((25, 15), 0.0)], 40, 15, 3) {
+        match decide(&vi, (0, 0), &[proposal((25, 15), 0.0)], 40, 15, 3, &VisitModel::Negate) {
             Decision::Adapt {
                 comparison_score,
                 best_proposal_score,

@@ -11,5 +11,7 @@ pub mod proposals;
 pub mod reward;
 pub mod routes;
 pub mod value_iteration;
+pub mod visit;
 
 pub use value_iteration::{Cell, ValueIteration, ViParams};
+pub use visit::{VarianceDrop, VisitModel};

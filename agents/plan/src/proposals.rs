@@ -49,9 +49,9 @@ impl Default for ProposalParams {
 pub struct Proposal {
     pub cell: Cell,
     pub likelihood: f64,
-    /// Sum of R at the predicted trajectory's sample points.
+    /// Sum of R over the cells the predicted trajectory's samples fall in, each cell once.
     pub score: f64,
-    /// Predicted sample cells (row-major indices) of the trajectory.
+    /// Those cells (row-major indices), in the order the trajectory first visits them.
     pub trajectory_cells: Vec<usize>,
 }
 
@@ -149,7 +149,8 @@ pub fn non_maximum_suppression(candidates: &[(Cell, f64)], radius_cells: f64, ke
 }
 
 /// The whole proposal stage: likelihood, sampling, NMS, trajectory scores under the
-/// estimate; the `top` best by score, best first.
+/// estimate (R summed over the distinct cells each trajectory visits); the `top` best by
+/// score, best first.
 pub fn propose(estimate: &FlowField, reward: &[f64], params: &ProposalParams, rng: &mut impl Rng) -> Vec<Proposal> {
     let grid = *estimate.grid();
     let lik = likelihood(&grid, estimate.water(), reward, params, rng);
@@ -217,6 +218,40 @@ mod tests {
         }
         let best = cands.iter().map(|c| c.1).fold(f64::MIN, f64::max);
         assert_eq!(kept[0].1, best);
+    }
+
+    #[test]
+    fn a_proposal_scores_each_cell_its_track_visits_once() {
+        // Still water: every proposal's predicted drifter stays in its cell, so its score
+        // is that one cell's reward, not 2,880 times it.
+        let g = Grid::PAPER;
+        let f = synthetic::uniform(&g, 0.0, 0.0).unwrap();
+        let reward: Vec<f64> = (0..g.len())
+            .map(|k| 0.5 + 0.4 * ((k * 7919) % 100) as f64 / 100.0)
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let props = propose(&f, &reward, &ProposalParams::default(), &mut rng);
+        assert!(!props.is_empty());
+        for p in &props {
+            assert_eq!(p.trajectory_cells, vec![g.index(p.cell.0, p.cell.1)]);
+            assert_eq!(p.score, reward[g.index(p.cell.0, p.cell.1)]);
+        }
+        // A moving one sums its distinct cells: 0.2 m/s for 4 h crosses the region once.
+        let f = synthetic::uniform(&g, 0.2, 0.0).unwrap();
+        let props = propose(&f, &vec![1.0; g.len()], &ProposalParams::default(), &mut rng);
+        for p in &props {
+            let mut cells = p.trajectory_cells.clone();
+            cells.sort();
+            cells.dedup();
+            assert_eq!(cells.len(), p.trajectory_cells.len());
+            assert_eq!(p.score, cells.len() as f64);
+            assert!(
+                p.score <= (g.cols - p.cell.0) as f64 + 1.0,
+                "{} cells east of {:?}",
+                p.score,
+                p.cell
+            );
+        }
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! The reward map R (SPEC §5, §7.1): posterior variance scaled to [0, 1], minus the
 //! predicted future coverage of drifters already deployed, 0 on land.
 
+use std::collections::HashSet;
+
 use driftfleet_ocean::advect::advect_batch_into;
 use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackEnd, TrackPoint, TrackSink};
 
@@ -48,10 +50,13 @@ pub fn seed_ring(p: Point, params: &CoverageParams) -> Vec<Point> {
     seeds
 }
 
-/// Collects the grid cells of a predicted track's points (inside the domain).
+/// Collects the grid cells a predicted track's points fall in (inside the domain), each
+/// cell once, in the order first visited: SPEC §7 counts a cell once however long a
+/// predicted drifter lingers there.
 struct Cells<'a> {
     field: &'a FlowField,
     cells: Vec<usize>,
+    seen: HashSet<usize>,
 }
 
 impl TrackSink for Cells<'_> {
@@ -62,7 +67,11 @@ impl TrackSink for Cells<'_> {
         if point.inside
             && let Some((i, j)) = g.cell_of(point.p)
         {
-            self.cells.push(g.index(i, j));
+            let k = g.index(i, j);
+            // A lingering track repeats its last cell: skip the set lookup then.
+            if self.cells.last() != Some(&k) && self.seen.insert(k) {
+                self.cells.push(k);
+            }
         }
     }
 
@@ -71,8 +80,9 @@ impl TrackSink for Cells<'_> {
     }
 }
 
-/// The predicted sample cells (every `dt_s`, under the estimated field `estimate`, for
-/// `duration_s` or until the track leaves the domain) of each start.
+/// The distinct cells (first-visit order) that the predicted samples (every `dt_s`, under
+/// the estimated field `estimate`, for `duration_s` or until the track leaves the domain)
+/// of each start fall in.
 pub fn predicted_cells(estimate: &FlowField, starts: &[Point], duration_s: f64, dt_s: f64) -> Vec<Vec<usize>> {
     let Ok(cfg) = Advection::new(Scheme::Rk4, dt_s, duration_s.max(0.0)) else {
         return vec![Vec::new(); starts.len()];
@@ -80,11 +90,12 @@ pub fn predicted_cells(estimate: &FlowField, starts: &[Point], duration_s: f64, 
     advect_batch_into(estimate, starts, cfg, |_| Cells {
         field: estimate,
         cells: Vec::new(),
+        seen: HashSet::new(),
     })
 }
 
-/// R = variance / prior variance at water cells, minus 1/n_f at every predicted sample
-/// point of every deployed drifter's seeds, and 0 on land.
+/// R = variance / prior variance at water cells, minus 1/n_f for every cell a deployed
+/// drifter's seed is predicted to visit (once per seed and cell), and 0 on land.
 pub fn reward_map(
     estimate: &FlowField,
     variance: &[f64],
@@ -136,11 +147,43 @@ mod tests {
         let r = reward_map(&f, &var, 1.0, &[d], &CoverageParams::default());
         // 0.5 m/s for 100 s covers 50 m = 10 cells along row 5 (seeds within 2 m share it).
         let row: Vec<f64> = (0..40).map(|i| r[g.index(i, 5)]).collect();
-        assert!(row[2] < 1.0 && row[10] < 0.0 && row[12] < 1.0, "{row:?}");
+        // Four of the five seeds run along row 5 (the fifth, 2 m south, along row 4), each
+        // taking 1/5 from every cell it visits, once.
+        assert!(row[2..13].iter().all(|&x| (x - 0.2).abs() < 1e-12), "{row:?}");
         assert!(row[13..].iter().all(|&x| x == 1.0) && row[0] == 1.0, "{row:?}");
         assert!(r[g.index(5, 0)] == 1.0);
         let total: f64 = r.iter().map(|x| 1.0 - x).sum();
-        // 5 seeds × 21 points × 1/5 each.
-        assert!((total - 21.0).abs() < 1e-9, "{total}");
+        // 21 points 2.5 m apart cover 11 cells; each of the 5 seeds takes 1/5 from each
+        // cell it visits, once (the ring's seeds 2 m off the axis stay in row 5).
+        assert!((total - 11.0).abs() < 1e-9, "{total}");
+    }
+
+    #[test]
+    fn a_lingering_drifter_covers_its_cell_once_per_seed() {
+        // Still water: each seed's predicted track sits in its start cell for the whole
+        // life (2,880 points), which counts once.
+        let g = Grid::new(40, 10, 5.0, Point::default()).unwrap();
+        let f = synthetic::uniform(&g, 0.0, 0.0).unwrap();
+        let var = vec![1.0; g.len()];
+        let d = KnownDrifter {
+            last_fix: Point::new(102.5, 27.5),
+            remaining_life_s: 4.0 * 3600.0,
+        };
+        let r = reward_map(&f, &var, 1.0, &[d], &CoverageParams::default());
+        // Every seed within 2 m of the centre of cell (20, 5) stays in it.
+        assert!((r[g.index(20, 5)] - 0.0).abs() < 1e-12, "{}", r[g.index(20, 5)]);
+        let total: f64 = r.iter().map(|x| 1.0 - x).sum();
+        assert!((total - 1.0).abs() < 1e-12, "{total}");
+        // A track that loops back over a cell counts it once too.
+        let cells = predicted_cells(
+            &synthetic::double_gyre(&Grid::PAPER, 0.3).unwrap(),
+            &[Point::new(200.0, 250.0)],
+            4.0 * 3600.0,
+            5.0,
+        );
+        let mut sorted = cells[0].clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), cells[0].len());
     }
 }

@@ -12,6 +12,8 @@ use std::collections::VecDeque;
 
 use driftfleet_ocean::Grid;
 
+use crate::visit::VisitModel;
+
 /// max without NaN propagation (no NaN can arise here), so it compiles to one instruction
 /// and the sweeps vectorise.
 #[inline(always)]
@@ -25,17 +27,34 @@ pub type Cell = (usize, usize);
 /// Discount and stopping tolerance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViParams {
+    /// Discount per straight move.
     pub gamma: f64,
     pub tol: f64,
+    /// Discount a diagonal move by γ^√2 (it takes √2 times as long) rather than γ, so
+    /// values count reward per time rather than per move. Off in the paper's planner.
+    pub discount_by_time: bool,
 }
 
 impl Default for ViParams {
     fn default() -> Self {
-        Self { gamma: 0.95, tol: 1e-6 }
+        Self {
+            gamma: 0.95,
+            tol: 1e-6,
+            discount_by_time: false,
+        }
     }
 }
 
 impl ViParams {
+    /// The discount of a diagonal move.
+    pub fn gamma_diagonal(&self) -> f64 {
+        if self.discount_by_time {
+            self.gamma.powf(std::f64::consts::SQRT_2)
+        } else {
+            self.gamma
+        }
+    }
+
     /// The bound on ‖V − V*‖∞ once the largest change of a sweep is below `tol`.
     pub fn error_bound(&self) -> f64 {
         self.tol * self.gamma / (1.0 - self.gamma)
@@ -55,6 +74,8 @@ pub struct ValueIteration {
     value: Vec<f64>,
     open: Vec<bool>,
     offsets: [isize; 8],
+    /// The discount of the move to each offset (diagonals at 0, 2, 5, 7).
+    gammas: [f64; 8],
     /// Sweeps of the last cold solve and cell updates of the last warm one.
     pub last_sweeps: usize,
     pub last_updates: usize,
@@ -82,6 +103,10 @@ impl ValueIteration {
                 pw as isize,
                 pw as isize + 1,
             ],
+            gammas: {
+                let (s, d) = (params.gamma, params.gamma_diagonal());
+                [d, s, d, s, s, d, s, d]
+            },
             last_sweeps: 0,
             last_updates: 0,
         };
@@ -107,10 +132,10 @@ impl ValueIteration {
     #[inline]
     fn backup(&self, p: usize) -> f64 {
         let mut best = f64::NEG_INFINITY;
-        for &o in &self.offsets {
+        for (n, &o) in self.offsets.iter().enumerate() {
             let q = (p as isize + o) as usize;
             if self.open[q] {
-                best = best.max(self.reward[q] + self.params.gamma * self.value[q]);
+                best = best.max(self.reward[q] + self.gammas[n] * self.value[q]);
             }
         }
         if best == f64::NEG_INFINITY { 0.0 } else { best }
@@ -150,117 +175,120 @@ impl ValueIteration {
         self.last_sweeps = sweeps;
     }
 
-    /// V₀(s) = max over open neighbours s' of (R(s') + γR(s)) / (1 − γ²), the value of
-    /// shuttling between s and its best neighbour for ever: a policy's value, so a lower
-    /// bound on V* with V₀ ≤ T V₀, and close to V* wherever the best cycle is local (all of
-    /// an unexplored region). Starting there saves the sweeps that would build it up from 0.
+    /// V₀(s) = max over open neighbours s' of (R(s') + γR(s)) / (1 − γ²) (γ the move's
+    /// discount), the value of shuttling between s and its best neighbour for ever: a
+    /// policy's value, so a lower bound on V* with V₀ ≤ T V₀, and close to V* wherever the
+    /// best cycle is local (all of an unexplored region). Starting there saves the sweeps
+    /// that would build it up from 0.
     #[inline(always)]
     fn start_from_best_cycle(&mut self) {
         let w = self.pw;
         let len = self.value.len();
-        let g = self.params.gamma;
-        let scale = 1.0 / (1.0 - g * g);
+        let (gs, gd) = (self.params.gamma, self.params.gamma_diagonal());
+        let (ss, sd) = (1.0 / (1.0 - gs * gs), 1.0 / (1.0 - gd * gd));
         let r: Vec<f64> = self
             .reward
             .iter()
             .zip(&self.open)
             .map(|(&r, &o)| if o { r } else { f64::NEG_INFINITY })
             .collect();
+        // The best diagonal neighbour's R comes from the row above or below: the max of
+        // each cell's left and right neighbours there.
         let mut h = vec![f64::NEG_INFINITY; len];
-        for ((h, a), (b, c)) in h[1..len - 1]
-            .iter_mut()
-            .zip(&r[..len - 2])
-            .zip(r[1..len - 1].iter().zip(&r[2..]))
-        {
-            *h = fmax(fmax(*a, *b), *c);
+        for ((h, a), c) in h[1..len - 1].iter_mut().zip(&r[..len - 2]).zip(&r[2..]) {
+            *h = fmax(*a, *c);
         }
         let inner = w + 1..len - w - 1;
-        let (up, down) = (&h[1..len - 2 * w - 1], &h[2 * w + 1..len - 1]);
+        let (up, down) = (&r[1..len - 2 * w - 1], &r[2 * w + 1..len - 1]);
         let (left, right) = (&r[w..len - w - 2], &r[w + 2..len - w]);
-        for (((v, (&open, &own)), (&u, &d)), (&l, &rt)) in self.value[inner.clone()]
+        let (dup, ddown) = (&h[1..len - 2 * w - 1], &h[2 * w + 1..len - 1]);
+        for ((((v, (&open, &own)), (&u, &d)), (&l, &rt)), (&du, &dd)) in self.value[inner.clone()]
             .iter_mut()
             .zip(self.open[inner.clone()].iter().zip(&self.reward[inner]))
             .zip(up.iter().zip(down))
             .zip(left.iter().zip(right))
+            .zip(dup.iter().zip(ddown))
         {
-            let best = fmax(fmax(u, d), fmax(l, rt));
-            *v = if open && best > f64::NEG_INFINITY {
-                (best + g * own) * scale
-            } else {
-                0.0
-            };
+            let straight = fmax(fmax(u, d), fmax(l, rt));
+            let diagonal = fmax(du, dd);
+            let best = fmax((straight + gs * own) * ss, (diagonal + gd * own) * sd);
+            *v = if open && best > f64::NEG_INFINITY { best } else { 0.0 };
         }
     }
 
-    /// One Jacobi sweep, V'(s) = max over open neighbours s' of R(s') + γV(s'), row by row
-    /// with rolling three-row buffers so the sweep reads R and V once from memory: Q = R +
-    /// γV (−∞ at blocked cells) for the rows above, at and below; H = the max of each Q
-    /// and its left and right neighbours; V' = max(H above, H below, Q left, Q right).
-    /// The buffers hold values from before the sweep, so it is exactly Jacobi. Returns the
-    /// largest change.
+    /// One Jacobi sweep, V'(s) = max over open neighbours s' of R(s') + γV(s') (γ the
+    /// move's discount), row by row with rolling three-row buffers so the sweep reads R and
+    /// V once from memory: per row Qs = R + γV and Qd = R + γ_diag·V (−∞ at blocked cells)
+    /// and Hd = the max of each cell's left and right Qd; then V' = max(Qs above, Qs below,
+    /// Qs left, Qs right, Hd above, Hd below). The buffers hold values from before the
+    /// sweep, so it is exactly Jacobi. Returns the largest change.
     #[inline(always)]
     fn sweep(&mut self) -> f64 {
         let w = self.pw;
         let rows = self.value.len() / w;
-        let gamma = self.params.gamma;
-        let q_of = |reward: &[f64], value: &[f64], open: &[bool], q: &mut [f64]| {
-            for ((q, (&r, &v)), &o) in q.iter_mut().zip(reward.iter().zip(value)).zip(open) {
-                *q = if o { r + gamma * v } else { f64::NEG_INFINITY };
+        let (gs, gd) = (self.params.gamma, self.params.gamma_diagonal());
+        // Qs and Hd of one row.
+        let row_of = |reward: &[f64], value: &[f64], open: &[bool], qs: &mut [f64], qd: &mut [f64], hd: &mut [f64]| {
+            for (((qs, qd), (&r, &v)), &o) in qs.iter_mut().zip(qd.iter_mut()).zip(reward.iter().zip(value)).zip(open) {
+                (*qs, *qd) = if o {
+                    (r + gs * v, r + gd * v)
+                } else {
+                    (f64::NEG_INFINITY, f64::NEG_INFINITY)
+                };
             }
-        };
-        let h_of = |q: &[f64], h: &mut [f64]| {
-            for ((h, a), (b, c)) in h[1..w - 1]
-                .iter_mut()
-                .zip(&q[..w - 2])
-                .zip(q[1..w - 1].iter().zip(&q[2..]))
-            {
-                *h = fmax(fmax(*a, *b), *c);
+            for ((h, a), c) in hd[1..w - 1].iter_mut().zip(&qd[..w - 2]).zip(&qd[2..]) {
+                *h = fmax(*a, *c);
             }
         };
         let blocked = vec![f64::NEG_INFINITY; w];
+        let mut qd = blocked.clone();
         // Row 0 is border: Q and H there are −∞.
-        let mut h_up = blocked.clone();
-        let mut q_here = blocked.clone();
-        let mut q_down = blocked.clone();
-        let mut h_down = blocked.clone();
-        q_of(
+        let (mut qs_up, mut hd_up) = (blocked.clone(), blocked.clone());
+        let (mut qs_here, mut hd_here) = (blocked.clone(), blocked.clone());
+        let (mut qs_down, mut hd_down) = (blocked.clone(), blocked.clone());
+        row_of(
             &self.reward[w..2 * w],
             &self.value[w..2 * w],
             &self.open[w..2 * w],
-            &mut q_here,
+            &mut qs_here,
+            &mut qd,
+            &mut hd_here,
         );
         let mut delta = 0.0f64;
         for row in 1..rows - 1 {
             let below = (row + 1) * w..(row + 2) * w;
             if row + 1 < rows - 1 {
-                q_of(
+                row_of(
                     &self.reward[below.clone()],
                     &self.value[below.clone()],
                     &self.open[below],
-                    &mut q_down,
+                    &mut qs_down,
+                    &mut qd,
+                    &mut hd_down,
                 );
-                h_of(&q_down, &mut h_down);
             } else {
-                q_down.copy_from_slice(&blocked);
-                h_down.copy_from_slice(&blocked);
+                qs_down.copy_from_slice(&blocked);
+                hd_down.copy_from_slice(&blocked);
             }
             let at = row * w + 1..(row + 1) * w - 1;
-            for ((((v, &open), (&u, &d)), (&l, &r)), _) in self.value[at.clone()]
+            for ((((v, &open), (&u, &d)), (&l, &r)), (&du, &dd)) in self.value[at.clone()]
                 .iter_mut()
-                .zip(&self.open[at.clone()])
-                .zip(h_up[1..w - 1].iter().zip(&h_down[1..w - 1]))
-                .zip(q_here[..w - 2].iter().zip(&q_here[2..]))
-                .zip(at)
+                .zip(&self.open[at])
+                .zip(qs_up[1..w - 1].iter().zip(&qs_down[1..w - 1]))
+                .zip(qs_here[..w - 2].iter().zip(&qs_here[2..]))
+                .zip(hd_up[1..w - 1].iter().zip(&hd_down[1..w - 1]))
             {
-                let best = fmax(fmax(u, d), fmax(l, r));
+                let best = fmax(fmax(fmax(u, d), fmax(l, r)), fmax(du, dd));
                 // Blocked, or no open neighbour: the cell earns nothing.
                 let new = if open && best > f64::NEG_INFINITY { best } else { 0.0 };
                 delta = fmax(delta, (new - *v).abs());
                 *v = new;
             }
-            // Move down a row: this row's Q (from its old values) gives H above.
-            h_of(&q_here, &mut h_up);
-            std::mem::swap(&mut q_here, &mut q_down);
+            // Move down a row; the row below's buffers are refilled next time round.
+            std::mem::swap(&mut qs_up, &mut qs_here);
+            std::mem::swap(&mut hd_up, &mut hd_here);
+            std::mem::swap(&mut qs_here, &mut qs_down);
+            std::mem::swap(&mut hd_here, &mut hd_down);
         }
         delta
     }
@@ -287,19 +315,27 @@ impl ValueIteration {
 
     /// Sets R at one cell and re-solves warm from there.
     pub fn set_reward(&mut self, c: Cell, r: f64) {
-        let p = self.padded(c.0, c.1);
-        if !self.open[p] || self.reward[p] == r {
-            return;
-        }
-        self.reward[p] = r;
-        // Every open neighbour of c may have used c as its best move.
+        self.set_rewards(std::iter::once((c, r)));
+    }
+
+    /// Sets R at several cells and re-solves warm from all of them at once (asynchronous
+    /// value iteration on a work list seeded with their open neighbours).
+    pub fn set_rewards(&mut self, changes: impl IntoIterator<Item = (Cell, f64)>) {
         let mut queue: VecDeque<usize> = VecDeque::new();
         let mut queued = vec![false; self.value.len()];
-        for &o in &self.offsets {
-            let q = (p as isize + o) as usize;
-            if self.open[q] && !queued[q] {
-                queued[q] = true;
-                queue.push_back(q);
+        for (c, r) in changes {
+            let p = self.padded(c.0, c.1);
+            if !self.open[p] || self.reward[p] == r {
+                continue;
+            }
+            self.reward[p] = r;
+            // Every open neighbour of c may have used c as its best move.
+            for &o in &self.offsets {
+                let q = (p as isize + o) as usize;
+                if self.open[q] && !queued[q] {
+                    queued[q] = true;
+                    queue.push_back(q);
+                }
             }
         }
         let mut updates = 0;
@@ -333,7 +369,13 @@ impl ValueIteration {
     pub fn best_move(&self, c: Cell) -> Option<Cell> {
         let mut best: Option<(f64, Cell)> = None;
         for n in self.neighbours(c) {
-            let q = self.reward(n) + self.params.gamma * self.value(n);
+            let diagonal = n.0 != c.0 && n.1 != c.1;
+            let gamma = if diagonal {
+                self.params.gamma_diagonal()
+            } else {
+                self.params.gamma
+            };
+            let q = self.reward(n) + gamma * self.value(n);
             if best.is_none_or(|(b, _)| q > b) {
                 best = Some((q, n));
             }
@@ -342,10 +384,10 @@ impl ValueIteration {
     }
 
     /// A path of up to `steps` cells from `start` (not included): at each step the best
-    /// move, then R at the cell entered is negated (−|R|, so a visited cell never rewards
-    /// again) and the values re-solved warm. Returns the cells and the sum of R at each
-    /// cell as it was entered (its score).
-    pub fn plan_path(&mut self, start: Cell, steps: usize) -> (Vec<Cell>, f64) {
+    /// move, then `visit` changes R for the sample taken in the cell entered (the paper
+    /// negates that cell; see [`VisitModel`]) and the values are re-solved warm. Returns the
+    /// cells and the sum of R at each cell as it was entered (its score).
+    pub fn plan_path(&mut self, start: Cell, steps: usize, visit: &mut VisitModel) -> (Vec<Cell>, f64) {
         // A caller may ask for more steps than it will get (the ASV's time runs out first);
         // reserve no more than the grid could hold.
         let mut path = Vec::with_capacity(steps.min(self.grid.len()));
@@ -353,9 +395,8 @@ impl ValueIteration {
         let mut at = start;
         for _ in 0..steps {
             let Some(next) = self.best_move(at) else { break };
-            let r = self.reward(next);
-            score += r;
-            self.set_reward(next, -r.abs());
+            score += self.reward(next);
+            visit.visit(self, next);
             path.push(next);
             at = next;
         }
@@ -403,7 +444,11 @@ mod tests {
         let mut water = vec![true; 12];
         water[5] = false;
         let r: Vec<f64> = (0..12).map(|k| ((k * 7) % 5) as f64 * 0.2).collect();
-        let p = ViParams { gamma: 0.5, tol: 1e-12 };
+        let p = ViParams {
+            gamma: 0.5,
+            tol: 1e-12,
+            discount_by_time: false,
+        };
         let vi = ValueIteration::new(g, &water, &r, p);
         // With γ = 0.5 the tail after 12 moves is ≤ 0.5¹² · max R / (1 − γ) < 1e-3.
         for k in 0..12 {
@@ -418,7 +463,7 @@ mod tests {
 
     /// Plain Jacobi from V = 0 over the unpadded grid, iterated far below the solver's
     /// tolerance: the reference fixed point.
-    fn plain_jacobi(g: &Grid, water: &[bool], r: &[f64], gamma: f64) -> Vec<f64> {
+    fn plain_jacobi(g: &Grid, water: &[bool], r: &[f64], p: ViParams) -> Vec<f64> {
         let mut v = vec![0.0; g.len()];
         loop {
             let mut next = vec![0.0; g.len()];
@@ -427,9 +472,11 @@ mod tests {
                 let (i, j) = g.cell(k);
                 let best = g
                     .neighbours8(i, j)
-                    .map(|(a, b)| g.index(a, b))
-                    .filter(|&n| water[n])
-                    .map(|n| r[n] + gamma * v[n])
+                    .filter(|&(a, b)| water[g.index(a, b)])
+                    .map(|(a, b)| {
+                        let gamma = if a != i && b != j { p.gamma_diagonal() } else { p.gamma };
+                        r[g.index(a, b)] + gamma * v[g.index(a, b)]
+                    })
                     .fold(f64::NEG_INFINITY, f64::max);
                 next[k] = if best.is_finite() { best } else { 0.0 };
                 delta = delta.max((next[k] - v[k]).abs());
@@ -463,27 +510,34 @@ mod tests {
                 (0..g.len()).map(|k| (g.cell(k).0 as f64 / 30.0).powi(2)).collect(),
             ),
         ] {
-            let p = ViParams::default();
-            let vi = ValueIteration::new(g, &water, &r, p);
-            let reference = plain_jacobi(&g, &water, &r, p.gamma);
-            for k in (0..g.len()).filter(|&k| water[k]) {
-                let c = g.cell(k);
-                assert!(
-                    (vi.value(c) - reference[k]).abs() <= p.error_bound(),
-                    "{name} {c:?}: {} vs {}",
-                    vi.value(c),
-                    reference[k]
-                );
-            }
-            // The portable build of the solver gives the same values bit for bit.
-            let mut portable = vi.clone();
-            portable.solve_cold_body();
-            for k in 0..g.len() {
-                assert_eq!(
-                    vi.value(g.cell(k)).to_bits(),
-                    portable.value(g.cell(k)).to_bits(),
-                    "{name} {k}"
-                );
+            for p in [
+                ViParams::default(),
+                ViParams {
+                    discount_by_time: true,
+                    ..ViParams::default()
+                },
+            ] {
+                let vi = ValueIteration::new(g, &water, &r, p);
+                let reference = plain_jacobi(&g, &water, &r, p);
+                for k in (0..g.len()).filter(|&k| water[k]) {
+                    let c = g.cell(k);
+                    assert!(
+                        (vi.value(c) - reference[k]).abs() <= p.error_bound(),
+                        "{name} {c:?}: {} vs {}",
+                        vi.value(c),
+                        reference[k]
+                    );
+                }
+                // The portable build of the solver gives the same values bit for bit.
+                let mut portable = vi.clone();
+                portable.solve_cold_body();
+                for k in 0..g.len() {
+                    assert_eq!(
+                        vi.value(g.cell(k)).to_bits(),
+                        portable.value(g.cell(k)).to_bits(),
+                        "{name} {k}"
+                    );
+                }
             }
         }
     }
@@ -516,7 +570,7 @@ mod tests {
         let water: Vec<bool> = (0..g.len()).map(|k| !(g.cell(k).0 == 8 && g.cell(k).1 < 9)).collect();
         let r = vec![1.0; g.len()];
         let mut vi = ValueIteration::new(g, &water, &r, ViParams::default());
-        let (path, score) = vi.plan_path((0, 0), 60);
+        let (path, score) = vi.plan_path((0, 0), 60, &mut VisitModel::Negate);
         assert_eq!(path.len(), 60);
         let mut at = (0usize, 0usize);
         for &c in &path {

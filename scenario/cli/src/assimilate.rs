@@ -28,9 +28,9 @@ pub struct AssimilateArgs {
     /// Tiled GP: tile side in kernel length scales (default 5).
     #[arg(long, default_value_t = 5.0)]
     tile_l: f64,
-    /// Tiled GP: halo around each tile in kernel length scales (default 5; the error of
+    /// Tiled GP: halo around each tile in kernel length scales (default 6; the error of
     /// smaller halos is in docs/assimilation.md).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 6.0)]
     halo_l: f64,
     /// Kernel length scale in cells (the paper: 4).
     #[arg(long, default_value_t = 4.0)]

@@ -27,6 +27,7 @@ fn flag(setting: &str) -> Option<&'static str> {
         "kernel.variance" => "--kernel-variance",
         "kernel.length_scale_m" => "--length-scale-cells",
         "dt_s" => "--dt",
+        "vi.gamma" => "--gamma",
         "duration_s" => "--duration",
         _ => return None,
     })

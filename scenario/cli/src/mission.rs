@@ -7,7 +7,9 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use driftfleet_estimate::{Mode, NoiseModel, PriorMean, SquaredExponential};
-use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, error_map_mps, run_mission};
+use driftfleet_mission::{
+    MissionConfig, MissionResult, Planner, SampleSource, Strategy, error_map_mps, predicted_track, run_mission,
+};
 use driftfleet_ocean::{FlowField, Point};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -30,6 +32,15 @@ pub struct MissionArgs {
     /// lawnmower | adaptive | adaptive-drifters | random-drifters | drifters-at-start | all
     #[arg(long, default_value = "adaptive-drifters")]
     strategy: String,
+    /// How paths look ahead between assimilations: variance-drop (lower R over the kernel's
+    /// disc by the GP's variance drop from each planned sample) or paper (negate R at each
+    /// cell entered).
+    #[arg(long, default_value = "variance-drop")]
+    planner: String,
+    /// Value-iteration discount per straight move (γ; default: 0.99 for the variance-drop
+    /// planner, the paper's 0.95 for the paper's).
+    #[arg(long)]
+    gamma: Option<f64>,
     /// ASV cells between assimilation updates (F_n).
     #[arg(long = "fn", default_value_t = 15)]
     f_n: usize,
@@ -83,9 +94,9 @@ pub struct MissionArgs {
     /// Tiled GP: tile side in kernel length scales (default 5).
     #[arg(long, default_value_t = 5.0)]
     tile_l: f64,
-    /// Tiled GP: halo around each tile in kernel length scales (default 5; the error of
+    /// Tiled GP: halo around each tile in kernel length scales (default 6; the error of
     /// smaller halos is in docs/assimilation.md).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 6.0)]
     halo_l: f64,
     /// Exact GP (one factor over every sample) instead of the tiled default.
     #[arg(long)]
@@ -116,6 +127,9 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         let strategy = Strategy::parse(name)
             .with_context(|| format!("--strategy {name:?}: expected one of {} or all", STRATEGIES.join(", ")))?;
         let mut cfg = MissionConfig::paper(strategy, truth.grid().cell_size_m);
+        cfg.planner = Planner::parse(&a.planner)
+            .with_context(|| format!("--planner {:?}: expected variance-drop or paper", a.planner))?;
+        cfg.vi.gamma = a.gamma.unwrap_or(cfg.planner.default_gamma());
         cfg.f_n = a.f_n;
         cfg.b_n = a.b_n;
         cfg.drifters = a.drifters;
@@ -195,10 +209,13 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     // Only times the mission reached have an RMSE (null in the summary otherwise).
     let at = |minutes: f64| result.rmse_at(minutes * 60.0);
     let (true_lo, true_hi) = truth.speed_range_mps();
-    let (est_lo, est_hi) = result.final_posterior.mean_field().speed_range_mps();
+    let estimate = result.final_posterior.mean_field();
+    let (est_lo, est_hi) = estimate.speed_range_mps();
     let summary = serde_json::json!({
         "field": a.field,
         "strategy": cfg.strategy.name(),
+        "planner": cfg.planner.name(),
+        "gamma": cfg.vi.gamma,
         "seed": cfg.seed,
         "f_n": cfg.f_n,
         "b_n": cfg.b_n,
@@ -227,6 +244,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         "rmse_at_30_min_mps": at(30.0),
         "rmse_at_60_min_mps": at(60.0),
         "rmse_at_120_min_mps": at(120.0),
+        "drifter_prediction_error_m": prediction_errors(&result, &estimate, cfg),
         "true_speed_range_mps": [true_lo, true_hi],
         "estimated_speed_range_mps": [est_lo, est_hi],
         "samples": last.samples,
@@ -238,7 +256,6 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
     let g = *truth.grid();
-    let estimate = result.final_posterior.mean_field();
     let cell_pt = |c: (usize, usize)| g.cell_centre(c.0, c.1);
     let tracks: Vec<Vec<Point>> = result
         .drifters
@@ -255,6 +272,29 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         &tracks,
         cfg.strategy.name(),
     )?;
+    if !result.drifters.is_empty() {
+        let tracks: Vec<[Vec<Point>; 3]> = result
+            .drifters
+            .iter()
+            .map(|d| {
+                let start = d.fixes.first().map_or(Point::default(), |f| f.1);
+                [
+                    d.fixes.iter().map(|f| f.1).collect(),
+                    d.predicted.clone(),
+                    predicted_track(&estimate, start, cfg.drifter_life_s, cfg.fix_period_s),
+                ]
+            })
+            .collect();
+        driftfleet_figures::tracks_png(
+            &dir.join("tracks.png"),
+            truth,
+            &tracks,
+            &format!(
+                "{}: drifters' true tracks (white), predicted at release (red) and under the final estimate (orange)",
+                cfg.strategy.name()
+            ),
+        )?;
+    }
     for (n, d) in result.decisions.iter().enumerate() {
         let props: Vec<(Point, f64, Vec<Point>)> = d
             .proposals
@@ -273,6 +313,7 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
             &d.reward,
             cell_pt(d.asv),
             &props,
+            &d.deployed_tracks,
             &d.comparison_path.iter().map(|&c| cell_pt(c)).collect::<Vec<_>>(),
             &d.chosen_path.iter().map(|&c| cell_pt(c)).collect::<Vec<_>>(),
             &format!("t = {:.0} min", d.t_s / 60.0),
@@ -294,6 +335,28 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
         dir.display()
     );
     Ok(result)
+}
+
+/// How far each drifter was from its predicted track 30 min and 1 h after release, as
+/// predicted at release and under the final estimate (m; null where a track had ended).
+fn prediction_errors(r: &MissionResult, final_estimate: &FlowField, cfg: &MissionConfig) -> serde_json::Value {
+    let dt = cfg.fix_period_s;
+    let rows: Vec<serde_json::Value> = r
+        .drifters
+        .iter()
+        .map(|d| {
+            let start = d.fixes.first().map_or(Point::default(), |f| f.1);
+            let later = predicted_track(final_estimate, start, cfg.drifter_life_s, dt);
+            serde_json::json!({
+                "released_s": d.released_s,
+                "at_release_30_min": d.separation_m(&d.predicted, 1800.0, dt),
+                "at_release_60_min": d.separation_m(&d.predicted, 3600.0, dt),
+                "final_estimate_30_min": d.separation_m(&later, 1800.0, dt),
+                "final_estimate_60_min": d.separation_m(&later, 3600.0, dt),
+            })
+        })
+        .collect();
+    serde_json::Value::Array(rows)
 }
 
 /// Every delivered sample, in the samples-CSV layout `assimilate` reads, with when and

@@ -469,9 +469,64 @@ fn overlay_tracks(
     Ok(())
 }
 
+/// Drifters' true tracks (white) against the tracks predicted from the same release
+/// points, at release (red, dashed) and later (orange, dashed), over the true field: how
+/// far the estimate's predictions were from where the drifters went, and how that changed.
+/// Each entry is `[true, predicted at release, predicted later]`.
+pub fn tracks_png(path: &Path, truth: &FlowField, tracks: &[[Vec<Point>; 3]], title: &str) -> Result<(), FigureError> {
+    register_font();
+    let g = truth.grid();
+    let plot_w = 900u32;
+    let plot_h = ((plot_w as f64) * g.height_m() / g.width_m())
+        .round()
+        .clamp(200.0, 1400.0) as u32;
+    let root = BitMapBackend::new(path, (plot_w + 250, plot_h + 110)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
+    let (main, bar) = root.split_horizontally(plot_w + 110);
+    let vmax = speed_scale(truth);
+    draw_field(
+        path,
+        &main,
+        truth,
+        vmax,
+        &FieldPlot {
+            title: title.to_string(),
+            arrows_every: 0,
+            tracks: vec![],
+        },
+    )?;
+    colour_bar(path, &bar, vmax, "speed (m/s)")?;
+    let mut chart = map_chart(path, &main, g, "", false)?;
+    for [truth_track, at_release, later] in tracks {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                truth_track.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+                WHITE.stroke_width(2),
+            )))
+            .map_err(|e| draw_err(path, e))?;
+        for (predicted, colour) in [(at_release, RED), (later, RGBColor(255, 160, 0))] {
+            chart
+                .draw_series(std::iter::once(plotters::element::DashedPathElement::new(
+                    predicted.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+                    6,
+                    4,
+                    colour.stroke_width(2),
+                )))
+                .map_err(|e| draw_err(path, e))?;
+        }
+        if let Some(s) = truth_track.first() {
+            chart
+                .draw_series(std::iter::once(Circle::new((s.x_m, s.y_m), 5, RED.filled())))
+                .map_err(|e| draw_err(path, e))?;
+        }
+    }
+    root.present().map_err(|e| draw_err(path, e))
+}
+
 /// A deployment decision, as in the paper's Figure 3: the estimated field with proposals
-/// (crosses sized by score) and their predicted tracks, and the reward map with the
-/// comparison path (red) and the chosen path (black).
+/// (crosses sized by score), their predicted tracks and the predicted tracks of the
+/// drifters already deployed (grey), and the reward map with the comparison path (red)
+/// and the chosen path (black).
 #[allow(clippy::too_many_arguments)]
 pub fn decision_png(
     path: &Path,
@@ -479,6 +534,7 @@ pub fn decision_png(
     reward: &[f64],
     asv: Point,
     proposals: &[(Point, f64, Vec<Point>)],
+    deployed: &[Vec<Point>],
     comparison: &[Point],
     chosen: &[Point],
     title: &str,
@@ -508,6 +564,17 @@ pub fn decision_png(
         "reward map, comparison (red) and chosen (black) paths",
     )?;
     let smax = proposals.iter().map(|p| p.1).fold(1e-9, f64::max);
+    {
+        let mut chart = map_chart(path, &lm, g, "", false)?;
+        for t in deployed {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    t.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+                    RGBColor(110, 110, 110).stroke_width(3),
+                )))
+                .map_err(|e| draw_err(path, e))?;
+        }
+    }
     for area in [&lm, &rm] {
         let mut chart = map_chart(path, area, g, "", false)?;
         chart
