@@ -68,7 +68,7 @@ fn main() {
         tile_l: 5.0,
         halo_l: 2.0,
     };
-    let log: Vec<Sample> = run_mission(&field, &mission, &|| 0.0, &mut |_| {})
+    let log: Vec<Sample> = run_mission(&field, &mission, Box::new(|| 0.0), &mut |_| {})
         .expect("mission")
         .delivered
         .into_iter()

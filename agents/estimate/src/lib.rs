@@ -27,6 +27,6 @@ pub use fit::{FitResult, fit_hyperparameters};
 pub use gp::Gp;
 pub use kernel::SquaredExponential;
 pub use sample::{
-    DrifterSample, Fix, NoiseModel, RejectPolicy, Sample, SampleError, SampleReport, flow_samples_from_fixes,
-    validate_samples,
+    DrifterSample, Fix, FixSampler, NoiseModel, RejectPolicy, Sample, SampleError, SampleReport,
+    flow_samples_from_fixes, validate_samples,
 };

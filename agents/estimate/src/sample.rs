@@ -131,34 +131,58 @@ pub struct DrifterSample {
 /// model cannot express, so the next window starts at the fix after (disjoint windows, each
 /// fix used once). Fixes must come in time order; pairs with Δt ≤ 0 are skipped.
 pub fn flow_samples_from_fixes(fixes: &[Fix], model: &NoiseModel, window_s: f64) -> Vec<DrifterSample> {
-    let mut out = Vec::new();
-    let mut a = 0;
-    while a < fixes.len() {
-        let start = fixes[a];
-        // Fixes within a hair of the window count as there: fix times carry rounding.
-        let reach = start.t_s + window_s * (1.0 - 1e-9);
-        let Some(b) = (a + 1..fixes.len()).find(|&b| fixes[b].t_s >= reach) else {
-            break;
-        };
-        let end = fixes[b];
-        let dt = end.t_s - start.t_s;
-        let (sa, sb) = (start.sd_m.unwrap_or(model.gps_sd_m), end.sd_m.unwrap_or(model.gps_sd_m));
-        if dt > 0.0 {
-            out.push(DrifterSample {
-                known_s: end.t_s,
-                sample: Sample::flow(
-                    0.5 * (start.p.x_m + end.p.x_m),
-                    0.5 * (start.p.y_m + end.p.y_m),
-                    (end.p.x_m - start.p.x_m) / dt,
-                    (end.p.y_m - start.p.y_m) / dt,
-                    model.drifter_var(dt, sa, sb),
-                ),
-            });
+    let mut sampler = FixSampler::new(*model, window_s);
+    fixes.iter().filter_map(|&f| sampler.push(f)).collect()
+}
+
+/// [`flow_samples_from_fixes`] one fix at a time, for a drifter that makes its samples as
+/// its fixes come: after the same fixes, it has made the same samples.
+#[derive(Debug, Clone)]
+pub struct FixSampler {
+    model: NoiseModel,
+    window_s: f64,
+    /// The window's first fix, once there is one.
+    start: Option<Fix>,
+}
+
+impl FixSampler {
+    pub fn new(model: NoiseModel, window_s: f64) -> Self {
+        Self {
+            model,
+            window_s,
+            start: None,
         }
-        let gps_error = sa > 0.0 || sb > 0.0;
-        a = if gps_error { b + 1 } else { b };
     }
-    out
+
+    /// Takes the next fix (in time order); returns the sample it completes, if any.
+    pub fn push(&mut self, fix: Fix) -> Option<DrifterSample> {
+        let Some(start) = self.start else {
+            self.start = Some(fix);
+            return None;
+        };
+        // Fixes within a hair of the window count as there: fix times carry rounding.
+        if fix.t_s < start.t_s + self.window_s * (1.0 - 1e-9) {
+            return None;
+        }
+        let dt = fix.t_s - start.t_s;
+        let (sa, sb) = (
+            start.sd_m.unwrap_or(self.model.gps_sd_m),
+            fix.sd_m.unwrap_or(self.model.gps_sd_m),
+        );
+        let gps_error = sa > 0.0 || sb > 0.0;
+        // With GPS error the next window starts at the fix after this one (disjoint).
+        self.start = if gps_error { None } else { Some(fix) };
+        (dt > 0.0).then(|| DrifterSample {
+            known_s: fix.t_s,
+            sample: Sample::flow(
+                0.5 * (start.p.x_m + fix.p.x_m),
+                0.5 * (start.p.y_m + fix.p.y_m),
+                (fix.p.x_m - start.p.x_m) / dt,
+                (fix.p.y_m - start.p.y_m) / dt,
+                self.model.drifter_var(dt, sa, sb),
+            ),
+        })
+    }
 }
 
 #[derive(Debug, Error, Clone, PartialEq)]

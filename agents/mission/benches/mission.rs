@@ -21,8 +21,8 @@ fn mission(f_n: usize, mode: Option<Mode>) -> (MissionResult, f64) {
         cfg.gp.mode = mode;
     }
     let clock = Instant::now();
-    let stopwatch = || clock.elapsed().as_secs_f64();
-    let r = run_mission(&truth, &cfg, &stopwatch, &mut |_| {}).expect("mission");
+    let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || clock.elapsed().as_secs_f64());
+    let r = run_mission(&truth, &cfg, stopwatch, &mut |_| {}).expect("mission");
     (r, clock.elapsed().as_secs_f64())
 }
 

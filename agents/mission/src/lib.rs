@@ -1,22 +1,35 @@
-//! The reference mission (SPEC §9): ground-truth field, true drifter model, sensors, GP,
-//! planner and decision in simulated time, sequentially, with no messaging. The actor
-//! system must reproduce it. Every random choice comes from the config's seed; the only
-//! outside input is a stopwatch the caller passes in for the stage wall times (this crate
-//! reads no clock).
+//! The mission (SPEC §9) as four kinds of agent, deterministic state machines that talk
+//! only by messages: the environment (truth, drifter bodies, the radio medium, scoring),
+//! the planner (GP, value iteration, proposals, decision), the ASV and one agent per
+//! drifter. `agent` is their contract and the part of driving them every driver shares;
+//! `sim` is the in-memory discrete-event driver, the fast reference; the Zenoh runtime
+//! (`driftfleet-runtime`) drives the same agents over the bus and gives the same results.
+//!
+//! Every random choice comes from the config's seed, each agent and link with its own
+//! stream; the only outside input is a stopwatch the driver passes the planner for the
+//! stage wall times (this crate reads no clock and does no I/O).
 
-use driftfleet_estimate::{
-    Fix, Gp, GpConfig, GpError, Mode, NoiseModel, Posterior, Sample, SampleError, flow_samples_from_fixes,
-};
-use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track, drifter::particle_seed};
-use driftfleet_plan::decision::{Decision, decide};
-use driftfleet_plan::proposals::{Proposal, ProposalParams, propose, safety_buffer};
-use driftfleet_plan::reward::{CoverageParams, KnownDrifter, reward_map};
-use driftfleet_plan::routes::{lawnmower, shortest_path, start_manoeuvre};
-use driftfleet_plan::value_iteration::travel_time_s;
-use driftfleet_plan::{Cell, ValueIteration, VarianceDrop, ViParams, VisitModel};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+pub mod agent;
+pub mod asv;
+pub mod drifter;
+pub mod env;
+pub mod link;
+pub mod msg;
+pub mod planner;
+pub mod report;
+pub mod sim;
+
+pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
+pub use planner::Stopwatch;
+pub use sim::{build_agents, run_mission, run_mission_with};
+
+use driftfleet_estimate::{GpConfig, GpError, Mode, NoiseModel, Posterior, Sample, SampleError};
+use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track};
+use driftfleet_plan::Cell;
+use driftfleet_plan::ViParams;
+use driftfleet_plan::proposals::{Proposal, ProposalParams};
+use driftfleet_plan::reward::CoverageParams;
+use rand_distr::Normal;
 use thiserror::Error;
 
 /// Which survey to fly.
@@ -131,6 +144,8 @@ pub struct MissionConfig {
     pub coverage: CoverageParams,
     /// Assimilation period after the ASV has stopped, while drifters still sample (s).
     pub tail_update_s: f64,
+    /// Radio links, where the planner runs, store and forward.
+    pub comms: CommsConfig,
     pub seed: u64,
 }
 
@@ -163,6 +178,7 @@ impl MissionConfig {
             proposals: ProposalParams::default(),
             coverage: CoverageParams::default(),
             tail_update_s: 600.0,
+            comms: CommsConfig::default(),
             seed: 1,
         }
     }
@@ -184,6 +200,8 @@ pub enum MissionError {
     },
     #[error("the start cell (0, 0) is land or boxed in; the ASV cannot move")]
     Stuck,
+    #[error("agent `{agent}` stopped the run: {reason}")]
+    Agent { agent: String, reason: String },
 }
 
 /// Wall time of each stage of one update (s), from the caller's stopwatch; `None` for a
@@ -283,6 +301,25 @@ pub struct MissionResult {
     /// still sampling), as the planner would have seen it.
     pub final_reward: Vec<f64>,
     pub end_s: f64,
+    /// Every radio link that carried a message, with what it did to them.
+    pub links: Vec<LinkReport>,
+    /// What became of each drifter's samples.
+    pub drifter_comms: Vec<DrifterComms>,
+    /// Agents whose process died during the run.
+    pub lost: Vec<String>,
+}
+
+/// One drifter's samples: made, received by the planner, never received (lost with the
+/// drifter, or still unsent when the run ended), pushed out of its full store; and whether
+/// its process was lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DrifterComms {
+    pub drifter: u32,
+    pub made: u64,
+    pub received: u64,
+    pub unsent: u64,
+    pub overflowed: u64,
+    pub lost: bool,
 }
 
 impl DrifterRun {
@@ -311,168 +348,6 @@ impl MissionResult {
     }
 }
 
-struct World<'a> {
-    truth: &'a FlowField,
-    cfg: &'a MissionConfig,
-    rng: ChaCha8Rng,
-    asv_noise: Option<Normal<f64>>,
-    t: f64,
-    at: Cell,
-    distance_m: f64,
-    path: Vec<Point>,
-    /// Samples that reached the planner and are not yet assimilated.
-    pending: Vec<Sample>,
-    delivered: Vec<DeliveredSample>,
-    drifters: Vec<DrifterRun>,
-    /// Per drifter: its samples stamped with the time they become known, and how many
-    /// have reached the planner.
-    drifter_samples: Vec<Vec<(f64, Sample)>>,
-    drifter_delivered: Vec<usize>,
-    on_board: usize,
-    /// The latest estimated field, for predicting a released drifter's track.
-    estimate: Option<FlowField>,
-}
-
-impl World<'_> {
-    fn deliver(&mut self, t_s: f64, source: SampleSource, sample: Sample) {
-        self.pending.push(sample);
-        self.delivered.push(DeliveredSample { t_s, source, sample });
-    }
-
-    fn sample_here(&mut self) {
-        let g = *self.truth.grid();
-        let c = g.cell_centre(self.at.0, self.at.1);
-        let k = g.index(self.at.0, self.at.1);
-        let mut u = self.truth.u_mps()[k];
-        let mut v = self.truth.v_mps()[k];
-        if let Some(n) = &self.asv_noise {
-            u += n.sample(&mut self.rng);
-            v += n.sample(&mut self.rng);
-        }
-        let noise_var = self.cfg.noise.asv_var();
-        self.deliver(self.t, SampleSource::Asv, Sample::flow(c.x_m, c.y_m, u, v, noise_var));
-    }
-
-    /// Drives `cells` in order, sampling each, until the ASV's time runs out.
-    fn drive(&mut self, cells: &[Cell]) {
-        let g = *self.truth.grid();
-        for &c in cells {
-            let dt = travel_time_s(&g, self.at, &[c], self.cfg.asv_speed_mps);
-            if self.t + dt > self.cfg.asv_time_s {
-                self.t = self.cfg.asv_time_s;
-                return;
-            }
-            self.t += dt;
-            self.distance_m += dt * self.cfg.asv_speed_mps;
-            self.at = c;
-            self.path.push(g.cell_centre(c.0, c.1));
-            self.sample_here();
-        }
-    }
-
-    /// Drives to the end of `route` and deploys there, unless the ASV's time runs out on
-    /// the way (then it keeps its drifter).
-    fn drive_and_deploy(&mut self, route: &[Cell]) -> Result<(), MissionError> {
-        self.drive(route);
-        if route.last().is_none_or(|&c| c == self.at) && self.t < self.cfg.asv_time_s {
-            self.deploy()?;
-        }
-        Ok(())
-    }
-
-    /// Releases a drifter at the ASV's cell (after D_p seconds) and computes its true
-    /// life: fixes every period under the true field with slip and diffusion.
-    fn deploy(&mut self) -> Result<(), MissionError> {
-        if self.on_board == 0 {
-            return Ok(());
-        }
-        self.t = (self.t + self.cfg.deploy_time_s).min(self.cfg.asv_time_s);
-        self.on_board -= 1;
-        let g = *self.truth.grid();
-        let start = g.cell_centre(self.at.0, self.at.1);
-        let n = self.drifters.len() as u64;
-        let cfg = Advection::new(Scheme::Rk4, self.cfg.fix_period_s, self.cfg.drifter_life_s)?;
-        let track = Track::drifter(
-            self.truth,
-            start,
-            cfg,
-            &self.cfg.physics,
-            particle_seed(self.cfg.seed, 1000 + n),
-        );
-        let released = self.t;
-        let mut gps = ChaCha8Rng::seed_from_u64(particle_seed(self.cfg.seed, 2000 + n));
-        let noise = gps_noise(self.cfg.gps_noise_m);
-        let fixes: Vec<(f64, Point)> = track
-            .filter(|p| p.inside && !self.truth.is_land_at(p.p))
-            .map(|p| {
-                let mut q = p.p;
-                if let Some(noise) = &noise {
-                    q.x_m += noise.sample(&mut gps);
-                    q.y_m += noise.sample(&mut gps);
-                }
-                (released + p.t_s, q)
-            })
-            .collect();
-        // A sample is known once its later fix is.
-        let as_fixes: Vec<Fix> = fixes.iter().map(|&(t, p)| Fix::new(t, p)).collect();
-        let samples: Vec<(f64, Sample)> = flow_samples_from_fixes(&as_fixes, &self.cfg.noise, self.cfg.sample_window_s)
-            .into_iter()
-            .map(|d| (d.known_s, d.sample))
-            .collect();
-        let predicted = match &self.estimate {
-            Some(estimate) => predicted_track(estimate, start, self.cfg.drifter_life_s, self.cfg.fix_period_s),
-            None => Vec::new(),
-        };
-        self.drifters.push(DrifterRun {
-            released_s: released,
-            fixes,
-            predicted,
-        });
-        self.drifter_samples.push(samples);
-        self.drifter_delivered.push(0);
-        Ok(())
-    }
-
-    /// Hands every drifter sample known by now to the planner.
-    fn collect_drifter_samples(&mut self) {
-        for d in 0..self.drifter_samples.len() {
-            while let Some(&(t, s)) = self.drifter_samples[d].get(self.drifter_delivered[d])
-                && t <= self.t
-            {
-                self.deliver(t, SampleSource::Drifter(d), s);
-                self.drifter_delivered[d] += 1;
-            }
-        }
-    }
-
-    fn deployed_by_now(&self) -> usize {
-        self.drifters.iter().filter(|d| d.released_s <= self.t).count()
-    }
-
-    fn active_drifters(&self) -> usize {
-        self.drifters
-            .iter()
-            .filter(|d| d.fixes.last().is_some_and(|&(t, _)| t > self.t) && d.released_s <= self.t)
-            .count()
-    }
-
-    /// What the planner knows of each deployed drifter: its last received fix and the
-    /// life it has left.
-    fn known_drifters(&self) -> Vec<KnownDrifter> {
-        self.drifters
-            .iter()
-            .filter_map(|d| {
-                let last = d.fixes.iter().rev().find(|(t, _)| *t <= self.t)?;
-                let end = d.fixes.last()?.0;
-                (end > self.t).then(|| KnownDrifter {
-                    last_fix: last.1,
-                    remaining_life_s: (d.released_s + self.cfg.drifter_life_s - self.t).max(0.0),
-                })
-            })
-            .collect()
-    }
-}
-
 /// The planner's prediction of a drifter released at `start`: pure advection under
 /// `estimate` (RK4 at `dt_s`, a point every step) until `life_s` ends or it leaves the
 /// domain.
@@ -486,23 +361,29 @@ pub fn predicted_track(estimate: &FlowField, start: Point, life_s: f64, dt_s: f6
     }
 }
 
-fn gps_noise(sd_m: f64) -> Option<Normal<f64>> {
+/// A zero-mean sensor noise of standard deviation `sd` (None for a perfect sensor).
+pub(crate) fn normal(sd: f64) -> Option<Normal<f64>> {
     // Validated finite and non-negative, so `Normal::new` cannot fail.
-    (sd_m > 0.0).then(|| Normal::new(0.0, sd_m)).and_then(Result::ok)
+    (sd > 0.0).then(|| Normal::new(0.0, sd)).and_then(Result::ok)
 }
 
 /// The RMSE of `post`'s mean against `truth` over water cells.
 pub fn rmse(truth: &FlowField, post: &Posterior) -> Rmse {
+    rmse_of(truth, &post.mean_u, &post.mean_v)
+}
+
+/// The RMSE of a mean field (row-major components) against `truth` over water cells.
+pub fn rmse_of(truth: &FlowField, mean_u: &[f64], mean_v: &[f64]) -> Rmse {
     let (mut su, mut sv, mut ss, mut n) = (0.0, 0.0, 0.0, 0usize);
     for k in 0..truth.grid().len() {
         if !truth.water()[k] {
             continue;
         }
         let (u, v) = (truth.u_mps()[k], truth.v_mps()[k]);
-        let (eu, ev) = (post.mean_u[k] - u, post.mean_v[k] - v);
+        let (eu, ev) = (mean_u[k] - u, mean_v[k] - v);
         su += eu * eu;
         sv += ev * ev;
-        ss += (post.mean_u[k].hypot(post.mean_v[k]) - u.hypot(v)).powi(2);
+        ss += (mean_u[k].hypot(mean_v[k]) - u.hypot(v)).powi(2);
         n += 1;
     }
     let n = n.max(1) as f64;
@@ -729,227 +610,13 @@ impl MissionConfig {
         finite_in("vi.gamma", self.vi.gamma, 0.0, 0.999_999, "a discount in [0, 1)")?;
         finite_in("vi.tol", self.vi.tol, 1e-15, f64::MAX, "a positive tolerance")?;
         self.physics.validate()?;
+        self.comms
+            .validate()
+            .map_err(|(name, value, expected)| MissionError::Config {
+                name,
+                value,
+                expected: expected.into(),
+            })?;
         Ok(())
     }
-}
-
-/// Runs a whole mission on `truth`. `stopwatch()` returns wall seconds (for stage times
-/// only); `progress(t_s)` is called after every update.
-pub fn run_mission(
-    truth: &FlowField,
-    cfg: &MissionConfig,
-    stopwatch: &dyn Fn() -> f64,
-    progress: &mut dyn FnMut(f64),
-) -> Result<MissionResult, MissionError> {
-    let g = *truth.grid();
-    cfg.validate(&g)?;
-    let water = truth.water().to_vec();
-    if !water[g.index(0, 0)] {
-        return Err(MissionError::Stuck);
-    }
-    let mut w = World {
-        truth,
-        cfg,
-        rng: ChaCha8Rng::seed_from_u64(cfg.seed),
-        asv_noise: gps_noise(cfg.asv_noise_mps),
-        t: 0.0,
-        at: (0, 0),
-        distance_m: 0.0,
-        path: vec![g.cell_centre(0, 0)],
-        pending: Vec::new(),
-        delivered: Vec::new(),
-        drifters: Vec::new(),
-        drifter_samples: Vec::new(),
-        drifter_delivered: Vec::new(),
-        on_board: if cfg.strategy.uses_drifters() { cfg.drifters } else { 0 },
-        estimate: None,
-    };
-    let mut gp = Gp::new(g, water.clone(), cfg.gp)?;
-    w.sample_here();
-    let mut lawn: Vec<Cell> = Vec::new();
-    match cfg.strategy {
-        Strategy::Lawnmower { lane_spacing_cells } => lawn = lawnmower(&g, &water, lane_spacing_cells),
-        _ => {
-            let start = start_manoeuvre(&g, &water).ok_or(MissionError::Stuck)?;
-            if cfg.strategy == Strategy::DriftersAtStart && cfg.drifters > 0 {
-                let every = (start.len() / cfg.drifters).max(1);
-                for (k, chunk) in start.chunks(every).enumerate() {
-                    w.drive(chunk);
-                    if k < cfg.drifters {
-                        w.deploy()?;
-                    }
-                }
-                while w.on_board > 0 {
-                    w.deploy()?;
-                }
-            } else {
-                w.drive(&start);
-            }
-        }
-    }
-    let mut lawn_at = 0;
-    // Where random deployments may go: the proposals' safety buffer, fixed for the run.
-    let buffer = safety_buffer(&g, &water, cfg.proposals.margin_cells);
-    let buffered: Vec<usize> = (0..g.len()).filter(|&k| buffer[k]).collect();
-    let mut updates = Vec::new();
-    let mut decisions = Vec::new();
-    let prior_var = cfg.gp.kernel.variance;
-    loop {
-        // The update at time t: assimilate what has arrived by t, measure, then plan the
-        // leg that starts at t. The row describes the instant t.
-        let asv_done = w.t >= cfg.asv_time_s;
-        w.collect_drifter_samples();
-        let t0 = stopwatch();
-        let batch = std::mem::take(&mut w.pending);
-        gp.add(&batch)?;
-        let post = gp.posterior();
-        let t1 = stopwatch();
-        let mut row = UpdateMetrics {
-            t_s: w.t,
-            rmse: rmse(truth, &post),
-            samples: gp.samples(),
-            rows: gp.rows(),
-            drifters_deployed: w.deployed_by_now(),
-            drifters_active: w.active_drifters(),
-            asv_distance_m: w.distance_m,
-            decision: "none",
-            wall: StageTimes {
-                assimilate_s: t1 - t0,
-                ..StageTimes::default()
-            },
-        };
-        let t_before = w.t;
-        if !asv_done {
-            let estimate = post.mean_field();
-            w.estimate = Some(estimate.clone());
-            let reward = reward_map(&estimate, &post.variance, prior_var, &w.known_drifters(), &cfg.coverage);
-            let vi_params = ViParams {
-                discount_by_time: cfg.planner != Planner::Paper,
-                ..cfg.vi
-            };
-            let mut vi = ValueIteration::new(g, &water, &reward, vi_params);
-            let visit = match cfg.planner {
-                Planner::Paper => VisitModel::Negate,
-                Planner::VarianceDrop => VisitModel::VarianceDrop(VarianceDrop::new(
-                    g,
-                    &post.variance,
-                    prior_var,
-                    cfg.gp.kernel.length_scale_m,
-                    cfg.noise.asv_var(),
-                    3.0,
-                )),
-            };
-            let t2 = stopwatch();
-            row.wall.reward_s = Some(t2 - t1);
-            match cfg.strategy {
-                Strategy::Lawnmower { .. } => {
-                    let end = (lawn_at + cfg.f_n).min(lawn.len());
-                    let leg = lawn[lawn_at..end].to_vec();
-                    lawn_at = end;
-                    if leg.is_empty() {
-                        // Covered: start the pattern again.
-                        lawn_at = 0;
-                    }
-                    w.drive(&leg);
-                    row.decision = "lawnmower";
-                }
-                Strategy::Adaptive | Strategy::DriftersAtStart => {
-                    let (path, _) = vi.plan_path(w.at, cfg.f_n, &mut visit.clone());
-                    w.drive(&path);
-                    row.decision = "adapt";
-                }
-                Strategy::RandomDrifters => {
-                    let mut done = false;
-                    if w.on_board > 0 && w.rng.random::<f64>() < 0.5 && !buffered.is_empty() {
-                        let target = g.cell(buffered[w.rng.random_range(0..buffered.len())]);
-                        if let Some(route) = shortest_path(&g, &water, w.at, target)
-                            && route.len() <= cfg.b_n
-                        {
-                            w.drive_and_deploy(&route)?;
-                            row.decision = "deploy";
-                            done = true;
-                        }
-                    }
-                    if !done {
-                        let (path, _) = vi.plan_path(w.at, cfg.f_n, &mut visit.clone());
-                        w.drive(&path);
-                        row.decision = "adapt";
-                    }
-                }
-                Strategy::AdaptiveDrifters => {
-                    let proposals = if w.on_board > 0 {
-                        let p = propose(&estimate, &reward, &cfg.proposals, &mut w.rng);
-                        row.wall.proposals_s = Some(stopwatch() - t2);
-                        p
-                    } else {
-                        Vec::new()
-                    };
-                    let t3 = stopwatch();
-                    let d = decide(&vi, w.at, &proposals, cfg.b_n, cfg.f_n, w.on_board, &visit);
-                    row.wall.decision_s = Some(stopwatch() - t3);
-                    match d {
-                        Decision::Deploy { path, comparison, .. } => {
-                            let deployed_tracks = w
-                                .known_drifters()
-                                .iter()
-                                .map(|d| predicted_track(&estimate, d.last_fix, d.remaining_life_s, cfg.fix_period_s))
-                                .collect();
-                            decisions.push(DecisionState {
-                                deployed_tracks,
-                                t_s: w.t,
-                                asv: w.at,
-                                estimate,
-                                reward,
-                                proposals,
-                                comparison_path: comparison,
-                                chosen_path: path.clone(),
-                            });
-                            w.drive_and_deploy(&path)?;
-                            row.decision = "deploy";
-                        }
-                        Decision::Adapt { path, .. } => {
-                            w.drive(&path);
-                            row.decision = "adapt";
-                        }
-                    }
-                }
-            }
-        }
-        updates.push(row);
-        progress(w.t);
-        if asv_done {
-            // The ASV has stopped; drifters sample on until the last one ends.
-            let last_fix = w
-                .drifter_samples
-                .iter()
-                .filter_map(|s| s.last().map(|x| x.0))
-                .fold(0.0, f64::max);
-            if w.t >= last_fix {
-                break;
-            }
-            w.t = (w.t + cfg.tail_update_s).min(last_fix);
-        } else if w.t == t_before {
-            // Nowhere to go (boxed in by land): wait one leg's time rather than spin.
-            w.t = (w.t + cfg.f_n as f64 * g.cell_size_m / cfg.asv_speed_mps).min(cfg.asv_time_s);
-        }
-    }
-    let final_posterior = gp.posterior();
-    let final_reward = reward_map(
-        &final_posterior.mean_field(),
-        &final_posterior.variance,
-        prior_var,
-        &w.known_drifters(),
-        &cfg.coverage,
-    );
-    Ok(MissionResult {
-        strategy: cfg.strategy.name(),
-        final_posterior,
-        final_reward,
-        updates,
-        asv_path: w.path,
-        delivered: w.delivered,
-        drifters: w.drifters,
-        decisions,
-        end_s: w.t,
-    })
 }

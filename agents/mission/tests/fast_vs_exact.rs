@@ -25,7 +25,7 @@ fn check_field(k: usize) {
     cfg.drifter_life_s = 3600.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
     assert_eq!(cfg.gp.mode, Mode::TILED, "the mission's default is the tiled GP");
-    let r = run_mission(&truth, &cfg, &|| 0.0, &mut |_| {}).unwrap();
+    let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
     for t_s in [1800.0, r.end_s] {
         let samples: Vec<Sample> = r.delivered.iter().filter(|d| d.t_s <= t_s).map(|d| d.sample).collect();
         let post = |mode| {

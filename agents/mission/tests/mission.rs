@@ -19,7 +19,7 @@ fn short(strategy: Strategy, seed: u64) -> MissionConfig {
 
 fn run(cfg: &MissionConfig) -> MissionResult {
     let truth = embedded::norkyst(0).unwrap();
-    run_mission(&truth, cfg, &|| 0.0, &mut |_| {}).unwrap()
+    run_mission(&truth, cfg, Box::new(|| 0.0), &mut |_| {}).unwrap()
 }
 
 fn fingerprint(r: &MissionResult) -> Vec<String> {
@@ -157,7 +157,7 @@ fn every_metrics_row_measures_the_posterior_of_its_own_time() {
     cfg.drifter_life_s = 14.0 * 60.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
     cfg.drifters = 2;
-    let r = run_mission(&truth, &cfg, &|| 0.0, &mut |_| {}).unwrap();
+    let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
     assert!(r.updates.len() >= 6, "{} updates", r.updates.len());
     assert!(r.drifters.iter().any(|d| d.fixes.len() > 10), "a drifter sampled");
     let water: Vec<usize> = (0..truth.grid().len()).filter(|&k| truth.water()[k]).collect();
@@ -291,14 +291,15 @@ fn gps_noise_enters_drifter_flow_samples_as_the_fix_difference() {
     // deviation comes from GPS noise, with variance 2σ²/Δt² per component.
     let truth = catalog::build("uniform:u=0.2,v=0").unwrap();
     let mut cfg = MissionConfig::paper(Strategy::DriftersAtStart, 5.0);
-    cfg.asv_time_s = 10.0 * 60.0;
+    // Long enough to drop all five along the start line (the ASV drops none after T).
+    cfg.asv_time_s = 15.0 * 60.0;
     cfg.drifter_life_s = 15.0 * 60.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
     cfg.physics = DrifterPhysics::NONE;
     let drifter_errors = |sd_m: f64| {
         let mut cfg = cfg.clone();
         cfg.gps_noise_m = sd_m;
-        let r = run_mission(&truth, &cfg, &|| 0.0, &mut |_| {}).unwrap();
+        let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
         r.delivered
             .iter()
             .filter(|d| matches!(d.source, SampleSource::Drifter(_)))
@@ -364,7 +365,9 @@ fn impossible_settings_are_named_with_what_was_expected() {
         ),
     ];
     for (cfg, needle) in cases {
-        let e = run_mission(&truth, &cfg, &|| 0.0, &mut |_| {}).unwrap_err().to_string();
+        let e = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(needle), "expected {needle:?} in {e}");
     }
 }

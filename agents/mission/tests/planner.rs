@@ -122,7 +122,7 @@ fn both_planners_keep_their_paths_on_the_grid_and_off_land() {
         cfg.planner = planner;
         cfg.vi.gamma = planner.default_gamma();
         cfg.asv_time_s = 1800.0;
-        let r = run_mission(&truth, &cfg, &|| 0.0, &mut |_| {}).unwrap();
+        let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
         let mut prev: Option<(usize, usize)> = None;
         for p in &r.asv_path {
             let (i, j) = g.cell_of(*p).expect("on the grid");

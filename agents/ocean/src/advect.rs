@@ -172,11 +172,12 @@ struct RandomWalk {
     rng: ChaCha8Rng,
 }
 
-/// A trajectory computed lazily, one step per `next()`. After it is exhausted, `end()`
-/// says why it ended.
+/// A trajectory's state without the field it moves in: what an owner that outlives any
+/// borrow (the environment agent stepping a drifter's body as simulated time passes)
+/// keeps, handing the field to each [`TrackState::step`]. [`Track`] is the same state
+/// with the field borrowed, as an iterator.
 #[derive(Debug, Clone)]
-pub struct Track<'a> {
-    field: &'a FlowField,
+pub struct TrackState {
     cfg: Advection,
     velocity_factor: f64,
     slip_mps: [f64; 2],
@@ -188,11 +189,10 @@ pub struct Track<'a> {
     end: Option<TrackEnd>,
 }
 
-impl<'a> Track<'a> {
+impl TrackState {
     /// A pure-advection trajectory (the planner's prediction: no slip, no diffusion).
-    pub fn new(field: &'a FlowField, start: Point, cfg: Advection) -> Self {
+    pub fn new(start: Point, cfg: Advection) -> Self {
         Self {
-            field,
             cfg,
             velocity_factor: 1.0,
             slip_mps: [0.0, 0.0],
@@ -207,8 +207,8 @@ impl<'a> Track<'a> {
 
     /// A true-drifter trajectory: advection plus slip and horizontal diffusion, random
     /// walk seeded by `seed` (the same seed gives the same track).
-    pub fn drifter(field: &'a FlowField, start: Point, cfg: Advection, physics: &DrifterPhysics, seed: u64) -> Self {
-        let mut t = Self::new(field, start, cfg);
+    pub fn drifter(start: Point, cfg: Advection, physics: &DrifterPhysics, seed: u64) -> Self {
+        let mut t = Self::new(start, cfg);
         t.velocity_factor = 1.0 + physics.slip_factor;
         t.slip_mps = physics.slip_velocity_mps;
         if physics.diffusivity_m2ps > 0.0 {
@@ -230,37 +230,17 @@ impl<'a> Track<'a> {
         self.p
     }
 
-    /// Runs the track to its end and collects it.
-    pub fn collect_trajectory(mut self) -> Trajectory {
-        let points: Vec<TrackPoint> = self.by_ref().collect();
-        Trajectory {
-            points,
-            end: self.end.unwrap_or(TrackEnd::Duration),
-        }
-    }
-
-    /// The point at the current position, ending the track if it is outside or on land.
+    /// The next point in `field` (which must be the same field every call), or None once
+    /// the track has ended.
     #[inline]
-    fn emit(&mut self) -> TrackPoint {
-        let (point, end) = judge(self.field, self.p, self.k, self.steps, self.cfg.dt_s);
-        self.end = end;
-        point
-    }
-}
-
-impl Iterator for Track<'_> {
-    type Item = TrackPoint;
-
-    #[inline]
-    fn next(&mut self) -> Option<TrackPoint> {
+    pub fn step(&mut self, field: &FlowField) -> Option<TrackPoint> {
         if !self.started {
             self.started = true;
-            return Some(self.emit());
+            return Some(self.emit(field));
         }
         if self.end.is_some() {
             return None;
         }
-        let field = self.field;
         let (f, s) = (self.velocity_factor, self.slip_mps);
         self.p = if f == 1.0 && s == [0.0, 0.0] {
             self.cfg.scheme.step(self.p, self.cfg.dt_s, |p| field.velocity(p))
@@ -276,7 +256,70 @@ impl Iterator for Track<'_> {
             self.p = Point::new(self.p.x_m + w.sigma_m * dx, self.p.y_m + w.sigma_m * dy);
         }
         self.k += 1;
-        Some(self.emit())
+        Some(self.emit(field))
+    }
+
+    /// The point at the current position, ending the track if it is outside or on land.
+    #[inline]
+    fn emit(&mut self, field: &FlowField) -> TrackPoint {
+        let (point, end) = judge(field, self.p, self.k, self.steps, self.cfg.dt_s);
+        self.end = end;
+        point
+    }
+}
+
+/// A trajectory computed lazily, one step per `next()`. After it is exhausted, `end()`
+/// says why it ended.
+#[derive(Debug, Clone)]
+pub struct Track<'a> {
+    field: &'a FlowField,
+    state: TrackState,
+}
+
+impl<'a> Track<'a> {
+    /// A pure-advection trajectory (the planner's prediction: no slip, no diffusion).
+    pub fn new(field: &'a FlowField, start: Point, cfg: Advection) -> Self {
+        Self {
+            field,
+            state: TrackState::new(start, cfg),
+        }
+    }
+
+    /// A true-drifter trajectory: advection plus slip and horizontal diffusion, random
+    /// walk seeded by `seed` (the same seed gives the same track).
+    pub fn drifter(field: &'a FlowField, start: Point, cfg: Advection, physics: &DrifterPhysics, seed: u64) -> Self {
+        Self {
+            field,
+            state: TrackState::drifter(start, cfg, physics, seed),
+        }
+    }
+
+    /// Why the trajectory ended, once it has.
+    pub fn end(&self) -> Option<TrackEnd> {
+        self.state.end
+    }
+
+    /// The current position.
+    pub fn position(&self) -> Point {
+        self.state.p
+    }
+
+    /// Runs the track to its end and collects it.
+    pub fn collect_trajectory(mut self) -> Trajectory {
+        let points: Vec<TrackPoint> = self.by_ref().collect();
+        Trajectory {
+            points,
+            end: self.state.end.unwrap_or(TrackEnd::Duration),
+        }
+    }
+}
+
+impl Iterator for Track<'_> {
+    type Item = TrackPoint;
+
+    #[inline]
+    fn next(&mut self) -> Option<TrackPoint> {
+        self.state.step(self.field)
     }
 }
 

@@ -20,7 +20,7 @@ pub mod grid;
 pub mod packed;
 pub mod synthetic;
 
-pub use advect::{Advection, Collect, Scheme, Track, TrackEnd, TrackPoint, TrackSink, Trajectory};
+pub use advect::{Advection, Collect, Scheme, Track, TrackEnd, TrackPoint, TrackSink, TrackState, Trajectory};
 pub use drifter::DrifterPhysics;
 pub use error::OceanError;
 pub use field::{ComponentStats, FlowField, LandFill, PointStatus};

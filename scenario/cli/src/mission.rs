@@ -198,9 +198,9 @@ fn run_one(truth: &FlowField, cfg: &MissionConfig, dir: &Path, a: &MissionArgs) 
     );
     pb.set_message(cfg.strategy.name());
     let clock = Instant::now();
-    let stopwatch = || clock.elapsed().as_secs_f64();
+    let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || clock.elapsed().as_secs_f64());
     let mut progress = |t: f64| pb.set_position(((t / 60.0).round() as u64).min(pb.length().unwrap_or(0)));
-    let result = run_mission(truth, cfg, &stopwatch, &mut progress).map_err(by_flag)?;
+    let result = run_mission(truth, cfg, stopwatch, &mut progress).map_err(by_flag)?;
     let wall = clock.elapsed().as_secs_f64();
     pb.finish_and_clear();
     write_metrics(&dir.join("metrics.csv"), &result)?;

@@ -1,0 +1,288 @@
+//! The ASV agent: drives the legs the planner sends, one cell at a time at its speed,
+//! reads its current sensor in every cell it enters (the environment gives the true
+//! current; the sensor adds its noise), carries the drifters and drops one where a leg
+//! says, taking D_p to do it, and reports each finished plan. Its time ends at T wherever
+//! it is.
+
+use std::collections::VecDeque;
+
+use driftfleet_ocean::Grid;
+use driftfleet_plan::Cell;
+use driftfleet_plan::value_iteration::travel_time_s;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::agent::{Agent, Outbox};
+use crate::msg::{AgentId, Body, Envelope, Leg, Radio, Released, SampleMsg, Xy};
+use crate::{MissionConfig, PlannerSite, normal};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum State {
+    /// Entered `at`; the reading is on its way.
+    Reading,
+    /// On the way to a cell, arriving at the wake-up.
+    Moving(Cell),
+    /// Putting a drifter in the water, done at the wake-up.
+    Deploying,
+    /// An empty plan: waiting until the wake-up.
+    Idle,
+    /// Plan done, waiting for the next (re-reporting at the wake-up when the planner is
+    /// ashore).
+    Waiting,
+    /// Its next move would end after T: it stops at T.
+    Stopping,
+    Stopped,
+}
+
+pub struct AsvAgent {
+    grid: Grid,
+    speed_mps: f64,
+    time_s: f64,
+    deploy_time_s: f64,
+    retry_s: Option<f64>,
+    drifters: u32,
+    on_board: u32,
+    sensor: ChaCha8Rng,
+    sensor_noise: Option<Normal<f64>>,
+    noise_var: f64,
+    at: Cell,
+    legs: VecDeque<Leg>,
+    /// The next cell of the front leg.
+    next_cell: usize,
+    state: State,
+    /// The plan being driven (0 before the first).
+    plan: u64,
+    /// Drifters dropped since the last plan arrived (reported until the next one does).
+    released: Vec<Released>,
+    last_report: Option<Radio>,
+    wake: Option<f64>,
+}
+
+impl AsvAgent {
+    pub fn new(grid: Grid, cfg: &MissionConfig) -> Self {
+        let drifters = if cfg.strategy.uses_drifters() {
+            cfg.drifters as u32
+        } else {
+            0
+        };
+        Self {
+            grid,
+            speed_mps: cfg.asv_speed_mps,
+            time_s: cfg.asv_time_s,
+            deploy_time_s: cfg.deploy_time_s,
+            retry_s: match cfg.comms.planner_site {
+                PlannerSite::Asv => None,
+                PlannerSite::Shore { .. } => Some(cfg.comms.retry_s),
+            },
+            drifters,
+            on_board: drifters,
+            sensor: ChaCha8Rng::seed_from_u64(driftfleet_ocean::drifter::particle_seed(cfg.seed, 3000)),
+            sensor_noise: normal(cfg.asv_noise_mps),
+            noise_var: cfg.noise.asv_var(),
+            at: (0, 0),
+            legs: VecDeque::new(),
+            next_cell: 0,
+            state: State::Reading,
+            plan: 0,
+            released: Vec::new(),
+            last_report: None,
+            wake: None,
+        }
+    }
+
+    fn centre(&self, c: Cell) -> Xy {
+        let p = self.grid.cell_centre(c.0, c.1);
+        Xy { x_m: p.x_m, y_m: p.y_m }
+    }
+
+    fn to_planner(&self, msg: Radio, out: &mut Outbox) {
+        match self.retry_s {
+            // On board: a wire, not a radio.
+            None => out.send(
+                AgentId::Planner,
+                Body::Received {
+                    from: AgentId::Asv,
+                    msg,
+                },
+            ),
+            Some(_) => out.send(
+                AgentId::Env,
+                Body::Transmit {
+                    to: AgentId::Planner,
+                    msg,
+                },
+            ),
+        }
+    }
+
+    fn report(&mut self, t_s: f64, done: bool, out: &mut Outbox) {
+        let msg = Radio::LegDone {
+            plan: self.plan,
+            t_s,
+            cell: (self.at.0 as u32, self.at.1 as u32),
+            on_board: self.on_board,
+            released: self.released.clone(),
+            done,
+        };
+        self.last_report = Some(msg.clone());
+        self.to_planner(msg, out);
+    }
+
+    fn stop(&mut self, t_s: f64, out: &mut Outbox) {
+        self.state = State::Stopped;
+        self.wake = None;
+        self.legs.clear();
+        out.send(AgentId::Env, Body::Stopped);
+        self.report(t_s, true, out);
+    }
+
+    /// Takes the next thing the plan asks for at `t_s`.
+    fn advance(&mut self, t_s: f64, out: &mut Outbox) {
+        if t_s >= self.time_s {
+            return self.stop(t_s, out);
+        }
+        while let Some(leg) = self.legs.front() {
+            if let Some(&(i, j)) = leg.cells.get(self.next_cell) {
+                let c = (i as usize, j as usize);
+                let dt = travel_time_s(&self.grid, self.at, &[c], self.speed_mps);
+                if t_s + dt > self.time_s {
+                    self.state = State::Stopping;
+                    self.wake = Some(self.time_s);
+                } else {
+                    self.state = State::Moving(c);
+                    self.wake = Some(t_s + dt);
+                }
+                return;
+            }
+            if leg.deploy && self.on_board > 0 {
+                self.state = State::Deploying;
+                self.wake = Some((t_s + self.deploy_time_s).min(self.time_s));
+                return;
+            }
+            self.legs.pop_front();
+            self.next_cell = 0;
+        }
+        if self.plan == 0 {
+            // Nothing planned yet: the first plan comes unasked.
+            self.state = State::Waiting;
+            self.wake = Some(self.time_s);
+            return;
+        }
+        self.report(t_s, false, out);
+        self.state = State::Waiting;
+        self.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
+    }
+}
+
+impl Agent for AsvAgent {
+    fn id(&self) -> AgentId {
+        AgentId::Asv
+    }
+
+    fn start(&mut self, out: &mut Outbox) {
+        out.send(AgentId::Env, Body::Arrived { cell: (0, 0) });
+    }
+
+    fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
+        match &msg.body {
+            Body::Reading { cell, u_mps, v_mps } if self.state == State::Reading => {
+                let (mut u, mut v) = (*u_mps, *v_mps);
+                if let Some(n) = &self.sensor_noise {
+                    u += n.sample(&mut self.sensor);
+                    v += n.sample(&mut self.sensor);
+                }
+                let c = self.centre((cell.0 as usize, cell.1 as usize));
+                let sample = SampleMsg {
+                    x_m: c.x_m,
+                    y_m: c.y_m,
+                    u_mps: u,
+                    v_mps: v,
+                    noise_var: self.noise_var,
+                    t_s,
+                };
+                self.to_planner(Radio::AsvSample { sample }, out);
+                self.advance(t_s, out);
+            }
+            Body::Received {
+                msg: Radio::Plan { plan, legs, idle_s },
+                ..
+            } => {
+                // A plan re-sent for a repeated report is one already being driven.
+                if *plan <= self.plan || self.state == State::Stopped {
+                    return;
+                }
+                self.plan = *plan;
+                self.released.clear();
+                self.legs = legs.iter().cloned().collect();
+                self.next_cell = 0;
+                if legs.is_empty() {
+                    self.state = State::Idle;
+                    self.wake = Some((t_s + idle_s).min(self.time_s));
+                } else if matches!(self.state, State::Waiting) {
+                    self.advance(t_s, out);
+                }
+            }
+            Body::EndRun => {
+                self.state = State::Stopped;
+                self.wake = None;
+            }
+            _ => {}
+        }
+    }
+
+    fn wake(&mut self, t_s: f64, out: &mut Outbox) {
+        match self.state {
+            State::Moving(c) => {
+                self.at = c;
+                self.next_cell += 1;
+                self.state = State::Reading;
+                self.wake = None;
+                out.send(
+                    AgentId::Env,
+                    Body::Arrived {
+                        cell: (c.0 as u32, c.1 as u32),
+                    },
+                );
+            }
+            State::Deploying => {
+                let drifter = self.drifters - self.on_board;
+                self.on_board -= 1;
+                let at = self.centre(self.at);
+                self.released.push(Released { drifter, at, t_s });
+                out.send(AgentId::Env, Body::Release { drifter, at });
+                self.legs.pop_front();
+                self.next_cell = 0;
+                self.advance(t_s, out);
+            }
+            State::Idle => {
+                if t_s >= self.time_s {
+                    return self.stop(t_s, out);
+                }
+                self.report(t_s, false, out);
+                self.state = State::Waiting;
+                self.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
+            }
+            State::Waiting => {
+                if t_s >= self.time_s {
+                    return self.stop(t_s, out);
+                }
+                // The planner ashore has not answered: say it again.
+                if let Some(r) = self.last_report.clone() {
+                    self.to_planner(r, out);
+                }
+                self.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
+            }
+            State::Stopping => self.stop(t_s, out),
+            State::Reading | State::Stopped => self.wake = None,
+        }
+    }
+
+    fn next_wake(&self) -> Option<f64> {
+        self.wake
+    }
+
+    fn as_any(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}

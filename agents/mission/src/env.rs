@@ -1,0 +1,521 @@
+//! The environment agent: owns the truth. It answers the ASV's sensor with the true current
+//! in the cell it entered, puts released drifters in the water and steps their bodies one
+//! fix period at a time under the true field with slip and diffusion (`TrackState`, so a
+//! body's position at t is computed at t), is the radio medium that applies each link's
+//! model from the true positions at the send time, scores every estimate the planner
+//! makes against the truth, ends the run when the ASV has stopped and every body has, and
+//! assembles the results from its records and the agents' reports.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use driftfleet_estimate::{Posterior, Sample};
+use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState, drifter::particle_seed};
+use driftfleet_plan::proposals::Proposal;
+use driftfleet_plan::value_iteration::travel_time_s;
+
+use crate::agent::{Agent, Outbox};
+use crate::link::{Link, LinkReport, link_seed};
+use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Xy};
+use crate::report::{Report, Source, cell, point, xy};
+use crate::{
+    DecisionState, DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, PlannerSite,
+    SampleSource, StageTimes, UpdateMetrics, rmse_of,
+};
+
+/// A drifter's body in the water.
+struct DrifterBody {
+    drifter: u32,
+    released_s: f64,
+    state: TrackState,
+    /// Where it is now (its latest fix), and its next fix, one step ahead so that the fix
+    /// that is its last is known as such when it is taken.
+    at: Point,
+    next: Option<(f64, Point)>,
+    fixes: Vec<(f64, Point)>,
+    /// Stopped (left the region, stranded, life over) or its device lost.
+    ended: bool,
+}
+
+pub struct EnvAgent {
+    cfg: MissionConfig,
+    truth: Arc<FlowField>,
+    drifters: Vec<u32>,
+    links: BTreeMap<(AgentId, AgentId), Link>,
+    bodies: Vec<DrifterBody>,
+    asv_cell: (usize, usize),
+    asv_distance_m: f64,
+    asv_path: Vec<Point>,
+    asv_stopped: bool,
+    lost: Vec<AgentId>,
+    failure: Option<(AgentId, String)>,
+    updates: Vec<UpdateMetrics>,
+    end_at: Option<f64>,
+    ended_s: Option<f64>,
+    now_s: f64,
+    planner_report: Option<Report>,
+    drifter_reports: BTreeMap<u32, Report>,
+    result: Option<Result<MissionResult, MissionError>>,
+}
+
+impl EnvAgent {
+    pub fn new(truth: Arc<FlowField>, cfg: &MissionConfig) -> Self {
+        let drifters = if cfg.strategy.uses_drifters() {
+            cfg.drifters as u32
+        } else {
+            0
+        };
+        let g = *truth.grid();
+        Self {
+            cfg: cfg.clone(),
+            drifters: (0..drifters).collect(),
+            links: BTreeMap::new(),
+            bodies: Vec::new(),
+            asv_cell: (0, 0),
+            asv_distance_m: 0.0,
+            asv_path: vec![g.cell_centre(0, 0)],
+            asv_stopped: false,
+            lost: Vec::new(),
+            failure: None,
+            updates: Vec::new(),
+            end_at: None,
+            ended_s: None,
+            now_s: 0.0,
+            planner_report: None,
+            drifter_reports: BTreeMap::new(),
+            result: None,
+            truth,
+        }
+    }
+
+    /// The run's results, once every report is in.
+    pub fn take_result(&mut self) -> Option<Result<MissionResult, MissionError>> {
+        self.result.take()
+    }
+
+    /// The simulated time the survey ended, once it has.
+    pub fn ended_s(&self) -> Option<f64> {
+        self.ended_s
+    }
+
+    fn asv_position(&self) -> Point {
+        self.truth.grid().cell_centre(self.asv_cell.0, self.asv_cell.1)
+    }
+
+    /// Where an agent's radio is now (the truth, which only the medium sees).
+    fn position(&self, a: AgentId) -> Point {
+        match a {
+            AgentId::Drifter(n) => self
+                .bodies
+                .iter()
+                .find(|b| b.drifter == n)
+                .map_or_else(|| self.asv_position(), |b| b.at),
+            AgentId::Planner => match self.cfg.comms.planner_site {
+                PlannerSite::Asv => self.asv_position(),
+                PlannerSite::Shore { x_m, y_m } => Point::new(x_m, y_m),
+            },
+            _ => self.asv_position(),
+        }
+    }
+
+    fn release(&mut self, t_s: f64, drifter: u32, at: Xy, out: &mut Outbox) {
+        if self.bodies.iter().any(|b| b.drifter == drifter) || !self.drifters.contains(&drifter) {
+            return;
+        }
+        let cfg = &self.cfg;
+        let Ok(adv) = Advection::new(Scheme::Rk4, cfg.fix_period_s, cfg.drifter_life_s) else {
+            return;
+        };
+        let mut state = TrackState::drifter(
+            point(at),
+            adv,
+            &cfg.physics,
+            particle_seed(cfg.seed, 1000 + drifter as u64),
+        );
+        let Some(first) = state.step(&self.truth) else {
+            return;
+        };
+        let mut body = DrifterBody {
+            drifter,
+            released_s: t_s,
+            state,
+            at: first.p,
+            next: None,
+            fixes: Vec::new(),
+            ended: false,
+        };
+        let lost = self.lost.contains(&AgentId::Drifter(drifter));
+        Self::fix(&self.truth, &mut body, t_s, lost, out);
+        self.bodies.push(body);
+    }
+
+    /// Takes body `b`'s fix at `t_s` (it is at `b.at`), looks one step ahead and tells
+    /// the drifter's device, unless it is lost.
+    fn fix(truth: &FlowField, b: &mut DrifterBody, t_s: f64, lost: bool, out: &mut Outbox) {
+        b.fixes.push((t_s, b.at));
+        b.next = b
+            .state
+            .step(truth)
+            .filter(|p| p.inside && !truth.is_land_at(p.p))
+            .map(|p| (b.released_s + p.t_s, p.p));
+        let last = b.next.is_none();
+        if !lost {
+            out.send(AgentId::Drifter(b.drifter), Body::Position { at: xy(b.at), last });
+        }
+        b.ended = last || lost;
+    }
+
+    /// Ends the survey when the ASV has stopped and every body has; the radio drains for
+    /// the longest delay a link can give first.
+    ///
+    /// The end is announced when its instant has settled, so that what the last fix sent
+    /// is through first.
+    fn check_end(&mut self, t_s: f64, out: &mut Outbox) {
+        if self.ended_s.is_some() {
+            return;
+        }
+        let failed = self.failure.is_some();
+        if self.end_at.is_none() && (failed || (self.asv_stopped && self.bodies.iter().all(|b| b.ended))) {
+            let l = self.cfg.comms.link;
+            let drain = if failed { 0.0 } else { l.latency_s + l.jitter_s };
+            self.end_at = Some(t_s + drain);
+        }
+        if self.end_at.is_some_and(|end| end <= t_s) {
+            out.settle();
+        }
+    }
+
+    fn live_agents(&self) -> Vec<AgentId> {
+        let mut all = vec![AgentId::Planner, AgentId::Asv];
+        all.extend(self.drifters.iter().map(|&n| AgentId::Drifter(n)));
+        all.retain(|a| !self.lost.contains(a));
+        all
+    }
+
+    fn estimate(&mut self, t_s: f64, e: &EstimateMsg) {
+        let deployed = self.bodies.iter().filter(|b| b.released_s <= t_s).count();
+        let active = self.bodies.iter().filter(|b| !b.ended).count();
+        let decision = match e.decision.as_str() {
+            "lawnmower" => "lawnmower",
+            "adapt" => "adapt",
+            "deploy" => "deploy",
+            _ => "none",
+        };
+        self.updates.push(UpdateMetrics {
+            t_s,
+            rmse: rmse_of(&self.truth, &e.mean_u, &e.mean_v),
+            samples: e.samples as usize,
+            rows: e.rows as usize,
+            drifters_deployed: deployed,
+            drifters_active: active,
+            asv_distance_m: self.asv_distance_m,
+            decision,
+            wall: StageTimes {
+                assimilate_s: e.wall[0].unwrap_or(0.0),
+                reward_s: e.wall[1],
+                proposals_s: e.wall[2],
+                decision_s: e.wall[3],
+            },
+        });
+    }
+
+    /// Every report is in (the lost agents' excepted): assemble the results.
+    fn try_finish(&mut self) {
+        if self.ended_s.is_none() || self.result.is_some() {
+            return;
+        }
+        if self.failure.is_some() {
+            self.result = Some(self.assemble());
+            return;
+        }
+        let planner_in = self.planner_report.is_some() || self.lost.contains(&AgentId::Planner);
+        let drifters_in = self
+            .drifters
+            .iter()
+            .all(|n| self.drifter_reports.contains_key(n) || self.lost.contains(&AgentId::Drifter(*n)));
+        if !(planner_in && drifters_in) {
+            return;
+        }
+        self.result = Some(self.assemble());
+    }
+
+    fn assemble(&mut self) -> Result<MissionResult, MissionError> {
+        if let Some((agent, reason)) = self.failure.take() {
+            return Err(MissionError::Agent {
+                agent: agent.key(),
+                reason,
+            });
+        }
+        let Some(Report::Planner {
+            delivered,
+            decisions,
+            final_mean_u,
+            final_mean_v,
+            final_variance,
+            final_reward,
+            samples,
+            rows,
+            predicted,
+            tallies,
+        }) = self.planner_report.take()
+        else {
+            return Err(MissionError::Agent {
+                agent: AgentId::Planner.key(),
+                reason: "its process was lost before the end of the run".into(),
+            });
+        };
+        let g = *self.truth.grid();
+        let water = self.truth.water().to_vec();
+        let delivered = delivered
+            .into_iter()
+            .map(|(t_s, source, s)| DeliveredSample {
+                t_s,
+                source: match source {
+                    Source::Asv => SampleSource::Asv,
+                    Source::Drifter(n) => SampleSource::Drifter(n as usize),
+                },
+                sample: Sample::flow(s.x_m, s.y_m, s.u_mps, s.v_mps, s.noise_var),
+            })
+            .collect();
+        let decisions = decisions
+            .into_iter()
+            .filter_map(|d| {
+                let estimate = FlowField::new(g, d.estimate_u, d.estimate_v, water.clone()).ok()?;
+                Some(DecisionState {
+                    t_s: d.t_s,
+                    asv: cell(d.asv),
+                    estimate,
+                    reward: d.reward,
+                    proposals: d
+                        .proposals
+                        .into_iter()
+                        .map(|p| Proposal {
+                            cell: cell(p.cell),
+                            likelihood: p.likelihood,
+                            score: p.score,
+                            trajectory_cells: p.trajectory_cells.into_iter().map(|k| k as usize).collect(),
+                        })
+                        .collect(),
+                    comparison_path: d.comparison_path.into_iter().map(cell).collect(),
+                    chosen_path: d.chosen_path.into_iter().map(cell).collect(),
+                    deployed_tracks: d
+                        .deployed_tracks
+                        .into_iter()
+                        .map(|t| t.into_iter().map(point).collect())
+                        .collect(),
+                })
+            })
+            .collect();
+        let mut predicted: BTreeMap<u32, Vec<Point>> = predicted
+            .into_iter()
+            .map(|(n, t)| (n, t.into_iter().map(point).collect()))
+            .collect();
+        let mut bodies = std::mem::take(&mut self.bodies);
+        bodies.sort_by_key(|b| b.drifter);
+        let drifters = bodies
+            .iter()
+            .map(|b| DrifterRun {
+                released_s: b.released_s,
+                fixes: b.fixes.clone(),
+                predicted: predicted.remove(&b.drifter).unwrap_or_default(),
+            })
+            .collect();
+        let drifter_comms = self
+            .drifters
+            .iter()
+            .map(|&n| {
+                let tally = tallies.iter().find(|t| t.drifter == n);
+                let received = tally.map_or(0, |t| t.received);
+                let lost = self.lost.contains(&AgentId::Drifter(n));
+                let (made, overflowed) = match self.drifter_reports.get(&n) {
+                    Some(Report::Drifter { made, overflowed, .. }) => (*made, *overflowed),
+                    // Its process is gone: what it announced is all that is known.
+                    _ => (tally.map_or(0, |t| t.newest), 0),
+                };
+                DrifterComms {
+                    drifter: n,
+                    made,
+                    received,
+                    unsent: made.saturating_sub(received),
+                    overflowed,
+                    lost,
+                }
+            })
+            .collect();
+        let links = self
+            .links
+            .iter()
+            .map(|(&(from, to), l)| LinkReport {
+                from,
+                to,
+                counters: l.counters,
+            })
+            .collect();
+        Ok(MissionResult {
+            strategy: self.cfg.strategy.name(),
+            updates: std::mem::take(&mut self.updates),
+            asv_path: std::mem::take(&mut self.asv_path),
+            delivered,
+            drifters,
+            decisions,
+            final_posterior: Posterior {
+                grid: g,
+                water,
+                mean_u: final_mean_u,
+                mean_v: final_mean_v,
+                mean_scalar: None,
+                variance: final_variance,
+                samples: samples as usize,
+                rows: rows as usize,
+            },
+            final_reward,
+            end_s: self.ended_s.unwrap_or(0.0),
+            links,
+            drifter_comms,
+            lost: self.lost.iter().map(|a| a.key()).collect(),
+        })
+    }
+}
+
+impl Agent for EnvAgent {
+    fn id(&self) -> AgentId {
+        AgentId::Env
+    }
+
+    fn start(&mut self, _out: &mut Outbox) {
+        // With no drifters to wait for, the run ends when the ASV stops.
+    }
+
+    fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
+        self.now_s = t_s;
+        match &msg.body {
+            Body::Arrived { cell: c } => {
+                let g = *self.truth.grid();
+                let to = cell(*c);
+                if to.0 >= g.cols || to.1 >= g.rows {
+                    return;
+                }
+                // The start cell is reported where the ASV already is: no move.
+                let start = t_s == 0.0 && to == self.asv_cell && self.asv_path.len() == 1;
+                if !start {
+                    let dt = travel_time_s(&g, self.asv_cell, &[to], self.cfg.asv_speed_mps);
+                    self.asv_distance_m += dt * self.cfg.asv_speed_mps;
+                    self.asv_path.push(g.cell_centre(to.0, to.1));
+                }
+                self.asv_cell = to;
+                let k = g.index(to.0, to.1);
+                out.send(
+                    AgentId::Asv,
+                    Body::Reading {
+                        cell: *c,
+                        u_mps: self.truth.u_mps()[k],
+                        v_mps: self.truth.v_mps()[k],
+                    },
+                );
+            }
+            Body::Release { drifter, at } => self.release(t_s, *drifter, *at, out),
+            Body::Stopped => {
+                self.asv_stopped = true;
+                self.check_end(t_s, out);
+            }
+            Body::Transmit { to, msg: radio } => {
+                if self.ended_s.is_some() {
+                    return;
+                }
+                let (from, to) = (msg.from, *to);
+                let distance = self.position(from).distance_m(self.position(to));
+                let seed = self.cfg.seed;
+                let config = self.cfg.comms.link;
+                let link = self
+                    .links
+                    .entry((from, to))
+                    .or_insert_with(|| Link::new(config, link_seed(seed, from, to)));
+                if let Ok(at) = link.transmit(t_s, distance) {
+                    out.send_at(
+                        to,
+                        Body::Received {
+                            from,
+                            msg: radio.clone(),
+                        },
+                        at,
+                    );
+                }
+            }
+            Body::Estimate(e) => self.estimate(t_s, e),
+            Body::Report(r) => {
+                match r.as_ref() {
+                    Report::Planner { .. } => self.planner_report = Some((**r).clone()),
+                    Report::Drifter { drifter, .. } => {
+                        self.drifter_reports.insert(*drifter, (**r).clone());
+                    }
+                }
+                self.try_finish();
+            }
+            Body::Failed { reason } => {
+                if self.failure.is_none() {
+                    self.failure = Some((msg.from, reason.clone()));
+                }
+                self.check_end(t_s, out);
+            }
+            Body::AgentLost { agent } => {
+                if !self.lost.contains(agent) {
+                    self.lost.push(*agent);
+                }
+                match agent {
+                    AgentId::Drifter(n) => {
+                        if let Some(b) = self.bodies.iter_mut().find(|b| b.drifter == *n) {
+                            b.ended = true;
+                            b.next = None;
+                        }
+                    }
+                    AgentId::Asv => self.asv_stopped = true,
+                    _ => {}
+                }
+                self.check_end(t_s, out);
+                self.try_finish();
+            }
+            _ => {}
+        }
+    }
+
+    fn wake(&mut self, t_s: f64, out: &mut Outbox) {
+        self.now_s = t_s;
+        for k in 0..self.bodies.len() {
+            let b = &mut self.bodies[k];
+            if let Some((next_s, p)) = b.next
+                && next_s <= t_s
+            {
+                b.at = p;
+                let lost = self.lost.contains(&AgentId::Drifter(b.drifter));
+                Self::fix(&self.truth, b, next_s, lost, out);
+            }
+        }
+        self.check_end(t_s, out);
+    }
+
+    fn settle(&mut self, t_s: f64, out: &mut Outbox) {
+        if let Some(end) = self.end_at
+            && end <= t_s
+        {
+            self.end_at = None;
+            self.ended_s = Some(t_s);
+            for a in self.live_agents() {
+                out.send(a, Body::EndRun);
+            }
+            self.try_finish();
+        }
+    }
+
+    fn next_wake(&self) -> Option<f64> {
+        self.bodies
+            .iter()
+            .filter_map(|b| b.next.map(|n| n.0))
+            // An end due now waits for the settle, not a wake-up.
+            .chain(self.end_at.filter(|&end| end > self.now_s))
+            .reduce(f64::min)
+    }
+
+    fn as_any(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}

@@ -1,0 +1,194 @@
+//! Every message the agents exchange: plain serde structs with SI units, positions in the
+//! run's local metric frame (m), times in seconds since the run's start.
+//!
+//! Three kinds travel differently:
+//! * **physics** (the environment and the bodies it moves: ASV position and readings,
+//!   releases, drifter positions) arrive at once and are never lost;
+//! * **radio** ([`Radio`], between the drifters, the ASV and the planner) goes through the
+//!   environment as the medium, which applies the link model (latency, loss, range) from
+//!   the true positions at the send time (`crate::link`);
+//! * **instrumentation** (estimates for the metrics, end-of-run reports) arrives at once,
+//!   never lost, and is not part of the survey: a real deployment would log it.
+
+use serde::{Deserialize, Serialize};
+
+/// Who sends and receives. The order is the canonical order of senders at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum AgentId {
+    /// The driver itself, for the notices it injects (an agent's process has died).
+    Clock,
+    Env,
+    Planner,
+    Asv,
+    Drifter(u32),
+}
+
+impl AgentId {
+    /// The name used in keys and logs: `env`, `planner`, `asv`, `drifter/3`.
+    pub fn key(&self) -> String {
+        match self {
+            AgentId::Clock => "clock".into(),
+            AgentId::Env => "env".into(),
+            AgentId::Planner => "planner".into(),
+            AgentId::Asv => "asv".into(),
+            AgentId::Drifter(n) => format!("drifter/{n}"),
+        }
+    }
+
+    /// The inverse of [`AgentId::key`].
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "clock" => AgentId::Clock,
+            "env" => AgentId::Env,
+            "planner" => AgentId::Planner,
+            "asv" => AgentId::Asv,
+            _ => AgentId::Drifter(s.strip_prefix("drifter/")?.parse().ok()?),
+        })
+    }
+}
+
+impl std::fmt::Display for AgentId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.key())
+    }
+}
+
+/// A message in flight: who to whom, the sender's sequence number (canonical order at one
+/// instant), the scheduler step it was sent in (a lockstep agent handles only messages
+/// from earlier steps, however early a transport brings the rest), when it was sent and
+/// when it is delivered (simulated seconds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    pub from: AgentId,
+    pub to: AgentId,
+    pub seq: u64,
+    pub round: u64,
+    pub sent_s: f64,
+    pub deliver_s: f64,
+    pub body: Body,
+}
+
+/// A position (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Xy {
+    pub x_m: f64,
+    pub y_m: f64,
+}
+
+/// A flow sample as it travels: position, components, noise variance ((m/s)²).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SampleMsg {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub u_mps: f64,
+    pub v_mps: f64,
+    pub noise_var: f64,
+    /// When it became complete (the later fix, or the ASV's reading).
+    pub t_s: f64,
+}
+
+/// A drifter's stored sample with its sequence number.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Stored {
+    pub seq: u64,
+    pub sample: SampleMsg,
+}
+
+/// One leg of a plan: the cells to drive, in order, and whether to deploy a drifter at the
+/// last one (or where the ASV is, for a leg with no cells).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Leg {
+    pub cells: Vec<(u32, u32)>,
+    pub deploy: bool,
+}
+
+/// A drifter the ASV released: which, where and when.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Released {
+    pub drifter: u32,
+    pub at: Xy,
+    pub t_s: f64,
+}
+
+/// What travels by radio.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Radio {
+    /// Drifter → planner: the samples it has not had acknowledged (store and forward),
+    /// oldest first, its newest sample's sequence number (so the planner knows what it
+    /// has not got), its latest fix and when it was released.
+    DrifterSamples {
+        drifter: u32,
+        samples: Vec<Stored>,
+        newest: u64,
+        last_fix: Xy,
+        fix_s: f64,
+        released_s: f64,
+    },
+    /// Drifter → planner: its body has stopped (left the region, stranded, life over).
+    DrifterEnded { drifter: u32, t_s: f64 },
+    /// Planner → drifter: every sample up to `through` has arrived.
+    Ack { drifter: u32, through: u64 },
+    /// ASV → planner: the sample taken in the cell just entered.
+    AsvSample { sample: SampleMsg },
+    /// ASV → planner: plan `plan` is driven (or cut short by the ASV's time); `done` says
+    /// its time is over. Re-sent until the next plan arrives, so a lost one costs a wait,
+    /// not the run.
+    LegDone {
+        plan: u64,
+        t_s: f64,
+        cell: (u32, u32),
+        on_board: u32,
+        released: Vec<Released>,
+        done: bool,
+    },
+    /// Planner → ASV: plan number `plan`, the legs to drive next; with no legs, wait
+    /// `idle_s` and report again.
+    Plan { plan: u64, legs: Vec<Leg>, idle_s: f64 },
+}
+
+/// The estimate at an update, for the metrics (instrumentation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EstimateMsg {
+    pub t_s: f64,
+    /// Posterior mean at every cell, row-major (NaN on land).
+    pub mean_u: Vec<f64>,
+    pub mean_v: Vec<f64>,
+    pub samples: u64,
+    pub rows: u64,
+    pub decision: String,
+    /// Stage wall times (s): assimilate, reward, proposals, decision. Not part of the
+    /// deterministic results.
+    pub wall: [Option<f64>; 4],
+}
+
+/// Everything the messages carry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Body {
+    // Physics.
+    /// ASV → env: it has entered this cell.
+    Arrived { cell: (u32, u32) },
+    /// Env → ASV: the true current in the cell it entered.
+    Reading { cell: (u32, u32), u_mps: f64, v_mps: f64 },
+    /// ASV → env: drifter `drifter` goes into the water here.
+    Release { drifter: u32, at: Xy },
+    /// ASV → env: its mission time is over; it drives no more.
+    Stopped,
+    /// Env → drifter: its true position now; `last` when its body stops after this fix.
+    Position { at: Xy, last: bool },
+    // Radio, through the environment.
+    /// Any agent → env: send `msg` to `to` by radio.
+    Transmit { to: AgentId, msg: Radio },
+    /// Env → the addressee: `msg` from `from`, as the link delivered it.
+    Received { from: AgentId, msg: Radio },
+    // Instrumentation.
+    /// Planner → env.
+    Estimate(Box<EstimateMsg>),
+    /// Env → everyone: the survey is over (the ASV has stopped and every drifter ended).
+    EndRun,
+    /// Agent → env at the end: what it alone knows, for the results.
+    Report(Box<crate::report::Report>),
+    /// Agent → env: it cannot go on (the GP failed); the run ends with this error.
+    Failed { reason: String },
+    /// Clock → env: an agent's process is gone.
+    AgentLost { agent: AgentId },
+}

@@ -1,0 +1,557 @@
+//! The planner agent: assimilates every sample that reaches it into the GP, and at each
+//! update (a plan driven, a tail period after the ASV has stopped, the end of the run)
+//! plans the next leg by value iteration and decides whether to detour and drop a drifter
+//! (SPEC §6–§8). It acknowledges drifter samples, predicts each released drifter's track,
+//! and reports its estimate to the environment for scoring. An update runs when its
+//! instant has settled, so it sees every message due by then.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use driftfleet_estimate::{Gp, Sample};
+use driftfleet_ocean::{FlowField, Grid, Point};
+use driftfleet_plan::decision::{Decision, decide};
+use driftfleet_plan::proposals::{propose, safety_buffer};
+use driftfleet_plan::reward::{KnownDrifter, reward_map};
+use driftfleet_plan::routes::{lawnmower, shortest_path, start_manoeuvre};
+use driftfleet_plan::{Cell, ValueIteration, VarianceDrop, ViParams, VisitModel};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::agent::{Agent, Outbox};
+use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
+use crate::report::{DecisionReport, DrifterTally, ProposalReport, Report, Source, cell, cell32, point, xy};
+use crate::{MissionConfig, MissionError, Planner, PlannerSite, Strategy, predicted_track};
+
+/// Wall seconds from the driver's stopwatch (the planner reads no clock itself).
+pub type Stopwatch = Box<dyn Fn() -> f64 + Send>;
+
+/// What the planner knows of a drifter.
+#[derive(Debug, Clone, Default)]
+struct Known {
+    released_s: Option<f64>,
+    last_fix: Option<(f64, Point)>,
+    ended: bool,
+    /// Samples received: every sequence number up to `through`, and those beyond it.
+    through: u64,
+    beyond: BTreeSet<u64>,
+    newest: u64,
+    received: u64,
+    predicted: Option<Vec<Point>>,
+}
+
+pub struct PlannerAgent {
+    cfg: MissionConfig,
+    grid: Grid,
+    water: Vec<bool>,
+    gp: Gp,
+    rng: ChaCha8Rng,
+    stopwatch: Stopwatch,
+    lawn: Vec<Cell>,
+    lawn_at: usize,
+    buffered: Vec<usize>,
+    start_legs: Vec<Leg>,
+    asv_pending: Vec<Sample>,
+    drifter_pending: BTreeMap<(u32, u64), Sample>,
+    delivered: Vec<(f64, Source, SampleMsg)>,
+    drifters: BTreeMap<u32, Known>,
+    estimate: Option<FlowField>,
+    decisions: Vec<DecisionReport>,
+    asv_at: Cell,
+    on_board: u32,
+    asv_done: bool,
+    /// The plan last sent, and the report it answered.
+    plan: u64,
+    last_plan: Option<Radio>,
+    answered: u64,
+    update_due: bool,
+    last_update_s: Option<f64>,
+    ended: bool,
+    over: bool,
+    failed: bool,
+    wake: Option<f64>,
+}
+
+impl PlannerAgent {
+    pub fn new(grid: Grid, water: Vec<bool>, cfg: &MissionConfig, stopwatch: Stopwatch) -> Result<Self, MissionError> {
+        let gp = Gp::new(grid, water.clone(), cfg.gp)?;
+        let mut start_legs = Vec::new();
+        let mut lawn = Vec::new();
+        match cfg.strategy {
+            Strategy::Lawnmower { lane_spacing_cells } => lawn = lawnmower(&grid, &water, lane_spacing_cells),
+            _ => {
+                let start = start_manoeuvre(&grid, &water).ok_or(MissionError::Stuck)?;
+                let legs = |cells: &[Cell], deploy| Leg {
+                    cells: cells.iter().map(|&c| cell32(c)).collect(),
+                    deploy,
+                };
+                if cfg.strategy == Strategy::DriftersAtStart && cfg.drifters > 0 {
+                    let every = (start.len() / cfg.drifters).max(1);
+                    for (k, chunk) in start.chunks(every).enumerate() {
+                        start_legs.push(legs(chunk, k < cfg.drifters));
+                    }
+                    let dropped = start.chunks(every).count().min(cfg.drifters);
+                    start_legs.extend((dropped..cfg.drifters).map(|_| legs(&[], true)));
+                } else {
+                    start_legs.push(legs(&start, false));
+                }
+            }
+        }
+        let buffer = safety_buffer(&grid, &water, cfg.proposals.margin_cells);
+        let on_board = if cfg.strategy.uses_drifters() {
+            cfg.drifters as u32
+        } else {
+            0
+        };
+        Ok(Self {
+            cfg: cfg.clone(),
+            grid,
+            buffered: (0..grid.len()).filter(|&k| buffer[k]).collect(),
+            water,
+            gp,
+            // The stream the reference loop drew proposals and random deployments from.
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            stopwatch,
+            lawn,
+            lawn_at: 0,
+            start_legs,
+            asv_pending: Vec::new(),
+            drifter_pending: BTreeMap::new(),
+            delivered: Vec::new(),
+            drifters: BTreeMap::new(),
+            estimate: None,
+            decisions: Vec::new(),
+            asv_at: (0, 0),
+            on_board,
+            asv_done: false,
+            plan: 0,
+            last_plan: None,
+            answered: 0,
+            update_due: false,
+            last_update_s: None,
+            ended: false,
+            over: false,
+            failed: false,
+            wake: None,
+        })
+    }
+
+    fn send_radio(&self, to: AgentId, msg: Radio, out: &mut Outbox) {
+        let wired = to == AgentId::Asv && self.cfg.comms.planner_site == PlannerSite::Asv;
+        if wired {
+            out.send(
+                to,
+                Body::Received {
+                    from: AgentId::Planner,
+                    msg,
+                },
+            );
+        } else {
+            out.send(AgentId::Env, Body::Transmit { to, msg });
+        }
+    }
+
+    fn send_plan(&mut self, legs: Vec<Leg>, out: &mut Outbox) {
+        self.plan += 1;
+        let idle_s = self.cfg.f_n as f64 * self.grid.cell_size_m / self.cfg.asv_speed_mps;
+        let msg = Radio::Plan {
+            plan: self.plan,
+            legs,
+            idle_s,
+        };
+        self.last_plan = Some(msg.clone());
+        self.send_radio(AgentId::Asv, msg, out);
+    }
+
+    /// What the planner knows of each deployed drifter still sampling: its last fix and
+    /// the life it has left.
+    fn known_drifters(&self, t_s: f64) -> Vec<KnownDrifter> {
+        self.drifters
+            .values()
+            .filter(|d| !d.ended)
+            .filter_map(|d| {
+                let (_, p) = d.last_fix?;
+                let released = d.released_s?;
+                Some(KnownDrifter {
+                    last_fix: p,
+                    remaining_life_s: (released + self.cfg.drifter_life_s - t_s).max(0.0),
+                })
+            })
+            .collect()
+    }
+
+    fn receive_drifter(&mut self, t_s: f64, msg: &Radio, out: &mut Outbox) {
+        let Radio::DrifterSamples {
+            drifter,
+            samples,
+            newest,
+            last_fix,
+            fix_s,
+            released_s,
+        } = msg
+        else {
+            return;
+        };
+        if !self.cfg.strategy.uses_drifters() || *drifter as usize >= self.cfg.drifters {
+            return;
+        }
+        let d = self.drifters.entry(*drifter).or_default();
+        d.released_s.get_or_insert(*released_s);
+        d.newest = d.newest.max(*newest);
+        if d.last_fix.is_none_or(|(t, _)| *fix_s > t) {
+            d.last_fix = Some((*fix_s, point(*last_fix)));
+        }
+        for s in samples {
+            if s.seq <= d.through || !d.beyond.insert(s.seq) {
+                continue;
+            }
+            while d.beyond.remove(&(d.through + 1)) {
+                d.through += 1;
+            }
+            d.received += 1;
+            let m = s.sample;
+            self.drifter_pending.insert(
+                (*drifter, s.seq),
+                Sample::flow(m.x_m, m.y_m, m.u_mps, m.v_mps, m.noise_var),
+            );
+            self.delivered.push((t_s, Source::Drifter(*drifter), m));
+        }
+        if self.cfg.comms.store_and_forward && !samples.is_empty() {
+            let through = self.drifters[drifter].through;
+            self.send_radio(
+                AgentId::Drifter(*drifter),
+                Radio::Ack {
+                    drifter: *drifter,
+                    through,
+                },
+                out,
+            );
+        }
+    }
+
+    fn leg_done(&mut self, msg: &Radio, out: &mut Outbox) {
+        let Radio::LegDone {
+            plan,
+            cell: c,
+            on_board,
+            released,
+            done,
+            ..
+        } = msg
+        else {
+            return;
+        };
+        if self.asv_done {
+            return;
+        }
+        if *plan == self.answered && self.answered > 0 {
+            // The ASV did not hear the answer: say it again.
+            if let Some(p) = self.last_plan.clone() {
+                self.send_radio(AgentId::Asv, p, out);
+            }
+            return;
+        }
+        if *plan < self.plan {
+            return;
+        }
+        self.answered = *plan;
+        self.asv_at = cell(*c);
+        self.on_board = *on_board;
+        self.asv_done = *done;
+        for r in released {
+            let d = self.drifters.entry(r.drifter).or_default();
+            d.released_s.get_or_insert(r.t_s);
+            if d.last_fix.is_none() {
+                d.last_fix = Some((r.t_s, point(r.at)));
+            }
+            if d.predicted.is_none() {
+                // Predicted at release from the estimate of the time (none before the
+                // first assimilation).
+                d.predicted = Some(match &self.estimate {
+                    Some(e) => predicted_track(e, point(r.at), self.cfg.drifter_life_s, self.cfg.fix_period_s),
+                    None => Vec::new(),
+                });
+            }
+        }
+        self.update_due = true;
+        out.settle();
+    }
+
+    fn fail(&mut self, e: impl std::fmt::Display, out: &mut Outbox) {
+        self.failed = true;
+        self.wake = None;
+        out.send(AgentId::Env, Body::Failed { reason: e.to_string() });
+    }
+
+    /// The update at `t_s`: assimilate what has arrived, report the estimate, then plan
+    /// the leg that starts now (while the ASV has time).
+    fn update(&mut self, t_s: f64, out: &mut Outbox) {
+        let cfg = self.cfg.clone();
+        let g = self.grid;
+        self.last_update_s = Some(t_s);
+        let t0 = (self.stopwatch)();
+        let mut batch = std::mem::take(&mut self.asv_pending);
+        batch.extend(std::mem::take(&mut self.drifter_pending).into_values());
+        if let Err(e) = self.gp.add(&batch) {
+            return self.fail(e, out);
+        }
+        let post = self.gp.posterior();
+        let t1 = (self.stopwatch)();
+        let mut wall = [Some(t1 - t0), None, None, None];
+        let mut decision = "none";
+        if !self.asv_done {
+            let prior_var = cfg.gp.kernel.variance;
+            let estimate = post.mean_field();
+            self.estimate = Some(estimate.clone());
+            let known = self.known_drifters(t_s);
+            let reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
+            let vi_params = ViParams {
+                discount_by_time: cfg.planner != Planner::Paper,
+                ..cfg.vi
+            };
+            let mut vi = ValueIteration::new(g, &self.water, &reward, vi_params);
+            let visit = match cfg.planner {
+                Planner::Paper => VisitModel::Negate,
+                Planner::VarianceDrop => VisitModel::VarianceDrop(VarianceDrop::new(
+                    g,
+                    &post.variance,
+                    prior_var,
+                    cfg.gp.kernel.length_scale_m,
+                    cfg.noise.asv_var(),
+                    3.0,
+                )),
+            };
+            let t2 = (self.stopwatch)();
+            wall[1] = Some(t2 - t1);
+            let at = self.asv_at;
+            let leg = |cells: &[Cell], deploy| Leg {
+                cells: cells.iter().map(|&c| cell32(c)).collect(),
+                deploy,
+            };
+            let legs = match cfg.strategy {
+                Strategy::Lawnmower { .. } => {
+                    let end = (self.lawn_at + cfg.f_n).min(self.lawn.len());
+                    let cells = self.lawn[self.lawn_at..end].to_vec();
+                    self.lawn_at = end;
+                    if cells.is_empty() {
+                        // Covered: start the pattern again.
+                        self.lawn_at = 0;
+                    }
+                    decision = "lawnmower";
+                    vec![leg(&cells, false)]
+                }
+                Strategy::Adaptive | Strategy::DriftersAtStart => {
+                    let (path, _) = vi.plan_path(at, cfg.f_n, &mut visit.clone());
+                    decision = "adapt";
+                    vec![leg(&path, false)]
+                }
+                Strategy::RandomDrifters => {
+                    let mut chosen = None;
+                    if self.on_board > 0 && self.rng.random::<f64>() < 0.5 && !self.buffered.is_empty() {
+                        let target = g.cell(self.buffered[self.rng.random_range(0..self.buffered.len())]);
+                        if let Some(route) = shortest_path(&g, &self.water, at, target)
+                            && route.len() <= cfg.b_n
+                        {
+                            decision = "deploy";
+                            chosen = Some(leg(&route, true));
+                        }
+                    }
+                    vec![chosen.unwrap_or_else(|| {
+                        let (path, _) = vi.plan_path(at, cfg.f_n, &mut visit.clone());
+                        decision = "adapt";
+                        leg(&path, false)
+                    })]
+                }
+                Strategy::AdaptiveDrifters => {
+                    let proposals = if self.on_board > 0 {
+                        let p = propose(&estimate, &reward, &cfg.proposals, &mut self.rng);
+                        wall[2] = Some((self.stopwatch)() - t2);
+                        p
+                    } else {
+                        Vec::new()
+                    };
+                    let t3 = (self.stopwatch)();
+                    let d = decide(&vi, at, &proposals, cfg.b_n, cfg.f_n, self.on_board as usize, &visit);
+                    wall[3] = Some((self.stopwatch)() - t3);
+                    match d {
+                        Decision::Deploy { path, comparison, .. } => {
+                            let deployed_tracks = known
+                                .iter()
+                                .map(|d| {
+                                    predicted_track(&estimate, d.last_fix, d.remaining_life_s, cfg.fix_period_s)
+                                        .into_iter()
+                                        .map(xy)
+                                        .collect()
+                                })
+                                .collect();
+                            self.decisions.push(DecisionReport {
+                                t_s,
+                                asv: cell32(at),
+                                estimate_u: estimate.u_mps().to_vec(),
+                                estimate_v: estimate.v_mps().to_vec(),
+                                reward: reward.clone(),
+                                proposals: proposals
+                                    .iter()
+                                    .map(|p| ProposalReport {
+                                        cell: cell32(p.cell),
+                                        likelihood: p.likelihood,
+                                        score: p.score,
+                                        trajectory_cells: p.trajectory_cells.iter().map(|&k| k as u64).collect(),
+                                    })
+                                    .collect(),
+                                comparison_path: comparison.iter().map(|&c| cell32(c)).collect(),
+                                chosen_path: path.iter().map(|&c| cell32(c)).collect(),
+                                deployed_tracks,
+                            });
+                            decision = "deploy";
+                            vec![leg(&path, true)]
+                        }
+                        Decision::Adapt { path, .. } => {
+                            decision = "adapt";
+                            vec![leg(&path, false)]
+                        }
+                    }
+                }
+            };
+            // A leg that moves nowhere and drops nothing (boxed in by land, or a
+            // pattern starting again) is an empty plan: wait one leg's time.
+            let idle = legs
+                .iter()
+                .all(|l| l.cells.is_empty() && (!l.deploy || self.on_board == 0));
+            self.send_plan(if idle { Vec::new() } else { legs }, out);
+        } else if !self.ended {
+            // The ASV has stopped; drifters sample on until the run ends.
+            self.wake = Some(t_s + cfg.tail_update_s);
+        }
+        out.send(
+            AgentId::Env,
+            Body::Estimate(Box::new(EstimateMsg {
+                t_s,
+                mean_u: post.mean_u.clone(),
+                mean_v: post.mean_v.clone(),
+                samples: self.gp.samples() as u64,
+                rows: self.gp.rows() as u64,
+                decision: decision.into(),
+                wall,
+            })),
+        );
+        if self.ended {
+            self.report(t_s, &post, out);
+        }
+    }
+
+    fn report(&mut self, t_s: f64, post: &driftfleet_estimate::Posterior, out: &mut Outbox) {
+        self.over = true;
+        self.wake = None;
+        let final_reward = reward_map(
+            &post.mean_field(),
+            &post.variance,
+            self.cfg.gp.kernel.variance,
+            &self.known_drifters(t_s),
+            &self.cfg.coverage,
+        );
+        let report = Report::Planner {
+            delivered: std::mem::take(&mut self.delivered),
+            decisions: std::mem::take(&mut self.decisions),
+            final_mean_u: post.mean_u.clone(),
+            final_mean_v: post.mean_v.clone(),
+            final_variance: post.variance.clone(),
+            final_reward,
+            samples: self.gp.samples() as u64,
+            rows: self.gp.rows() as u64,
+            predicted: self
+                .drifters
+                .iter()
+                .filter_map(|(&n, d)| Some((n, d.predicted.clone()?.into_iter().map(xy).collect())))
+                .collect(),
+            tallies: self
+                .drifters
+                .iter()
+                .map(|(&n, d)| DrifterTally {
+                    drifter: n,
+                    received: d.received,
+                    newest: d.newest,
+                })
+                .collect(),
+        };
+        out.send(AgentId::Env, Body::Report(Box::new(report)));
+    }
+}
+
+impl Agent for PlannerAgent {
+    fn id(&self) -> AgentId {
+        AgentId::Planner
+    }
+
+    fn start(&mut self, out: &mut Outbox) {
+        if self.start_legs.is_empty() {
+            // The lawnmower plans from the start cell's sample, at once.
+            self.update_due = true;
+            out.settle();
+        } else {
+            let legs = std::mem::take(&mut self.start_legs);
+            // The start manoeuvre is planned without an update; its report is answered
+            // by the first one.
+            self.send_plan(legs, out);
+        }
+    }
+
+    fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
+        if self.over || self.failed {
+            return;
+        }
+        match &msg.body {
+            Body::Received { from, msg: radio } => match (from, radio) {
+                (AgentId::Asv, Radio::AsvSample { sample: m }) => {
+                    self.asv_pending
+                        .push(Sample::flow(m.x_m, m.y_m, m.u_mps, m.v_mps, m.noise_var));
+                    self.delivered.push((t_s, Source::Asv, *m));
+                }
+                (AgentId::Asv, Radio::LegDone { .. }) => self.leg_done(radio, out),
+                (AgentId::Drifter(_), Radio::DrifterSamples { .. }) => self.receive_drifter(t_s, radio, out),
+                (AgentId::Drifter(_), Radio::DrifterEnded { drifter, .. }) => {
+                    self.drifters.entry(*drifter).or_default().ended = true;
+                }
+                _ => {}
+            },
+            Body::EndRun => {
+                self.ended = true;
+                self.update_due = true;
+                self.wake = None;
+                out.settle();
+            }
+            _ => {}
+        }
+    }
+
+    fn wake(&mut self, _t_s: f64, out: &mut Outbox) {
+        self.wake = None;
+        self.update_due = true;
+        out.settle();
+    }
+
+    fn settle(&mut self, t_s: f64, out: &mut Outbox) {
+        if self.over || self.failed {
+            return;
+        }
+        // The end of the run right after an update at the same instant, with nothing new
+        // since, adds no update of its own.
+        let nothing_new =
+            self.last_update_s == Some(t_s) && self.asv_pending.is_empty() && self.drifter_pending.is_empty();
+        if self.update_due && !(self.ended && nothing_new) {
+            self.update_due = false;
+            self.update(t_s, out);
+        } else if self.ended {
+            self.update_due = false;
+            let post = self.gp.posterior();
+            self.report(t_s, &post, out);
+        }
+    }
+
+    fn next_wake(&self) -> Option<f64> {
+        self.wake
+    }
+
+    fn as_any(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}

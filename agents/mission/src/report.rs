@@ -1,0 +1,89 @@
+//! What each agent alone knows at the end of a run, sent to the environment, which
+//! assembles the run's results ([`crate::MissionResult`]) from them and its own records.
+
+use serde::{Deserialize, Serialize};
+
+use crate::msg::{SampleMsg, Xy};
+
+/// Where a delivered sample came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Source {
+    Asv,
+    Drifter(u32),
+}
+
+/// A proposal as it was scored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProposalReport {
+    pub cell: (u32, u32),
+    pub likelihood: f64,
+    pub score: f64,
+    pub trajectory_cells: Vec<u64>,
+}
+
+/// The state at a deploy decision (the decision-state figure).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DecisionReport {
+    pub t_s: f64,
+    pub asv: (u32, u32),
+    pub estimate_u: Vec<f64>,
+    pub estimate_v: Vec<f64>,
+    pub reward: Vec<f64>,
+    pub proposals: Vec<ProposalReport>,
+    pub comparison_path: Vec<(u32, u32)>,
+    pub chosen_path: Vec<(u32, u32)>,
+    pub deployed_tracks: Vec<Vec<Xy>>,
+}
+
+/// What the planner knew of one drifter's samples at the end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DrifterTally {
+    pub drifter: u32,
+    /// Distinct samples received.
+    pub received: u64,
+    /// The newest sequence number the drifter announced (how many it had made).
+    pub newest: u64,
+}
+
+/// One agent's report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Report {
+    Planner {
+        /// Every sample the planner received, in order, with when and from whom.
+        delivered: Vec<(f64, Source, SampleMsg)>,
+        decisions: Vec<DecisionReport>,
+        /// The final posterior (row-major, NaN on land) and reward map.
+        final_mean_u: Vec<f64>,
+        final_mean_v: Vec<f64>,
+        final_variance: Vec<f64>,
+        final_reward: Vec<f64>,
+        samples: u64,
+        rows: u64,
+        /// Each released drifter's track as the planner predicted it at release.
+        predicted: Vec<(u32, Vec<Xy>)>,
+        tallies: Vec<DrifterTally>,
+    },
+    Drifter {
+        drifter: u32,
+        /// Samples made; never acknowledged when the run ended; pushed out of a full store.
+        made: u64,
+        unacked: u64,
+        overflowed: u64,
+    },
+}
+
+pub(crate) fn xy(p: driftfleet_ocean::Point) -> Xy {
+    Xy { x_m: p.x_m, y_m: p.y_m }
+}
+
+pub(crate) fn point(p: Xy) -> driftfleet_ocean::Point {
+    driftfleet_ocean::Point::new(p.x_m, p.y_m)
+}
+
+pub(crate) fn cell32(c: (usize, usize)) -> (u32, u32) {
+    (c.0 as u32, c.1 as u32)
+}
+
+pub(crate) fn cell(c: (u32, u32)) -> (usize, usize) {
+    (c.0 as usize, c.1 as usize)
+}

@@ -1,0 +1,166 @@
+//! The in-memory discrete-event driver: every agent in one thread, messages routed by
+//! hand, time advanced by the shared [`Scheduler`]. The fast reference the Zenoh runtime
+//! must reproduce, and what `driftfleet mission` runs.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use driftfleet_ocean::FlowField;
+
+use crate::agent::{Agent, Host, Scheduler};
+use crate::asv::AsvAgent;
+use crate::drifter::DrifterAgent;
+use crate::env::EnvAgent;
+use crate::msg::{AgentId, Body, Envelope};
+use crate::planner::{PlannerAgent, Stopwatch};
+use crate::{MissionConfig, MissionError, MissionResult};
+
+/// Every agent of a mission on `truth`, after checking the config: the environment, the
+/// planner, the ASV and one per drifter the strategy carries.
+pub fn build_agents(
+    truth: Arc<FlowField>,
+    cfg: &MissionConfig,
+    stopwatch: Stopwatch,
+) -> Result<Vec<Box<dyn Agent>>, MissionError> {
+    let g = *truth.grid();
+    cfg.validate(&g)?;
+    let water = truth.water().to_vec();
+    if !water[g.index(0, 0)] {
+        return Err(MissionError::Stuck);
+    }
+    let mut agents: Vec<Box<dyn Agent>> = vec![
+        Box::new(EnvAgent::new(truth.clone(), cfg)),
+        Box::new(PlannerAgent::new(g, water, cfg, stopwatch)?),
+        Box::new(AsvAgent::new(g, cfg)),
+    ];
+    if cfg.strategy.uses_drifters() {
+        for n in 0..cfg.drifters as u32 {
+            agents.push(Box::new(DrifterAgent::new(n, cfg)));
+        }
+    }
+    Ok(agents)
+}
+
+/// One agent by id, for a process that runs only it.
+pub fn build_agent(
+    truth: Arc<FlowField>,
+    cfg: &MissionConfig,
+    id: AgentId,
+    stopwatch: Stopwatch,
+) -> Result<Box<dyn Agent>, MissionError> {
+    build_agents(truth, cfg, stopwatch)?
+        .into_iter()
+        .find(|a| a.id() == id)
+        .ok_or_else(|| MissionError::Config {
+            name: "agent",
+            value: id.key(),
+            expected: format!(
+                "env, planner, asv or drifter/0 … drifter/{} (this run carries {} drifters)",
+                cfg.drifters.saturating_sub(1),
+                if cfg.strategy.uses_drifters() { cfg.drifters } else { 0 }
+            ),
+        })
+}
+
+/// Takes the environment's results out of its agent once the run is over.
+pub fn take_result(env: &mut dyn Agent) -> Option<Result<MissionResult, MissionError>> {
+    env.as_any().downcast_mut::<EnvAgent>()?.take_result()
+}
+
+/// Kills an agent at a simulated time (for studies of what losing one does).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kill {
+    pub agent: AgentId,
+    pub at_s: f64,
+}
+
+/// Runs `agents` to the end in memory. `progress(t_s)` is called as simulated time moves.
+pub fn run_agents(
+    agents: Vec<Box<dyn Agent>>,
+    kills: &[Kill],
+    progress: &mut dyn FnMut(f64),
+) -> Result<MissionResult, MissionError> {
+    let mut hosts: BTreeMap<AgentId, Host> = agents.into_iter().map(|a| (a.id(), Host::new(a))).collect();
+    let mut sched = Scheduler::new(hosts.keys().copied());
+    let mut kills: Vec<Kill> = kills.to_vec();
+    kills.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    let mut clock_seq = 0;
+    let mut last_progress = f64::NEG_INFINITY;
+    let mut n = 0u64;
+    while let Some(step) = sched.next_step() {
+        while let Some(k) = kills.first().copied()
+            && k.at_s <= step.t_s
+        {
+            kills.remove(0);
+            sched.remove(k.agent);
+            hosts.remove(&k.agent);
+            // The driver tells the environment, as the Zenoh runtime does when a
+            // liveliness token goes.
+            clock_seq += 1;
+            let notice = Envelope {
+                from: AgentId::Clock,
+                to: AgentId::Env,
+                seq: clock_seq,
+                round: n,
+                sent_s: sched.t_s(),
+                deliver_s: sched.t_s(),
+                body: Body::AgentLost { agent: k.agent },
+            };
+            sched.report(AgentId::Clock, &[(AgentId::Env, notice.deliver_s)], None, false);
+            if let Some(env) = hosts.get_mut(&AgentId::Env) {
+                env.deliver(notice);
+            }
+        }
+        let mut sent = Vec::new();
+        for &(id, expected) in &step.agents {
+            let Some(host) = hosts.get_mut(&id) else { continue };
+            debug_assert_eq!(host.received(), expected, "{id} has not received every message");
+            let r = host.step(step.t_s, step.phase, n);
+            sched.report(id, &r.deliveries(), r.next_wake, r.settle);
+            sent.extend(r.sent);
+        }
+        for e in sent {
+            if let Some(h) = hosts.get_mut(&e.to) {
+                h.deliver(e);
+            }
+        }
+        n += 1;
+        if step.t_s >= last_progress + 60.0 {
+            last_progress = step.t_s;
+            progress(step.t_s);
+        }
+    }
+    let env = hosts.get_mut(&AgentId::Env).ok_or_else(|| MissionError::Agent {
+        agent: AgentId::Env.key(),
+        reason: "it was lost".into(),
+    })?;
+    take_result(env.agent_mut()).unwrap_or_else(|| {
+        Err(MissionError::Agent {
+            agent: AgentId::Env.key(),
+            reason: "the run stopped before every agent had reported".into(),
+        })
+    })
+}
+
+/// Runs a whole mission on `truth` in memory with the config's links. `stopwatch()`
+/// returns wall seconds (for stage times only); `progress(t_s)` is called as simulated
+/// time moves.
+pub fn run_mission_with(
+    truth: Arc<FlowField>,
+    cfg: &MissionConfig,
+    stopwatch: Stopwatch,
+    progress: &mut dyn FnMut(f64),
+) -> Result<MissionResult, MissionError> {
+    let agents = build_agents(truth, cfg, stopwatch)?;
+    run_agents(agents, &[], progress)
+}
+
+/// [`run_mission_with`] for a borrowed field.
+pub fn run_mission(
+    truth: &FlowField,
+    cfg: &MissionConfig,
+    stopwatch: Stopwatch,
+    progress: &mut dyn FnMut(f64),
+) -> Result<MissionResult, MissionError> {
+    run_mission_with(Arc::new(truth.clone()), cfg, stopwatch, progress)
+}
