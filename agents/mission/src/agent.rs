@@ -67,6 +67,10 @@ pub trait Agent: Send {
     /// Its pending wake-up, if any (the agent keeps it; `wake` moves it on).
     fn next_wake(&self) -> Option<f64>;
 
+    /// It has done its part of the run (the realtime driver, which has no scheduler to
+    /// say the run is over, stops it then).
+    fn finished(&self) -> bool;
+
     /// Lets a driver that owns agents of every kind reach one kind's state at the end
     /// (the environment's results).
     fn as_any(&mut self) -> &mut dyn std::any::Any;

@@ -57,6 +57,8 @@ pub struct AsvAgent {
     released: Vec<Released>,
     last_report: Option<Radio>,
     wake: Option<f64>,
+    /// The run is over.
+    ended: bool,
 }
 
 impl AsvAgent {
@@ -88,6 +90,7 @@ impl AsvAgent {
             released: Vec::new(),
             last_report: None,
             wake: None,
+            ended: false,
         }
     }
 
@@ -226,6 +229,7 @@ impl Agent for AsvAgent {
             Body::EndRun => {
                 self.state = State::Stopped;
                 self.wake = None;
+                self.ended = true;
             }
             _ => {}
         }
@@ -280,6 +284,10 @@ impl Agent for AsvAgent {
 
     fn next_wake(&self) -> Option<f64> {
         self.wake
+    }
+
+    fn finished(&self) -> bool {
+        self.state == State::Stopped && self.wake.is_none() && self.ended
     }
 
     fn as_any(&mut self) -> &mut dyn std::any::Any {

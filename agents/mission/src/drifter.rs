@@ -186,6 +186,10 @@ impl Agent for DrifterAgent {
         self.wake
     }
 
+    fn finished(&self) -> bool {
+        self.over
+    }
+
     fn as_any(&mut self) -> &mut dyn std::any::Any {
         self
     }

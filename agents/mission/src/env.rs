@@ -56,6 +56,7 @@ pub struct EnvAgent {
     planner_report: Option<Report>,
     drifter_reports: BTreeMap<u32, Report>,
     result: Option<Result<MissionResult, MissionError>>,
+    assembled: bool,
 }
 
 impl EnvAgent {
@@ -84,6 +85,7 @@ impl EnvAgent {
             planner_report: None,
             drifter_reports: BTreeMap::new(),
             result: None,
+            assembled: false,
             truth,
         }
     }
@@ -226,6 +228,7 @@ impl EnvAgent {
         }
         if self.failure.is_some() {
             self.result = Some(self.assemble());
+            self.assembled = true;
             return;
         }
         let planner_in = self.planner_report.is_some() || self.lost.contains(&AgentId::Planner);
@@ -237,6 +240,7 @@ impl EnvAgent {
             return;
         }
         self.result = Some(self.assemble());
+        self.assembled = true;
     }
 
     fn assemble(&mut self) -> Result<MissionResult, MissionError> {
@@ -513,6 +517,10 @@ impl Agent for EnvAgent {
             // An end due now waits for the settle, not a wake-up.
             .chain(self.end_at.filter(|&end| end > self.now_s))
             .reduce(f64::min)
+    }
+
+    fn finished(&self) -> bool {
+        self.assembled
     }
 
     fn as_any(&mut self) -> &mut dyn std::any::Any {

@@ -309,6 +309,11 @@ pub struct MissionResult {
     pub lost: Vec<String>,
 }
 
+/// Equal bit for bit (so NaN on land equals NaN).
+fn bits_eq(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// One drifter's samples: made, received by the planner, never received (lost with the
 /// drifter, or still unsent when the run ended), pushed out of its full store; and whether
 /// its process was lost.
@@ -334,6 +339,62 @@ impl DrifterRun {
 }
 
 impl MissionResult {
+    /// The first difference from `other` in anything the seed determines: every metrics
+    /// row but its wall times, every delivered sample, drifter fix and prediction, the
+    /// decisions, the final posterior and reward, the link counters and the drifters'
+    /// tallies. None when the runs are the same bit for bit.
+    pub fn first_difference(&self, other: &MissionResult) -> Option<String> {
+        let strip = |r: &MissionResult| {
+            r.updates
+                .iter()
+                .map(|u| UpdateMetrics {
+                    wall: StageTimes::default(),
+                    ..u.clone()
+                })
+                .collect::<Vec<_>>()
+        };
+        let (a, b) = (strip(self), strip(other));
+        if a.len() != b.len() {
+            return Some(format!("{} metrics rows against {}", a.len(), b.len()));
+        }
+        if let Some((k, (x, y))) = a.iter().zip(&b).enumerate().find(|(_, (x, y))| x != y) {
+            return Some(format!("metrics row {k}: {x:?} against {y:?}"));
+        }
+        let checks: [(&str, bool); 9] = [
+            ("delivered samples", self.delivered == other.delivered),
+            (
+                "drifter runs",
+                self.drifters
+                    .iter()
+                    .map(|d| (&d.fixes, &d.predicted, d.released_s))
+                    .eq(other.drifters.iter().map(|d| (&d.fixes, &d.predicted, d.released_s))),
+            ),
+            (
+                "decisions",
+                self.decisions.len() == other.decisions.len()
+                    && self.decisions.iter().zip(&other.decisions).all(|(x, y)| {
+                        (x.t_s, x.asv, &x.chosen_path) == (y.t_s, y.asv, &y.chosen_path)
+                            && bits_eq(&x.reward, &y.reward)
+                    }),
+            ),
+            (
+                "final posterior",
+                bits_eq(&self.final_posterior.mean_u, &other.final_posterior.mean_u)
+                    && bits_eq(&self.final_posterior.mean_v, &other.final_posterior.mean_v)
+                    && bits_eq(&self.final_posterior.variance, &other.final_posterior.variance),
+            ),
+            ("final reward", bits_eq(&self.final_reward, &other.final_reward)),
+            ("ASV path", self.asv_path == other.asv_path),
+            ("end time", self.end_s == other.end_s),
+            ("link counters", self.links == other.links),
+            ("drifter tallies", self.drifter_comms == other.drifter_comms),
+        ];
+        checks
+            .iter()
+            .find(|(_, same)| !same)
+            .map(|(what, _)| format!("the {what} differ"))
+    }
+
     /// The RMSE of the posterior in force at `t_s`: the last update at or before it. None
     /// when the mission had not made its first update by then or had ended before it.
     pub fn rmse_at(&self, t_s: f64) -> Option<f64> {

@@ -61,6 +61,78 @@ impl LinkConfig {
         range: None,
     };
 
+    /// A lossy preset: 0.5 s latency with up to 1.5 s jitter, Gilbert–Elliott bursts
+    /// losing 20 % in the long run (bursts of 5 messages on average), and a 400 m radio
+    /// range that loses nothing within 150 m.
+    pub const LOSSY: LinkConfig = LinkConfig {
+        latency_s: 0.5,
+        jitter_s: 1.5,
+        loss: 0.0,
+        burst: Some(GilbertElliott {
+            p_good_to_bad: 0.05,
+            p_bad_to_good: 0.2,
+            loss_good: 0.0,
+            loss_bad: 1.0,
+        }),
+        range: Some(RangeModel {
+            comms_range_m: 400.0,
+            critical_range_m: 150.0,
+        }),
+    };
+
+    /// `ideal`, `lossy`, or settings over the ideal link as `key=value` pairs separated by
+    /// commas: `latency=0.5` (s), `jitter=1` (s), `loss=0.1`, `burst=0.05/0.2/0/1`
+    /// (p_good_to_bad/p_bad_to_good/loss_good/loss_bad), `range=400/150`
+    /// (comms_range_m/critical_range_m); `lossy,loss=0.3` starts from the preset.
+    pub fn parse(spec: &str) -> Result<LinkConfig, String> {
+        let mut c = LinkConfig::IDEAL;
+        for (k, part) in spec.split(',').map(str::trim).filter(|p| !p.is_empty()).enumerate() {
+            match part {
+                "ideal" if k == 0 => continue,
+                "lossy" if k == 0 => {
+                    c = LinkConfig::LOSSY;
+                    continue;
+                }
+                _ => {}
+            }
+            let (key, value) = part.split_once('=').ok_or_else(|| {
+                format!("`{part}`: expected ideal, lossy or key=value (latency, jitter, loss, burst, range)")
+            })?;
+            let nums = |n: usize| -> Result<Vec<f64>, String> {
+                let v: Result<Vec<f64>, _> = value.split('/').map(|x| x.trim().parse::<f64>()).collect();
+                match v {
+                    Ok(v) if v.len() == n => Ok(v),
+                    _ => Err(format!("`{part}`: expected {n} number(s) separated by `/`")),
+                }
+            };
+            match key.trim() {
+                "latency" => c.latency_s = nums(1)?[0],
+                "jitter" => c.jitter_s = nums(1)?[0],
+                "loss" => c.loss = nums(1)?[0],
+                "burst" => {
+                    let v = nums(4)?;
+                    c.burst = Some(GilbertElliott {
+                        p_good_to_bad: v[0],
+                        p_bad_to_good: v[1],
+                        loss_good: v[2],
+                        loss_bad: v[3],
+                    });
+                }
+                "range" => {
+                    let v = nums(2)?;
+                    c.range = Some(RangeModel {
+                        comms_range_m: v[0],
+                        critical_range_m: v[1],
+                    });
+                }
+                other => return Err(format!("`{other}`: expected latency, jitter, loss, burst or range")),
+            }
+        }
+        c.validate()
+            .map_err(|(name, value, expected)| format!("{name} = {value}: expected {expected}"))?;
+        Ok(c)
+    }
+
     /// Every setting in range, named otherwise.
     pub fn validate(&self) -> Result<(), (&'static str, f64, &'static str)> {
         let prob = |name, x: f64| {
@@ -312,6 +384,31 @@ pub struct LinkReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn link_specs_parse_or_say_what_was_expected() {
+        assert_eq!(LinkConfig::parse("ideal"), Ok(LinkConfig::IDEAL));
+        assert_eq!(LinkConfig::parse("lossy"), Ok(LinkConfig::LOSSY));
+        assert!((LinkConfig::LOSSY.burst.unwrap().mean_loss() - 0.2).abs() < 1e-12);
+        let c = LinkConfig::parse("lossy, loss=0.1,range=800/300").unwrap();
+        assert_eq!((c.loss, c.range.unwrap().comms_range_m, c.latency_s), (0.1, 800.0, 0.5));
+        let c = LinkConfig::parse("latency=0.2,burst=0.1/0.5/0/0.9").unwrap();
+        assert_eq!(c.burst.unwrap().loss_bad, 0.9);
+        for (spec, want) in [
+            ("fast", "expected ideal, lossy or key=value"),
+            ("loss=2", "loss = 2: expected a probability"),
+            (
+                "range=100/300",
+                "comms_range_m = 100: expected a range ≥ the critical range",
+            ),
+            ("burst=0.1/0.2", "expected 4 number(s)"),
+            ("speed=3", "`speed`: expected latency"),
+            ("latency=-1", "latency_s = -1: expected a finite number ≥ 0"),
+        ] {
+            let e = LinkConfig::parse(spec).unwrap_err();
+            assert!(e.contains(want), "{spec}: {e}");
+        }
+    }
 
     #[test]
     fn an_ideal_link_delivers_everything_at_once() {

@@ -551,6 +551,10 @@ impl Agent for PlannerAgent {
         self.wake
     }
 
+    fn finished(&self) -> bool {
+        self.over || self.failed
+    }
+
     fn as_any(&mut self) -> &mut dyn std::any::Any {
         self
     }

@@ -11,6 +11,9 @@ mod assimilate;
 mod field;
 mod flags;
 mod mission;
+mod net;
+mod results;
+mod settings;
 
 /// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a
 /// marine flow field together.
@@ -35,8 +38,16 @@ enum Command {
     Advect(advect::AdvectArgs),
     /// Gaussian-process posterior (mean u, v and variance) at every water cell from samples.
     Assimilate(assimilate::AssimilateArgs),
-    /// Run a whole survey mission (the sequential reference loop) and write metrics and figures.
+    /// Run a whole survey mission with the in-memory driver and write metrics and figures.
     Mission(mission::MissionArgs),
+    /// Run a mission with every agent on its own Zenoh session in this process.
+    Run(net::RunArgs),
+    /// A Zenoh router for agents in other processes or on other machines.
+    Router(net::RouterArgs),
+    /// Run one agent (or the clock) of a mission in this process, through a router.
+    Agent(net::AgentArgs),
+    /// Run a mission as a router plus one process per agent, supervised.
+    Launch(net::LaunchArgs),
 }
 
 /// Make sure the directory that will hold `path` exists.
@@ -75,6 +86,10 @@ fn main() -> ExitCode {
         Command::Advect(a) => advect::run(a),
         Command::Assimilate(a) => assimilate::run(a),
         Command::Mission(a) => mission::run(a),
+        Command::Run(a) => net::run(a),
+        Command::Router(a) => net::router(a),
+        Command::Agent(a) => net::agent(a),
+        Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

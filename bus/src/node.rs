@@ -1,0 +1,372 @@
+//! A node: one Zenoh session, opened from a [`NodeConfig`] that says everything explicitly
+//! (mode, endpoints to connect to, endpoints to listen on, multicast scouting off unless
+//! asked), with puts that block rather than drop under congestion (Zenoh drops silently
+//! otherwise), subscribers that hand raw samples to a channel, and liveliness tokens for
+//! presence.
+
+use std::sync::Mutex;
+
+use thiserror::Error;
+use tokio::sync::mpsc;
+use zenoh::Wait;
+use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::codec::Format;
+
+/// The session's role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Talks through a router (what agents in separate processes are).
+    Client,
+    /// Talks to the peers it connects to or that connect to it.
+    Peer,
+    /// Routes for clients.
+    Router,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Client => "client",
+            Mode::Peer => "peer",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// Everything a session is opened with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeConfig {
+    pub mode: Mode,
+    /// Endpoints to connect to, e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    /// Endpoints to listen on (never all interfaces by default).
+    pub listen: Vec<String>,
+    pub multicast_scouting: bool,
+    /// A client waits for its router rather than failing when it is not up yet.
+    pub wait_for_router: bool,
+}
+
+impl NodeConfig {
+    pub fn client(connect: &str) -> Self {
+        Self {
+            mode: Mode::Client,
+            connect: vec![connect.to_string()],
+            listen: Vec::new(),
+            multicast_scouting: false,
+            wait_for_router: true,
+        }
+    }
+
+    pub fn router(listen: &str) -> Self {
+        Self {
+            mode: Mode::Router,
+            connect: Vec::new(),
+            listen: vec![listen.to_string()],
+            multicast_scouting: false,
+            wait_for_router: false,
+        }
+    }
+
+    fn zenoh(&self) -> Result<zenoh::Config, BusError> {
+        for e in self.connect.iter().chain(&self.listen) {
+            validate_endpoint(e)?;
+        }
+        let mut c = zenoh::Config::default();
+        set(&mut c, "mode", &self.mode.name())?;
+        set(&mut c, "connect/endpoints", &self.connect)?;
+        set(&mut c, "listen/endpoints", &self.listen)?;
+        set(&mut c, "scouting/multicast/enabled", &self.multicast_scouting)?;
+        // Gossip would have every session dial every other's listeners.
+        set(&mut c, "scouting/gossip/enabled", &false)?;
+        // Routers and peers wait 500 ms before their first routing decision by default.
+        set(&mut c, "scouting/delay", &0)?;
+        if self.mode == Mode::Client && self.wait_for_router {
+            set(&mut c, "connect/timeout_ms", &-1)?;
+        }
+        Ok(c)
+    }
+}
+
+fn set<T: serde::Serialize>(c: &mut zenoh::Config, key: &'static str, value: &T) -> Result<(), BusError> {
+    let value = serde_json::to_string(value).unwrap_or_default();
+    c.insert_json5(key, &value).map_err(|e| BusError::Config {
+        key,
+        value,
+        reason: e.to_string(),
+    })
+}
+
+/// `proto/host:port` with a transport this build has (TCP and UDP).
+fn validate_endpoint(e: &str) -> Result<(), BusError> {
+    let bad = |reason: &str| BusError::Endpoint {
+        endpoint: e.to_string(),
+        reason: reason.to_string(),
+    };
+    let (proto, addr) = e
+        .split_once('/')
+        .ok_or_else(|| bad("expected proto/host:port, e.g. tcp/127.0.0.1:7447"))?;
+    if !matches!(proto, "tcp" | "udp") {
+        return Err(bad("this build speaks tcp and udp only"));
+    }
+    let addr = addr.split('#').next().unwrap_or(addr);
+    let (host, port) = addr
+        .rsplit_once(':')
+        .ok_or_else(|| bad("expected host:port after the protocol"))?;
+    if host.is_empty() || port.parse::<u16>().is_err() {
+        return Err(bad("expected a host and a port from 0 to 65535"));
+    }
+    Ok(())
+}
+
+#[derive(Debug, Error)]
+pub enum BusError {
+    #[error("endpoint `{endpoint}`: {reason}")]
+    Endpoint { endpoint: String, reason: String },
+    #[error("zenoh setting `{key}` = {value}: {reason}")]
+    Config {
+        key: &'static str,
+        value: String,
+        reason: String,
+    },
+    #[error("could not open a zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
+    Open {
+        mode: &'static str,
+        connect: Vec<String>,
+        listen: Vec<String>,
+        reason: String,
+    },
+    #[error("zenoh {op} on `{key}`: {reason}")]
+    Zenoh {
+        op: &'static str,
+        key: String,
+        reason: String,
+    },
+}
+
+/// A sample as it arrived: its key, how it was encoded, its bytes.
+#[derive(Debug, Clone)]
+pub struct Incoming {
+    pub key: String,
+    pub format: Format,
+    pub payload: Vec<u8>,
+}
+
+/// A liveliness token appearing (`alive`) or going.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Presence {
+    pub key: String,
+    pub alive: bool,
+}
+
+/// One Zenoh session and what it has declared.
+pub struct Node {
+    session: zenoh::Session,
+    subscribers: Mutex<Vec<zenoh::pubsub::Subscriber<()>>>,
+    tokens: Mutex<Vec<(String, zenoh::liveliness::LivelinessToken)>>,
+}
+
+impl Node {
+    pub async fn open(cfg: &NodeConfig) -> Result<Self, BusError> {
+        let session = zenoh::open(cfg.zenoh()?).await.map_err(|e| BusError::Open {
+            mode: cfg.mode.name(),
+            connect: cfg.connect.clone(),
+            listen: cfg.listen.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(Self {
+            session,
+            subscribers: Mutex::new(Vec::new()),
+            tokens: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// Puts `payload` on `key`, blocking under congestion rather than dropping.
+    pub async fn put(&self, key: &str, payload: Vec<u8>, format: Format) -> Result<(), BusError> {
+        let encoding = match format {
+            Format::Postcard => Encoding::APPLICATION_OCTET_STREAM,
+            Format::Json => Encoding::APPLICATION_JSON,
+        };
+        self.session
+            .put(key, payload)
+            .encoding(encoding)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(|e| BusError::Zenoh {
+                op: "put",
+                key: key.to_string(),
+                reason: e.to_string(),
+            })
+    }
+
+    /// Every sample on `key_expr`, into an unbounded channel (the callback never blocks
+    /// Zenoh's threads).
+    pub async fn subscribe(&self, key_expr: &str) -> Result<mpsc::UnboundedReceiver<Incoming>, BusError> {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let sub = self
+            .session
+            .declare_subscriber(key_expr)
+            .callback(move |s: zenoh::sample::Sample| {
+                if s.kind() != SampleKind::Put {
+                    return;
+                }
+                let json = *s.encoding() == Encoding::APPLICATION_JSON || *s.encoding() == Encoding::TEXT_JSON;
+                let _ = tx.send(Incoming {
+                    key: s.key_expr().as_str().to_string(),
+                    format: if json { Format::Json } else { Format::Postcard },
+                    payload: s.payload().to_bytes().into_owned(),
+                });
+            })
+            .await
+            .map_err(|e| BusError::Zenoh {
+                op: "subscribe",
+                key: key_expr.to_string(),
+                reason: e.to_string(),
+            })?;
+        self.subscribers.lock().map(|mut v| v.push(sub)).ok();
+        Ok(rx)
+    }
+
+    /// Declares a liveliness token on `key` for as long as the node lives (or until
+    /// [`Node::withdraw`]).
+    pub async fn announce(&self, key: &str) -> Result<(), BusError> {
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(key)
+            .await
+            .map_err(|e| BusError::Zenoh {
+                op: "liveliness token",
+                key: key.to_string(),
+                reason: e.to_string(),
+            })?;
+        self.tokens.lock().map(|mut v| v.push((key.to_string(), token))).ok();
+        Ok(())
+    }
+
+    /// Withdraws the token on `key`.
+    pub fn withdraw(&self, key: &str) {
+        if let Ok(mut v) = self.tokens.lock() {
+            v.retain(|(k, _)| k != key);
+        }
+    }
+
+    /// Tokens on `key_expr` appearing and going, those already present first.
+    pub async fn presence(&self, key_expr: &str) -> Result<mpsc::UnboundedReceiver<Presence>, BusError> {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let sub = self
+            .session
+            .liveliness()
+            .declare_subscriber(key_expr)
+            .history(true)
+            .callback(move |s: zenoh::sample::Sample| {
+                let _ = tx.send(Presence {
+                    key: s.key_expr().as_str().to_string(),
+                    alive: s.kind() == SampleKind::Put,
+                });
+            })
+            .await
+            .map_err(|e| BusError::Zenoh {
+                op: "liveliness subscribe",
+                key: key_expr.to_string(),
+                reason: e.to_string(),
+            })?;
+        self.subscribers.lock().map(|mut v| v.push(sub)).ok();
+        Ok(rx)
+    }
+
+    /// Undeclares everything and closes the session.
+    pub async fn close(self) {
+        if let Ok(mut v) = self.tokens.lock() {
+            v.clear();
+        }
+        if let Ok(mut v) = self.subscribers.lock() {
+            v.clear();
+        }
+        let _ = self.session.close().await;
+    }
+
+    /// Closes without waiting (for drop paths that cannot await).
+    pub fn close_now(self) {
+        let _ = self.session.close().wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endpoints_are_checked_before_zenoh_sees_them() {
+        for (e, want) in [
+            ("127.0.0.1:7447", "expected proto/host:port"),
+            ("quic/127.0.0.1:7447", "tcp and udp only"),
+            ("tcp/127.0.0.1", "expected host:port"),
+            ("tcp/127.0.0.1:99999", "a port from 0 to 65535"),
+        ] {
+            let err = validate_endpoint(e).unwrap_err().to_string();
+            assert!(err.contains(e) && err.contains(want), "{e}: {err}");
+        }
+        assert!(validate_endpoint("tcp/127.0.0.1:7447").is_ok());
+        assert!(validate_endpoint("tcp/[::1]:7447#iface=lo").is_ok());
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_router_carries_puts_and_presence_between_clients() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let ep = format!("tcp/127.0.0.1:{port}");
+        let router = Node::open(&NodeConfig::router(&ep)).await.unwrap();
+        let a = Node::open(&NodeConfig::client(&ep)).await.unwrap();
+        let b = Node::open(&NodeConfig::client(&ep)).await.unwrap();
+        let mut rx = b.subscribe("t/**").await.unwrap();
+        let mut who = b.presence("t/*/alive").await.unwrap();
+        a.announce("t/a/alive").await.unwrap();
+        let p = tokio::time::timeout(std::time::Duration::from_secs(10), who.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            p,
+            Presence {
+                key: "t/a/alive".into(),
+                alive: true
+            }
+        );
+        // The subscription has reached the router once presence has come back through it.
+        a.put("t/x", vec![1, 2, 3], Format::Postcard).await.unwrap();
+        a.put("t/y", b"{}".to_vec(), Format::Json).await.unwrap();
+        let m = tokio::time::timeout(std::time::Duration::from_secs(10), rx.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            (m.key.as_str(), m.format, m.payload.as_slice()),
+            ("t/x", Format::Postcard, &[1u8, 2, 3][..])
+        );
+        let m = tokio::time::timeout(std::time::Duration::from_secs(10), rx.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!((m.key.as_str(), m.format), ("t/y", Format::Json));
+        a.close().await;
+        let p = tokio::time::timeout(std::time::Duration::from_secs(10), who.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            p,
+            Presence {
+                key: "t/a/alive".into(),
+                alive: false
+            }
+        );
+        b.close().await;
+        router.close().await;
+    }
+}

@@ -1,0 +1,493 @@
+//! The commands that run a mission over Zenoh: `run` (every agent in this process),
+//! `router`, `agent` (one agent or the clock in this process) and `launch` (a router and
+//! one process per agent, supervised).
+
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use driftfleet_bus::{KeySpace, Node, NodeConfig};
+use driftfleet_mission::msg::{AgentId, Body};
+use driftfleet_mission::{MissionConfig, sim};
+use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, digest, run_agent_observed, run_clock};
+
+use crate::flags::by_flag;
+use crate::load_field;
+use crate::mission::progress_bar;
+use crate::settings::{SettingsArgs, strategy};
+
+/// What every mission-over-Zenoh command shares.
+#[derive(Args)]
+pub struct NetArgs {
+    #[command(flatten)]
+    settings: SettingsArgs,
+    /// lawnmower | adaptive | adaptive-drifters | random-drifters | drifters-at-start
+    #[arg(long, default_value = "adaptive-drifters")]
+    strategy: String,
+    /// lockstep (as fast as possible, results identical to `mission`) or realtime (wall
+    /// clock × --speed, no barrier).
+    #[arg(long, default_value = "lockstep")]
+    clock: String,
+    /// Realtime: simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// The run's name, its key prefix (driftfleet/v1/NAME/…): runs with different names
+    /// share a router without seeing each other.
+    #[arg(long, default_value = "default")]
+    run: String,
+}
+
+impl NetArgs {
+    fn clock(&self) -> anyhow::Result<Clock> {
+        match self.clock.as_str() {
+            "lockstep" => Ok(Clock::Lockstep),
+            "realtime" if self.speed.is_finite() && self.speed > 0.0 && self.speed <= 1e6 => {
+                Ok(Clock::Realtime { speed: self.speed })
+            }
+            "realtime" => bail!("--speed {}: expected a factor above 0 and at most 1e6", self.speed),
+            other => bail!("--clock {other:?}: expected lockstep or realtime"),
+        }
+    }
+
+    fn mission(&self) -> anyhow::Result<(Arc<driftfleet_ocean::FlowField>, MissionConfig)> {
+        let truth = Arc::new(load_field(&self.settings.field)?);
+        let cfg = self.settings.config(&truth, strategy(&self.strategy)?)?;
+        cfg.validate(truth.grid()).map_err(by_flag)?;
+        KeySpace::new(&self.run).context("--run")?;
+        Ok((truth, cfg))
+    }
+
+    fn driver(&self, how: &str) -> String {
+        match self.clock() {
+            Ok(Clock::Realtime { speed }) => format!("zenoh, {how}, realtime ×{speed}"),
+            _ => format!("zenoh, {how}, lockstep"),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    net: NetArgs,
+    /// Output directory for what `mission` writes plus links.csv and bus.json.
+    #[arg(long, default_value = "runs/default")]
+    out: PathBuf,
+}
+
+fn tokio_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+}
+
+/// `driftfleet run`: every agent in this process, each on its own Zenoh session.
+pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    let (truth, cfg) = a.net.mission()?;
+    let clock = a.net.clock()?;
+    let pb = progress_bar(&cfg);
+    let bar = pb.clone();
+    let opts = ClockOptions {
+        clock,
+        progress: Some(Arc::new(move |t: f64| {
+            bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
+        })),
+        ..ClockOptions::default()
+    };
+    let started = Instant::now();
+    let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || started.elapsed().as_secs_f64());
+    let out = tokio_runtime()?
+        .block_on(driftfleet_runtime::run_in_process(
+            truth.clone(),
+            &cfg,
+            &a.net.run,
+            &opts,
+            stopwatch,
+        ))
+        .map_err(by_flag)?;
+    let wall = started.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    let driver = a.net.driver("one process");
+    let line = crate::results::write_results(&a.out, &truth, &cfg, &a.net.settings.field, &out.result, wall, &driver)?;
+    write_bus(&a.out.join("bus.json"), &out.stats, &out.bad, wall, Some(out.steps))?;
+    println!("{line}");
+    Ok(())
+}
+
+/// The bus report: traffic, refused messages by receiver, sender and kind.
+fn write_bus(
+    path: &Path,
+    stats: &BusStats,
+    bad: &[BadMessages],
+    wall_s: f64,
+    steps: Option<u64>,
+) -> anyhow::Result<()> {
+    let refused: Vec<serde_json::Value> = bad
+        .iter()
+        .flat_map(|b| {
+            b.counts.iter().map(move |((sender, kind), n)| {
+                serde_json::json!({ "receiver": b.receiver, "sender": sender, "kind": kind, "count": n })
+            })
+        })
+        .collect();
+    let v = serde_json::json!({
+        "envelopes": stats.envelopes,
+        "puts": stats.puts,
+        "bytes": stats.bytes,
+        "wall_s": wall_s,
+        "envelopes_per_s": stats.envelopes as f64 / wall_s.max(1e-9),
+        "lockstep_steps": steps,
+        "refused": refused,
+    });
+    crate::ensure_parent(path)?;
+    std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+#[derive(Args)]
+pub struct RouterArgs {
+    /// Endpoint to listen on.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    listen: String,
+}
+
+/// `driftfleet router`: a Zenoh router for agents in other processes or machines.
+pub fn router(a: RouterArgs) -> anyhow::Result<()> {
+    tokio_runtime()?.block_on(async {
+        let node = Node::open(&NodeConfig::router(&a.listen)).await?;
+        println!("router listening on {}", a.listen);
+        wait_for_stop().await;
+        node.close().await;
+        Ok(())
+    })
+}
+
+async fn wait_for_stop() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+#[derive(Args)]
+pub struct AgentArgs {
+    /// environment | planner | asv | drifter | clock
+    role: String,
+    /// The drifter's id (0 … drifters − 1).
+    #[arg(long)]
+    id: Option<u32>,
+    /// The router to connect to.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    connect: String,
+    #[command(flatten)]
+    net: NetArgs,
+    /// The environment writes the run's results here; every agent writes its bus report
+    /// (bus-ROLE.json).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// `driftfleet agent`: one agent, or the clock, in this process.
+pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
+    let (truth, cfg) = a.net.mission()?;
+    let clock = a.net.clock()?;
+    let id = match (a.role.as_str(), a.id) {
+        ("environment" | "env", None) => Some(AgentId::Env),
+        ("planner", None) => Some(AgentId::Planner),
+        ("asv", None) => Some(AgentId::Asv),
+        ("drifter", Some(n)) => Some(AgentId::Drifter(n)),
+        ("drifter", None) => bail!("agent drifter: expected --id N"),
+        ("clock", None) => None,
+        (role @ ("environment" | "env" | "planner" | "asv" | "clock"), Some(_)) => {
+            bail!("agent {role}: --id is for drifters only")
+        }
+        (other, _) => bail!("agent {other:?}: expected environment, planner, asv, drifter or clock"),
+    };
+    let keys = KeySpace::new(&a.net.run)?;
+    let digest = digest(&cfg, &truth);
+    let started = Instant::now();
+    let rt = tokio_runtime()?;
+    let name = id.map_or("clock".to_string(), |i| i.key());
+    rt.block_on(async {
+        let node = Node::open(&NodeConfig::client(&a.connect)).await?;
+        match id {
+            None => {
+                let ids: Vec<AgentId> = sim::build_agents(truth.clone(), &cfg, Box::new(|| 0.0))
+                    .map_err(by_flag)?
+                    .iter()
+                    .map(|x| x.id())
+                    .collect();
+                let pb = progress_bar(&cfg);
+                let bar = pb.clone();
+                let opts = ClockOptions {
+                    clock,
+                    progress: Some(Arc::new(move |t: f64| {
+                        bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
+                    })),
+                    ..ClockOptions::default()
+                };
+                let out = run_clock(&node, &keys, &ids, digest, &opts).await;
+                pb.finish_and_clear();
+                let out = out?;
+                if let Some(dir) = &a.out {
+                    write_bus(
+                        &dir.join("bus-clock.json"),
+                        &BusStats::default(),
+                        &[out.bad],
+                        started.elapsed().as_secs_f64(),
+                        Some(out.steps),
+                    )?;
+                }
+                println!(
+                    "clock: {} steps; lost {:?}",
+                    out.steps,
+                    out.lost.iter().map(|x| x.key()).collect::<Vec<_>>()
+                );
+            }
+            Some(id) => {
+                let agent = sim::build_agent(truth.clone(), &cfg, id, {
+                    let t0 = Instant::now();
+                    Box::new(move || t0.elapsed().as_secs_f64())
+                })
+                .map_err(by_flag)?;
+                let who = id.key();
+                let mut seen_water = false;
+                // A line when a drifter goes into the water, for whoever watches the process.
+                let mut observe = |e: &driftfleet_mission::msg::Envelope| {
+                    if let Body::Position { .. } = e.body
+                        && !seen_water
+                    {
+                        seen_water = true;
+                        println!("{who}: in the water at t = {:.1} s", e.deliver_s);
+                    }
+                };
+                let mut out = run_agent_observed(&node, &keys, agent, digest, &mut observe).await?;
+                if let Some(dir) = &a.out {
+                    let file = format!("bus-{}.json", name.replace('/', "-"));
+                    write_bus(
+                        &dir.join(file),
+                        &out.stats,
+                        std::slice::from_ref(&out.bad),
+                        started.elapsed().as_secs_f64(),
+                        None,
+                    )?;
+                }
+                if id == AgentId::Env {
+                    let result = sim::take_result(out.host.agent_mut())
+                        .context("the environment ended without results")?
+                        .map_err(by_flag)?;
+                    let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs/default"));
+                    let driver = a.net.driver("one process per agent");
+                    let line = crate::results::write_results(
+                        &dir,
+                        &truth,
+                        &cfg,
+                        &a.net.settings.field,
+                        &result,
+                        started.elapsed().as_secs_f64(),
+                        &driver,
+                    )?;
+                    println!("{line}");
+                }
+            }
+        }
+        node.close().await;
+        Ok::<(), anyhow::Error>(())
+    })?;
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct LaunchArgs {
+    /// One process per agent (the only way `launch` runs; named so that scripts say it).
+    #[arg(long)]
+    processes: bool,
+    #[command(flatten)]
+    net: NetArgs,
+    /// Where the environment writes the results and every process its bus report.
+    #[arg(long, default_value = "runs/default")]
+    out: PathBuf,
+}
+
+/// A child process, killed when dropped.
+struct Child {
+    role: String,
+    child: std::process::Child,
+}
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// `driftfleet launch --processes`: a router and one process per agent and the clock, on
+/// a free loopback port; waits for the run, and stops them all on exit, Ctrl-C, or the
+/// failure of a process the run cannot do without (router, clock, environment, planner).
+/// An ASV or drifter process that dies is reported; the run goes on without it.
+pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
+    if !a.processes {
+        bail!("launch: expected --processes (one process per agent); `driftfleet run` runs them all in one process");
+    }
+    let (truth, cfg) = a.net.mission()?;
+    let exe = std::env::current_exe().context("finding the driftfleet executable")?;
+    let port = driftfleet_runtime::free_port().context("finding a free port")?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    // The settings pass through as given: every agent parses the same flags.
+    let passthrough = passthrough_args(raw_args);
+    let spawn = |role: &str, args: &[String]| -> anyhow::Result<Child> {
+        let child = std::process::Command::new(&exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .spawn()
+            .with_context(|| format!("starting {role}"))?;
+        Ok(Child {
+            role: role.to_string(),
+            child,
+        })
+    };
+    let mut router = spawn("router", &["router".into(), "--listen".into(), endpoint.clone()])?;
+    wait_for_port(port, Duration::from_secs(20))
+        .with_context(|| format!("the router on {endpoint} did not come up"))?;
+    let out = a.out.display().to_string();
+    let mut roles: Vec<(String, Vec<String>)> = vec![("clock".into(), vec!["clock".into()])];
+    let ids: Vec<AgentId> = sim::build_agents(truth, &cfg, Box::new(|| 0.0))
+        .map_err(by_flag)?
+        .iter()
+        .map(|x| x.id())
+        .collect();
+    for id in &ids {
+        roles.push(match id {
+            AgentId::Env => ("env".into(), vec!["environment".into()]),
+            AgentId::Drifter(n) => (id.key(), vec!["drifter".into(), "--id".into(), n.to_string()]),
+            other => (other.key(), vec![other.key()]),
+        });
+    }
+    let mut children = Vec::new();
+    for (role, head) in &roles {
+        let mut args = vec!["agent".to_string()];
+        args.extend(head.iter().cloned());
+        args.extend(["--connect".into(), endpoint.clone(), "--out".into(), out.clone()]);
+        args.extend(passthrough.iter().cloned());
+        children.push(spawn(role, &args)?);
+    }
+    let pids: serde_json::Map<String, serde_json::Value> =
+        std::iter::once(("router".to_string(), router.child.id().into()))
+            .chain(children.iter().map(|c| (c.role.clone(), c.child.id().into())))
+            .collect();
+    std::fs::write(
+        a.out.join("processes.json"),
+        serde_json::to_string_pretty(&pids)? + "\n",
+    )?;
+    println!(
+        "launched {} processes on {endpoint}; pids in {}/processes.json",
+        children.len() + 1,
+        out
+    );
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        let _ = ctrlc_flag(stop);
+    }
+    let essential = |role: &str| matches!(role, "clock" | "env" | "planner");
+    let mut failure: Option<String> = None;
+    let mut lost = Vec::new();
+    loop {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            failure = Some("stopped by Ctrl-C".into());
+            break;
+        }
+        if let Ok(Some(status)) = router.child.try_wait() {
+            failure = Some(format!("the router exited ({status})"));
+            break;
+        }
+        let mut running = 0;
+        for c in &mut children {
+            match c.child.try_wait() {
+                Ok(None) => running += 1,
+                Ok(Some(status)) if !status.success() => {
+                    if essential(&c.role) {
+                        failure.get_or_insert(format!("{} failed ({status})", c.role));
+                    } else if !lost.contains(&c.role) {
+                        eprintln!(
+                            "driftfleet launch: {} exited ({status}); the run goes on without it",
+                            c.role
+                        );
+                        lost.push(c.role.clone());
+                    }
+                }
+                _ => {}
+            }
+        }
+        if failure.is_some() || running == 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    drop(children);
+    drop(router);
+    if let Some(f) = failure {
+        bail!("launch: {f}; stopped every process");
+    }
+    Ok(())
+}
+
+/// The launch's own arguments minus `--processes` and `--out DIR`, for its children.
+fn passthrough_args(raw: &[String]) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut it = raw.iter().skip_while(|a| a.as_str() != "launch").skip(1);
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--processes" => {}
+            "--out" => {
+                it.next();
+            }
+            s if s.starts_with("--out=") => {}
+            _ => out.push(arg.clone()),
+        }
+    }
+    out
+}
+
+fn wait_for_port(port: u16, timeout: Duration) -> anyhow::Result<()> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    bail!("nothing listens on 127.0.0.1:{port} after {} s", timeout.as_secs())
+}
+
+/// Sets `flag` on Ctrl-C (SIGINT) or SIGTERM, from a small thread running a signal wait.
+fn ctrlc_flag(flag: Arc<std::sync::atomic::AtomicBool>) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    std::thread::spawn(move || {
+        rt.block_on(wait_for_stop());
+        flag.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    Ok(())
+}

@@ -1,0 +1,578 @@
+//! The Zenoh runtime: drives the mission's agents over the bus, each agent a tokio task
+//! (or a process) with its own Zenoh session, exchanging the same envelopes the in-memory
+//! driver routes by hand, on the documented keys (docs/keys.md).
+//!
+//! Two clocks:
+//! * **lockstep**: the clock task runs the shared [`Scheduler`]; every step it publishes
+//!   who acts, at which instant, and how many messages each must have received first;
+//!   each agent waits for that count, steps its [`Host`] and reports what it sent (where
+//!   and when, not what). Results are those of the in-memory driver, bit for bit, however
+//!   the transport interleaves messages.
+//! * **realtime**: simulated time is wall time since a shared epoch times a speed factor;
+//!   each agent handles what is due when it is due, with no barrier; late is late.
+//!
+//! An agent's liveliness token says its process is up; when one goes during a run, the
+//! clock takes the agent out of the schedule and tells the environment, and the run goes
+//! on without it.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use driftfleet_bus::{CodecError, Format, Incoming, KeySpace, Node, NodeConfig, decode, encode_postcard};
+use driftfleet_mission::agent::{Agent, Host, Phase, Scheduler, Step};
+use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_mission::{MissionConfig, MissionError, MissionResult, Stopwatch, build_agents, sim};
+use driftfleet_ocean::FlowField;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub mod stats;
+
+pub use stats::{BadMessages, BusStats};
+
+/// How simulated time advances.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Clock {
+    Lockstep,
+    /// Simulated seconds per wall second.
+    Realtime {
+        speed: f64,
+    },
+}
+
+/// The clock's orders, on `…/clock/step`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ClockMsg {
+    /// Lockstep step number `n`.
+    Step { n: u64, digest: u64, step: Step },
+    /// Realtime: simulated time is (wall − epoch) × speed.
+    Start { digest: u64, epoch_unix_s: f64, speed: f64 },
+    /// The run is over.
+    Finish,
+}
+
+/// An agent's report of a lockstep step, on `…/{agent}/done`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Done {
+    pub n: u64,
+    pub agent: AgentId,
+    pub deliveries: Vec<(AgentId, f64)>,
+    pub next_wake: Option<f64>,
+    pub settle: bool,
+    /// The agent cannot take part (started with other settings).
+    pub error: Option<String>,
+}
+
+#[derive(Debug, Error)]
+pub enum RuntimeError {
+    #[error(transparent)]
+    Bus(#[from] driftfleet_bus::BusError),
+    #[error(transparent)]
+    Key(#[from] driftfleet_bus::KeyError),
+    #[error(transparent)]
+    Codec(#[from] CodecError),
+    #[error(transparent)]
+    Mission(#[from] MissionError),
+    #[error("agents {missing:?} did not come up within {waited_s} s (up: {up:?})")]
+    NotUp {
+        missing: Vec<String>,
+        up: Vec<String>,
+        waited_s: u64,
+    },
+    #[error(
+        "agent `{agent}` was started with other settings than the clock (digest {theirs:016x}, expected {ours:016x}); start every process with the same flags"
+    )]
+    Settings { agent: String, theirs: u64, ours: u64 },
+    #[error("the environment's process was lost at t = {t_s} s; the run has no results")]
+    EnvLost { t_s: f64 },
+    #[error("the clock is gone (its process stopped before the run ended)")]
+    ClockLost,
+    #[error("the bus closed under agent `{0}`")]
+    Closed(String),
+    #[error("agent task failed: {0}")]
+    Task(String),
+}
+
+/// A fingerprint of everything that must agree across processes: the settings and the
+/// truth's grid and field.
+pub fn digest(cfg: &MissionConfig, truth: &FlowField) -> u64 {
+    // FNV-1a: stable across processes and builds, unlike std's hasher.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    eat(format!("{cfg:?}").as_bytes());
+    eat(format!("{:?}", truth.grid()).as_bytes());
+    for (u, v) in truth.u_mps().iter().zip(truth.v_mps()) {
+        eat(&u.to_le_bytes());
+        eat(&v.to_le_bytes());
+    }
+    h
+}
+
+fn unix_now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// What an agent task ends with.
+pub struct AgentOutcome {
+    pub host: Host,
+    pub bad: BadMessages,
+    pub stats: BusStats,
+}
+
+/// Runs one agent on `node` until the clock says the run is over (lockstep) or the agent
+/// has done its part (realtime).
+pub async fn run_agent(
+    node: &Node,
+    keys: &KeySpace,
+    agent: Box<dyn Agent>,
+    digest: u64,
+) -> Result<AgentOutcome, RuntimeError> {
+    run_agent_observed(node, keys, agent, digest, &mut |_| {}).await
+}
+
+/// [`run_agent`], showing `observe` every message the agent accepts (a process's log).
+pub async fn run_agent_observed(
+    node: &Node,
+    keys: &KeySpace,
+    agent: Box<dyn Agent>,
+    digest: u64,
+    observe: &mut (dyn FnMut(&Envelope) + Send),
+) -> Result<AgentOutcome, RuntimeError> {
+    let me = agent.id();
+    let name = me.key();
+    let mut inbox = node.subscribe(&keys.inbox_all(&name)).await?;
+    let mut orders = node.subscribe(&keys.clock_step()).await?;
+    let mut clock_presence = node.presence(&keys.alive("clock")).await?;
+    // Subscriptions first, then the token: whoever sees the token can reach us.
+    node.announce(&keys.alive(&name)).await?;
+    let mut host = Host::new(agent);
+    let mut bad = BadMessages::new(&name);
+    let mut stats = BusStats::default();
+    let mut order: Option<(u64, Step, u64)> = None;
+    let mut realtime: Option<(f64, f64)> = None;
+    let mut clock_seen = false;
+    loop {
+        if let Some((n, step, expected)) = &order
+            && host.received() >= *expected
+        {
+            let (n, t_s, phase) = (*n, step.t_s, step.phase);
+            order = None;
+            let r = host.step(t_s, phase, n);
+            let done = Done {
+                n,
+                agent: me,
+                deliveries: r.deliveries(),
+                next_wake: r.next_wake,
+                settle: r.settle,
+                error: None,
+            };
+            publish(node, keys, &name, r.sent, &mut stats).await?;
+            node.put(&keys.done(&name), encode_postcard(keys.run(), &done)?, Format::Postcard)
+                .await?;
+            continue;
+        }
+        // Realtime: the next thing due, as a wall-clock deadline.
+        let deadline = realtime.and_then(|(epoch, speed)| {
+            let next = [host.next_delivery(), host.next_wake()]
+                .into_iter()
+                .flatten()
+                .reduce(f64::min)?;
+            let wall = epoch + next / speed;
+            Some(tokio::time::Instant::now() + Duration::from_secs_f64((wall - unix_now_s()).max(0.0)))
+        });
+        tokio::select! {
+            m = inbox.recv() => {
+                let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                receive(keys, me, &m, &mut host, &mut bad, observe);
+            }
+            m = orders.recv() => {
+                let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                let msg = match decode::<ClockMsg>(keys.run(), m.format, &m.payload) {
+                    Ok(msg) => msg,
+                    Err(e) => {
+                        bad.note("clock", &e);
+                        continue;
+                    }
+                };
+                match msg {
+                    ClockMsg::Step { n, digest: theirs, step } => {
+                        let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == me) else { continue };
+                        if theirs != digest {
+                            let done = Done { n, agent: me, deliveries: Vec::new(), next_wake: None, settle: false,
+                                error: Some(format!("settings digest {digest:016x}, the clock's {theirs:016x}")) };
+                            node.put(&keys.done(&name), encode_postcard(keys.run(), &done)?, Format::Postcard).await?;
+                            return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
+                        }
+                        order = Some((n, step, expected));
+                    }
+                    ClockMsg::Start { digest: theirs, epoch_unix_s, speed } => {
+                        if theirs != digest {
+                            return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
+                        }
+                        realtime = Some((epoch_unix_s, speed));
+                        let r = host.step(0.0, Phase::Start, u64::MAX);
+                        publish(node, keys, &name, r.sent, &mut stats).await?;
+                    }
+                    ClockMsg::Finish => break,
+                }
+            }
+            p = clock_presence.recv() => {
+                match p {
+                    Some(p) if p.alive => clock_seen = true,
+                    // The clock went away before it said the run was over.
+                    Some(_) if clock_seen => return Err(RuntimeError::ClockLost),
+                    Some(_) => {}
+                    None => return Err(RuntimeError::Closed(name.clone())),
+                }
+            }
+            _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
+                let Some((epoch, speed)) = realtime else { continue };
+                let t_s = ((unix_now_s() - epoch) * speed).max(0.0);
+                let r = host.step(t_s, Phase::Round, u64::MAX);
+                let settle = r.settle;
+                publish(node, keys, &name, r.sent, &mut stats).await?;
+                if settle {
+                    let r = host.step(t_s, Phase::Settle, u64::MAX);
+                    publish(node, keys, &name, r.sent, &mut stats).await?;
+                }
+                if host.agent_mut().finished() {
+                    break;
+                }
+            }
+        }
+        if realtime.is_some() && host.agent_mut().finished() {
+            break;
+        }
+    }
+    Ok(AgentOutcome { host, bad, stats })
+}
+
+/// Accepts an inbox sample: decoded, addressed to `me`, from the sender its key names.
+fn receive(
+    keys: &KeySpace,
+    me: AgentId,
+    m: &Incoming,
+    host: &mut Host,
+    bad: &mut BadMessages,
+    observe: &mut (dyn FnMut(&Envelope) + Send),
+) {
+    let sender = keys.inbox_sender(&me.key(), &m.key).unwrap_or("?").to_string();
+    match decode::<Vec<Envelope>>(keys.run(), m.format, &m.payload) {
+        Ok(batch) => {
+            for e in batch {
+                if e.to != me || e.from.key() != sender {
+                    bad.note_other(
+                        &sender,
+                        "misaddressed",
+                        &format!("from {} to {} on {}", e.from, e.to, m.key),
+                    );
+                    continue;
+                }
+                if !(e.deliver_s.is_finite() && e.sent_s.is_finite()) {
+                    bad.note_other(
+                        &sender,
+                        "bad-time",
+                        &format!("sent {} deliver {}", e.sent_s, e.deliver_s),
+                    );
+                    continue;
+                }
+                observe(&e);
+                host.deliver(e);
+            }
+        }
+        Err(e) => bad.note(&sender, &e),
+    }
+}
+
+/// Puts a step's envelopes, one batch per addressee.
+async fn publish(
+    node: &Node,
+    keys: &KeySpace,
+    me: &str,
+    sent: Vec<Envelope>,
+    stats: &mut BusStats,
+) -> Result<(), RuntimeError> {
+    let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
+    for e in sent {
+        by_to.entry(e.to).or_default().push(e);
+    }
+    for (to, batch) in by_to {
+        let bytes = encode_postcard(keys.run(), &batch)?;
+        stats.envelopes += batch.len() as u64;
+        stats.puts += 1;
+        stats.bytes += bytes.len() as u64;
+        node.put(&keys.inbox(&to.key(), me), bytes, Format::Postcard).await?;
+    }
+    Ok(())
+}
+
+/// Settings of the clock task.
+#[derive(Clone)]
+pub struct ClockOptions {
+    pub clock: Clock,
+    /// How long to wait for every agent's token before giving up.
+    pub start_timeout: Duration,
+    /// How often to say who a lockstep step is waiting for.
+    pub warn_every: Duration,
+    /// Called with the simulated time as a lockstep run advances.
+    pub progress: Option<Arc<dyn Fn(f64) + Send + Sync>>,
+}
+
+impl Default for ClockOptions {
+    fn default() -> Self {
+        Self {
+            clock: Clock::Lockstep,
+            start_timeout: Duration::from_secs(120),
+            warn_every: Duration::from_secs(10),
+            progress: None,
+        }
+    }
+}
+
+/// What the clock saw.
+#[derive(Debug, Clone, Default)]
+pub struct ClockOutcome {
+    pub steps: u64,
+    pub lost: Vec<AgentId>,
+    pub bad: BadMessages,
+}
+
+/// Runs the clock for `agents` until the run is over.
+pub async fn run_clock(
+    node: &Node,
+    keys: &KeySpace,
+    agents: &[AgentId],
+    digest: u64,
+    opts: &ClockOptions,
+) -> Result<ClockOutcome, RuntimeError> {
+    let mut dones = node.subscribe(&keys.done_all()).await?;
+    let mut presence = node.presence(&keys.alive_all()).await?;
+    node.announce(&keys.alive("clock")).await?;
+    let mut bad = BadMessages::new("clock");
+    // Every agent's token before time 0: a message published before its subscriber is
+    // known is lost.
+    let wanted: BTreeSet<AgentId> = agents.iter().copied().collect();
+    let mut up: BTreeSet<AgentId> = BTreeSet::new();
+    let started = Instant::now();
+    while !wanted.is_subset(&up) {
+        let left = opts.start_timeout.saturating_sub(started.elapsed());
+        match tokio::time::timeout(left, presence.recv()).await {
+            Ok(Some(p)) => {
+                if let Some(a) = keys.entity_of(&p.key, "alive").and_then(AgentId::parse) {
+                    if p.alive {
+                        up.insert(a);
+                    } else {
+                        up.remove(&a);
+                    }
+                }
+            }
+            Ok(None) => return Err(RuntimeError::Closed("clock".into())),
+            Err(_) => {
+                return Err(RuntimeError::NotUp {
+                    missing: wanted.difference(&up).map(|a| a.key()).collect(),
+                    up: up.iter().map(|a| a.key()).collect(),
+                    waited_s: opts.start_timeout.as_secs(),
+                });
+            }
+        }
+    }
+    let put_order = |msg: ClockMsg| async move {
+        node.put(&keys.clock_step(), encode_postcard(keys.run(), &msg)?, Format::Postcard)
+            .await
+            .map_err(RuntimeError::from)
+    };
+    let mut out = ClockOutcome::default();
+    if let Clock::Realtime { speed } = opts.clock {
+        put_order(ClockMsg::Start {
+            digest,
+            epoch_unix_s: unix_now_s(),
+            speed,
+        })
+        .await?;
+        // The run is over when every agent has done its part and gone.
+        let epoch = Instant::now();
+        while !up.is_empty() {
+            match presence.recv().await {
+                Some(p) => {
+                    if let Some(a) = keys.entity_of(&p.key, "alive").and_then(AgentId::parse) {
+                        if p.alive {
+                            up.insert(a);
+                        } else {
+                            up.remove(&a);
+                        }
+                    }
+                }
+                None => break,
+            }
+        }
+        let _ = epoch;
+        put_order(ClockMsg::Finish).await?;
+        out.bad = bad;
+        return Ok(out);
+    }
+    let mut sched = Scheduler::new(agents.iter().copied());
+    let mut n = 0u64;
+    let mut clock_seq = 0u64;
+    let mut last_progress = f64::NEG_INFINITY;
+    while let Some(step) = sched.next_step() {
+        let t_s = step.t_s;
+        if let Some(p) = &opts.progress
+            && t_s >= last_progress + 60.0
+        {
+            last_progress = t_s;
+            p(t_s);
+        }
+        let mut pending: BTreeSet<AgentId> = step.agents.iter().map(|(a, _)| *a).collect();
+        put_order(ClockMsg::Step { n, digest, step }).await?;
+        let mut last_warn = Instant::now();
+        while !pending.is_empty() {
+            tokio::select! {
+                m = dones.recv() => {
+                    let m = m.ok_or_else(|| RuntimeError::Closed("clock".into()))?;
+                    let sender = keys.entity_of(&m.key, "done").unwrap_or("?").to_string();
+                    let d = match decode::<Done>(keys.run(), m.format, &m.payload) {
+                        Ok(d) => d,
+                        Err(e) => { bad.note(&sender, &e); continue; }
+                    };
+                    if d.agent.key() != sender {
+                        bad.note_other(&sender, "misaddressed", &format!("a report of {} on {}", d.agent, m.key));
+                        continue;
+                    }
+                    if d.n != n || !pending.remove(&d.agent) {
+                        continue;
+                    }
+                    if let Some(reason) = d.error {
+                        return Err(RuntimeError::Task(format!("{}: {reason}", d.agent)));
+                    }
+                    sched.report(d.agent, &d.deliveries, d.next_wake, d.settle);
+                }
+                p = presence.recv() => {
+                    let p = p.ok_or_else(|| RuntimeError::Closed("clock".into()))?;
+                    let Some(a) = keys.entity_of(&p.key, "alive").and_then(AgentId::parse) else { continue };
+                    if p.alive || !sched.contains(a) {
+                        continue;
+                    }
+                    if a == AgentId::Env {
+                        return Err(RuntimeError::EnvLost { t_s });
+                    }
+                    eprintln!("driftfleet: {a} is gone at t = {t_s:.1} s; the run goes on without it");
+                    sched.remove(a);
+                    pending.remove(&a);
+                    out.lost.push(a);
+                    clock_seq += 1;
+                    let notice = Envelope {
+                        from: AgentId::Clock,
+                        to: AgentId::Env,
+                        seq: clock_seq,
+                        round: n,
+                        sent_s: t_s,
+                        deliver_s: t_s,
+                        body: Body::AgentLost { agent: a },
+                    };
+                    sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
+                    let bytes = encode_postcard(keys.run(), &vec![notice])?;
+                    node.put(&keys.inbox(&AgentId::Env.key(), &AgentId::Clock.key()), bytes, Format::Postcard).await?;
+                }
+                _ = tokio::time::sleep(opts.warn_every.saturating_sub(last_warn.elapsed())) => {
+                    last_warn = Instant::now();
+                    let names: Vec<String> = pending.iter().map(|a| a.key()).collect();
+                    eprintln!("driftfleet: step {n} at t = {t_s:.1} s is waiting for {names:?}");
+                }
+            }
+        }
+        n += 1;
+    }
+    put_order(ClockMsg::Finish).await?;
+    out.steps = n;
+    out.bad = bad;
+    Ok(out)
+}
+
+/// A free TCP port on 127.0.0.1 (for an in-process router).
+pub fn free_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// What a whole run in one process produced.
+pub struct InProcessOutcome {
+    pub result: MissionResult,
+    pub stats: BusStats,
+    pub bad: Vec<BadMessages>,
+    pub steps: u64,
+}
+
+/// Runs every agent of the mission in this process, each on its own Zenoh session (a
+/// client of an in-process router on a free loopback port), with the given clock.
+pub async fn run_in_process(
+    truth: Arc<FlowField>,
+    cfg: &MissionConfig,
+    run: &str,
+    opts: &ClockOptions,
+    stopwatch: Stopwatch,
+) -> Result<InProcessOutcome, RuntimeError> {
+    let keys = KeySpace::new(run)?;
+    let digest = digest(cfg, &truth);
+    let agents = build_agents(truth, cfg, stopwatch)?;
+    let ids: Vec<AgentId> = agents.iter().map(|a| a.id()).collect();
+    let endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        free_port().map_err(|e| RuntimeError::Task(e.to_string()))?
+    );
+    let router = Node::open(&NodeConfig::router(&endpoint)).await?;
+    let mut tasks = Vec::new();
+    for agent in agents {
+        let (keys, endpoint) = (keys.clone(), endpoint.clone());
+        tasks.push(tokio::spawn(async move {
+            let node = Node::open(&NodeConfig::client(&endpoint)).await?;
+            let r = run_agent(&node, &keys, agent, digest).await;
+            node.close().await;
+            r
+        }));
+    }
+    let clock_node = Node::open(&NodeConfig::client(&endpoint)).await?;
+    let clock = run_clock(&clock_node, &keys, &ids, digest, opts).await;
+    let mut outcomes = Vec::new();
+    let mut first_err = None;
+    for t in tasks {
+        match t.await {
+            Ok(Ok(o)) => outcomes.push(o),
+            Ok(Err(e)) => {
+                first_err.get_or_insert(e);
+            }
+            Err(e) => {
+                first_err.get_or_insert(RuntimeError::Task(e.to_string()));
+            }
+        }
+    }
+    clock_node.close().await;
+    router.close().await;
+    let clock = clock?;
+    if let Some(e) = first_err {
+        return Err(e);
+    }
+    let mut stats = BusStats::default();
+    let mut bad = vec![clock.bad];
+    let mut result = None;
+    for mut o in outcomes {
+        stats.add(&o.stats);
+        bad.push(o.bad);
+        if o.host.id() == AgentId::Env {
+            result = sim::take_result(o.host.agent_mut());
+        }
+    }
+    let result = result.ok_or_else(|| RuntimeError::Task("the environment ended without results".into()))??;
+    Ok(InProcessOutcome {
+        result,
+        stats,
+        bad,
+        steps: clock.steps,
+    })
+}

@@ -1,0 +1,57 @@
+//! What went over the bus: traffic counters, and messages refused (counted by sender and
+//! kind, logged once per sender so a flood of garbage does not flood the log).
+
+use std::collections::BTreeMap;
+
+use driftfleet_bus::CodecError;
+
+/// Traffic an agent put on the bus.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BusStats {
+    pub envelopes: u64,
+    pub puts: u64,
+    pub bytes: u64,
+}
+
+impl BusStats {
+    pub fn add(&mut self, o: &BusStats) {
+        self.envelopes += o.envelopes;
+        self.puts += o.puts;
+        self.bytes += o.bytes;
+    }
+}
+
+/// Messages an agent refused, by (sender, kind).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct BadMessages {
+    pub receiver: String,
+    pub counts: BTreeMap<(String, String), u64>,
+}
+
+impl BadMessages {
+    pub fn new(receiver: &str) -> Self {
+        Self {
+            receiver: receiver.to_string(),
+            counts: BTreeMap::new(),
+        }
+    }
+
+    pub fn note(&mut self, sender: &str, e: &CodecError) {
+        self.note_other(sender, e.kind(), &e.to_string());
+    }
+
+    pub fn note_other(&mut self, sender: &str, kind: &str, detail: &str) {
+        let first_from_sender = !self.counts.keys().any(|(s, _)| s == sender);
+        *self.counts.entry((sender.to_string(), kind.to_string())).or_default() += 1;
+        if first_from_sender {
+            eprintln!(
+                "driftfleet: {} refused a message from `{sender}` ({kind}: {detail}); further ones from it are counted, not logged",
+                self.receiver
+            );
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.counts.values().sum()
+    }
+}
