@@ -70,6 +70,18 @@ impl NodeConfig {
         }
     }
 
+    /// A peer listening on `listen` and dialling each of `connect` directly (no router
+    /// between them: one hop instead of two).
+    pub fn peer(listen: &str, connect: &[String]) -> Self {
+        Self {
+            mode: Mode::Peer,
+            connect: connect.to_vec(),
+            listen: vec![listen.to_string()],
+            multicast_scouting: false,
+            wait_for_router: false,
+        }
+    }
+
     fn zenoh(&self) -> Result<zenoh::Config, BusError> {
         for e in self.connect.iter().chain(&self.listen) {
             validate_endpoint(e)?;

@@ -150,7 +150,7 @@ pub async fn run_agent_observed(
     let name = me.key();
     let mut inbox = node.subscribe(&keys.inbox_all(&name)).await?;
     let mut orders = node.subscribe(&keys.clock_step()).await?;
-    let mut clock_presence = node.presence(&keys.alive("clock")).await?;
+    let mut presence = node.presence(&keys.alive_all()).await?;
     // Subscriptions first, then the token: whoever sees the token can reach us.
     node.announce(&keys.alive(&name)).await?;
     let mut host = Host::new(agent);
@@ -158,7 +158,7 @@ pub async fn run_agent_observed(
     let mut stats = BusStats::default();
     let mut order: Option<(u64, Step, u64)> = None;
     let mut realtime: Option<(f64, f64)> = None;
-    let mut clock_seen = false;
+    let mut peers = Peers::default();
     loop {
         if let Some((n, step, expected)) = &order
             && host.received() >= *expected
@@ -174,7 +174,7 @@ pub async fn run_agent_observed(
                 settle: r.settle,
                 error: None,
             };
-            publish(node, keys, &name, r.sent, &mut stats).await?;
+            publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
             node.put(&keys.done(&name), encode_postcard(keys.run(), &done)?, Format::Postcard)
                 .await?;
             continue;
@@ -219,18 +219,16 @@ pub async fn run_agent_observed(
                         }
                         realtime = Some((epoch_unix_s, speed));
                         let r = host.step(0.0, Phase::Start, u64::MAX);
-                        publish(node, keys, &name, r.sent, &mut stats).await?;
+                        publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
                     }
                     ClockMsg::Finish => break,
                 }
             }
-            p = clock_presence.recv() => {
-                match p {
-                    Some(p) if p.alive => clock_seen = true,
-                    // The clock went away before it said the run was over.
-                    Some(_) if clock_seen => return Err(RuntimeError::ClockLost),
-                    Some(_) => {}
-                    None => return Err(RuntimeError::Closed(name.clone())),
+            p = presence.recv() => {
+                let p = p.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                // The clock went away before it said the run was over.
+                if peers.see(keys, &p) == Some(AgentId::Clock) && !p.alive {
+                    return Err(RuntimeError::ClockLost);
                 }
             }
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
@@ -238,10 +236,10 @@ pub async fn run_agent_observed(
                 let t_s = ((unix_now_s() - epoch) * speed).max(0.0);
                 let r = host.step(t_s, Phase::Round, u64::MAX);
                 let settle = r.settle;
-                publish(node, keys, &name, r.sent, &mut stats).await?;
+                publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
                 if settle {
                     let r = host.step(t_s, Phase::Settle, u64::MAX);
-                    publish(node, keys, &name, r.sent, &mut stats).await?;
+                    publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
                 }
                 if host.agent_mut().finished() {
                     break;
@@ -292,19 +290,67 @@ fn receive(
     }
 }
 
-/// Puts a step's envelopes, one batch per addressee.
+/// The agents whose liveliness tokens this agent has seen.
+#[derive(Default)]
+struct Peers {
+    seen: BTreeSet<AgentId>,
+    gone: BTreeSet<AgentId>,
+}
+
+impl Peers {
+    /// Takes in one token event; returns whose it was.
+    fn see(&mut self, keys: &KeySpace, p: &driftfleet_bus::Presence) -> Option<AgentId> {
+        let a = keys.entity_of(&p.key, "alive").and_then(AgentId::parse)?;
+        if p.alive {
+            self.seen.insert(a);
+            self.gone.remove(&a);
+        } else {
+            self.gone.insert(a);
+        }
+        Some(a)
+    }
+}
+
+/// How long to wait for an addressee's token before putting anyway.
+const PEER_WAIT: Duration = Duration::from_secs(10);
+
+/// Puts a step's envelopes, one batch per addressee. A put to a session whose subscription
+/// has not reached this one yet is dropped, not queued (DESIGN.md), so the first put to
+/// each addressee waits for its token: an agent declares its inbox before its token and
+/// declarations travel in order, so whoever has seen the token can reach the inbox. With
+/// a router in between this is already true when the clock has seen every token; between
+/// peers that dial each other directly it is not.
 async fn publish(
     node: &Node,
     keys: &KeySpace,
     me: &str,
     sent: Vec<Envelope>,
     stats: &mut BusStats,
+    peers: &mut Peers,
+    presence: &mut tokio::sync::mpsc::UnboundedReceiver<driftfleet_bus::Presence>,
 ) -> Result<(), RuntimeError> {
     let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
     for e in sent {
         by_to.entry(e.to).or_default().push(e);
     }
     for (to, batch) in by_to {
+        let waited = Instant::now();
+        while !peers.seen.contains(&to) && !peers.gone.contains(&to) {
+            let left = PEER_WAIT.saturating_sub(waited.elapsed());
+            match tokio::time::timeout(left, presence.recv()).await {
+                Ok(Some(p)) => {
+                    peers.see(keys, &p);
+                }
+                Ok(None) => return Err(RuntimeError::Closed(me.to_string())),
+                Err(_) => {
+                    eprintln!(
+                        "driftfleet: {me} has not seen {to} after {} s; sending anyway",
+                        PEER_WAIT.as_secs()
+                    );
+                    peers.gone.insert(to);
+                }
+            }
+        }
         let bytes = encode_postcard(keys.run(), &batch)?;
         stats.envelopes += batch.len() as u64;
         stats.puts += 1;
@@ -522,22 +568,28 @@ pub async fn run_in_process(
     let digest = digest(cfg, &truth);
     let agents = build_agents(truth, cfg, stopwatch)?;
     let ids: Vec<AgentId> = agents.iter().map(|a| a.id()).collect();
-    let endpoint = format!(
-        "tcp/127.0.0.1:{}",
-        free_port().map_err(|e| RuntimeError::Task(e.to_string()))?
-    );
-    let router = Node::open(&NodeConfig::router(&endpoint)).await?;
+    // A full mesh of peers, each dialling those opened before it: every message is one
+    // loopback hop (a router in between would make it two).
+    let mut endpoints: Vec<String> = Vec::new();
+    let mut nodes = Vec::new();
+    for _ in 0..=agents.len() {
+        let endpoint = format!(
+            "tcp/127.0.0.1:{}",
+            free_port().map_err(|e| RuntimeError::Task(e.to_string()))?
+        );
+        nodes.push(Node::open(&NodeConfig::peer(&endpoint, &endpoints)).await?);
+        endpoints.push(endpoint);
+    }
+    let clock_node = nodes.pop().expect("one node per agent and the clock");
     let mut tasks = Vec::new();
-    for agent in agents {
-        let (keys, endpoint) = (keys.clone(), endpoint.clone());
+    for (agent, node) in agents.into_iter().zip(nodes) {
+        let keys = keys.clone();
         tasks.push(tokio::spawn(async move {
-            let node = Node::open(&NodeConfig::client(&endpoint)).await?;
             let r = run_agent(&node, &keys, agent, digest).await;
             node.close().await;
             r
         }));
     }
-    let clock_node = Node::open(&NodeConfig::client(&endpoint)).await?;
     let clock = run_clock(&clock_node, &keys, &ids, digest, opts).await;
     let mut outcomes = Vec::new();
     let mut first_err = None;
@@ -553,7 +605,6 @@ pub async fn run_in_process(
         }
     }
     clock_node.close().await;
-    router.close().await;
     let clock = clock?;
     if let Some(e) = first_err {
         return Err(e);
