@@ -12,7 +12,7 @@ use clap::Args;
 use driftfleet_bus::{KeySpace, Node, NodeConfig};
 use driftfleet_mission::msg::{AgentId, Body};
 use driftfleet_mission::{MissionConfig, sim};
-use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, digest, run_agent_observed, run_clock};
+use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, Topology, digest, run_agent_observed, run_clock};
 
 use crate::flags::by_flag;
 use crate::load_field;
@@ -75,6 +75,10 @@ pub struct RunArgs {
     /// Output directory for what `mission` writes plus links.csv and bus.json.
     #[arg(long, default_value = "runs/default")]
     out: PathBuf,
+    /// Run a router in this process listening here, so that peers outside it can join
+    /// (default: the agents' sessions form a private mesh, one hop a message).
+    #[arg(long)]
+    listen: Option<String>,
 }
 
 fn tokio_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -105,6 +109,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             &cfg,
             &a.net.run,
             &opts,
+            &a.listen.clone().map_or(Topology::Mesh, Topology::Router),
             stopwatch,
         ))
         .map_err(by_flag)?;

@@ -555,30 +555,55 @@ pub struct InProcessOutcome {
     pub steps: u64,
 }
 
-/// Runs every agent of the mission in this process, each on its own Zenoh session (a
-/// client of an in-process router on a free loopback port), with the given clock.
+/// How the sessions of a run in one process reach each other.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Topology {
+    /// A full mesh of peers on free loopback ports, each dialling those opened before it:
+    /// every message one hop.
+    #[default]
+    Mesh,
+    /// A router listening on this endpoint and every agent a client of it: two hops a
+    /// message, but peers outside the process (a real drifter, a recorder) can join.
+    Router(String),
+}
+
+/// Runs every agent of the mission in this process, each on its own Zenoh session, with
+/// the given clock.
 pub async fn run_in_process(
     truth: Arc<FlowField>,
     cfg: &MissionConfig,
     run: &str,
     opts: &ClockOptions,
+    topology: &Topology,
     stopwatch: Stopwatch,
 ) -> Result<InProcessOutcome, RuntimeError> {
     let keys = KeySpace::new(run)?;
     let digest = digest(cfg, &truth);
     let agents = build_agents(truth, cfg, stopwatch)?;
     let ids: Vec<AgentId> = agents.iter().map(|a| a.id()).collect();
-    // A full mesh of peers, each dialling those opened before it: every message is one
-    // loopback hop (a router in between would make it two).
-    let mut endpoints: Vec<String> = Vec::new();
-    let mut nodes = Vec::new();
-    for _ in 0..=agents.len() {
-        let endpoint = format!(
+    let free_endpoint = || -> Result<String, RuntimeError> {
+        Ok(format!(
             "tcp/127.0.0.1:{}",
             free_port().map_err(|e| RuntimeError::Task(e.to_string()))?
-        );
-        nodes.push(Node::open(&NodeConfig::peer(&endpoint, &endpoints)).await?);
-        endpoints.push(endpoint);
+        ))
+    };
+    let mut router = None;
+    let mut nodes = Vec::new();
+    match topology {
+        Topology::Mesh => {
+            let mut endpoints: Vec<String> = Vec::new();
+            for _ in 0..=agents.len() {
+                let endpoint = free_endpoint()?;
+                nodes.push(Node::open(&NodeConfig::peer(&endpoint, &endpoints)).await?);
+                endpoints.push(endpoint);
+            }
+        }
+        Topology::Router(endpoint) => {
+            router = Some(Node::open(&NodeConfig::router(endpoint)).await?);
+            for _ in 0..=agents.len() {
+                nodes.push(Node::open(&NodeConfig::client(endpoint)).await?);
+            }
+        }
     }
     let clock_node = nodes.pop().expect("one node per agent and the clock");
     let mut tasks = Vec::new();
@@ -605,6 +630,9 @@ pub async fn run_in_process(
         }
     }
     clock_node.close().await;
+    if let Some(r) = router {
+        r.close().await;
+    }
     let clock = clock?;
     if let Some(e) = first_err {
         return Err(e);

@@ -26,6 +26,8 @@ impl BusStats {
 pub struct BadMessages {
     pub receiver: String,
     pub counts: BTreeMap<(String, String), u64>,
+    /// The lines logged (one per sender).
+    pub logged: Vec<String>,
 }
 
 impl BadMessages {
@@ -33,6 +35,7 @@ impl BadMessages {
         Self {
             receiver: receiver.to_string(),
             counts: BTreeMap::new(),
+            logged: Vec::new(),
         }
     }
 
@@ -44,10 +47,12 @@ impl BadMessages {
         let first_from_sender = !self.counts.keys().any(|(s, _)| s == sender);
         *self.counts.entry((sender.to_string(), kind.to_string())).or_default() += 1;
         if first_from_sender {
-            eprintln!(
+            let line = format!(
                 "driftfleet: {} refused a message from `{sender}` ({kind}: {detail}); further ones from it are counted, not logged",
                 self.receiver
             );
+            eprintln!("{line}");
+            self.logged.push(line);
         }
     }
 

@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use driftfleet_mission::{GilbertElliott, LinkConfig, MissionConfig, RangeModel, Strategy, run_mission_with};
 use driftfleet_ocean::embedded;
-use driftfleet_runtime::{ClockOptions, run_in_process};
+use driftfleet_runtime::{ClockOptions, Topology, run_in_process};
 
 fn short_mission() -> (Arc<driftfleet_ocean::FlowField>, MissionConfig) {
     let truth = Arc::new(embedded::norkyst(0).unwrap());
@@ -45,6 +45,7 @@ async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
             &cfg,
             &format!("test-{name}"),
             &ClockOptions::default(),
+            &Topology::Mesh,
             Box::new(|| 0.0),
         )
         .await

@@ -1,0 +1,124 @@
+//! Bad messages on a run's keys (garbage bytes, a wrong schema version, another run's
+//! id) are counted and logged once per sender, and change nothing.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use driftfleet_bus::{Format, KeySpace, Node, NodeConfig, encode_postcard};
+use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_mission::{MissionConfig, Strategy, run_mission_with};
+use driftfleet_ocean::embedded;
+use driftfleet_runtime::{ClockOptions, Topology, free_port, run_in_process};
+
+/// A well-formed batch of one envelope, as a drifter would send it.
+fn batch() -> Vec<Envelope> {
+    vec![Envelope {
+        from: AgentId::Drifter(0),
+        to: AgentId::Planner,
+        seq: 1,
+        round: 0,
+        sent_s: 0.0,
+        deliver_s: 0.0,
+        body: Body::EndRun,
+    }]
+}
+
+async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
+    let node = Node::open(&NodeConfig::client(&endpoint)).await.unwrap();
+    let keys = KeySpace::new(&run).unwrap();
+    let mut clock = node.presence(&keys.alive("clock")).await.unwrap();
+    while !clock.recv().await.is_some_and(|p| p.alive) {}
+    let wrong_version = serde_json::to_vec(&serde_json::json!({
+        "version": 2, "run": run, "body": []
+    }))
+    .unwrap();
+    let foreign = encode_postcard("another-run", &batch()).unwrap();
+    let mut rounds = 0;
+    while !stop.load(Ordering::Relaxed) {
+        let puts = [
+            (
+                keys.inbox("planner", "drifter/0"),
+                vec![0xff, 0x13, 0x37, 0x00],
+                Format::Postcard,
+            ),
+            (keys.inbox("planner", "drifter/0"), b"{not json".to_vec(), Format::Json),
+            (keys.inbox("env", "intruder"), wrong_version.clone(), Format::Json),
+            (keys.inbox("planner", "drifter/0"), foreign.clone(), Format::Postcard),
+            (keys.clock_step(), vec![1, 2, 3], Format::Postcard),
+            (keys.done("drifter/1"), foreign.clone(), Format::Postcard),
+        ];
+        for (key, bytes, format) in puts {
+            node.put(&key, bytes, format).await.unwrap();
+        }
+        rounds += 1;
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    node.close().await;
+    rounds
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_messages_are_counted_logged_once_per_sender_and_change_nothing() {
+    let truth = Arc::new(embedded::norkyst(0).unwrap());
+    let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, truth.grid().cell_size_m);
+    cfg.asv_time_s = 20.0 * 60.0;
+    cfg.drifter_life_s = 10.0 * 60.0;
+    cfg.proposals.horizon_s = cfg.drifter_life_s;
+    cfg.drifters = 2;
+    let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
+
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port().unwrap());
+    let run = "bad-messages".to_string();
+    let stop = Arc::new(AtomicBool::new(false));
+    let injector = tokio::spawn(inject(endpoint.clone(), run.clone(), stop.clone()));
+    let out = run_in_process(
+        truth,
+        &cfg,
+        &run,
+        &ClockOptions::default(),
+        &Topology::Router(endpoint),
+        Box::new(|| 0.0),
+    )
+    .await
+    .unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let rounds = injector.await.unwrap();
+    assert!(rounds >= 3, "the injector ran {rounds} rounds");
+
+    assert_eq!(memory.first_difference(&out.result), None);
+    let count = |receiver: &str, sender: &str, kind: &str| {
+        out.bad
+            .iter()
+            .filter(|b| b.receiver == receiver)
+            .map(|b| {
+                b.counts
+                    .get(&(sender.to_string(), kind.to_string()))
+                    .copied()
+                    .unwrap_or(0)
+            })
+            .sum::<u64>()
+    };
+    for (receiver, sender, kind) in [
+        ("planner", "drifter/0", "garbage"),
+        ("planner", "drifter/0", "foreign-run"),
+        ("env", "intruder", "version"),
+        ("asv", "clock", "garbage"),
+        ("clock", "drifter/1", "foreign-run"),
+    ] {
+        assert!(
+            count(receiver, sender, kind) >= 2,
+            "{receiver} counted {} {kind} messages from {sender}: {:?}",
+            count(receiver, sender, kind),
+            out.bad
+        );
+    }
+    // One line per (receiver, sender), however many came.
+    for b in &out.bad {
+        let senders: std::collections::BTreeSet<&String> = b.counts.keys().map(|(s, _)| s).collect();
+        assert_eq!(b.logged.len(), senders.len(), "{}: {:?}", b.receiver, b.logged);
+    }
+    let planner = out.bad.iter().find(|b| b.receiver == "planner").unwrap();
+    let from_drifter = planner.logged.iter().filter(|l| l.contains("`drifter/0`")).count();
+    assert_eq!(from_drifter, 1, "{:?}", planner.logged);
+}
