@@ -53,3 +53,55 @@ pub fn max_trajectory_difference_m(ours: &[TrajectoryRow], reference: &[Trajecto
     }
     Ok(worst)
 }
+
+/// The `driftfleet` executable the workspace's tests were built with (`target/<profile>/`
+/// beside the test binary's `deps/`). Cargo builds it for the CLI's own tests, so
+/// `cargo test --workspace` (the README's test command) always has a fresh one.
+pub fn driftfleet_exe() -> PathBuf {
+    let me = std::env::current_exe().expect("the test binary's path");
+    let profile_dir = me
+        .parent()
+        .and_then(|deps| deps.parent())
+        .expect("the test binary lives in target/<profile>/deps");
+    let exe = profile_dir.join(format!("driftfleet{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        exe.exists(),
+        "{} is missing: run the workspace's tests (`cargo test --workspace`) or `cargo build -p driftfleet` first",
+        exe.display()
+    );
+    exe
+}
+
+/// One drifter's row of a run's drifters.csv.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DrifterRow {
+    pub drifter: u32,
+    pub made: u64,
+    pub received: u64,
+    pub unsent: u64,
+    pub lost: bool,
+}
+
+/// Reads a run's drifters.csv (drifter,released_s,made,received,unsent,overflowed,lost).
+pub fn read_drifters_csv(path: &std::path::Path) -> Vec<DrifterRow> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("drifter,released_s,made,received,unsent,overflowed,lost"),
+        "{}",
+        path.display()
+    );
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            DrifterRow {
+                drifter: f[0].parse().unwrap(),
+                made: f[2].parse().unwrap(),
+                received: f[3].parse().unwrap(),
+                unsent: f[4].parse().unwrap(),
+                lost: f[6] == "true",
+            }
+        })
+        .collect()
+}

@@ -75,8 +75,8 @@ pub fn write_results(
         "asv_distance_m": last.asv_distance_m,
         "wall_time_s": wall,
         "comms": {
-            "link": format!("{:?}", cfg.comms.link),
-            "planner_site": format!("{:?}", cfg.comms.planner_site),
+            "link": cfg.comms.link,
+            "planner_site": cfg.comms.planner_site,
             "store_and_forward": cfg.comms.store_and_forward,
             "drifter_samples_made": result.drifter_comms.iter().map(|c| c.made).sum::<u64>(),
             "drifter_samples_received": result.drifter_comms.iter().map(|c| c.received).sum::<u64>(),

@@ -189,6 +189,7 @@ pub async fn run_agent_observed(
             Some(tokio::time::Instant::now() + Duration::from_secs_f64((wall - unix_now_s()).max(0.0)))
         });
         tokio::select! {
+            biased;
             m = inbox.recv() => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
                 receive(keys, me, &m, &mut host, &mut bad, observe);
@@ -226,8 +227,13 @@ pub async fn run_agent_observed(
             }
             p = presence.recv() => {
                 let p = p.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                // The clock went away before it said the run was over.
                 if peers.see(keys, &p) == Some(AgentId::Clock) && !p.alive {
+                    // The clock withdraws its token as it closes, right after its last
+                    // order; the two come through different channels, so the order may
+                    // still be on its way.
+                    if finish_follows(&mut orders, keys).await {
+                        break;
+                    }
                     return Err(RuntimeError::ClockLost);
                 }
             }
@@ -251,6 +257,25 @@ pub async fn run_agent_observed(
         }
     }
     Ok(AgentOutcome { host, bad, stats })
+}
+
+/// Whether the clock's `Finish` arrives within a grace period.
+async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incoming>, keys: &KeySpace) -> bool {
+    let grace = tokio::time::sleep(Duration::from_secs(2));
+    tokio::pin!(grace);
+    loop {
+        tokio::select! {
+            m = orders.recv() => match m {
+                Some(m) => {
+                    if matches!(decode::<ClockMsg>(keys.run(), m.format, &m.payload), Ok(ClockMsg::Finish)) {
+                        return true;
+                    }
+                }
+                None => return false,
+            },
+            _ = &mut grace => return false,
+        }
+    }
 }
 
 /// Accepts an inbox sample: decoded, addressed to `me`, from the sender its key names.

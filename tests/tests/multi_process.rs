@@ -1,0 +1,193 @@
+//! The multi-process run: `driftfleet launch --processes` (a router and one process per
+//! agent), with one drifter's process killed mid-run.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use driftfleet_system_tests::{DrifterRow, driftfleet_exe, read_drifters_csv};
+
+/// A short mission with latency, jitter and 20 % loss (no range limit, so that every
+/// surviving drifter can deliver everything before the run ends).
+const SCENARIO: &[&str] = &[
+    "--field",
+    "norkyst:0",
+    "--asv-time",
+    "30min",
+    "--drifter-life",
+    "40min",
+    "--drifters",
+    "3",
+    "--links",
+    "latency=0.5,jitter=1,loss=0.2",
+    "--seed",
+    "4",
+];
+
+fn mission(out: &std::path::Path) -> Vec<DrifterRow> {
+    let status = Command::new(driftfleet_exe())
+        .arg("mission")
+        .args(SCENARIO)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    read_drifters_csv(&out.join("drifters.csv"))
+}
+
+#[test]
+fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = mission(&dir.path().join("whole"));
+    let out = dir.path().join("killed");
+    let mut launch = Command::new(driftfleet_exe())
+        .args(["launch", "--processes"])
+        .args(SCENARIO)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Kill drifter 0's process as soon as it reports its first fix.
+    let mut lines = BufReader::new(launch.stdout.take().unwrap()).lines();
+    let mut log = Vec::new();
+    let killed = loop {
+        let Some(Ok(line)) = lines.next() else {
+            let _ = launch.kill();
+            panic!("launch ended before drifter 0 went into the water: {log:#?}");
+        };
+        log.push(line.clone());
+        if line.starts_with("drifter/0: in the water") {
+            let pids: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
+            let pid = pids["drifter/0"].as_i64().unwrap() as libc::pid_t;
+            assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+            break pid;
+        }
+    };
+    // Drain the rest so launch never blocks on a full pipe.
+    let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = launch.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(600) {
+            let _ = launch.kill();
+            panic!("launch did not finish within 10 minutes");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let rest = drain.join().unwrap();
+    assert!(status.success(), "launch failed: {status}; {log:#?} {rest:#?}");
+    // The killed process is gone, and launch left no other behind.
+    assert_ne!(
+        unsafe { libc::kill(killed, 0) },
+        0,
+        "drifter 0's process is still there"
+    );
+    let pids: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
+    for (role, pid) in pids.as_object().unwrap() {
+        let pid = pid.as_i64().unwrap() as libc::pid_t;
+        // Reaped children no longer exist (ESRCH).
+        assert_ne!(unsafe { libc::kill(pid, 0) }, 0, "{role} ({pid}) is still running");
+    }
+
+    let drifters = read_drifters_csv(&out.join("drifters.csv"));
+    assert_eq!(drifters.len(), 3, "{drifters:?}");
+    let lost = &drifters[0];
+    assert!(lost.lost, "{lost:?}");
+    assert_eq!(lost.unsent, lost.made - lost.received, "{lost:?}");
+    // Killed at its first fix: it delivered far less than it did in the whole run.
+    assert!(lost.received < whole[0].received / 2, "{lost:?} against {:?}", whole[0]);
+    for d in &drifters[1..] {
+        assert!(!d.lost, "{d:?}");
+        assert!(d.made > 100, "{d:?}");
+        assert_eq!((d.received, d.unsent), (d.made, 0), "{d:?}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["comms"]["lost_agents"],
+        serde_json::json!(["drifter/0"]),
+        "{summary}"
+    );
+}
+
+/// metrics.csv without its wall-time columns (assimilate_s, reward_s, proposals_s,
+/// decision_s), then samples.csv, drifters.csv and links.csv whole.
+fn outputs(dir: &std::path::Path) -> Vec<String> {
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{}/{f}: {e}", dir.display()));
+    let metrics = read("metrics.csv");
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    let keep = header.iter().position(|c| *c == "assimilate_s").unwrap();
+    let metrics: Vec<String> = metrics
+        .lines()
+        .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(","))
+        .collect();
+    vec![
+        metrics.join("\n"),
+        read("samples.csv"),
+        read("drifters.csv"),
+        read("links.csv"),
+    ]
+}
+
+#[test]
+fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
+    let dir = tempfile::tempdir().unwrap();
+    for links in ["ideal", "latency=0.5,jitter=1.5,burst=0.05/0.2/0/1,range=400/150"] {
+        let scenario = [
+            "--field",
+            "norkyst:0",
+            "--asv-time",
+            "30min",
+            "--drifter-life",
+            "15min",
+            "--drifters",
+            "3",
+            "--links",
+            links,
+        ];
+        let mut results = Vec::new();
+        for (name, head) in [
+            ("mission", &["mission"][..]),
+            ("run", &["run"][..]),
+            ("launch", &["launch", "--processes"][..]),
+        ] {
+            let out = dir.path().join(format!("{name}-{}", links.len()));
+            let output = Command::new(driftfleet_exe())
+                .args(head)
+                .args(scenario)
+                .arg("--out")
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(
+                output.status.success(),
+                "{name} with {links}: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+            results.push((name, outputs(&out)));
+        }
+        let (_, reference) = &results[0];
+        assert!(reference[0].lines().count() > 5, "{links}: {}", reference[0]);
+        if links != "ideal" {
+            assert!(reference[3].contains("drifter/0,planner"), "{}", reference[3]);
+        }
+        for (name, r) in &results[1..] {
+            for (k, file) in ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"]
+                .iter()
+                .enumerate()
+            {
+                assert!(
+                    r[k] == reference[k],
+                    "{name} with {links}: {file} differs from mission's"
+                );
+            }
+        }
+    }
+}
