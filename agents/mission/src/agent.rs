@@ -357,3 +357,174 @@ impl Scheduler {
         self.agents.contains(&agent)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Records what it handles; wakes when told; sends one reply per message to `reply_to`.
+    struct Recorder {
+        id: AgentId,
+        handled: Vec<(f64, AgentId, u64)>,
+        wake: Option<f64>,
+        reply_to: Option<AgentId>,
+    }
+
+    impl Recorder {
+        fn boxed(id: AgentId, wake: Option<f64>, reply_to: Option<AgentId>) -> Box<dyn Agent> {
+            Box::new(Recorder {
+                id,
+                handled: Vec::new(),
+                wake,
+                reply_to,
+            })
+        }
+    }
+
+    impl Agent for Recorder {
+        fn id(&self) -> AgentId {
+            self.id
+        }
+        fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
+            self.handled.push((t_s, msg.from, msg.seq));
+            if let Some(to) = self.reply_to {
+                out.send(to, Body::Stopped);
+            }
+        }
+        fn wake(&mut self, t_s: f64, out: &mut Outbox) {
+            self.wake = None;
+            out.send_at(AgentId::Env, Body::Stopped, t_s + 5.0);
+            out.settle();
+        }
+        fn next_wake(&self) -> Option<f64> {
+            self.wake
+        }
+        fn finished(&self) -> bool {
+            false
+        }
+        fn as_any(&mut self) -> &mut dyn std::any::Any {
+            self
+        }
+    }
+
+    fn envelope(from: AgentId, seq: u64, round: u64, deliver_s: f64) -> Envelope {
+        Envelope {
+            from,
+            to: AgentId::Planner,
+            seq,
+            round,
+            sent_s: 0.0,
+            deliver_s,
+            body: Body::Stopped,
+        }
+    }
+
+    fn handled(host: &mut Host) -> Vec<(f64, AgentId, u64)> {
+        let any = host.agent_mut().as_any();
+        any.downcast_mut::<Recorder>().unwrap().handled.clone()
+    }
+
+    #[test]
+    fn a_host_handles_what_is_due_by_sender_and_sequence_whatever_the_arrival_order() {
+        let mail = [
+            envelope(AgentId::Drifter(1), 4, 0, 2.0),
+            envelope(AgentId::Asv, 9, 1, 2.0),
+            envelope(AgentId::Drifter(0), 2, 0, 2.0),
+            envelope(AgentId::Asv, 3, 1, 2.0),
+            // Sent in the step being run: not seen until the next one.
+            envelope(AgentId::Env, 1, 5, 2.0),
+            // Not due yet.
+            envelope(AgentId::Env, 7, 0, 3.0),
+        ];
+        let mut orders = Vec::new();
+        for order in [[0, 1, 2, 3, 4, 5], [5, 4, 3, 2, 1, 0], [2, 5, 0, 4, 1, 3]] {
+            let mut host = Host::new(Recorder::boxed(AgentId::Planner, None, None));
+            for k in order {
+                host.deliver(mail[k].clone());
+            }
+            assert_eq!(host.received(), 6);
+            host.step(2.0, Phase::Round, 5);
+            orders.push(handled(&mut host));
+            host.step(2.0, Phase::Round, 6);
+            host.step(3.0, Phase::Round, 7);
+            orders.push(handled(&mut host));
+        }
+        let first_step = vec![
+            (2.0, AgentId::Asv, 3),
+            (2.0, AgentId::Asv, 9),
+            (2.0, AgentId::Drifter(0), 2),
+            (2.0, AgentId::Drifter(1), 4),
+        ];
+        assert_eq!(orders[0], first_step);
+        let mut all = first_step.clone();
+        all.extend([(2.0, AgentId::Env, 1), (3.0, AgentId::Env, 7)]);
+        assert_eq!(orders[1], all);
+        for k in (2..orders.len()).step_by(2) {
+            assert_eq!((&orders[k], &orders[k + 1]), (&orders[0], &orders[1]));
+        }
+    }
+
+    #[test]
+    fn a_host_numbers_what_it_sends_and_never_delivers_in_the_past() {
+        let mut host = Host::new(Recorder::boxed(AgentId::Asv, Some(1.0), Some(AgentId::Env)));
+        host.deliver(envelope(AgentId::Planner, 1, 0, 1.0));
+        let r = host.step(1.0, Phase::Round, 3);
+        // The reply to the message, then the wake-up's delayed send.
+        let seqs: Vec<(u64, u64, f64, f64)> = r.sent.iter().map(|e| (e.seq, e.round, e.sent_s, e.deliver_s)).collect();
+        assert_eq!(seqs, vec![(1, 3, 1.0, 1.0), (2, 3, 1.0, 6.0)]);
+        assert!(r.settle);
+        assert_eq!(r.next_wake, None);
+        assert_eq!(r.deliveries(), vec![(AgentId::Env, 1.0), (AgentId::Env, 6.0)]);
+    }
+
+    #[test]
+    fn the_scheduler_runs_rounds_then_settles_then_skips_idle_time() {
+        let (a, b) = (AgentId::Planner, AgentId::Asv);
+        let mut s = Scheduler::new([a, b]);
+        let start = s.next_step().unwrap();
+        assert_eq!(
+            (start.phase, start.agents.clone()),
+            (Phase::Start, vec![(a, 0), (b, 0)])
+        );
+        // a sends b a message for now and asks to wake at 100 s; b asks to settle.
+        s.report(a, &[(b, 0.0)], Some(100.0), false);
+        s.report(b, &[], None, true);
+        let round = s.next_step().unwrap();
+        assert_eq!(
+            (round.t_s, round.phase, round.agents.clone()),
+            (0.0, Phase::Round, vec![(b, 1)])
+        );
+        s.report(b, &[(a, 40.0)], None, false);
+        // Nothing more at 0 s: the settle step, then straight to the next event at 40 s.
+        let settle = s.next_step().unwrap();
+        assert_eq!(
+            (settle.t_s, settle.phase, settle.agents.clone()),
+            (0.0, Phase::Settle, vec![(b, 1)])
+        );
+        s.report(b, &[], None, false);
+        let next = s.next_step().unwrap();
+        assert_eq!(
+            (next.t_s, next.phase, next.agents.clone()),
+            (40.0, Phase::Round, vec![(a, 1)])
+        );
+        s.report(a, &[], Some(100.0), false);
+        let wake = s.next_step().unwrap();
+        assert_eq!((wake.t_s, wake.agents.clone()), (100.0, vec![(a, 1)]));
+        s.report(a, &[], None, false);
+        assert_eq!(s.next_step(), None);
+    }
+
+    #[test]
+    fn a_removed_agent_is_neither_waited_for_nor_sent_to() {
+        let (a, b) = (AgentId::Env, AgentId::Drifter(2));
+        let mut s = Scheduler::new([a, b]);
+        s.next_step().unwrap();
+        s.report(a, &[(b, 5.0)], Some(10.0), false);
+        s.report(b, &[], Some(7.0), false);
+        s.remove(b);
+        assert!(!s.contains(b));
+        s.report(a, &[(b, 8.0)], Some(10.0), false);
+        let next = s.next_step().unwrap();
+        assert_eq!((next.t_s, next.agents.clone()), (10.0, vec![(a, 0)]));
+    }
+}

@@ -1,0 +1,151 @@
+//! The three drivers side by side on the default mission (NorKyst field 0, adaptive
+//! ASV with 5 drifters, F_n = 15, 2 h): `driftfleet mission` (the in-memory driver),
+//! `driftfleet run` (every agent on its own Zenoh session in one process) and
+//! `driftfleet launch --processes` (a router and one process per agent), each timed
+//! as a whole command, with the traffic through the bus and a check that all three
+//! wrote the same results.
+//!
+//! `cargo bench -p driftfleet --bench drivers [-- --reps N] [-- --links SPEC]`
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+const EXE: &str = env!("CARGO_BIN_EXE_driftfleet");
+
+fn arg(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
+fn run(head: &[&str], links: &str, out: &Path) -> f64 {
+    let started = Instant::now();
+    let status = Command::new(EXE)
+        .args(head)
+        .args([
+            "--field",
+            "norkyst:0",
+            "--strategy",
+            "adaptive-drifters",
+            "--fn",
+            "15",
+            "--links",
+            links,
+        ])
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .status()
+        .expect("starting driftfleet");
+    assert!(status.success(), "{head:?} failed");
+    started.elapsed().as_secs_f64()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("reading a bus report")).expect("a JSON bus report")
+}
+
+/// Envelopes put on the bus, summed over the run's bus reports.
+fn envelopes(out: &Path) -> u64 {
+    std::fs::read_dir(out)
+        .expect("the output directory")
+        .filter_map(Result::ok)
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().to_string();
+            n.starts_with("bus") && n.ends_with(".json")
+        })
+        .map(|e| json(&e.path())["envelopes"].as_u64().unwrap_or(0))
+        .sum()
+}
+
+/// metrics.csv without the wall-time columns, and samples.csv.
+fn results(out: &Path) -> (String, String) {
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics.csv");
+    let keep = metrics
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "assimilate_s")
+        .unwrap();
+    let metrics = metrics
+        .lines()
+        .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(","))
+        .collect::<Vec<_>>()
+        .join("\n");
+    (
+        metrics,
+        std::fs::read_to_string(out.join("samples.csv")).expect("samples.csv"),
+    )
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        println!("drivers: benchmark");
+        return;
+    }
+    let reps: usize = arg("--reps").and_then(|r| r.parse().ok()).unwrap_or(1).max(1);
+    let links = arg("--links").unwrap_or_else(|| "ideal".into());
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let drivers: [(&str, &[&str]); 3] = [
+        ("in-memory (mission)", &["mission"]),
+        ("one process (run)", &["run"]),
+        ("processes (launch)", &["launch", "--processes"]),
+    ];
+    let mut walls = vec![Vec::new(); drivers.len()];
+    let mut traffic = vec![(0u64, 0u64); drivers.len()];
+    let mut reference = None;
+    // Interleaved, so that a slow spell of the machine hits every driver alike.
+    for rep in 0..reps {
+        for (k, (name, head)) in drivers.iter().enumerate() {
+            let out = dir.path().join(format!("{k}-{rep}"));
+            let wall = run(head, &links, &out);
+            walls[k].push(wall);
+            if k > 0 {
+                let steps = json(&out.join(if k == 1 { "bus.json" } else { "bus-clock.json" }))["lockstep_steps"]
+                    .as_u64()
+                    .unwrap_or(0);
+                traffic[k] = (envelopes(&out), steps);
+            }
+            let r = results(&out);
+            match &reference {
+                None => reference = Some(r),
+                Some(reference) => assert!(&r == reference, "{name} wrote other results than the in-memory driver"),
+            }
+            eprintln!("rep {rep}: {name} {wall:.1} s");
+        }
+    }
+    let base = median(&mut walls[0].clone());
+    println!(
+        "default mission (norkyst:0, adaptive-drifters, F_n = 15, 2 h), links {links}, {reps} rep(s), median wall of the whole command:"
+    );
+    println!(
+        "{:<22} {:>8} {:>8} {:>10} {:>12} {:>12}",
+        "driver", "wall_s", "ratio", "envelopes", "envelopes/s", "steps/s"
+    );
+    for (k, (name, _)) in drivers.iter().enumerate() {
+        let wall = median(&mut walls[k]);
+        let (env, steps) = traffic[k];
+        let (eps, sps) = if k == 0 {
+            ("-".to_string(), "-".to_string())
+        } else {
+            (
+                format!("{:.0}", env as f64 / wall),
+                format!("{:.0}", steps as f64 / wall),
+            )
+        };
+        println!(
+            "{name:<22} {wall:>8.1} {:>7.2}× {:>10} {eps:>12} {sps:>12}",
+            wall / base,
+            if k == 0 { "-".to_string() } else { env.to_string() }
+        );
+    }
+    println!("all three wrote identical metrics (wall-time columns aside) and samples");
+}
