@@ -167,10 +167,14 @@ impl Host {
         self.agent.next_wake()
     }
 
-    /// Runs one step at `t_s`, the scheduler's step number `round` (the realtime driver,
-    /// which has no steps, passes `u64::MAX`): only messages sent in earlier steps are
-    /// handled.
+    /// The step number the realtime driver, which has no steps, passes to [`Host::step`]:
+    /// every due message is handled, and what is sent is stamped step 0.
+    pub const REALTIME: u64 = u64::MAX;
+
+    /// Runs one step at `t_s`, the scheduler's step number `round` (or
+    /// [`Host::REALTIME`]): only messages sent in earlier steps are handled.
     pub fn step(&mut self, t_s: f64, phase: Phase, round: u64) -> StepReport {
+        let stamp = if round == Self::REALTIME { 0 } else { round };
         let mut out = Outbox::default();
         match phase {
             Phase::Start => self.agent.start(&mut out),
@@ -204,7 +208,7 @@ impl Host {
                     from,
                     to,
                     seq: self.seq,
-                    round,
+                    round: stamp,
                     sent_s: t_s,
                     // Nothing is delivered in the past.
                     deliver_s: at.map_or(t_s, |d| d.max(t_s)),

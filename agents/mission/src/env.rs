@@ -462,6 +462,17 @@ impl Agent for EnvAgent {
                 self.check_end(t_s, out);
             }
             Body::AgentLost { agent } => {
+                // Under the realtime clock every agent leaves once it has done its part;
+                // only one that leaves before is lost.
+                let done_its_part = self.ended_s.is_some()
+                    && match agent {
+                        AgentId::Planner => self.planner_report.is_some(),
+                        AgentId::Drifter(n) => self.drifter_reports.contains_key(n),
+                        _ => true,
+                    };
+                if done_its_part {
+                    return;
+                }
                 if !self.lost.contains(agent) {
                     self.lost.push(*agent);
                 }

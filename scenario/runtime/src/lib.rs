@@ -159,6 +159,8 @@ pub async fn run_agent_observed(
     let mut order: Option<(u64, Step, u64)> = None;
     let mut realtime: Option<(f64, f64)> = None;
     let mut peers = Peers::default();
+    // Realtime has no barrier to say an instant is quiet: a settle waits this long.
+    let mut settle_at: Option<tokio::time::Instant> = None;
     loop {
         if let Some((n, step, expected)) = &order
             && host.received() >= *expected
@@ -188,6 +190,10 @@ pub async fn run_agent_observed(
             let wall = epoch + next / speed;
             Some(tokio::time::Instant::now() + Duration::from_secs_f64((wall - unix_now_s()).max(0.0)))
         });
+        let deadline = match (deadline, settle_at) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         tokio::select! {
             biased;
             m = inbox.recv() => {
@@ -219,7 +225,10 @@ pub async fn run_agent_observed(
                             return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
                         }
                         realtime = Some((epoch_unix_s, speed));
-                        let r = host.step(0.0, Phase::Start, u64::MAX);
+                        let r = host.step(0.0, Phase::Start, Host::REALTIME);
+                        if r.settle {
+                            settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
+                        }
                         publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
                     }
                     ClockMsg::Finish => break,
@@ -240,11 +249,17 @@ pub async fn run_agent_observed(
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
                 let Some((epoch, speed)) = realtime else { continue };
                 let t_s = ((unix_now_s() - epoch) * speed).max(0.0);
-                let r = host.step(t_s, Phase::Round, u64::MAX);
-                let settle = r.settle;
+                let r = host.step(t_s, Phase::Round, Host::REALTIME);
+                if r.settle {
+                    settle_at.get_or_insert(tokio::time::Instant::now() + REALTIME_QUIET);
+                }
                 publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
-                if settle {
-                    let r = host.step(t_s, Phase::Settle, u64::MAX);
+                if settle_at.is_some_and(|at| at <= tokio::time::Instant::now()) {
+                    settle_at = None;
+                    let r = host.step(t_s, Phase::Settle, Host::REALTIME);
+                    if r.settle {
+                        settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
+                    }
                     publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
                 }
                 if host.agent_mut().finished() {
@@ -258,6 +273,10 @@ pub async fn run_agent_observed(
     }
     Ok(AgentOutcome { host, bad, stats })
 }
+
+/// How long a realtime agent waits, after asking to settle, for what is still on its way
+/// (a few loopback or LAN round trips).
+const REALTIME_QUIET: Duration = Duration::from_millis(20);
 
 /// Whether the clock's `Finish` arrives within a grace period.
 async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incoming>, keys: &KeySpace) -> bool {
@@ -437,7 +456,12 @@ pub async fn run_clock(
         let left = opts.start_timeout.saturating_sub(started.elapsed());
         match tokio::time::timeout(left, presence.recv()).await {
             Ok(Some(p)) => {
-                if let Some(a) = keys.entity_of(&p.key, "alive").and_then(AgentId::parse) {
+                // The clock's own token is on the same keys.
+                if let Some(a) = keys
+                    .entity_of(&p.key, "alive")
+                    .and_then(AgentId::parse)
+                    .filter(|a| wanted.contains(a))
+                {
                     if p.alive {
                         up.insert(a);
                     } else {
@@ -462,29 +486,55 @@ pub async fn run_clock(
     };
     let mut out = ClockOutcome::default();
     if let Clock::Realtime { speed } = opts.clock {
+        let epoch_unix_s = unix_now_s();
         put_order(ClockMsg::Start {
             digest,
-            epoch_unix_s: unix_now_s(),
+            epoch_unix_s,
             speed,
         })
         .await?;
-        // The run is over when every agent has done its part and gone.
-        let epoch = Instant::now();
+        // The run is over when every agent has done its part and gone. An agent that goes
+        // before is reported to the environment, which tells the two apart by whether it
+        // had reported.
+        let mut clock_seq = 0u64;
         while !up.is_empty() {
-            match presence.recv().await {
-                Some(p) => {
-                    if let Some(a) = keys.entity_of(&p.key, "alive").and_then(AgentId::parse) {
-                        if p.alive {
-                            up.insert(a);
-                        } else {
-                            up.remove(&a);
-                        }
-                    }
-                }
-                None => break,
+            let Some(p) = presence.recv().await else { break };
+            let Some(a) = keys
+                .entity_of(&p.key, "alive")
+                .and_then(AgentId::parse)
+                .filter(|a| wanted.contains(a))
+            else {
+                continue;
+            };
+            if p.alive {
+                up.insert(a);
+                continue;
             }
+            up.remove(&a);
+            if a == AgentId::Env {
+                // Whether it had finished is for its own process to say (only it holds
+                // the results); nobody is left to end the run for the others.
+                break;
+            }
+            let t_s = ((unix_now_s() - epoch_unix_s) * speed).max(0.0);
+            clock_seq += 1;
+            let notice = Envelope {
+                from: AgentId::Clock,
+                to: AgentId::Env,
+                seq: clock_seq,
+                round: 0,
+                sent_s: t_s,
+                deliver_s: t_s,
+                body: Body::AgentLost { agent: a },
+            };
+            let bytes = encode_postcard(keys.run(), &vec![notice])?;
+            node.put(
+                &keys.inbox(&AgentId::Env.key(), &AgentId::Clock.key()),
+                bytes,
+                Format::Postcard,
+            )
+            .await?;
         }
-        let _ = epoch;
         put_order(ClockMsg::Finish).await?;
         out.bad = bad;
         return Ok(out);

@@ -64,3 +64,54 @@ async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
         eprintln!("{name}: {} steps, {:?}", zenoh.steps, zenoh.stats);
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_realtime_clock_runs_the_mission_to_its_end() {
+    let (truth, mut cfg) = short_mission();
+    cfg.asv_time_s = 20.0 * 60.0;
+    cfg.drifter_life_s = 10.0 * 60.0;
+    cfg.proposals.horizon_s = cfg.drifter_life_s;
+    let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
+    let opts = ClockOptions {
+        clock: driftfleet_runtime::Clock::Realtime { speed: 200.0 },
+        ..ClockOptions::default()
+    };
+    let started = std::time::Instant::now();
+    let out = run_in_process(truth, &cfg, "test-realtime", &opts, &Topology::Mesh, Box::new(|| 0.0))
+        .await
+        .unwrap();
+    let wall = started.elapsed().as_secs_f64();
+    let r = &out.result;
+    // 30 simulated minutes at 200× take 9 s of wall time, and no less.
+    let end_s = r.updates.last().unwrap().t_s;
+    assert!(wall >= 0.9 * end_s / 200.0, "{wall} s wall for {end_s} s");
+    // Late is late (at 200× a 50 ms GP update is 10 simulated seconds), so not the
+    // lockstep numbers; but the same survey: drifters deployed with all their samples in,
+    // and about as many ASV samples.
+    eprintln!(
+        "realtime: {wall:.1} s wall, {} updates, {} drifters, {:?}; lockstep {} updates, {} drifters",
+        r.updates.len(),
+        r.drifters.len(),
+        r.drifter_comms,
+        memory.updates.len(),
+        memory.drifters.len()
+    );
+    assert!(!r.drifters.is_empty());
+    assert!(r.lost.is_empty(), "{:?}", r.lost);
+    for d in &r.drifter_comms {
+        assert_eq!((d.received, d.unsent), (d.made, 0), "{d:?}");
+    }
+    let asv = |m: &driftfleet_mission::MissionResult| {
+        m.delivered
+            .iter()
+            .filter(|s| matches!(s.source, driftfleet_mission::SampleSource::Asv))
+            .count() as f64
+    };
+    assert!(
+        (asv(r) - asv(&memory)).abs() < 0.25 * asv(&memory),
+        "{} vs {}",
+        asv(r),
+        asv(&memory)
+    );
+    assert!(r.updates.len() >= 3, "{} updates", r.updates.len());
+}
