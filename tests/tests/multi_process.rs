@@ -50,16 +50,17 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    // Kill drifter 0's process as soon as it reports its first fix.
+    // Kill drifter 0's process once drifter 1 is in the water: drifter 0 has been sampling
+    // and sending for a while by then.
     let mut lines = BufReader::new(launch.stdout.take().unwrap()).lines();
     let mut log = Vec::new();
     let killed = loop {
         let Some(Ok(line)) = lines.next() else {
             let _ = launch.kill();
-            panic!("launch ended before drifter 0 went into the water: {log:#?}");
+            panic!("launch ended before drifter 1 went into the water: {log:#?}");
         };
         log.push(line.clone());
-        if line.starts_with("drifter/0: in the water") {
+        if line.starts_with("drifter/1: in the water") {
             let pids: serde_json::Value =
                 serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
             let pid = pids["drifter/0"].as_i64().unwrap() as libc::pid_t;
@@ -100,8 +101,10 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
     assert_eq!(drifters.len(), 3, "{drifters:?}");
     let lost = &drifters[0];
     assert!(lost.lost, "{lost:?}");
+    // What it put on the air counts as made; what of that never arrived, as unsent.
+    assert!(lost.made > 20, "{lost:?}");
     assert_eq!(lost.unsent, lost.made - lost.received, "{lost:?}");
-    // Killed at its first fix: it delivered far less than it did in the whole run.
+    // Killed early in its life: it delivered far less than it did in the whole run.
     assert!(lost.received < whole[0].received / 2, "{lost:?} against {:?}", whole[0]);
     for d in &drifters[1..] {
         assert!(!d.lost, "{d:?}");

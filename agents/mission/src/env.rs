@@ -16,7 +16,7 @@ use driftfleet_plan::value_iteration::travel_time_s;
 
 use crate::agent::{Agent, Outbox};
 use crate::link::{Link, LinkReport, link_seed};
-use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Xy};
+use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{Report, Source, cell, point, xy};
 use crate::{
     DecisionState, DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, PlannerSite,
@@ -55,6 +55,9 @@ pub struct EnvAgent {
     now_s: f64,
     planner_report: Option<Report>,
     drifter_reports: BTreeMap<u32, Report>,
+    /// The newest sample number each drifter has put on the air, delivered or not (the
+    /// medium hears every attempt): what is known of a drifter whose process is lost.
+    announced: BTreeMap<u32, u64>,
     result: Option<Result<MissionResult, MissionError>>,
     assembled: bool,
 }
@@ -84,6 +87,7 @@ impl EnvAgent {
             now_s: 0.0,
             planner_report: None,
             drifter_reports: BTreeMap::new(),
+            announced: BTreeMap::new(),
             result: None,
             assembled: false,
             truth,
@@ -333,8 +337,16 @@ impl EnvAgent {
                 let lost = self.lost.contains(&AgentId::Drifter(n));
                 let (made, overflowed) = match self.drifter_reports.get(&n) {
                     Some(Report::Drifter { made, overflowed, .. }) => (*made, *overflowed),
-                    // Its process is gone: what it announced is all that is known.
-                    _ => (tally.map_or(0, |t| t.newest), 0),
+                    // Its process is gone: what it put on the air is all that is known
+                    // (samples made after its last transmission are known to nobody).
+                    _ => (
+                        self.announced
+                            .get(&n)
+                            .copied()
+                            .unwrap_or(0)
+                            .max(tally.map_or(0, |t| t.newest)),
+                        0,
+                    ),
                 };
                 DrifterComms {
                     drifter: n,
@@ -427,6 +439,10 @@ impl Agent for EnvAgent {
                     return;
                 }
                 let (from, to) = (msg.from, *to);
+                if let Radio::DrifterSamples { drifter, newest, .. } = radio {
+                    let a = self.announced.entry(*drifter).or_default();
+                    *a = (*a).max(*newest);
+                }
                 let distance = self.position(from).distance_m(self.position(to));
                 let seed = self.cfg.seed;
                 let config = self.cfg.comms.link;

@@ -275,8 +275,9 @@ pub async fn run_agent_observed(
 }
 
 /// How long a realtime agent waits, after asking to settle, for what is still on its way
-/// (a few loopback or LAN round trips).
-const REALTIME_QUIET: Duration = Duration::from_millis(20);
+/// (many loopback or LAN round trips, and a busy machine's scheduling delays; at speed 1
+/// a tenth of a simulated second).
+const REALTIME_QUIET: Duration = Duration::from_millis(100);
 
 /// Whether the clock's `Finish` arrives within a grace period.
 async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incoming>, keys: &KeySpace) -> bool {

@@ -73,7 +73,7 @@ async fn the_realtime_clock_runs_the_mission_to_its_end() {
     cfg.proposals.horizon_s = cfg.drifter_life_s;
     let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
     let opts = ClockOptions {
-        clock: driftfleet_runtime::Clock::Realtime { speed: 200.0 },
+        clock: driftfleet_runtime::Clock::Realtime { speed: 100.0 },
         ..ClockOptions::default()
     };
     let started = std::time::Instant::now();
@@ -82,10 +82,10 @@ async fn the_realtime_clock_runs_the_mission_to_its_end() {
         .unwrap();
     let wall = started.elapsed().as_secs_f64();
     let r = &out.result;
-    // 30 simulated minutes at 200× take 9 s of wall time, and no less.
+    // 30 simulated minutes at 100× take 18 s of wall time, and no less.
     let end_s = r.updates.last().unwrap().t_s;
-    assert!(wall >= 0.9 * end_s / 200.0, "{wall} s wall for {end_s} s");
-    // Late is late (at 200× a 50 ms GP update is 10 simulated seconds), so not the
+    assert!(wall >= 0.9 * end_s / 100.0, "{wall} s wall for {end_s} s");
+    // Late is late (at 100× a 50 ms GP update is 5 simulated seconds, and a settle waits 10), so not the
     // lockstep numbers; but the same survey: drifters deployed with all their samples in,
     // and about as many ASV samples.
     eprintln!(
