@@ -271,6 +271,19 @@ pub async fn run_agent_observed(
             break;
         }
     }
+    if realtime.is_some() {
+        // Say so before the token goes: an agent that leaves without it is lost.
+        let done = Done {
+            n: FINISHED,
+            agent: me,
+            deliveries: Vec::new(),
+            next_wake: None,
+            settle: false,
+            error: None,
+        };
+        node.put(&keys.done(&name), encode_postcard(keys.run(), &done)?, Format::Postcard)
+            .await?;
+    }
     Ok(AgentOutcome { host, bad, stats })
 }
 
@@ -278,6 +291,9 @@ pub async fn run_agent_observed(
 /// (many loopback or LAN round trips, and a busy machine's scheduling delays; at speed 1
 /// a tenth of a simulated second).
 const REALTIME_QUIET: Duration = Duration::from_millis(100);
+
+/// The step number of a realtime agent's last report: it has done its part and leaves.
+pub const FINISHED: u64 = u64::MAX;
 
 /// Whether the clock's `Finish` arrives within a grace period.
 async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incoming>, keys: &KeySpace) -> bool {
@@ -498,8 +514,21 @@ pub async fn run_clock(
         // before is reported to the environment, which tells the two apart by whether it
         // had reported.
         let mut clock_seq = 0u64;
+        let mut finished: BTreeSet<AgentId> = BTreeSet::new();
         while !up.is_empty() {
-            let Some(p) = presence.recv().await else { break };
+            let p = tokio::select! {
+                p = presence.recv() => p,
+                m = dones.recv() => {
+                    if let Some(m) = m
+                        && let Ok(d) = decode::<Done>(keys.run(), m.format, &m.payload)
+                        && d.n == FINISHED
+                    {
+                        finished.insert(d.agent);
+                    }
+                    continue;
+                }
+            };
+            let Some(p) = p else { break };
             let Some(a) = keys
                 .entity_of(&p.key, "alive")
                 .and_then(AgentId::parse)
@@ -512,6 +541,28 @@ pub async fn run_clock(
                 continue;
             }
             up.remove(&a);
+            // Its last report and its token travel by different channels: give the report
+            // a moment to arrive.
+            let mut left_finished = finished.contains(&a);
+            let grace = tokio::time::sleep(Duration::from_secs(2));
+            tokio::pin!(grace);
+            while !left_finished {
+                tokio::select! {
+                    m = dones.recv() => {
+                        let Some(m) = m else { break };
+                        if let Ok(d) = decode::<Done>(keys.run(), m.format, &m.payload)
+                            && d.n == FINISHED
+                        {
+                            finished.insert(d.agent);
+                            left_finished = d.agent == a;
+                        }
+                    }
+                    _ = &mut grace => break,
+                }
+            }
+            if left_finished {
+                continue;
+            }
             if a == AgentId::Env {
                 // Whether it had finished is for its own process to say (only it holds
                 // the results); nobody is left to end the run for the others.
