@@ -194,3 +194,44 @@ fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
         }
     }
 }
+
+#[test]
+fn a_scenario_file_gives_identical_results_from_mission_run_and_launch() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("short.toml");
+    std::fs::write(
+        &scenario,
+        "field = \"norkyst:5\"\nseed = 3\n[fleet]\nasv_time = \"25min\"\ndrifters = 2\ndrifter_life = \"15min\"\n\
+         [comms]\nlinks = \"latency=0.5,jitter=1,loss=0.1\"\n[outputs]\ndir = \"unused\"\n",
+    )
+    .unwrap();
+    let mut results = Vec::new();
+    for (name, head) in [
+        ("mission", &["mission"][..]),
+        ("run", &["run"][..]),
+        ("launch", &["launch", "--processes"][..]),
+    ] {
+        let out = dir.path().join(name);
+        let output = Command::new(driftfleet_exe())
+            .args(head)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            output.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["field"], "norkyst:5", "{name}");
+        assert_eq!(summary["seed"], 3, "{name}");
+        results.push(outputs(&out));
+    }
+    assert!(results[0][0].lines().count() > 3, "{}", results[0][0]);
+    assert!(results[1] == results[0], "run differs from mission");
+    assert!(results[2] == results[0], "launch differs from mission");
+}

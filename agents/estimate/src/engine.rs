@@ -75,6 +75,36 @@ pub struct GpConfig {
 }
 
 impl GpConfig {
+    /// Every setting in range, named otherwise (`Gp::new` checks it; a mission checks it
+    /// before it starts).
+    pub fn validate(&self) -> Result<(), GpError> {
+        let cfg = self;
+        let positive = |name, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(GpError::Config {
+                    name,
+                    value,
+                    expected: "a positive finite number",
+                })
+            }
+        };
+        positive("kernel.variance", cfg.kernel.variance)?;
+        positive("kernel.length_scale_m", cfg.kernel.length_scale_m)?;
+        if let Mode::Tiled { tile_l, halo_l } = cfg.mode {
+            positive("tile_l", tile_l)?;
+            if !(halo_l.is_finite() && halo_l >= 0.0) {
+                return Err(GpError::Config {
+                    name: "halo_l",
+                    value: halo_l,
+                    expected: "a finite number of length scales ≥ 0",
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The project's defaults (`docs/assimilation.md`): σ² = 0.025 (m/s)², l = 4 cells, the
     /// sample-mean prior, exact mode. σ² is the embedded fields' component variance about
     /// their mean (median 0.0225, range 0.011–0.050 (m/s)², `driftfleet field stats`).

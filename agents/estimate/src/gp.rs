@@ -47,29 +47,7 @@ pub struct Gp {
 
 impl Gp {
     pub fn new(grid: Grid, water: Vec<bool>, cfg: GpConfig) -> Result<Self, GpError> {
-        let positive = |name, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(GpError::Config {
-                    name,
-                    value,
-                    expected: "a positive finite number",
-                })
-            }
-        };
-        positive("kernel.variance", cfg.kernel.variance)?;
-        positive("kernel.length_scale_m", cfg.kernel.length_scale_m)?;
-        if let Mode::Tiled { tile_l, halo_l } = cfg.mode {
-            positive("tile_l", tile_l)?;
-            if !(halo_l.is_finite() && halo_l >= 0.0) {
-                return Err(GpError::Config {
-                    name: "halo_l",
-                    value: halo_l,
-                    expected: "a finite number of length scales ≥ 0",
-                });
-            }
-        }
+        cfg.validate()?;
         if water.len() != grid.len() {
             return Err(GpError::Mask {
                 got: water.len(),

@@ -497,6 +497,7 @@ impl MissionConfig {
     /// Checks every setting against its range, the grid and the mission time, naming the
     /// setting (its field name here; the CLI reports its flag) and what was expected.
     pub fn validate(&self, grid: &driftfleet_ocean::Grid) -> Result<(), MissionError> {
+        self.gp.validate()?;
         let finite_in = |name: &'static str, x: f64, lo: f64, hi: f64, what: &str| {
             if x.is_finite() && x >= lo && x <= hi {
                 Ok(())

@@ -69,3 +69,45 @@ pub fn by_flag<E: std::error::Error + Send + Sync + 'static>(e: E) -> anyhow::Er
         None => e.into(),
     }
 }
+
+/// The scenario key of a setting the library names.
+fn scenario_key(setting: &str) -> Option<&'static str> {
+    Some(match setting {
+        "f_n" => "strategy.f_n",
+        "b_n" => "strategy.b_n",
+        "vi.gamma" => "strategy.gamma",
+        "drifters" => "fleet.drifters",
+        "asv_time_s" => "fleet.asv_time",
+        "drifter_life_s" => "fleet.drifter_life",
+        "diffusivity_m2ps" => "fleet.diffusivity_m2ps",
+        "asv_noise_mps" => "fleet.asv_noise_mps",
+        "gps_noise_m" => "fleet.gps_noise_m",
+        "noise.floor_mps" => "estimate.noise_floor_mps",
+        "noise.asv_sd_mps" => "estimate.assumed_asv_noise_mps",
+        "noise.diffusivity_m2ps" => "estimate.assumed_diffusivity_m2ps",
+        "noise.gps_sd_m" => "estimate.assumed_gps_noise_m",
+        "sample_window_s" => "estimate.sample_window",
+        "tile_l" => "estimate.tile_l",
+        "halo_l" => "estimate.halo_l",
+        "kernel.variance" => "estimate.kernel_variance",
+        "kernel.length_scale_m" => "estimate.length_scale_cells",
+        _ => return None,
+    })
+}
+
+/// `e` reported by the scenario file's line and key when the file set the setting, else
+/// by its flag ([`by_flag`]).
+pub fn by_key_or_flag<E: std::error::Error + Send + Sync + 'static>(
+    e: E,
+    scenario: &driftfleet_scenario::Scenario,
+) -> anyhow::Error {
+    if let Some((name, value, expected)) = setting_of(&e)
+        && let Some(key) = scenario_key(name)
+    {
+        let origin = scenario.origin(key);
+        if !origin.is_empty() {
+            return anyhow::anyhow!("{origin}`{key}` ({name} = {value}): expected {expected}");
+        }
+    }
+    by_flag(e)
+}

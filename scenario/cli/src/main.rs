@@ -13,6 +13,7 @@ mod flags;
 mod mission;
 mod net;
 mod results;
+mod scenario;
 mod settings;
 
 /// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a
@@ -48,6 +49,9 @@ enum Command {
     Agent(net::AgentArgs),
     /// Run a mission as a router plus one process per agent, supervised.
     Launch(net::LaunchArgs),
+    /// Show the resolved scenario or check a scenario file.
+    #[command(subcommand)]
+    Scenario(scenario::ScenarioCommand),
 }
 
 /// Make sure the directory that will hold `path` exists.
@@ -90,6 +94,7 @@ fn main() -> ExitCode {
         Command::Router(a) => net::router(a),
         Command::Agent(a) => net::agent(a),
         Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
+        Command::Scenario(c) => scenario::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -11,38 +11,34 @@ use driftfleet_ocean::FlowField;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::flags::by_flag;
-use crate::settings::{STRATEGIES, SettingsArgs, strategy};
+use crate::settings::{STRATEGIES, SettingsArgs, mission_config};
 use crate::{ensure_parent, load_field};
 
 #[derive(Args)]
 pub struct MissionArgs {
     #[command(flatten)]
     settings: SettingsArgs,
-    /// lawnmower | adaptive | adaptive-drifters | random-drifters | drifters-at-start | all
-    #[arg(long, default_value = "adaptive-drifters")]
-    strategy: String,
-    /// Output directory for metrics.csv, summary.json and figures.
-    #[arg(long, default_value = "runs/mission")]
-    out: PathBuf,
+    /// Output directory for metrics.csv, summary.json and figures [outputs.dir].
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 pub fn run(a: MissionArgs) -> anyhow::Result<()> {
-    let s = &a.settings;
-    let truth = Arc::new(load_field(&s.field)?);
-    let names: Vec<&str> = if a.strategy == "all" {
-        STRATEGIES.to_vec()
+    let scenario = a.settings.scenario()?;
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(&scenario.outputs.dir));
+    let truth = Arc::new(load_field(&scenario.field)?);
+    let names: Vec<String> = if a.settings.strategy.as_deref() == Some("all") {
+        STRATEGIES.iter().map(|s| s.to_string()).collect()
     } else {
-        vec![a.strategy.as_str()]
+        vec![scenario.strategy.name.clone()]
     };
     let mut series = Vec::new();
     for name in &names {
-        let cfg = s.config(&truth, strategy(name)?)?;
-        let dir = if names.len() > 1 {
-            a.out.join(name)
-        } else {
-            a.out.clone()
-        };
-        let result = run_one(&truth, &cfg, &dir, s)?;
+        let mut one = scenario.clone();
+        one.strategy.name = name.clone();
+        let cfg = mission_config(&one, &truth)?;
+        let dir = if names.len() > 1 { out.join(name) } else { out.clone() };
+        let result = run_one(&truth, &cfg, &dir, &scenario.field)?;
         series.push((
             name.to_string(),
             result
@@ -52,13 +48,13 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
                 .collect::<Vec<_>>(),
         ));
     }
-    let rmse = a.out.join("rmse.png");
+    let rmse = out.join("rmse.png");
     ensure_parent(&rmse)?;
     driftfleet_figures::rmse_png(
         &rmse,
         &format!(
             "{} — RMSE against time (F_n = {}, B_n = {}, seed {})",
-            s.field, s.f_n, s.b_n, s.seed
+            scenario.field, scenario.strategy.f_n, scenario.strategy.b_n, scenario.seed
         ),
         &series,
     )?;
@@ -76,7 +72,7 @@ pub fn progress_bar(cfg: &MissionConfig) -> ProgressBar {
     pb
 }
 
-fn run_one(truth: &Arc<FlowField>, cfg: &MissionConfig, dir: &Path, s: &SettingsArgs) -> anyhow::Result<MissionResult> {
+fn run_one(truth: &Arc<FlowField>, cfg: &MissionConfig, dir: &Path, field: &str) -> anyhow::Result<MissionResult> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let pb = progress_bar(cfg);
     let clock = Instant::now();
@@ -85,7 +81,7 @@ fn run_one(truth: &Arc<FlowField>, cfg: &MissionConfig, dir: &Path, s: &Settings
     let result = run_mission_with(truth.clone(), cfg, stopwatch, &mut progress).map_err(by_flag)?;
     let wall = clock.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let line = crate::results::write_results(dir, truth, cfg, &s.field, &result, wall, "in-memory")?;
+    let line = crate::results::write_results(dir, truth, cfg, field, &result, wall, "in-memory")?;
     println!("{line}");
     Ok(result)
 }

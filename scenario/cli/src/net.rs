@@ -17,54 +17,78 @@ use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, Topology, d
 use crate::flags::by_flag;
 use crate::load_field;
 use crate::mission::progress_bar;
-use crate::settings::{SettingsArgs, strategy};
+use crate::settings::{SettingsArgs, mission_config};
 
 /// What every mission-over-Zenoh command shares.
 #[derive(Args)]
 pub struct NetArgs {
     #[command(flatten)]
     settings: SettingsArgs,
-    /// lawnmower | adaptive | adaptive-drifters | random-drifters | drifters-at-start
-    #[arg(long, default_value = "adaptive-drifters")]
-    strategy: String,
     /// lockstep (as fast as possible, results identical to `mission`) or realtime (wall
-    /// clock × --speed, no barrier).
-    #[arg(long, default_value = "lockstep")]
-    clock: String,
-    /// Realtime: simulated seconds per wall second.
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    /// clock × --speed, no barrier) [clock.mode; lockstep].
+    #[arg(long)]
+    clock: Option<String>,
+    /// Realtime: simulated seconds per wall second [clock.speed; 1].
+    #[arg(long)]
+    speed: Option<f64>,
     /// The run's name, its key prefix (driftfleet/v1/NAME/…): runs with different names
-    /// share a router without seeing each other.
-    #[arg(long, default_value = "default")]
-    run: String,
+    /// share a router without seeing each other [clock.run; default].
+    #[arg(long)]
+    run: Option<String>,
+}
+
+/// A mission over Zenoh, resolved: the scenario, the truth, the mission, the clock.
+struct Net {
+    scenario: driftfleet_scenario::Scenario,
+    truth: Arc<driftfleet_ocean::FlowField>,
+    cfg: MissionConfig,
+    clock: Clock,
+    keys: KeySpace,
+}
+
+impl Net {
+    fn driver(&self, how: &str) -> String {
+        match self.clock {
+            Clock::Realtime { speed } => format!("zenoh, {how}, realtime ×{speed}"),
+            Clock::Lockstep => format!("zenoh, {how}, lockstep"),
+        }
+    }
+
+    fn out(&self, flag: &Option<PathBuf>) -> PathBuf {
+        flag.clone()
+            .unwrap_or_else(|| PathBuf::from(&self.scenario.outputs.dir))
+    }
 }
 
 impl NetArgs {
-    fn clock(&self) -> anyhow::Result<Clock> {
-        match self.clock.as_str() {
-            "lockstep" => Ok(Clock::Lockstep),
-            "realtime" if self.speed.is_finite() && self.speed > 0.0 && self.speed <= 1e6 => {
-                Ok(Clock::Realtime { speed: self.speed })
-            }
-            "realtime" => bail!("--speed {}: expected a factor above 0 and at most 1e6", self.speed),
-            other => bail!("--clock {other:?}: expected lockstep or realtime"),
+    fn resolve(&self) -> anyhow::Result<Net> {
+        let mut scenario = self.settings.scenario()?;
+        if let Some(c) = &self.clock {
+            scenario.clock.mode = c.clone();
         }
-    }
-
-    fn mission(&self) -> anyhow::Result<(Arc<driftfleet_ocean::FlowField>, MissionConfig)> {
-        let truth = Arc::new(load_field(&self.settings.field)?);
-        let cfg = self.settings.config(&truth, strategy(&self.strategy)?)?;
-        cfg.validate(truth.grid()).map_err(by_flag)?;
-        KeySpace::new(&self.run).context("--run")?;
-        Ok((truth, cfg))
-    }
-
-    fn driver(&self, how: &str) -> String {
-        match self.clock() {
-            Ok(Clock::Realtime { speed }) => format!("zenoh, {how}, realtime ×{speed}"),
-            _ => format!("zenoh, {how}, lockstep"),
+        if let Some(x) = self.speed {
+            scenario.clock.speed = x;
         }
+        if let Some(r) = &self.run {
+            scenario.clock.run = r.clone();
+        }
+        scenario.check().map_err(crate::settings::by_flag_if_set)?;
+        let clock = match scenario.clock.mode.as_str() {
+            "realtime" => Clock::Realtime {
+                speed: scenario.clock.speed,
+            },
+            _ => Clock::Lockstep,
+        };
+        let keys = KeySpace::new(&scenario.clock.run).context("the run's name (--run, clock.run)")?;
+        let truth = Arc::new(load_field(&scenario.field)?);
+        let cfg = mission_config(&scenario, &truth)?;
+        Ok(Net {
+            scenario,
+            truth,
+            cfg,
+            clock,
+            keys,
+        })
     }
 }
 
@@ -72,9 +96,9 @@ impl NetArgs {
 pub struct RunArgs {
     #[command(flatten)]
     net: NetArgs,
-    /// Output directory for what `mission` writes plus links.csv and bus.json.
-    #[arg(long, default_value = "runs/default")]
-    out: PathBuf,
+    /// Output directory for what `mission` writes plus links.csv and bus.json [outputs.dir].
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Run a router in this process listening here, so that peers outside it can join
     /// (default: the agents' sessions form a private mesh, one hop a message).
     #[arg(long)]
@@ -90,12 +114,12 @@ fn tokio_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 
 /// `driftfleet run`: every agent in this process, each on its own Zenoh session.
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
-    let (truth, cfg) = a.net.mission()?;
-    let clock = a.net.clock()?;
-    let pb = progress_bar(&cfg);
+    let net = a.net.resolve()?;
+    let out_dir = net.out(&a.out);
+    let pb = progress_bar(&net.cfg);
     let bar = pb.clone();
     let opts = ClockOptions {
-        clock,
+        clock: net.clock,
         progress: Some(Arc::new(move |t: f64| {
             bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
         })),
@@ -105,9 +129,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || started.elapsed().as_secs_f64());
     let out = tokio_runtime()?
         .block_on(driftfleet_runtime::run_in_process(
-            truth.clone(),
-            &cfg,
-            &a.net.run,
+            net.truth.clone(),
+            &net.cfg,
+            net.keys.run(),
             &opts,
             &a.listen.clone().map_or(Topology::Mesh, Topology::Router),
             stopwatch,
@@ -115,9 +139,17 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         .map_err(by_flag)?;
     let wall = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
-    let driver = a.net.driver("one process");
-    let line = crate::results::write_results(&a.out, &truth, &cfg, &a.net.settings.field, &out.result, wall, &driver)?;
-    write_bus(&a.out.join("bus.json"), &out.stats, &out.bad, wall, Some(out.steps))?;
+    let driver = net.driver("one process");
+    let line = crate::results::write_results(
+        &out_dir,
+        &net.truth,
+        &net.cfg,
+        &net.scenario.field,
+        &out.result,
+        wall,
+        &driver,
+    )?;
+    write_bus(&out_dir.join("bus.json"), &out.stats, &out.bad, wall, Some(out.steps))?;
     println!("{line}");
     Ok(())
 }
@@ -212,8 +244,8 @@ pub struct AgentArgs {
 
 /// `driftfleet agent`: one agent, or the clock, in this process.
 pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
-    let (truth, cfg) = a.net.mission()?;
-    let clock = a.net.clock()?;
+    let net = a.net.resolve()?;
+    let (truth, cfg, clock, keys) = (net.truth.clone(), net.cfg.clone(), net.clock, net.keys.clone());
     let id = match (a.role.as_str(), a.id) {
         ("environment" | "env", None) => Some(AgentId::Env),
         ("planner", None) => Some(AgentId::Planner),
@@ -226,7 +258,6 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
         }
         (other, _) => bail!("agent {other:?}: expected environment, planner, asv, drifter or clock"),
     };
-    let keys = KeySpace::new(&a.net.run)?;
     let digest = digest(&cfg, &truth);
     let started = Instant::now();
     let rt = tokio_runtime()?;
@@ -299,13 +330,13 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     let result = sim::take_result(out.host.agent_mut())
                         .context("the environment ended without results")?
                         .map_err(by_flag)?;
-                    let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs/default"));
-                    let driver = a.net.driver("one process per agent");
+                    let dir = net.out(&a.out);
+                    let driver = net.driver("one process per agent");
                     let line = crate::results::write_results(
                         &dir,
                         &truth,
                         &cfg,
-                        &a.net.settings.field,
+                        &net.scenario.field,
                         &result,
                         started.elapsed().as_secs_f64(),
                         &driver,
@@ -327,9 +358,10 @@ pub struct LaunchArgs {
     processes: bool,
     #[command(flatten)]
     net: NetArgs,
-    /// Where the environment writes the results and every process its bus report.
-    #[arg(long, default_value = "runs/default")]
-    out: PathBuf,
+    /// Where the environment writes the results and every process its bus report
+    /// [outputs.dir].
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 /// A child process, killed when dropped.
@@ -355,11 +387,13 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     if !a.processes {
         bail!("launch: expected --processes (one process per agent); `driftfleet run` runs them all in one process");
     }
-    let (truth, cfg) = a.net.mission()?;
+    let net = a.net.resolve()?;
+    let out_dir = net.out(&a.out);
+    let (truth, cfg) = (net.truth.clone(), net.cfg.clone());
     let exe = std::env::current_exe().context("finding the driftfleet executable")?;
     let port = driftfleet_runtime::free_port().context("finding a free port")?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     // The settings pass through as given: every agent parses the same flags.
     let passthrough = passthrough_args(raw_args);
     let spawn = |role: &str, args: &[String]| -> anyhow::Result<Child> {
@@ -376,7 +410,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let mut router = spawn("router", &["router".into(), "--listen".into(), endpoint.clone()])?;
     wait_for_port(port, Duration::from_secs(20))
         .with_context(|| format!("the router on {endpoint} did not come up"))?;
-    let out = a.out.display().to_string();
+    let out = out_dir.display().to_string();
     let mut roles: Vec<(String, Vec<String>)> = vec![("clock".into(), vec!["clock".into()])];
     let ids: Vec<AgentId> = sim::build_agents(truth, &cfg, Box::new(|| 0.0))
         .map_err(by_flag)?
@@ -403,7 +437,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             .chain(children.iter().map(|c| (c.role.clone(), c.child.id().into())))
             .collect();
     std::fs::write(
-        a.out.join("processes.json"),
+        out_dir.join("processes.json"),
         serde_json::to_string_pretty(&pids)? + "\n",
     )?;
     println!(

@@ -1,168 +1,241 @@
 //! The settings every command that runs a mission shares (`mission`, `run`, `agent`,
-//! `launch`): the flags, and the one place they become a [`MissionConfig`], so that every
-//! process of a run builds the same one from the same flags.
+//! `launch`): a scenario file (`--scenario`, else the paper's default) and the flags that
+//! override its keys one by one. `driftfleet_scenario::Scenario::mission_config` is the one
+//! place they become a [`MissionConfig`], so every process of a run builds the same one.
+
+use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use driftfleet_estimate::{Mode, NoiseModel, PriorMean, SquaredExponential};
-use driftfleet_mission::{LinkConfig, MissionConfig, Planner, PlannerSite, Strategy};
+use driftfleet_mission::MissionConfig;
 use driftfleet_ocean::FlowField;
+use driftfleet_scenario::Scenario;
 
-pub const STRATEGIES: [&str; 5] = [
-    "lawnmower",
-    "adaptive",
-    "adaptive-drifters",
-    "random-drifters",
-    "drifters-at-start",
-];
+pub use driftfleet_scenario::STRATEGIES;
 
-#[derive(Args)]
+/// Flags left out keep the scenario's value (`driftfleet scenario show` prints them all).
+#[derive(Args, Clone, Default)]
 pub struct SettingsArgs {
-    /// The ground-truth field: a spec (see `field list`) or a field CSV.
-    #[arg(long, default_value = "norkyst:0")]
-    pub field: String,
-    /// How paths look ahead between assimilations: variance-drop (lower R over the kernel's
-    /// disc by the GP's variance drop from each planned sample) or paper (negate R at each
-    /// cell entered).
-    #[arg(long, default_value = "variance-drop")]
-    planner: String,
-    /// Value-iteration discount per straight move (γ; default: 0.99 for the variance-drop
-    /// planner, the paper's 0.95 for the paper's).
+    /// A scenario file (TOML; `driftfleet scenario show` prints every key and its default).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// The ground-truth field: a spec (see `field list`) or a field CSV [scenario: field].
+    #[arg(long)]
+    pub field: Option<String>,
+    /// variance-drop (lower R over the kernel's disc by the GP's variance drop from each
+    /// planned sample) or paper (negate R at each cell entered) [strategy.planner].
+    #[arg(long)]
+    planner: Option<String>,
+    /// Value-iteration discount per straight move (γ; default 0.99 for variance-drop, the
+    /// paper's 0.95 for paper) [strategy.gamma].
     #[arg(long)]
     gamma: Option<f64>,
-    /// ASV cells between assimilation updates (F_n).
-    #[arg(long = "fn", default_value_t = 15)]
-    pub f_n: usize,
-    /// Decision-path length in steps (B_n).
-    #[arg(long = "bn", default_value_t = 90)]
-    pub b_n: usize,
-    /// Drifters carried (N_d).
-    #[arg(long, default_value_t = 5)]
-    drifters: usize,
-    /// ASV mission time, e.g. 2h, 30min.
-    #[arg(long, default_value = "2h")]
-    asv_time: String,
-    /// Drifter life, e.g. 4h.
-    #[arg(long, default_value = "4h")]
-    drifter_life: String,
-    /// Horizontal diffusivity of the true drifters (m²/s).
-    #[arg(long, default_value_t = 0.01)]
-    diffusivity: f64,
-    /// Noise of the true ASV current sensor (m/s, sd per component).
-    #[arg(long, default_value_t = 0.0)]
-    asv_noise: f64,
-    /// Noise of the true drifters' GPS fixes (m, sd per axis).
-    #[arg(long, default_value_t = 0.0)]
-    gps_noise: f64,
-    /// The diffusivity the planner assumes for drifter samples' noise (m²/s; default: the
-    /// true --diffusivity).
+    /// ASV cells between assimilation updates (F_n) [strategy.f_n; 15].
+    #[arg(long = "fn")]
+    f_n: Option<usize>,
+    /// Decision-path length in steps (B_n) [strategy.b_n; 90].
+    #[arg(long = "bn")]
+    b_n: Option<usize>,
+    /// Drifters carried (N_d) [fleet.drifters; 5].
+    #[arg(long)]
+    drifters: Option<usize>,
+    /// ASV mission time, e.g. 2h, 30min [fleet.asv_time; 2h].
+    #[arg(long)]
+    asv_time: Option<String>,
+    /// Drifter life, e.g. 4h [fleet.drifter_life; 4h].
+    #[arg(long)]
+    drifter_life: Option<String>,
+    /// Horizontal diffusivity of the true drifters (m²/s) [fleet.diffusivity_m2ps; 0.01].
+    #[arg(long)]
+    diffusivity: Option<f64>,
+    /// Noise of the true ASV current sensor (m/s, sd per component) [fleet.asv_noise_mps; 0].
+    #[arg(long)]
+    asv_noise: Option<f64>,
+    /// Noise of the true drifters' GPS fixes (m, sd per axis) [fleet.gps_noise_m; 0].
+    #[arg(long)]
+    gps_noise: Option<f64>,
+    /// The diffusivity the planner assumes (m²/s; default: the true one)
+    /// [estimate.assumed_diffusivity_m2ps].
     #[arg(long)]
     assumed_diffusivity: Option<f64>,
-    /// The GPS noise the planner assumes (m; default: the true --gps-noise).
+    /// The GPS noise the planner assumes (m; default: the true one) [estimate.assumed_gps_noise_m].
     #[arg(long)]
     assumed_gps_noise: Option<f64>,
-    /// The ASV sensor noise the planner assumes (m/s; default: the true --asv-noise).
+    /// The ASV sensor noise the planner assumes (m/s; default: the true one)
+    /// [estimate.assumed_asv_noise_mps].
     #[arg(long)]
     assumed_asv_noise: Option<f64>,
-    /// σ_floor, added to every sample's noise (m/s).
-    #[arg(long, default_value_t = 0.01)]
-    noise_floor: f64,
-    /// Drifter flow samples from fixes at least this far apart, e.g. 5s, 30s (default:
-    /// one fix period, 5 s).
-    #[arg(long, default_value = "5s")]
-    sample_window: String,
-    /// GP kernel variance σ² ((m/s)²).
-    #[arg(long, default_value_t = driftfleet_estimate::SquaredExponential::DEFAULT_VARIANCE)]
-    kernel_variance: f64,
-    /// GP kernel length scale l in cells.
-    #[arg(long, default_value_t = 4.0)]
-    length_scale_cells: f64,
-    /// GP prior mean: sample-mean (default) or zero.
-    #[arg(long, default_value = "sample-mean")]
-    prior_mean: String,
-    /// Tiled GP: tile side in kernel length scales (default 5).
-    #[arg(long, default_value_t = 5.0)]
-    tile_l: f64,
-    /// Tiled GP: halo around each tile in kernel length scales (default 6; the error of
-    /// smaller halos is in docs/assimilation.md).
-    #[arg(long, default_value_t = 6.0)]
-    halo_l: f64,
-    /// Exact GP (one factor over every sample) instead of the tiled default.
+    /// σ_floor, added to every sample's noise (m/s) [estimate.noise_floor_mps; 0.01].
+    #[arg(long)]
+    noise_floor: Option<f64>,
+    /// Drifter flow samples from fixes at least this far apart, e.g. 5s, 30s
+    /// [estimate.sample_window; 5s].
+    #[arg(long)]
+    sample_window: Option<String>,
+    /// GP kernel variance σ² ((m/s)²) [estimate.kernel_variance; 0.025].
+    #[arg(long)]
+    kernel_variance: Option<f64>,
+    /// GP kernel length scale l in cells [estimate.length_scale_cells; 4].
+    #[arg(long)]
+    length_scale_cells: Option<f64>,
+    /// GP prior mean: sample-mean or zero [estimate.prior_mean; sample-mean].
+    #[arg(long)]
+    prior_mean: Option<String>,
+    /// Tiled GP: tile side in kernel length scales [estimate.tile_l; 5].
+    #[arg(long)]
+    tile_l: Option<f64>,
+    /// Tiled GP: halo around each tile in kernel length scales (the error of smaller halos
+    /// is in docs/assimilation.md) [estimate.halo_l; 6].
+    #[arg(long)]
+    halo_l: Option<f64>,
+    /// Exact GP (one factor over every sample) instead of the tiled default [estimate.mode].
     #[arg(long)]
     exact: bool,
-    /// The scenario's seed: every random choice derives from it.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Radio links: ideal, lossy (0.5 s latency, 1.5 s jitter, 20 % bursty loss, 400 m
-    /// range), or key=value pairs such as latency=0.5,jitter=1,loss=0.1,burst=0.05/0.2/0/1,range=400/150.
-    #[arg(long, default_value = "ideal")]
-    pub links: String,
-    /// Run the planner at a shore station at X,Y (m) instead of on the ASV.
-    #[arg(long, value_name = "X,Y")]
-    pub shore: Option<String>,
-    /// Drifters send each sample once and do not re-send what was lost.
+    /// The scenario's seed: every random choice derives from it [seed; 1].
     #[arg(long)]
-    pub no_store_and_forward: bool,
+    pub seed: Option<u64>,
+    /// Radio links: ideal, lossy (0.5 s latency, 1.5 s jitter, 20 % bursty loss, 400 m
+    /// range), or key=value pairs such as
+    /// latency=0.5,jitter=1,loss=0.1,burst=0.05/0.2/0/1,range=400/150 [comms.links; ideal].
+    #[arg(long)]
+    links: Option<String>,
+    /// Run the planner at a shore station at X,Y (m) instead of on the ASV [comms.shore].
+    #[arg(long, value_name = "X,Y")]
+    shore: Option<String>,
+    /// Drifters send each sample once and do not re-send what was lost
+    /// [comms.store_and_forward = false].
+    #[arg(long)]
+    no_store_and_forward: bool,
+    /// lawnmower | adaptive | adaptive-drifters | random-drifters | drifters-at-start
+    /// (`mission` also takes all) [strategy.name; adaptive-drifters].
+    #[arg(long)]
+    pub strategy: Option<String>,
 }
 
-pub fn duration(name: &str, text: &str) -> anyhow::Result<f64> {
-    Ok(humantime::parse_duration(text)
-        .with_context(|| format!("--{name} {text:?}: expected a duration such as 2h or 30min"))?
-        .as_secs_f64())
-}
-
-pub fn strategy(name: &str) -> anyhow::Result<Strategy> {
-    Strategy::parse(name).with_context(|| format!("--strategy {name:?}: expected one of {}", STRATEGIES.join(", ")))
+fn set<T: Clone>(slot: &mut T, flag: &Option<T>) {
+    if let Some(v) = flag {
+        *slot = v.clone();
+    }
 }
 
 impl SettingsArgs {
-    /// The mission these flags describe on `truth`.
-    pub fn config(&self, truth: &FlowField, strategy: Strategy) -> anyhow::Result<MissionConfig> {
-        let mut cfg = MissionConfig::paper(strategy, truth.grid().cell_size_m);
-        cfg.planner = Planner::parse(&self.planner)
-            .with_context(|| format!("--planner {:?}: expected variance-drop or paper", self.planner))?;
-        cfg.vi.gamma = self.gamma.unwrap_or(cfg.planner.default_gamma());
-        cfg.f_n = self.f_n;
-        cfg.b_n = self.b_n;
-        cfg.drifters = self.drifters;
-        cfg.asv_time_s = duration("asv-time", &self.asv_time)?;
-        cfg.drifter_life_s = duration("drifter-life", &self.drifter_life)?;
-        cfg.proposals.horizon_s = cfg.drifter_life_s;
-        cfg.physics.diffusivity_m2ps = self.diffusivity;
-        cfg.asv_noise_mps = self.asv_noise;
-        cfg.gps_noise_m = self.gps_noise;
-        cfg.noise = NoiseModel {
-            floor_mps: self.noise_floor,
-            asv_sd_mps: self.assumed_asv_noise.unwrap_or(self.asv_noise),
-            diffusivity_m2ps: self.assumed_diffusivity.unwrap_or(self.diffusivity),
-            gps_sd_m: self.assumed_gps_noise.unwrap_or(self.gps_noise),
-        };
-        cfg.sample_window_s = duration("sample-window", &self.sample_window)?;
-        cfg.seed = self.seed;
-        cfg.gp.kernel = SquaredExponential {
-            variance: self.kernel_variance,
-            length_scale_m: self.length_scale_cells * truth.grid().cell_size_m,
-        };
-        cfg.gp.mode = if self.exact {
-            Mode::Exact
-        } else {
-            Mode::Tiled {
-                tile_l: self.tile_l,
-                halo_l: self.halo_l,
+    /// Only a scenario file, no flags.
+    pub fn file(path: PathBuf) -> Self {
+        Self {
+            scenario: Some(path),
+            ..Self::default()
+        }
+    }
+
+    /// The scenario: the file (or the default), every given flag applied, checked.
+    pub fn scenario(&self) -> anyhow::Result<Scenario> {
+        let mut s = match &self.scenario {
+            Some(path) => {
+                let text =
+                    std::fs::read_to_string(path).with_context(|| format!("reading scenario {}", path.display()))?;
+                Scenario::parse(&path.display().to_string(), &text)?
             }
+            None => Scenario::default(),
         };
-        cfg.gp.prior_mean = PriorMean::parse(&self.prior_mean)
-            .with_context(|| format!("--prior-mean {:?}: expected sample-mean or zero", self.prior_mean))?;
-        cfg.comms.link =
-            LinkConfig::parse(&self.links).map_err(|e| anyhow::anyhow!("--links {:?}: {e}", self.links))?;
+        set(&mut s.field, &self.field);
+        set(&mut s.strategy.planner, &self.planner);
+        if self.gamma.is_some() {
+            s.strategy.gamma = self.gamma;
+        }
+        set(&mut s.strategy.f_n, &self.f_n);
+        set(&mut s.strategy.b_n, &self.b_n);
+        if let Some(name) = self.strategy.as_ref().filter(|n| *n != "all") {
+            s.strategy.name = name.clone();
+        }
+        set(&mut s.fleet.drifters, &self.drifters);
+        set(&mut s.fleet.asv_time, &self.asv_time);
+        set(&mut s.fleet.drifter_life, &self.drifter_life);
+        set(&mut s.fleet.diffusivity_m2ps, &self.diffusivity);
+        set(&mut s.fleet.asv_noise_mps, &self.asv_noise);
+        set(&mut s.fleet.gps_noise_m, &self.gps_noise);
+        for (slot, flag) in [
+            (&mut s.estimate.assumed_diffusivity_m2ps, self.assumed_diffusivity),
+            (&mut s.estimate.assumed_gps_noise_m, self.assumed_gps_noise),
+            (&mut s.estimate.assumed_asv_noise_mps, self.assumed_asv_noise),
+        ] {
+            if flag.is_some() {
+                *slot = flag;
+            }
+        }
+        set(&mut s.estimate.noise_floor_mps, &self.noise_floor);
+        set(&mut s.estimate.sample_window, &self.sample_window);
+        set(&mut s.estimate.kernel_variance, &self.kernel_variance);
+        set(&mut s.estimate.length_scale_cells, &self.length_scale_cells);
+        set(&mut s.estimate.prior_mean, &self.prior_mean);
+        set(&mut s.estimate.tile_l, &self.tile_l);
+        set(&mut s.estimate.halo_l, &self.halo_l);
+        if self.exact {
+            s.estimate.mode = "exact".into();
+        }
+        set(&mut s.seed, &self.seed);
+        set(&mut s.comms.links, &self.links);
         if let Some(shore) = &self.shore {
             let xy: Vec<f64> = shore.split(',').filter_map(|x| x.trim().parse().ok()).collect();
             let [x_m, y_m] = xy[..] else {
                 anyhow::bail!("--shore {shore:?}: expected X,Y in metres, e.g. 400,-50");
             };
-            cfg.comms.planner_site = PlannerSite::Shore { x_m, y_m };
+            s.comms.shore = Some([x_m, y_m]);
         }
-        cfg.comms.store_and_forward = !self.no_store_and_forward;
-        Ok(cfg)
+        if self.no_store_and_forward {
+            s.comms.store_and_forward = false;
+        }
+        s.check().map_err(by_flag_if_set)?;
+        Ok(s)
     }
+}
+
+/// The flag that sets a scenario key.
+fn flag_of(key: &str) -> Option<&'static str> {
+    Some(match key {
+        "field" => "--field",
+        "seed" => "--seed",
+        "strategy.name" => "--strategy",
+        "strategy.planner" => "--planner",
+        "fleet.asv_time" => "--asv-time",
+        "fleet.drifter_life" => "--drifter-life",
+        "estimate.sample_window" => "--sample-window",
+        "estimate.prior_mean" => "--prior-mean",
+        "comms.links" => "--links",
+        "clock.mode" => "--clock",
+        "clock.speed" => "--speed",
+        _ => return None,
+    })
+}
+
+/// A scenario error about a value no file set (so a flag did, or a default), told by its
+/// flag as the user typed it.
+pub fn by_flag_if_set(e: driftfleet_scenario::ScenarioError) -> anyhow::Error {
+    use driftfleet_scenario::ScenarioError::{Invalid, Value};
+    match &e {
+        Value {
+            origin,
+            key,
+            value,
+            expected,
+        } if origin.is_empty() && flag_of(key).is_some() => {
+            anyhow::anyhow!("{} {value}: expected {expected}", flag_of(key).unwrap_or_default())
+        }
+        Invalid {
+            origin,
+            key,
+            value,
+            why,
+        } if origin.is_empty() && flag_of(key).is_some() => {
+            anyhow::anyhow!("{} {value}: {why}", flag_of(key).unwrap_or_default())
+        }
+        _ => e.into(),
+    }
+}
+
+/// The mission `scenario` describes on `truth`, bounded against its grid.
+pub fn mission_config(scenario: &Scenario, truth: &FlowField) -> anyhow::Result<MissionConfig> {
+    let cfg = scenario.mission_config(truth.grid().cell_size_m)?;
+    cfg.validate(truth.grid())
+        .map_err(|e| crate::flags::by_key_or_flag(e, scenario))?;
+    Ok(cfg)
 }

@@ -1,0 +1,147 @@
+//! Scenario files: what `scenario show` and `scenario check` say, and every class of bad
+//! input named by file, line and key with what was expected.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn driftfleet(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_driftfleet"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run driftfleet")
+}
+
+fn stderr(out: &Output) -> String {
+    assert!(
+        !out.status.success(),
+        "expected a failure: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn repo() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn show_prints_every_key_and_what_it_prints_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = driftfleet(&["scenario", "show", "--fn", "5", "--links", "lossy"], dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    for key in [
+        "seed = 1",
+        "field = \"norkyst:0\"",
+        "f_n = 5",
+        "b_n = 90",
+        "links = \"lossy\"",
+        "asv_time = \"2h\"",
+        "[estimate]",
+        "[clock]",
+    ] {
+        assert!(text.contains(key), "no `{key}` in\n{text}");
+    }
+    std::fs::write(dir.path().join("shown.toml"), &text).unwrap();
+    let check = driftfleet(&["scenario", "check", "shown.toml"], dir.path());
+    let said = String::from_utf8_lossy(&check.stdout);
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
+    assert!(said.contains("F_n = 5") && said.contains("links lossy"), "{said}");
+    // And the file run back through show gives the same text.
+    let again = driftfleet(&["scenario", "show", "--scenario", "shown.toml"], dir.path());
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), text);
+}
+
+#[test]
+fn the_example_scenarios_check() {
+    for file in ["paper-default.toml", "comms-loss.toml", "multi-process.toml"] {
+        let path = repo().join("scenario").join(file);
+        let out = driftfleet(&["scenario", "check", path.to_str().unwrap()], &repo());
+        assert!(out.status.success(), "{file}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    // The paper default is the built-in default, key for key.
+    let shown = driftfleet(
+        &["scenario", "show", "--scenario", "scenario/paper-default.toml"],
+        &repo(),
+    );
+    let default = driftfleet(&["scenario", "show"], &repo());
+    assert_eq!(shown.stdout, default.stdout);
+}
+
+#[test]
+fn bad_scenarios_are_named_by_file_line_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[(&str, &str, &[&str])] = &[
+        // An unknown key.
+        (
+            "[fleet]\nasv_sped_mps = 1.0\n",
+            "bad.toml:2",
+            &["unknown field `asv_sped_mps`", "expected one of", "asv_speed_mps"],
+        ),
+        // An unknown section.
+        (
+            "seed = 2\n[fleeet]\ndrifters = 3\n",
+            "bad.toml:2",
+            &["unknown field `fleeet`"],
+        ),
+        // A wrong type.
+        (
+            "[strategy]\nname = \"adaptive\"\nf_n = \"ten\"\n",
+            "bad.toml:3",
+            &["`f_n`", "invalid type", "expected usize"],
+        ),
+        ("seed = -1\n", "bad.toml:1", &["`seed`"]),
+        // Not TOML at all.
+        ("[fleet\ndrifters = 3\n", "bad.toml:1", &[]),
+        // Impossible values.
+        (
+            "[strategy]\nname = \"zigzag\"\n",
+            "bad.toml:2",
+            &["`strategy.name`", "\"zigzag\"", "expected one of lawnmower, adaptive"],
+        ),
+        (
+            "[fleet]\nasv_time = \"two hours\"\n",
+            "bad.toml:2",
+            &["`fleet.asv_time`", "expected a duration"],
+        ),
+        (
+            "[comms]\nlinks = \"loss=2\"\n",
+            "bad.toml:2",
+            &["`comms.links`", "expected"],
+        ),
+        (
+            "[clock]\nmode = \"fast\"\n",
+            "bad.toml:2",
+            &["`clock.mode`", "\"lockstep\" or \"realtime\""],
+        ),
+        ("\n[strategy]\nf_n = 0\n", "bad.toml:3", &["`strategy.f_n`", "expected"]),
+        (
+            "[fleet]\ndrifters = 100000\n",
+            "bad.toml:2",
+            &["`fleet.drifters`", "expected"],
+        ),
+        (
+            "[estimate]\nkernel_variance = -1.0\n",
+            "bad.toml:2",
+            &["`estimate.kernel_variance`", "expected"],
+        ),
+    ];
+    for (text, place, words) in cases {
+        std::fs::write(dir.path().join("bad.toml"), text).unwrap();
+        let e = stderr(&driftfleet(&["scenario", "check", "bad.toml"], dir.path()));
+        assert!(e.contains(place), "{text:?}: no {place} in {e}");
+        for w in *words {
+            assert!(e.contains(w), "{text:?}: no {w:?} in {e}");
+        }
+        // The commands that run missions refuse it the same way, before doing anything.
+        let e = stderr(&driftfleet(
+            &["mission", "--scenario", "bad.toml", "--out", "x"],
+            dir.path(),
+        ));
+        assert!(e.contains(place), "mission with {text:?}: {e}");
+        assert!(!dir.path().join("x").exists());
+    }
+    let e = stderr(&driftfleet(&["scenario", "check", "missing.toml"], dir.path()));
+    assert!(e.contains("missing.toml"), "{e}");
+}
