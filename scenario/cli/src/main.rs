@@ -15,6 +15,7 @@ mod net;
 mod results;
 mod scenario;
 mod settings;
+mod study;
 
 /// driftfleet: an autonomous surface vehicle and a team of passive drifters survey a
 /// marine flow field together.
@@ -52,6 +53,14 @@ enum Command {
     /// Show the resolved scenario or check a scenario file.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
+    /// Run a study (the paper's experiment), sharded and resumable, or merge shards.
+    #[command(subcommand)]
+    Study(study::StudyCommand),
+    /// Rebuild a study's tables, figures and Markdown summary from its folder alone.
+    Report {
+        /// The study folder.
+        dir: PathBuf,
+    },
 }
 
 /// Make sure the directory that will hold `path` exists.
@@ -95,6 +104,8 @@ fn main() -> ExitCode {
         Command::Agent(a) => net::agent(a),
         Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
         Command::Scenario(c) => scenario::run(c),
+        Command::Study(c) => study::run(c),
+        Command::Report { dir } => study::report(&dir),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -11,6 +11,15 @@ use driftfleet_ocean::{FlowField, Point};
 
 use crate::ensure_parent;
 
+/// Which files a run writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Figures {
+    /// Every file and figure (a single run).
+    All,
+    /// The tables and summary only (a study's runs; `report` draws the study's figures).
+    None,
+}
+
 /// Writes every result file of `result` into `dir`; returns the one-line summary.
 pub fn write_results(
     dir: &Path,
@@ -20,6 +29,21 @@ pub fn write_results(
     result: &MissionResult,
     wall: f64,
     driver: &str,
+) -> anyhow::Result<String> {
+    write_run(dir, truth, cfg, field, result, wall, driver, Figures::All)
+}
+
+/// [`write_results`], choosing whether to draw the figures.
+#[allow(clippy::too_many_arguments)]
+pub fn write_run(
+    dir: &Path,
+    truth: &FlowField,
+    cfg: &MissionConfig,
+    field: &str,
+    result: &MissionResult,
+    wall: f64,
+    driver: &str,
+    figures: Figures,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     write_metrics(&dir.join("metrics.csv"), result)?;
@@ -88,6 +112,24 @@ pub fn write_results(
     });
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
+    let at_30 = match at(30.0) {
+        Some(r) => format!("RMSE {r:.3} m/s at 30 min, "),
+        None => "no RMSE at 30 min (the mission ended before), ".to_string(),
+    };
+    let line = format!(
+        "{}: {} updates, {} samples, {} drifters deployed, {at_30}{:.3} m/s at the end ({:.0} min); estimated speeds {est_lo:.2}–{est_hi:.2} m/s (truth {true_lo:.2}–{true_hi:.2}); {:.1} s wall; wrote {}",
+        cfg.strategy.name(),
+        result.updates.len(),
+        last.samples,
+        last.drifters_deployed,
+        last.rmse.vector_mps,
+        result.end_s / 60.0,
+        wall,
+        dir.display()
+    );
+    if figures == Figures::None {
+        return Ok(line);
+    }
     let g = *truth.grid();
     let cell_pt = |c: (usize, usize)| g.cell_centre(c.0, c.1);
     let tracks: Vec<Vec<Point>> = result
@@ -152,21 +194,6 @@ pub fn write_results(
             &format!("t = {:.0} min", d.t_s / 60.0),
         )?;
     }
-    let at_30 = match at(30.0) {
-        Some(r) => format!("RMSE {r:.3} m/s at 30 min, "),
-        None => "no RMSE at 30 min (the mission ended before), ".to_string(),
-    };
-    let line = format!(
-        "{}: {} updates, {} samples, {} drifters deployed, {at_30}{:.3} m/s at the end ({:.0} min); estimated speeds {est_lo:.2}–{est_hi:.2} m/s (truth {true_lo:.2}–{true_hi:.2}); {:.1} s wall; wrote {}",
-        cfg.strategy.name(),
-        result.updates.len(),
-        last.samples,
-        last.drifters_deployed,
-        last.rmse.vector_mps,
-        result.end_s / 60.0,
-        wall,
-        dir.display()
-    );
     Ok(line)
 }
 

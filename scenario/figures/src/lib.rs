@@ -11,6 +11,9 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use thiserror::Error;
 
+mod study;
+pub use study::{BandSeries, boxplot_png, rmse_bands_png};
+
 mod colour;
 pub use colour::viridis;
 

@@ -1,0 +1,173 @@
+//! Studies: shards merged equal the whole study; an interrupted study resumes to the same
+//! tables without a half-written run; the report is rebuilt from the folder alone.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const EXE: &str = env!("CARGO_BIN_EXE_driftfleet");
+
+/// A small study on a short base mission: 2 fields × 2 strategies × F_n 15 = 4 runs.
+fn study_args(base: &Path, jobs: &str) -> Vec<String> {
+    [
+        "study",
+        "paper",
+        "--fields",
+        "0-1",
+        "--strategies",
+        "lawnmower,adaptive-drifters-b30",
+        "--fn",
+        "15",
+        "--jobs",
+        jobs,
+        "--scenario",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([base.display().to_string()])
+    .collect()
+}
+
+fn base(dir: &Path) -> std::path::PathBuf {
+    let p = dir.join("base.toml");
+    std::fs::write(
+        &p,
+        "[fleet]\nasv_time = \"12min\"\ndrifter_life = \"10min\"\ndrifters = 2\n",
+    )
+    .unwrap();
+    p
+}
+
+fn study(dir: &Path, extra: &[&str], out: &Path) {
+    let o = Command::new(EXE)
+        .args(study_args(&base(dir), "2"))
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn tables(out: &Path) -> (String, String) {
+    (
+        std::fs::read_to_string(out.join("metrics.csv")).unwrap(),
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+    )
+}
+
+#[test]
+fn shards_merged_equal_the_whole_study_and_the_report_rebuilds_from_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    study(dir.path(), &[], &whole);
+    let (metrics, summary) = tables(&whole);
+    assert_eq!(summary.lines().count(), 5, "{summary}");
+    assert!(
+        summary.contains("f01-adaptive-drifters-b30-fn15,norkyst:1,adaptive-drifters-b30,15,30,"),
+        "{summary}"
+    );
+    assert!(metrics.lines().count() > 8, "{metrics}");
+    for f in ["fig5_rmse_fn15.png", "fig6_rmse_120min_fn15.png", "report.md"] {
+        assert!(whole.join(f).is_file(), "{f}");
+    }
+    let report = std::fs::read_to_string(whole.join("report.md")).unwrap();
+    assert!(
+        report.contains("| lawnmower |") && report.contains("| adaptive-drifters-b30 |"),
+        "{report}"
+    );
+
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    study(dir.path(), &["--shard", "1/2"], &a);
+    study(dir.path(), &["--shard", "2/2"], &b);
+    assert_eq!(std::fs::read_dir(a.join("runs")).unwrap().count(), 2);
+    let merged = dir.path().join("merged");
+    let o = Command::new(EXE)
+        .args(["study", "merge", "--out"])
+        .arg(&merged)
+        .arg(&a)
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(tables(&merged), (metrics.clone(), summary.clone()));
+
+    // The report from the files alone, after the tables and figures are gone.
+    for f in ["metrics.csv", "summary.csv", "fig5_rmse_fn15.png", "report.md"] {
+        std::fs::remove_file(whole.join(f)).unwrap();
+    }
+    let o = Command::new(EXE).arg("report").arg(&whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(tables(&whole), (metrics, summary));
+    assert!(whole.join("fig5_rmse_fn15.png").is_file());
+}
+
+#[test]
+fn an_interrupted_study_resumes_without_a_half_written_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    study(dir.path(), &[], &whole);
+    let out = dir.path().join("interrupted");
+    let mut child = Command::new(EXE)
+        .args(study_args(&base(dir.path()), "1"))
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once the first run is in and the second under way.
+    let started = Instant::now();
+    loop {
+        let done = std::fs::read_dir(out.join("runs"))
+            .map(|d| {
+                d.filter_map(Result::ok)
+                    .filter(|e| e.path().join("summary.json").is_file())
+                    .count()
+            })
+            .unwrap_or(0);
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the study ended before it could be interrupted"
+        );
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "no run finished in 5 minutes"
+        );
+        if done >= 1 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // What it was writing when killed is there but not part of the study; pretend the
+    // kill came mid-file for good measure.
+    let partial = out.join("runs").join("f00-lawnmower-fn15.partial");
+    std::fs::create_dir_all(&partial).unwrap();
+    std::fs::write(partial.join("metrics.csv"), "t_s,rmse_mps\n1.0,").unwrap();
+    let done_before = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.path().join("summary.json").is_file())
+        .count();
+    assert!(done_before < 4, "the study finished before it could be interrupted");
+
+    let o = Command::new(EXE)
+        .args(study_args(&base(dir.path()), "2"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains(&format!("{} this time", 4 - done_before)), "{said}");
+    assert_eq!(tables(&out), tables(&whole));
+    let left: Vec<String> = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.ends_with(".partial"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

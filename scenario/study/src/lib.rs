@@ -1,0 +1,481 @@
+//! Studies: many missions over fields × strategies × parameters, run in a deterministic
+//! order, sliced into shards for a cluster, each run in its own folder so that an
+//! interrupted study resumes and never mixes in a half-written run, and the tidy tables
+//! and statistics (the bootstrapped first-order regression of RMSE on time) built from
+//! those folders alone. Running a mission is the caller's: this crate knows scenarios,
+//! folders and tables, not drivers.
+//!
+//! A study folder holds `runs/{id}/` (one per finished run: `scenario.toml`,
+//! `metrics.csv`, `summary.json`, written under `runs/{id}.partial/` and renamed when
+//! complete), and the tables built from them: `metrics.csv` (one row per run per update)
+//! and `summary.csv` (one row per run). Rows are in run-id order, so shards merged give the
+//! same tables as one whole run.
+
+use std::path::{Path, PathBuf};
+
+use driftfleet_scenario::Scenario;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use thiserror::Error;
+
+/// The paper's strategies: (label, strategy, B_n).
+pub const PAPER_VARIANTS: [(&str, &str, usize); 7] = [
+    ("lawnmower", "lawnmower", 90),
+    ("adaptive", "adaptive", 90),
+    ("adaptive-drifters-b30", "adaptive-drifters", 30),
+    ("adaptive-drifters-b90", "adaptive-drifters", 90),
+    ("adaptive-drifters-b150", "adaptive-drifters", 150),
+    ("random-drifters", "random-drifters", 90),
+    ("drifters-at-start", "drifters-at-start", 90),
+];
+
+/// The paper's F_n values.
+pub const PAPER_F_N: [usize; 2] = [5, 15];
+
+/// The embedded NorKyst fields.
+pub const FIELDS: u32 = 25;
+
+#[derive(Debug, Error)]
+pub enum StudyError {
+    #[error("--strategies: `{0}` is not one of {1}")]
+    Strategy(String, String),
+    #[error("--fields: field {0} is not one of 0 to 24")]
+    Field(u32),
+    #[error("--shard `{0}`: expected i/n with 1 ≤ i ≤ n, e.g. 3/8")]
+    Shard(String),
+    #[error("{path}: {reason}")]
+    File { path: String, reason: String },
+    #[error("{0}: no finished runs")]
+    Empty(String),
+}
+
+fn file_err(path: &Path, e: impl std::fmt::Display) -> StudyError {
+    StudyError::File {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    }
+}
+
+/// One run of a study.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StudyRun {
+    pub field: u32,
+    pub label: String,
+    pub strategy: String,
+    pub f_n: usize,
+    pub b_n: usize,
+}
+
+impl StudyRun {
+    /// The run's folder name, sortable: `f07-adaptive-drifters-b90-fn05`.
+    pub fn id(&self) -> String {
+        format!("f{:02}-{}-fn{:02}", self.field, self.label, self.f_n)
+    }
+
+    /// The base scenario with this run's field, strategy, F_n and B_n.
+    pub fn scenario(&self, base: &Scenario) -> Scenario {
+        let mut s = base.clone();
+        s.source = None;
+        s.field = format!("norkyst:{}", self.field);
+        s.strategy.name = self.strategy.clone();
+        s.strategy.f_n = self.f_n;
+        s.strategy.b_n = self.b_n;
+        s
+    }
+}
+
+/// The paper's run matrix over `fields`, the strategies labelled `labels` (all when
+/// empty) and `f_ns`, in id order.
+pub fn paper_runs(fields: &[u32], labels: &[String], f_ns: &[usize]) -> Result<Vec<StudyRun>, StudyError> {
+    let known: Vec<&str> = PAPER_VARIANTS.iter().map(|v| v.0).collect();
+    for l in labels {
+        if !known.contains(&l.as_str()) {
+            return Err(StudyError::Strategy(l.clone(), known.join(", ")));
+        }
+    }
+    if let Some(&f) = fields.iter().find(|&&f| f >= FIELDS) {
+        return Err(StudyError::Field(f));
+    }
+    let mut runs = Vec::new();
+    for &field in fields {
+        for (label, strategy, b_n) in PAPER_VARIANTS {
+            if !labels.is_empty() && !labels.iter().any(|l| l == label) {
+                continue;
+            }
+            for &f_n in f_ns {
+                runs.push(StudyRun {
+                    field,
+                    label: label.into(),
+                    strategy: strategy.into(),
+                    f_n,
+                    b_n,
+                });
+            }
+        }
+    }
+    runs.sort_by_key(StudyRun::id);
+    runs.dedup();
+    Ok(runs)
+}
+
+/// A slice of a study: shard `i` of `n` (1-based) takes every n-th run from the i-th.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub i: usize,
+    pub n: usize,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { i: 1, n: 1 };
+
+    pub fn parse(text: &str) -> Result<Shard, StudyError> {
+        let bad = || StudyError::Shard(text.to_string());
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let (i, n): (usize, usize) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if n == 0 || i == 0 || i > n {
+            return Err(bad());
+        }
+        Ok(Shard { i, n })
+    }
+
+    pub fn select(&self, runs: &[StudyRun]) -> Vec<StudyRun> {
+        runs.iter()
+            .enumerate()
+            .filter(|(k, _)| k % self.n == self.i - 1)
+            .map(|(_, r)| r.clone())
+            .collect()
+    }
+}
+
+/// Where a run's finished folder is.
+pub fn run_dir(study: &Path, id: &str) -> PathBuf {
+    study.join("runs").join(id)
+}
+
+/// Where a run is written until it is complete.
+pub fn partial_dir(study: &Path, id: &str) -> PathBuf {
+    study.join("runs").join(format!("{id}.partial"))
+}
+
+/// Whether a run has finished (its folder exists with its summary).
+pub fn is_done(study: &Path, id: &str) -> bool {
+    run_dir(study, id).join("summary.json").is_file()
+}
+
+/// Clears what an interrupted run left and returns the folder to write it in.
+pub fn begin(study: &Path, id: &str) -> Result<PathBuf, StudyError> {
+    let p = partial_dir(study, id);
+    if p.exists() {
+        std::fs::remove_dir_all(&p).map_err(|e| file_err(&p, e))?;
+    }
+    std::fs::create_dir_all(&p).map_err(|e| file_err(&p, e))?;
+    Ok(p)
+}
+
+/// Makes a written run part of the study, in one rename.
+pub fn commit(study: &Path, id: &str) -> Result<(), StudyError> {
+    let (from, to) = (partial_dir(study, id), run_dir(study, id));
+    if to.exists() {
+        std::fs::remove_dir_all(&to).map_err(|e| file_err(&to, e))?;
+    }
+    std::fs::rename(&from, &to).map_err(|e| file_err(&from, e))
+}
+
+/// One finished run, read back from its folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRecord {
+    pub id: String,
+    pub field: String,
+    pub label: String,
+    pub f_n: u64,
+    pub b_n: u64,
+    pub seed: u64,
+    /// (t_s, rmse_mps, samples, drifters_deployed) per update.
+    pub updates: Vec<(f64, f64, u64, u64)>,
+    /// RMSE at 15, 30, 60, 120 min and at the end.
+    pub rmse_at: [Option<f64>; 4],
+    pub final_rmse: f64,
+    pub samples: u64,
+    pub drifters_deployed: u64,
+}
+
+/// The label of a run folder (`f07-adaptive-drifters-b90-fn05` → `adaptive-drifters-b90`).
+fn label_of(id: &str) -> String {
+    let rest = id.split_once('-').map_or(id, |x| x.1);
+    rest.rsplit_once("-fn").map_or(rest, |x| x.0).to_string()
+}
+
+fn read_run(dir: &Path) -> Result<RunRecord, StudyError> {
+    let id = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let summary_path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&summary_path).map_err(|e| file_err(&summary_path, e))?;
+    let s: serde_json::Value = serde_json::from_str(&text).map_err(|e| file_err(&summary_path, e))?;
+    let num = |k: &str| s[k].as_f64();
+    let metrics_path = dir.join("metrics.csv");
+    let text = std::fs::read_to_string(&metrics_path).map_err(|e| file_err(&metrics_path, e))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|c| *c == name)
+            .ok_or_else(|| file_err(&metrics_path, format!("no `{name}` column")))
+    };
+    let (ct, cr, cs, cd) = (
+        col("t_s")?,
+        col("rmse_mps")?,
+        col("samples")?,
+        col("drifters_deployed")?,
+    );
+    let mut updates = Vec::new();
+    for (k, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        let bad = || {
+            file_err(
+                &metrics_path,
+                format!(
+                    "line {}: expected numbers in t_s, rmse_mps, samples, drifters_deployed",
+                    k + 2
+                ),
+            )
+        };
+        let get = |c: usize| f.get(c).and_then(|x| x.parse::<f64>().ok()).ok_or_else(bad);
+        updates.push((get(ct)?, get(cr)?, get(cs)? as u64, get(cd)? as u64));
+    }
+    Ok(RunRecord {
+        label: label_of(&id),
+        id,
+        field: s["field"].as_str().unwrap_or_default().to_string(),
+        f_n: s["f_n"].as_u64().unwrap_or(0),
+        b_n: s["b_n"].as_u64().unwrap_or(0),
+        seed: s["seed"].as_u64().unwrap_or(0),
+        rmse_at: [
+            num("rmse_at_15_min_mps"),
+            num("rmse_at_30_min_mps"),
+            num("rmse_at_60_min_mps"),
+            num("rmse_at_120_min_mps"),
+        ],
+        final_rmse: num("final_rmse_mps").unwrap_or(f64::NAN),
+        samples: s["samples"].as_u64().unwrap_or(0),
+        drifters_deployed: s["drifters_deployed"].as_u64().unwrap_or(0),
+        updates,
+    })
+}
+
+/// Every finished run of a study folder, in id order.
+pub fn read_runs(study: &Path) -> Result<Vec<RunRecord>, StudyError> {
+    let runs = study.join("runs");
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&runs)
+        .map_err(|e| file_err(&runs, e))?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_dir() && p.join("summary.json").is_file() && p.extension().is_none_or(|x| x != "partial"))
+        .collect();
+    dirs.sort();
+    dirs.iter().map(|d| read_run(d)).collect()
+}
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or(String::new(), |v| format!("{v:.6}"))
+}
+
+/// Writes the study's tables (`metrics.csv`, `summary.csv`) from its finished runs.
+pub fn write_tables(study: &Path, runs: &[RunRecord]) -> Result<(), StudyError> {
+    let mut m = String::from("run,field,strategy,f_n,b_n,seed,t_s,rmse_mps,samples,drifters_deployed\n");
+    let mut s = String::from(
+        "run,field,strategy,f_n,b_n,seed,updates,rmse_15_min_mps,rmse_30_min_mps,rmse_60_min_mps,rmse_120_min_mps,final_rmse_mps,samples,drifters_deployed\n",
+    );
+    for r in runs {
+        for (t, rmse, n, d) in &r.updates {
+            m += &format!(
+                "{},{},{},{},{},{},{t:.1},{rmse:.6},{n},{d}\n",
+                r.id, r.field, r.label, r.f_n, r.b_n, r.seed
+            );
+        }
+        s += &format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{:.6},{},{}\n",
+            r.id,
+            r.field,
+            r.label,
+            r.f_n,
+            r.b_n,
+            r.seed,
+            r.updates.len(),
+            opt(r.rmse_at[0]),
+            opt(r.rmse_at[1]),
+            opt(r.rmse_at[2]),
+            opt(r.rmse_at[3]),
+            r.final_rmse,
+            r.samples,
+            r.drifters_deployed
+        );
+    }
+    for (name, text) in [("metrics.csv", m), ("summary.csv", s)] {
+        let p = study.join(name);
+        std::fs::write(&p, text).map_err(|e| file_err(&p, e))?;
+    }
+    Ok(())
+}
+
+/// A first-order regression y = a + b·t with its bootstrapped band.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// (t, fit on all data, 2.5 % and 97.5 % of the bootstrap fits).
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+fn fit_line(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return None;
+    }
+    let mt = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.0 - mt).powi(2)).sum();
+    let sxy: f64 = points.iter().map(|p| (p.0 - mt) * (p.1 - my)).sum();
+    let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    Some((my - b * mt, b))
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    let k = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
+}
+
+/// The first-order regression of y on t over the points of every run, with a 95 % band
+/// from `resamples` bootstrap resamples of whole runs (a run's points stay together:
+/// they are not independent), evaluated at `ts`. Seeded: the same input gives the same
+/// band.
+pub fn bootstrap_regression(runs: &[Vec<(f64, f64)>], ts: &[f64], resamples: usize, seed: u64) -> Option<Band> {
+    let all: Vec<(f64, f64)> = runs.iter().flatten().copied().collect();
+    let (a, b) = fit_line(&all)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut fits: Vec<Vec<f64>> = vec![Vec::with_capacity(resamples); ts.len()];
+    let mut pooled = Vec::with_capacity(all.len());
+    for _ in 0..resamples {
+        pooled.clear();
+        for _ in 0..runs.len() {
+            pooled.extend_from_slice(&runs[rng.random_range(0..runs.len())]);
+        }
+        let Some((ra, rb)) = fit_line(&pooled) else { continue };
+        for (k, &t) in ts.iter().enumerate() {
+            fits[k].push(ra + rb * t);
+        }
+    }
+    let points = ts
+        .iter()
+        .zip(fits.iter_mut())
+        .map(|(&t, f)| {
+            f.sort_by(f64::total_cmp);
+            if f.is_empty() {
+                (t, a + b * t, a + b * t, a + b * t)
+            } else {
+                (t, a + b * t, percentile(f, 0.025), percentile(f, 0.975))
+            }
+        })
+        .collect();
+    Some(Band { points })
+}
+
+/// Copies the finished runs of `shards` into `out/runs` (a run found in two shards must be
+/// the same run; the first is kept).
+pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<usize, StudyError> {
+    let runs = out.join("runs");
+    std::fs::create_dir_all(&runs).map_err(|e| file_err(&runs, e))?;
+    let mut copied = 0;
+    for shard in shards {
+        let from = shard.join("runs");
+        let entries = std::fs::read_dir(&from).map_err(|e| file_err(&from, e))?;
+        for e in entries.filter_map(Result::ok) {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().to_string();
+            if !p.join("summary.json").is_file() || name.ends_with(".partial") {
+                continue;
+            }
+            let to = runs.join(&name);
+            if to.exists() {
+                continue;
+            }
+            std::fs::create_dir_all(&to).map_err(|e| file_err(&to, e))?;
+            for f in std::fs::read_dir(&p)
+                .map_err(|e| file_err(&p, e))?
+                .filter_map(Result::ok)
+            {
+                if f.path().is_file() {
+                    std::fs::copy(f.path(), to.join(f.file_name())).map_err(|e| file_err(&f.path(), e))?;
+                }
+            }
+            copied += 1;
+        }
+    }
+    Ok(copied)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_matrix_is_25_fields_by_7_strategies_by_2_f_n_in_id_order() {
+        let fields: Vec<u32> = (0..25).collect();
+        let runs = paper_runs(&fields, &[], &PAPER_F_N).unwrap();
+        assert_eq!(runs.len(), 350);
+        let ids: Vec<String> = runs.iter().map(StudyRun::id).collect();
+        let mut sorted = ids.clone();
+        sorted.sort();
+        assert_eq!(ids, sorted);
+        assert_eq!(label_of("f07-adaptive-drifters-b90-fn05"), "adaptive-drifters-b90");
+        assert!(paper_runs(&[25], &[], &[5]).is_err());
+        assert!(
+            paper_runs(&[0], &["zigzag".into()], &[5])
+                .unwrap_err()
+                .to_string()
+                .contains("lawnmower")
+        );
+    }
+
+    #[test]
+    fn shards_partition_a_study() {
+        let runs = paper_runs(&[0, 1, 2], &[], &PAPER_F_N).unwrap();
+        let mut all: Vec<StudyRun> = (1..=4).flat_map(|i| Shard { i, n: 4 }.select(&runs)).collect();
+        all.sort_by_key(StudyRun::id);
+        assert_eq!(all, runs);
+        assert_eq!(Shard::parse("3/8").unwrap(), Shard { i: 3, n: 8 });
+        for bad in ["0/4", "5/4", "1/0", "x", "1/2/3"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_regression_recovers_a_line_and_its_band_narrows_with_data() {
+        // y = 0.3 − 0.001 t with run-level offsets.
+        let runs: Vec<Vec<(f64, f64)>> = (0..40)
+            .map(|r| {
+                let off = ((r * 7919) % 13) as f64 * 0.002 - 0.012;
+                (0..20)
+                    .map(|k| (k as f64 * 6.0, 0.3 - 0.001 * k as f64 * 6.0 + off))
+                    .collect()
+            })
+            .collect();
+        let band = bootstrap_regression(&runs, &[0.0, 60.0, 120.0], 1000, 1).unwrap();
+        for &(t, mid, lo, hi) in &band.points {
+            let truth = 0.3 - 0.001 * t;
+            assert!((mid - truth).abs() < 0.003, "{t}: {mid}");
+            assert!(lo <= mid && mid <= hi && hi - lo < 0.01, "{t}: {lo} {mid} {hi}");
+        }
+        let few = bootstrap_regression(&runs[..5], &[60.0], 1000, 1).unwrap();
+        let (_, _, lo5, hi5) = few.points[0];
+        let (_, _, lo, hi) = band.points[1];
+        assert!(hi5 - lo5 > hi - lo, "{} vs {}", hi5 - lo5, hi - lo);
+        assert_eq!(
+            bootstrap_regression(&runs, &[60.0], 1000, 1),
+            bootstrap_regression(&runs, &[60.0], 1000, 1)
+        );
+    }
+}
