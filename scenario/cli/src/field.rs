@@ -287,3 +287,28 @@ fn no_netcdf(nc: &NcArgs) -> anyhow::Result<()> {
         nc.file.display()
     )
 }
+
+/// A scenario's `[import]`: one time step of a netCDF file as a field.
+#[cfg(feature = "netcdf")]
+pub fn import_for_scenario(i: &driftfleet_scenario::Import) -> anyhow::Result<driftfleet_ocean::FlowField> {
+    let req = driftfleet_formats::roms::RomsRequest {
+        path: PathBuf::from(&i.file),
+        u_var: i.u_var.clone(),
+        v_var: i.v_var.clone(),
+        time_indices: vec![i.time],
+        depth_index: i.depth,
+        rows: parse_range("rows", &i.rows).context("scenario key import.rows")?,
+        cols: parse_range("cols", &i.cols).context("scenario key import.cols")?,
+        cell_size_m: i.cell_size_m,
+    };
+    Ok(driftfleet_formats::roms::import(&req)?.remove(0).field)
+}
+
+/// Without the `netcdf` feature a scenario's `[import]` cannot be read.
+#[cfg(not(feature = "netcdf"))]
+pub fn import_for_scenario(i: &driftfleet_scenario::Import) -> anyhow::Result<driftfleet_ocean::FlowField> {
+    anyhow::bail!(
+        "scenario [import] of {}: this driftfleet was built without netCDF support; install libnetcdf-dev and rebuild with `cargo build --release --features netcdf`, or import it once with `driftfleet field import` and name the CSV in `field`",
+        i.file
+    )
+}

@@ -91,6 +91,10 @@ fn scenario_key(setting: &str) -> Option<&'static str> {
         "halo_l" => "estimate.halo_l",
         "kernel.variance" => "estimate.kernel_variance",
         "kernel.length_scale_m" => "estimate.length_scale_cells",
+        "asv_speed_mps" => "fleet.asv_speed_mps",
+        "fix_period_s" => "fleet.fix_period",
+        "coverage.seeds" => "strategy.n_f",
+        "coverage.radius_m" => "strategy.seed_radius_m",
         _ => return None,
     })
 }

@@ -85,6 +85,14 @@ pub(crate) fn load_field(spec: &str) -> anyhow::Result<driftfleet_ocean::FlowFie
     Ok(driftfleet_ocean::catalog::build(spec)?)
 }
 
+/// A scenario's field: its netCDF import when it has one, else its `field`.
+pub(crate) fn load_scenario_field(s: &driftfleet_scenario::Scenario) -> anyhow::Result<driftfleet_ocean::FlowField> {
+    match &s.import {
+        Some(i) => field::import_for_scenario(i),
+        None => load_field(&s.field),
+    }
+}
+
 fn main() -> ExitCode {
     // Die quietly when the reader of our output goes away (`driftfleet … | head`), as
     // command-line tools do, instead of panicking in println!.

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::flags::by_flag;
 use crate::settings::{STRATEGIES, SettingsArgs, mission_config};
-use crate::{ensure_parent, load_field};
+use crate::{ensure_parent, load_scenario_field};
 
 #[derive(Args)]
 pub struct MissionArgs {
@@ -26,7 +26,7 @@ pub struct MissionArgs {
 pub fn run(a: MissionArgs) -> anyhow::Result<()> {
     let scenario = a.settings.scenario()?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(&scenario.outputs.dir));
-    let truth = Arc::new(load_field(&scenario.field)?);
+    let truth = Arc::new(load_scenario_field(&scenario)?);
     let names: Vec<String> = if a.settings.strategy.as_deref() == Some("all") {
         STRATEGIES.iter().map(|s| s.to_string()).collect()
     } else {
@@ -38,7 +38,7 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         one.strategy.name = name.clone();
         let cfg = mission_config(&one, &truth)?;
         let dir = if names.len() > 1 { out.join(name) } else { out.clone() };
-        let result = run_one(&truth, &cfg, &dir, &scenario.field)?;
+        let result = run_one(&truth, &cfg, &dir, &scenario.field_name())?;
         series.push((
             name.to_string(),
             result
@@ -54,7 +54,10 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         &rmse,
         &format!(
             "{} — RMSE against time (F_n = {}, B_n = {}, seed {})",
-            scenario.field, scenario.strategy.f_n, scenario.strategy.b_n, scenario.seed
+            scenario.field_name(),
+            scenario.strategy.f_n,
+            scenario.strategy.b_n,
+            scenario.seed
         ),
         &series,
     )?;

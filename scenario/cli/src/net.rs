@@ -15,7 +15,7 @@ use driftfleet_mission::{MissionConfig, sim};
 use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, Topology, digest, run_agent_observed, run_clock};
 
 use crate::flags::by_flag;
-use crate::load_field;
+use crate::load_scenario_field;
 use crate::mission::progress_bar;
 use crate::settings::{SettingsArgs, mission_config};
 
@@ -80,7 +80,7 @@ impl NetArgs {
             _ => Clock::Lockstep,
         };
         let keys = KeySpace::new(&scenario.clock.run).context("the run's name (--run, clock.run)")?;
-        let truth = Arc::new(load_field(&scenario.field)?);
+        let truth = Arc::new(load_scenario_field(&scenario)?);
         let cfg = mission_config(&scenario, &truth)?;
         Ok(Net {
             scenario,
@@ -144,7 +144,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         &out_dir,
         &net.truth,
         &net.cfg,
-        &net.scenario.field,
+        &net.scenario.field_name(),
         &out.result,
         wall,
         &driver,
@@ -336,7 +336,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                         &dir,
                         &truth,
                         &cfg,
-                        &net.scenario.field,
+                        &net.scenario.field_name(),
                         &result,
                         started.elapsed().as_secs_f64(),
                         &driver,

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 
-use crate::load_field;
+use crate::load_scenario_field;
 use crate::settings::{SettingsArgs, mission_config};
 
 #[derive(Subcommand)]
@@ -35,8 +35,8 @@ pub fn run(c: ScenarioCommand) -> anyhow::Result<()> {
         ScenarioCommand::Check { file } => {
             let settings = SettingsArgs::file(file.clone());
             let s = settings.scenario()?;
-            let truth =
-                load_field(&s.field).map_err(|e| anyhow::anyhow!("{}: field {:?}: {e:#}", file.display(), s.field))?;
+            let truth = load_scenario_field(&s)
+                .map_err(|e| anyhow::anyhow!("{}: field {:?}: {e:#}", file.display(), s.field_name()))?;
             let name = file.display().to_string();
             let cfg = mission_config(&s, &truth).map_err(|e| {
                 let text = format!("{e:#}");
@@ -51,7 +51,7 @@ pub fn run(c: ScenarioCommand) -> anyhow::Result<()> {
                 "{}: ok ({} on {}, {} drifters, F_n = {}, B_n = {}, links {}, seed {})",
                 file.display(),
                 cfg.strategy.name(),
-                s.field,
+                s.field_name(),
                 cfg.drifters,
                 cfg.f_n,
                 cfg.b_n,

@@ -16,7 +16,7 @@ use driftfleet_study::{PAPER_F_N, Shard, StudyRun};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::flags::by_flag;
-use crate::load_field;
+use crate::load_scenario_field;
 use crate::results::{Figures, write_run};
 use crate::settings::{SettingsArgs, mission_config};
 
@@ -158,7 +158,7 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
     // Every run's mission is checked before any runs: a bad setting fails now, not later.
     for r in &runs {
         let s = r.scenario(&base);
-        let truth = load_field(&s.field)?;
+        let truth = load_scenario_field(&s)?;
         mission_config(&s, &truth).with_context(|| format!("run {}", r.id()))?;
     }
     let out = &a.out;
@@ -240,7 +240,7 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
 /// Runs one mission of a study into its folder; returns its final RMSE.
 fn run_one(out: &Path, r: &StudyRun, base: &Scenario, driver: &str, figures: bool) -> anyhow::Result<f64> {
     let s = r.scenario(base);
-    let truth = Arc::new(load_field(&s.field)?);
+    let truth = Arc::new(load_scenario_field(&s)?);
     let cfg = mission_config(&s, &truth)?;
     let id = r.id();
     let dir = driftfleet_study::begin(out, &id)?;

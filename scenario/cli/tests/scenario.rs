@@ -145,3 +145,33 @@ fn bad_scenarios_are_named_by_file_line_and_key() {
     let e = stderr(&driftfleet(&["scenario", "check", "missing.toml"], dir.path()));
     assert!(e.contains("missing.toml"), "{e}");
 }
+
+#[test]
+fn a_scenario_may_import_its_field_from_netcdf() {
+    let dir = tempfile::tempdir().unwrap();
+    let nc = repo().join("data/roms/norkyst800_subset_16Nov2015.nc");
+    std::fs::write(
+        dir.path().join("roms.toml"),
+        format!(
+            "[import]\nfile = {:?}\ntime = 3\nrows = \"100:200\"\ncols = \"0:155\"\ncell_size_m = 5.0\n\n[fleet]\ndrifter_life = \"1h\"\nslip_factor = -0.02\nfix_period = \"10s\"\n\n[strategy]\nn_f = 7\n",
+            nc.display().to_string()
+        ),
+    )
+    .unwrap();
+    let out = driftfleet(&["scenario", "check", "roms.toml"], dir.path());
+    if cfg!(feature = "netcdf") {
+        let said = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(said.contains("norkyst800_subset_16Nov2015.nc (time 3"), "{said}");
+    } else {
+        let e = stderr(&out);
+        assert!(e.contains("without netCDF support") && e.contains("norkyst800"), "{e}");
+    }
+    // The drifter model and n_f keys reach the mission.
+    let shown = driftfleet(&["scenario", "show", "--scenario", "roms.toml"], dir.path());
+    let text = String::from_utf8_lossy(&shown.stdout);
+    assert!(
+        text.contains("slip_factor = -0.02") && text.contains("n_f = 7") && text.contains("fix_period = \"10s\""),
+        "{text}"
+    );
+}

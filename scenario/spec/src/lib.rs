@@ -33,6 +33,9 @@ pub struct Scenario {
     /// `double-gyre`, `eddies:…`, `jet:…`, `random:…`; see `driftfleet field list`) or the
     /// path of a field CSV (relative to the directory the command runs in).
     pub field: String,
+    /// A field imported from a CF/ROMS netCDF file instead of `field` (needs a build with
+    /// the `netcdf` feature).
+    pub import: Option<Import>,
     pub fleet: Fleet,
     pub strategy: StrategySpec,
     pub estimate: EstimateSpec,
@@ -42,6 +45,42 @@ pub struct Scenario {
     /// The file and text it was parsed from, to name the line of a key in errors.
     #[serde(skip)]
     pub source: Option<(String, String)>,
+}
+
+/// One time step of a CF/ROMS netCDF file, windowed and resampled to square cells (what
+/// `driftfleet field import` does).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Import {
+    /// The netCDF file (relative to the directory the command runs in).
+    pub file: String,
+    /// Time index.
+    pub time: usize,
+    /// Window rows (Y index) "START:END", end excluded.
+    pub rows: String,
+    /// Window columns (X index) "START:END", end excluded.
+    pub cols: String,
+    /// Target cell size (m).
+    pub cell_size_m: f64,
+    /// Depth index of 4-D variables.
+    pub depth: usize,
+    pub u_var: String,
+    pub v_var: String,
+}
+
+impl Default for Import {
+    fn default() -> Self {
+        Self {
+            file: String::new(),
+            time: 0,
+            rows: "100:200".into(),
+            cols: "0:155".into(),
+            cell_size_m: 5.0,
+            depth: 0,
+            u_var: "u".into(),
+            v_var: "v".into(),
+        }
+    }
 }
 
 /// The vehicles.
@@ -64,6 +103,13 @@ pub struct Fleet {
     pub asv_noise_mps: f64,
     /// The true drifters' GPS noise (m, sd per axis).
     pub gps_noise_m: f64,
+    /// Drifter model: velocity = (1 + slip_factor) · water velocity + slip_velocity_mps (a
+    /// drogued drifter lags the water slightly; a constant slip is wind-driven leeway).
+    pub slip_factor: f64,
+    /// Constant slip (m/s, grid x and y).
+    pub slip_velocity_mps: [f64; 2],
+    /// One GPS fix (and flow sample) per drifter this often, e.g. "5s".
+    pub fix_period: String,
 }
 
 /// The survey strategy and the planner's parameters.
@@ -82,6 +128,10 @@ pub struct StrategySpec {
     pub f_n: usize,
     /// Decision-path length in steps (B_n).
     pub b_n: usize,
+    /// Seeds per deployed drifter for its predicted coverage (n_f).
+    pub n_f: usize,
+    /// Radius of those seeds around the drifter's last known position (m).
+    pub seed_radius_m: f64,
 }
 
 /// The Gaussian-process estimate and the noise the planner assumes.
@@ -150,6 +200,7 @@ impl Default for Scenario {
         Self {
             seed: 1,
             field: "norkyst:0".into(),
+            import: None,
             fleet: Fleet::default(),
             strategy: StrategySpec::default(),
             estimate: EstimateSpec::default(),
@@ -182,6 +233,9 @@ impl Default for Fleet {
             diffusivity_m2ps: p.physics.diffusivity_m2ps,
             asv_noise_mps: p.asv_noise_mps,
             gps_noise_m: p.gps_noise_m,
+            slip_factor: p.physics.slip_factor,
+            slip_velocity_mps: p.physics.slip_velocity_mps,
+            fix_period: human(p.fix_period_s),
         }
     }
 }
@@ -195,6 +249,8 @@ impl Default for StrategySpec {
             gamma: None,
             f_n: p.f_n,
             b_n: p.b_n,
+            n_f: p.coverage.seeds,
+            seed_radius_m: p.coverage.radius_m,
         }
     }
 }
@@ -381,6 +437,14 @@ impl Scenario {
         if !(self.clock.speed.is_finite() && self.clock.speed > 0.0 && self.clock.speed <= 1e6) {
             return Err(self.bad("clock.speed", self.clock.speed, "a factor above 0 and at most 1e6"));
         }
+        if let Some(i) = &self.import {
+            if i.file.trim().is_empty() {
+                return Err(self.bad("import.file", "\"\"", "the netCDF file to import"));
+            }
+            if !(i.cell_size_m.is_finite() && i.cell_size_m > 0.0) {
+                return Err(self.bad("import.cell_size_m", i.cell_size_m, "a positive cell size in metres"));
+            }
+        }
         if self.field.trim().is_empty() {
             return Err(self.bad("field", "\"\"", "a field spec such as \"norkyst:0\" or a field CSV"));
         }
@@ -426,6 +490,14 @@ impl Scenario {
         cfg.deploy_time_s = self.duration("fleet.deploy_time", &f.deploy_time)?;
         cfg.proposals.horizon_s = cfg.drifter_life_s;
         cfg.physics.diffusivity_m2ps = f.diffusivity_m2ps;
+        cfg.physics.slip_factor = f.slip_factor;
+        cfg.physics.slip_velocity_mps = f.slip_velocity_mps;
+        cfg.fix_period_s = self.duration("fleet.fix_period", &f.fix_period)?;
+        // Predicted tracks are sampled as the drifters are.
+        cfg.coverage.dt_s = cfg.fix_period_s;
+        cfg.proposals.dt_s = cfg.fix_period_s;
+        cfg.coverage.seeds = st.n_f;
+        cfg.coverage.radius_m = st.seed_radius_m;
         cfg.asv_noise_mps = f.asv_noise_mps;
         cfg.gps_noise_m = f.gps_noise_m;
         cfg.noise = NoiseModel {
@@ -473,6 +545,17 @@ impl Scenario {
             .validate()
             .map_err(|(name, value, expected)| invalid(format!("{name} = {value}: expected {expected}")))?;
         Ok(cfg)
+    }
+
+    /// What the field is called in results: its spec, or the file it is imported from.
+    pub fn field_name(&self) -> String {
+        match &self.import {
+            Some(i) => format!(
+                "{} (time {}, rows {}, cols {}, {} m cells)",
+                i.file, i.time, i.rows, i.cols, i.cell_size_m
+            ),
+            None => self.field.clone(),
+        }
     }
 
     /// The scenario as a TOML file, every key written out.
