@@ -9,11 +9,15 @@ const EXE: &str = env!("CARGO_BIN_EXE_driftfleet");
 
 /// A small study on a short base mission: 2 fields × 2 strategies × F_n 15 = 4 runs.
 fn study_args(base: &Path, jobs: &str) -> Vec<String> {
+    study_args_on(base, jobs, "0-1")
+}
+
+fn study_args_on(base: &Path, jobs: &str, fields: &str) -> Vec<String> {
     [
         "study",
         "paper",
         "--fields",
-        "0-1",
+        fields,
         "--strategies",
         "lawnmower,adaptive-drifters-b30",
         "--fn",
@@ -39,8 +43,12 @@ fn base(dir: &Path) -> std::path::PathBuf {
 }
 
 fn study(dir: &Path, extra: &[&str], out: &Path) {
+    study_on(dir, "0-1", extra, out)
+}
+
+fn study_on(dir: &Path, fields: &str, extra: &[&str], out: &Path) {
     let o = Command::new(EXE)
-        .args(study_args(&base(dir), "2"))
+        .args(study_args_on(&base(dir), "2", fields))
         .args(extra)
         .arg("--out")
         .arg(out)
@@ -170,4 +178,14 @@ fn an_interrupted_study_resumes_without_a_half_written_run() {
         .filter(|n| n.ends_with(".partial"))
         .collect();
     assert!(left.is_empty(), "{left:?}");
+}
+
+#[test]
+fn the_zenoh_driver_gives_the_same_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let (memory, zenoh) = (dir.path().join("memory"), dir.path().join("zenoh"));
+    study_on(dir.path(), "1", &[], &memory);
+    study_on(dir.path(), "1", &["--driver", "zenoh"], &zenoh);
+    assert_eq!(tables(&zenoh), tables(&memory));
+    assert_eq!(tables(&memory).1.lines().count(), 3);
 }
