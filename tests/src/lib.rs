@@ -105,3 +105,25 @@ pub fn read_drifters_csv(path: &std::path::Path) -> Vec<DrifterRow> {
         })
         .collect()
 }
+
+/// What must agree between drivers in a run folder: metrics.csv without its wall-time
+/// columns (assimilate_s and after), then samples.csv, drifters.csv and links.csv whole.
+pub fn deterministic_outputs(dir: &std::path::Path) -> Vec<String> {
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{}/{f}: {e}", dir.display()));
+    let metrics = read("metrics.csv");
+    let keep = metrics
+        .lines()
+        .next()
+        .and_then(|h| h.split(',').position(|c| c == "assimilate_s"))
+        .unwrap_or_else(|| panic!("{}/metrics.csv has no assimilate_s column", dir.display()));
+    let metrics: Vec<String> = metrics
+        .lines()
+        .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(","))
+        .collect();
+    vec![
+        metrics.join("\n"),
+        read("samples.csv"),
+        read("drifters.csv"),
+        read("links.csv"),
+    ]
+}

@@ -5,7 +5,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use driftfleet_system_tests::{DrifterRow, driftfleet_exe, read_drifters_csv};
+use driftfleet_system_tests::{DrifterRow, deterministic_outputs, driftfleet_exe, read_drifters_csv};
 
 /// A short mission with latency, jitter and 20 % loss (no range limit, so that every
 /// surviving drifter can deliver everything before the run ends).
@@ -120,25 +120,6 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
     );
 }
 
-/// metrics.csv without its wall-time columns (assimilate_s, reward_s, proposals_s,
-/// decision_s), then samples.csv, drifters.csv and links.csv whole.
-fn outputs(dir: &std::path::Path) -> Vec<String> {
-    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{}/{f}: {e}", dir.display()));
-    let metrics = read("metrics.csv");
-    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
-    let keep = header.iter().position(|c| *c == "assimilate_s").unwrap();
-    let metrics: Vec<String> = metrics
-        .lines()
-        .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(","))
-        .collect();
-    vec![
-        metrics.join("\n"),
-        read("samples.csv"),
-        read("drifters.csv"),
-        read("links.csv"),
-    ]
-}
-
 #[test]
 fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
     let dir = tempfile::tempdir().unwrap();
@@ -174,7 +155,7 @@ fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
                 "{name} with {links}: {}",
                 String::from_utf8_lossy(&output.stderr)
             );
-            results.push((name, outputs(&out)));
+            results.push((name, deterministic_outputs(&out)));
         }
         let (_, reference) = &results[0];
         assert!(reference[0].lines().count() > 5, "{links}: {}", reference[0]);
@@ -229,7 +210,7 @@ fn a_scenario_file_gives_identical_results_from_mission_run_and_launch() {
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary["field"], "norkyst:5", "{name}");
         assert_eq!(summary["seed"], 3, "{name}");
-        results.push(outputs(&out));
+        results.push(deterministic_outputs(&out));
     }
     assert!(results[0][0].lines().count() > 3, "{}", results[0][0]);
     assert!(results[1] == results[0], "run differs from mission");

@@ -60,27 +60,6 @@ fn envelopes(out: &Path) -> u64 {
         .sum()
 }
 
-/// metrics.csv without the wall-time columns, and samples.csv.
-fn results(out: &Path) -> (String, String) {
-    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics.csv");
-    let keep = metrics
-        .lines()
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|c| c == "assimilate_s")
-        .unwrap();
-    let metrics = metrics
-        .lines()
-        .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(","))
-        .collect::<Vec<_>>()
-        .join("\n");
-    (
-        metrics,
-        std::fs::read_to_string(out.join("samples.csv")).expect("samples.csv"),
-    )
-}
-
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -114,10 +93,13 @@ fn main() {
                     .unwrap_or(0);
                 traffic[k] = (envelopes(&out), steps);
             }
-            let r = results(&out);
+            let r = driftfleet_system_tests::deterministic_outputs(&out);
             match &reference {
                 None => reference = Some(r),
-                Some(reference) => assert!(&r == reference, "{name} wrote other results than the in-memory driver"),
+                Some(reference) => assert!(
+                    &r == reference,
+                    "{name} wrote other results than the in-memory driver (metrics, samples, drifters or links)"
+                ),
             }
             eprintln!("rep {rep}: {name} {wall:.1} s");
         }
@@ -147,5 +129,5 @@ fn main() {
             if k == 0 { "-".to_string() } else { env.to_string() }
         );
     }
-    println!("all three wrote identical metrics (wall-time columns aside) and samples");
+    println!("all three wrote identical metrics (wall-time columns aside), samples, drifters and links");
 }

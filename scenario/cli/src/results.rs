@@ -219,11 +219,16 @@ fn prediction_errors(r: &MissionResult, final_estimate: &FlowField, cfg: &Missio
     serde_json::Value::Array(rows)
 }
 
+fn create(path: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+    Ok(std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    ))
+}
+
 /// Every delivered sample, in the samples-CSV layout `assimilate` reads, with when and
 /// from whom it came.
 fn write_samples(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
-    let mut w =
-        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    let mut w = create(path)?;
     writeln!(w, "t_s,source,x_m,y_m,u_mps,v_mps,noise_var")?;
     for d in &r.delivered {
         let source = match d.source {
@@ -243,8 +248,7 @@ fn write_samples(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
 
 fn write_metrics(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
     ensure_parent(path)?;
-    let mut w =
-        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    let mut w = create(path)?;
     writeln!(
         w,
         "t_s,rmse_mps,rmse_u_mps,rmse_v_mps,rmse_speed_mps,samples,gp_rows,drifters_deployed,drifters_active,asv_distance_m,decision,assimilate_s,reward_s,proposals_s,decision_s"
@@ -278,12 +282,15 @@ fn write_metrics(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
 
 /// Every radio link's counters: sent, delivered, dropped by cause, delays.
 fn write_links(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
-    let mut w =
-        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    let mut w = create(path)?;
     let bins: Vec<String> = driftfleet_mission::link::DELAY_BINS_S
         .iter()
         .map(|b| format!("delay_le_{b}s"))
-        .chain(["delay_gt_10s".to_string()])
+        .chain(
+            driftfleet_mission::link::DELAY_BINS_S
+                .last()
+                .map(|b| format!("delay_gt_{b}s")),
+        )
         .collect();
     writeln!(
         w,
@@ -312,8 +319,7 @@ fn write_links(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
 
 /// What became of each drifter's samples.
 fn write_drifters(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
-    let mut w =
-        std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    let mut w = create(path)?;
     writeln!(w, "drifter,released_s,made,received,unsent,overflowed,lost")?;
     for c in &r.drifter_comms {
         let released = r

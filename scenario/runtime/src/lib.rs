@@ -361,7 +361,7 @@ struct Peers {
 impl Peers {
     /// Takes in one token event; returns whose it was.
     fn see(&mut self, keys: &KeySpace, p: &driftfleet_bus::Presence) -> Option<AgentId> {
-        let a = keys.entity_of(&p.key, "alive").and_then(AgentId::parse)?;
+        let a = token_agent(keys, p)?;
         if p.alive {
             self.seen.insert(a);
             self.gone.remove(&a);
@@ -370,6 +370,39 @@ impl Peers {
         }
         Some(a)
     }
+}
+
+/// The agent whose liveliness token an event is about.
+fn token_agent(keys: &KeySpace, p: &driftfleet_bus::Presence) -> Option<AgentId> {
+    keys.entity_of(&p.key, "alive").and_then(AgentId::parse)
+}
+
+/// Tells the environment, from the clock, that `agent`'s process is gone.
+async fn put_agent_lost(
+    node: &Node,
+    keys: &KeySpace,
+    seq: u64,
+    round: u64,
+    t_s: f64,
+    agent: AgentId,
+) -> Result<(), RuntimeError> {
+    let notice = Envelope {
+        from: AgentId::Clock,
+        to: AgentId::Env,
+        seq,
+        round,
+        sent_s: t_s,
+        deliver_s: t_s,
+        body: Body::AgentLost { agent },
+    };
+    let bytes = encode_postcard(keys.run(), &vec![notice])?;
+    node.put(
+        &keys.inbox(&AgentId::Env.key(), &AgentId::Clock.key()),
+        bytes,
+        Format::Postcard,
+    )
+    .await?;
+    Ok(())
 }
 
 /// How long to wait for an addressee's token before putting anyway.
@@ -474,11 +507,7 @@ pub async fn run_clock(
         match tokio::time::timeout(left, presence.recv()).await {
             Ok(Some(p)) => {
                 // The clock's own token is on the same keys.
-                if let Some(a) = keys
-                    .entity_of(&p.key, "alive")
-                    .and_then(AgentId::parse)
-                    .filter(|a| wanted.contains(a))
-                {
+                if let Some(a) = token_agent(keys, &p).filter(|a| wanted.contains(a)) {
                     if p.alive {
                         up.insert(a);
                     } else {
@@ -529,11 +558,7 @@ pub async fn run_clock(
                 }
             };
             let Some(p) = p else { break };
-            let Some(a) = keys
-                .entity_of(&p.key, "alive")
-                .and_then(AgentId::parse)
-                .filter(|a| wanted.contains(a))
-            else {
+            let Some(a) = token_agent(keys, &p).filter(|a| wanted.contains(a)) else {
                 continue;
             };
             if p.alive {
@@ -570,22 +595,7 @@ pub async fn run_clock(
             }
             let t_s = ((unix_now_s() - epoch_unix_s) * speed).max(0.0);
             clock_seq += 1;
-            let notice = Envelope {
-                from: AgentId::Clock,
-                to: AgentId::Env,
-                seq: clock_seq,
-                round: 0,
-                sent_s: t_s,
-                deliver_s: t_s,
-                body: Body::AgentLost { agent: a },
-            };
-            let bytes = encode_postcard(keys.run(), &vec![notice])?;
-            node.put(
-                &keys.inbox(&AgentId::Env.key(), &AgentId::Clock.key()),
-                bytes,
-                Format::Postcard,
-            )
-            .await?;
+            put_agent_lost(node, keys, clock_seq, 0, t_s, a).await?;
         }
         put_order(ClockMsg::Finish).await?;
         out.bad = bad;
@@ -629,7 +639,7 @@ pub async fn run_clock(
                 }
                 p = presence.recv() => {
                     let p = p.ok_or_else(|| RuntimeError::Closed("clock".into()))?;
-                    let Some(a) = keys.entity_of(&p.key, "alive").and_then(AgentId::parse) else { continue };
+                    let Some(a) = token_agent(keys, &p) else { continue };
                     if p.alive || !sched.contains(a) {
                         continue;
                     }
@@ -641,18 +651,8 @@ pub async fn run_clock(
                     pending.remove(&a);
                     out.lost.push(a);
                     clock_seq += 1;
-                    let notice = Envelope {
-                        from: AgentId::Clock,
-                        to: AgentId::Env,
-                        seq: clock_seq,
-                        round: n,
-                        sent_s: t_s,
-                        deliver_s: t_s,
-                        body: Body::AgentLost { agent: a },
-                    };
                     sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
-                    let bytes = encode_postcard(keys.run(), &vec![notice])?;
-                    node.put(&keys.inbox(&AgentId::Env.key(), &AgentId::Clock.key()), bytes, Format::Postcard).await?;
+                    put_agent_lost(node, keys, clock_seq, n, t_s, a).await?;
                 }
                 _ = tokio::time::sleep(opts.warn_every.saturating_sub(last_warn.elapsed())) => {
                     last_warn = Instant::now();

@@ -28,7 +28,16 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
     let node = Node::open(&NodeConfig::client(&endpoint)).await.unwrap();
     let keys = KeySpace::new(&run).unwrap();
     let mut clock = node.presence(&keys.alive("clock")).await.unwrap();
-    while !clock.recv().await.is_some_and(|p| p.alive) {}
+    // Bounded, so that a run which ended before the injector saw it fails the test below
+    // instead of hanging it.
+    let seen = tokio::time::timeout(Duration::from_secs(30), async {
+        while !clock.recv().await.is_some_and(|p| p.alive) {}
+    })
+    .await;
+    if seen.is_err() {
+        node.close().await;
+        return 0;
+    }
     let wrong_version = serde_json::to_vec(&serde_json::json!({
         "version": 2, "run": run, "body": []
     }))

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use driftfleet_mission::{GilbertElliott, LinkConfig, MissionConfig, RangeModel, Strategy, run_mission_with};
+use driftfleet_mission::{LinkConfig, MissionConfig, Strategy, run_mission_with};
 use driftfleet_ocean::embedded;
 use driftfleet_runtime::{ClockOptions, Topology, run_in_process};
 
@@ -16,27 +16,9 @@ fn short_mission() -> (Arc<driftfleet_ocean::FlowField>, MissionConfig) {
     (truth, cfg)
 }
 
-fn lossy() -> LinkConfig {
-    LinkConfig {
-        latency_s: 0.5,
-        jitter_s: 1.5,
-        loss: 0.0,
-        burst: Some(GilbertElliott {
-            p_good_to_bad: 0.05,
-            p_bad_to_good: 0.2,
-            loss_good: 0.0,
-            loss_bad: 1.0,
-        }),
-        range: Some(RangeModel {
-            comms_range_m: 400.0,
-            critical_range_m: 150.0,
-        }),
-    }
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
-    for (name, link) in [("ideal", LinkConfig::IDEAL), ("lossy", lossy())] {
+    for (name, link) in [("ideal", LinkConfig::IDEAL), ("lossy", LinkConfig::LOSSY)] {
         let (truth, mut cfg) = short_mission();
         cfg.comms.link = link;
         let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
