@@ -110,6 +110,19 @@ fn shards_merged_equal_the_whole_study_and_the_report_rebuilds_from_files() {
     assert!(whole.join("fig5_rmse_fn15.png").is_file());
 }
 
+/// Runs whose folder has been renamed into place: a `.partial` folder may already hold
+/// its summary.json in the instant before the rename, and is not finished.
+fn finished_runs(out: &Path) -> usize {
+    std::fs::read_dir(out.join("runs"))
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .filter(|e| !e.file_name().to_string_lossy().ends_with(".partial"))
+                .filter(|e| e.path().join("summary.json").is_file())
+                .count()
+        })
+        .unwrap_or(0)
+}
+
 #[test]
 fn an_interrupted_study_resumes_without_a_half_written_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -127,13 +140,7 @@ fn an_interrupted_study_resumes_without_a_half_written_run() {
     // Kill it once the first run is in and the second under way.
     let started = Instant::now();
     loop {
-        let done = std::fs::read_dir(out.join("runs"))
-            .map(|d| {
-                d.filter_map(Result::ok)
-                    .filter(|e| e.path().join("summary.json").is_file())
-                    .count()
-            })
-            .unwrap_or(0);
+        let done = finished_runs(&out);
         assert!(
             child.try_wait().unwrap().is_none(),
             "the study ended before it could be interrupted"
@@ -154,11 +161,7 @@ fn an_interrupted_study_resumes_without_a_half_written_run() {
     let partial = out.join("runs").join("f00-lawnmower-fn15.partial");
     std::fs::create_dir_all(&partial).unwrap();
     std::fs::write(partial.join("metrics.csv"), "t_s,rmse_mps\n1.0,").unwrap();
-    let done_before = std::fs::read_dir(out.join("runs"))
-        .unwrap()
-        .filter_map(Result::ok)
-        .filter(|e| e.path().join("summary.json").is_file())
-        .count();
+    let done_before = finished_runs(&out);
     assert!(done_before < 4, "the study finished before it could be interrupted");
 
     let o = Command::new(EXE)
