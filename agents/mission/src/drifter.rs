@@ -3,8 +3,12 @@
 //! from its fixes (`FixSampler`, the one place fixes become samples), keeps them in a
 //! bounded store with sequence numbers, and sends the planner what the planner has not
 //! acknowledged (store and forward) whenever it has a fix to report.
+//!
+//! A real drifter's device is the same agent: its fixes come from outside through the
+//! gate (`crate::external`) instead of from a simulated body, already carrying their GPS
+//! error and their own accuracy, and it is in the water from its first fix.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 
 use driftfleet_estimate::{Fix, FixSampler};
 use driftfleet_ocean::Point;
@@ -35,6 +39,9 @@ pub struct DrifterAgent {
     ended: bool,
     over: bool,
     wake: Option<f64>,
+    /// Its fixes come from outside (a real drifter).
+    external: bool,
+    rejected: BTreeMap<String, u64>,
 }
 
 impl DrifterAgent {
@@ -58,7 +65,27 @@ impl DrifterAgent {
             ended: false,
             over: false,
             wake: None,
+            external: cfg.is_external(id),
+            rejected: BTreeMap::new(),
         }
+    }
+
+    /// A fix at `t_s`: derive a sample when a window completes, keep it, report.
+    fn take_fix(&mut self, t_s: f64, p: Point, sd_m: Option<f64>, out: &mut Outbox) {
+        self.released_s.get_or_insert(t_s);
+        self.last_fix = Some((t_s, Xy { x_m: p.x_m, y_m: p.y_m }));
+        if let Some(d) = self.sampler.push(Fix { t_s, p, sd_m }) {
+            let s = d.sample;
+            self.keep(SampleMsg {
+                x_m: s.p.x_m,
+                y_m: s.p.y_m,
+                u_mps: s.u_mps,
+                v_mps: s.v_mps,
+                noise_var: s.noise_var,
+                t_s: d.known_s,
+            });
+        }
+        self.transmit(out);
     }
 
     /// Sends the planner its unacknowledged samples (or, without store and forward, only
@@ -110,26 +137,13 @@ impl Agent for DrifterAgent {
             return;
         }
         match &msg.body {
-            Body::Position { at, last } => {
-                self.released_s.get_or_insert(t_s);
+            Body::Position { at, last } if !self.external => {
                 let mut p = Point::new(at.x_m, at.y_m);
                 if let Some(n) = &self.gps_noise {
                     p.x_m += n.sample(&mut self.gps);
                     p.y_m += n.sample(&mut self.gps);
                 }
-                self.last_fix = Some((t_s, Xy { x_m: p.x_m, y_m: p.y_m }));
-                if let Some(d) = self.sampler.push(Fix::new(t_s, p)) {
-                    let s = d.sample;
-                    self.keep(SampleMsg {
-                        x_m: s.p.x_m,
-                        y_m: s.p.y_m,
-                        u_mps: s.u_mps,
-                        v_mps: s.v_mps,
-                        noise_var: s.noise_var,
-                        t_s: d.known_s,
-                    });
-                }
-                self.transmit(out);
+                self.take_fix(t_s, p, None, out);
                 if *last {
                     self.ended = true;
                     out.send(
@@ -145,6 +159,11 @@ impl Agent for DrifterAgent {
                 self.wake =
                     (self.ended && self.store_and_forward && !self.store.is_empty()).then_some(t_s + self.fix_period_s);
             }
+            Body::Fix(f) if self.external => {
+                // The fix's own time, not the handling time: a real fix is stamped when taken.
+                self.take_fix(f.t_s, Point::new(f.at.x_m, f.at.y_m), f.sd_m, out);
+            }
+            Body::FixRejected { kind } => *self.rejected.entry(kind.clone()).or_default() += 1,
             Body::Received {
                 msg: Radio::Ack { through, .. },
                 ..
@@ -170,6 +189,7 @@ impl Agent for DrifterAgent {
                             0
                         },
                         overflowed: self.overflowed,
+                        rejected: self.rejected.iter().map(|(k, n)| (k.clone(), *n)).collect(),
                     })),
                 );
             }

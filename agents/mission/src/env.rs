@@ -60,19 +60,16 @@ pub struct EnvAgent {
     announced: BTreeMap<u32, u64>,
     result: Option<Result<MissionResult, MissionError>>,
     assembled: bool,
+    /// Real drifters as the medium has heard them: when first, and every fix reported.
+    heard: BTreeMap<u32, (f64, Vec<(f64, Point)>)>,
 }
 
 impl EnvAgent {
     pub fn new(truth: Arc<FlowField>, cfg: &MissionConfig) -> Self {
-        let drifters = if cfg.strategy.uses_drifters() {
-            cfg.drifters as u32
-        } else {
-            0
-        };
         let g = *truth.grid();
         Self {
             cfg: cfg.clone(),
-            drifters: (0..drifters).collect(),
+            drifters: cfg.drifter_ids(),
             links: BTreeMap::new(),
             bodies: Vec::new(),
             asv_cell: (0, 0),
@@ -90,6 +87,7 @@ impl EnvAgent {
             announced: BTreeMap::new(),
             result: None,
             assembled: false,
+            heard: BTreeMap::new(),
             truth,
         }
     }
@@ -126,6 +124,11 @@ impl EnvAgent {
 
     fn release(&mut self, t_s: f64, drifter: u32, at: Xy, out: &mut Outbox) {
         if self.bodies.iter().any(|b| b.drifter == drifter) || !self.drifters.contains(&drifter) {
+            return;
+        }
+        if self.cfg.is_external(drifter) {
+            // A real drifter has no simulated body: its device passes the order on.
+            out.send(AgentId::Drifter(drifter), Body::Deploy { at });
             return;
         }
         let cfg = &self.cfg;
@@ -199,8 +202,13 @@ impl EnvAgent {
     }
 
     fn estimate(&mut self, t_s: f64, e: &EstimateMsg) {
-        let deployed = self.bodies.iter().filter(|b| b.released_s <= t_s).count();
-        let active = self.bodies.iter().filter(|b| !b.ended).count();
+        let deployed = self.bodies.iter().filter(|b| b.released_s <= t_s).count() + self.heard.len();
+        let active = self.bodies.iter().filter(|b| !b.ended).count()
+            + self
+                .heard
+                .keys()
+                .filter(|n| !self.lost.contains(&AgentId::Drifter(**n)))
+                .count();
         let decision = match e.decision.as_str() {
             "lawnmower" => "lawnmower",
             "adapt" => "adapt",
@@ -318,14 +326,18 @@ impl EnvAgent {
             .into_iter()
             .map(|(n, t)| (n, t.into_iter().map(point).collect()))
             .collect();
-        let mut bodies = std::mem::take(&mut self.bodies);
-        bodies.sort_by_key(|b| b.drifter);
-        let drifters = bodies
-            .iter()
-            .map(|b| DrifterRun {
-                released_s: b.released_s,
-                fixes: b.fixes.clone(),
-                predicted: predicted.remove(&b.drifter).unwrap_or_default(),
+        // Simulated bodies and real drifters heard from, in id order.
+        let mut runs: BTreeMap<u32, (f64, Vec<(f64, Point)>)> = std::mem::take(&mut self.bodies)
+            .into_iter()
+            .map(|b| (b.drifter, (b.released_s, b.fixes)))
+            .collect();
+        runs.extend(std::mem::take(&mut self.heard));
+        let drifters = runs
+            .into_iter()
+            .map(|(n, (released_s, fixes))| DrifterRun {
+                released_s,
+                fixes,
+                predicted: predicted.remove(&n).unwrap_or_default(),
             })
             .collect();
         let drifter_comms = self
@@ -335,8 +347,13 @@ impl EnvAgent {
                 let tally = tallies.iter().find(|t| t.drifter == n);
                 let received = tally.map_or(0, |t| t.received);
                 let lost = self.lost.contains(&AgentId::Drifter(n));
-                let (made, overflowed) = match self.drifter_reports.get(&n) {
-                    Some(Report::Drifter { made, overflowed, .. }) => (*made, *overflowed),
+                let (made, overflowed, rejected) = match self.drifter_reports.get(&n) {
+                    Some(Report::Drifter {
+                        made,
+                        overflowed,
+                        rejected,
+                        ..
+                    }) => (*made, *overflowed, rejected.clone()),
                     // Its process is gone: what it put on the air is all that is known
                     // (samples made after its last transmission are known to nobody).
                     _ => (
@@ -346,6 +363,7 @@ impl EnvAgent {
                             .unwrap_or(0)
                             .max(tally.map_or(0, |t| t.newest)),
                         0,
+                        Vec::new(),
                     ),
                 };
                 DrifterComms {
@@ -355,6 +373,7 @@ impl EnvAgent {
                     unsent: made.saturating_sub(received),
                     overflowed,
                     lost,
+                    rejected,
                 }
             })
             .collect();
@@ -439,9 +458,36 @@ impl Agent for EnvAgent {
                     return;
                 }
                 let (from, to) = (msg.from, *to);
-                if let Radio::DrifterSamples { drifter, newest, .. } = radio {
+                if let Radio::DrifterSamples {
+                    drifter,
+                    newest,
+                    last_fix,
+                    fix_s,
+                    released_s,
+                    ..
+                } = radio
+                {
                     let a = self.announced.entry(*drifter).or_default();
                     *a = (*a).max(*newest);
+                    if self.cfg.is_external(*drifter) {
+                        let (_, fixes) = self.heard.entry(*drifter).or_insert((*released_s, Vec::new()));
+                        if fixes.last().is_none_or(|(t, _)| fix_s > t) {
+                            fixes.push((*fix_s, point(*last_fix)));
+                        }
+                    }
+                }
+                let external = |a: AgentId| matches!(a, AgentId::Drifter(n) if self.cfg.is_external(n));
+                if external(from) || external(to) {
+                    // A real drifter's radio is the real network, already crossed.
+                    out.send_at(
+                        to,
+                        Body::Received {
+                            from,
+                            msg: radio.clone(),
+                        },
+                        t_s,
+                    );
+                    return;
                 }
                 let distance = self.position(from).distance_m(self.position(to));
                 let seed = self.cfg.seed;

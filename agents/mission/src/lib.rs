@@ -13,6 +13,7 @@ pub mod agent;
 pub mod asv;
 pub mod drifter;
 pub mod env;
+pub mod external;
 pub mod link;
 pub mod msg;
 pub mod planner;
@@ -147,6 +148,13 @@ pub struct MissionConfig {
     /// Radio links, where the planner runs, store and forward.
     pub comms: CommsConfig,
     pub seed: u64,
+    /// Real drifters: ids whose fixes come from outside (a GPS peer, a recorded track)
+    /// through `external::FixGate`, not from a simulated body. An id the strategy also
+    /// carries is put in the water on the ASV's order (published for the crew); any other
+    /// is in the water from its first fix.
+    pub external_drifters: Vec<u32>,
+    /// Where the local frame is on the Earth; real drifters need one.
+    pub frame: Option<driftfleet_ocean::GeoFrame>,
 }
 
 impl MissionConfig {
@@ -180,6 +188,8 @@ impl MissionConfig {
             tail_update_s: 600.0,
             comms: CommsConfig::default(),
             seed: 1,
+            external_drifters: Vec::new(),
+            frame: None,
         }
     }
 }
@@ -317,7 +327,7 @@ fn bits_eq(a: &[f64], b: &[f64]) -> bool {
 /// One drifter's samples: made, received by the planner, never received (lost with the
 /// drifter, or still unsent when the run ended), pushed out of its full store; and whether
 /// its process was lost.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct DrifterComms {
     pub drifter: u32,
     pub made: u64,
@@ -325,6 +335,9 @@ pub struct DrifterComms {
     pub unsent: u64,
     pub overflowed: u64,
     pub lost: bool,
+    /// A real drifter's fixes refused at the gate (malformed, time, coordinates, accuracy,
+    /// scalar, backwards, duplicate, future), by class; empty for a simulated one.
+    pub rejected: Vec<(String, u64)>,
 }
 
 impl DrifterRun {
@@ -486,6 +499,25 @@ fn setting(name: &'static str, value: impl ToString, expected: impl Into<String>
 }
 
 impl MissionConfig {
+    /// Every drifter of the run: those the strategy carries (0 … N_d − 1), then the real
+    /// ones not among them, in id order.
+    pub fn drifter_ids(&self) -> Vec<u32> {
+        let carried = if self.strategy.uses_drifters() {
+            self.drifters as u32
+        } else {
+            0
+        };
+        let mut ids: Vec<u32> = (0..carried).collect();
+        ids.extend(self.external_drifters.iter().copied().filter(|&n| n >= carried));
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
+
+    pub fn is_external(&self, drifter: u32) -> bool {
+        self.external_drifters.contains(&drifter)
+    }
+
     /// The bound on any path length the ASV is asked to plan (F_n, B_n): the moves it can
     /// make in its mission time or the grid's cell count, whichever is larger.
     pub fn max_moves(&self, grid: &driftfleet_ocean::Grid) -> usize {
@@ -498,6 +530,22 @@ impl MissionConfig {
     /// setting (its field name here; the CLI reports its flag) and what was expected.
     pub fn validate(&self, grid: &driftfleet_ocean::Grid) -> Result<(), MissionError> {
         self.gp.validate()?;
+        if !self.external_drifters.is_empty() && self.frame.is_none() {
+            return Err(MissionError::Config {
+                name: "external_drifters",
+                value: format!("{:?}", self.external_drifters),
+                expected: "a geographic frame (origin latitude and longitude) for real drifters' fixes".into(),
+            });
+        }
+        let mut ids = self.external_drifters.clone();
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(MissionError::Config {
+                name: "external_drifters",
+                value: format!("{:?}", self.external_drifters),
+                expected: format!("each id once (drifter {} is named twice)", w[0]),
+            });
+        }
         let finite_in = |name: &'static str, x: f64, lo: f64, hi: f64, what: &str| {
             if x.is_finite() && x >= lo && x <= hi {
                 Ok(())

@@ -87,6 +87,17 @@ pub struct SampleMsg {
     pub t_s: f64,
 }
 
+/// A real drifter's fix as its device gets it from the gate (`crate::external`): mission
+/// time, position in the local frame, per-axis GPS error (m) when it reported one, and its
+/// scalar measurements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixMsg {
+    pub t_s: f64,
+    pub at: Xy,
+    pub sd_m: Option<f64>,
+    pub scalars: Vec<(String, f64)>,
+}
+
 /// A drifter's stored sample with its sequence number.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stored {
@@ -175,6 +186,13 @@ pub enum Body {
     Stopped,
     /// Env → drifter: its true position now; `last` when its body stops after this fix.
     Position { at: Xy, last: bool },
+    /// The driver → a real drifter's device: a GPS fix from outside that passed the gate.
+    Fix(FixMsg),
+    /// The driver → a real drifter's device: a fix from outside was refused (its class).
+    FixRejected { kind: String },
+    /// Env → a real drifter's device: the ASV has dropped it here (the crew or a release
+    /// mechanism does it; its first fix says it is in the water).
+    Deploy { at: Xy },
     // Radio, through the environment.
     /// Any agent → env: send `msg` to `to` by radio.
     Transmit { to: AgentId, msg: Radio },

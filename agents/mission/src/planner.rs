@@ -191,7 +191,7 @@ impl PlannerAgent {
         else {
             return;
         };
-        if !self.cfg.strategy.uses_drifters() || *drifter as usize >= self.cfg.drifters {
+        if !self.cfg.drifter_ids().contains(drifter) {
             return;
         }
         let d = self.drifters.entry(*drifter).or_default();

@@ -69,6 +69,8 @@ pub enum Report {
         made: u64,
         unacked: u64,
         overflowed: u64,
+        /// A real drifter's fixes refused at the gate, by class.
+        rejected: Vec<(String, u64)>,
     },
 }
 

@@ -33,10 +33,8 @@ pub fn build_agents(
         Box::new(PlannerAgent::new(g, water, cfg, stopwatch)?),
         Box::new(AsvAgent::new(g, cfg)),
     ];
-    if cfg.strategy.uses_drifters() {
-        for n in 0..cfg.drifters as u32 {
-            agents.push(Box::new(DrifterAgent::new(n, cfg)));
-        }
+    for n in cfg.drifter_ids() {
+        agents.push(Box::new(DrifterAgent::new(n, cfg)));
     }
     Ok(agents)
 }
@@ -74,14 +72,23 @@ pub struct Kill {
     pub at_s: f64,
 }
 
-/// Runs `agents` to the end in memory. `progress(t_s)` is called as simulated time moves.
+/// Runs `agents` to the end in memory. `feed` are messages from outside the run (a
+/// recorded real drifter's fixes, `external::track_feed`), delivered at their times;
+/// `progress(t_s)` is called as simulated time moves.
 pub fn run_agents(
     agents: Vec<Box<dyn Agent>>,
     kills: &[Kill],
+    feed: Vec<Envelope>,
     progress: &mut dyn FnMut(f64),
 ) -> Result<MissionResult, MissionError> {
     let mut hosts: BTreeMap<AgentId, Host> = agents.into_iter().map(|a| (a.id(), Host::new(a))).collect();
     let mut sched = Scheduler::new(hosts.keys().copied());
+    for e in feed {
+        if let Some(h) = hosts.get_mut(&e.to) {
+            sched.report(AgentId::Clock, &[(e.to, e.deliver_s)], None, false);
+            h.deliver(e);
+        }
+    }
     let mut kills: Vec<Kill> = kills.to_vec();
     kills.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
     let mut clock_seq = 0;
@@ -152,7 +159,7 @@ pub fn run_mission_with(
     progress: &mut dyn FnMut(f64),
 ) -> Result<MissionResult, MissionError> {
     let agents = build_agents(truth, cfg, stopwatch)?;
-    run_agents(agents, &[], progress)
+    run_agents(agents, &[], Vec::new(), progress)
 }
 
 /// [`run_mission_with`] for a borrowed field.

@@ -16,6 +16,7 @@ pub mod drifter;
 pub mod embedded;
 mod error;
 pub mod field;
+pub mod geo;
 pub mod grid;
 pub mod packed;
 pub mod synthetic;
@@ -24,4 +25,5 @@ pub use advect::{Advection, Collect, Scheme, Track, TrackEnd, TrackPoint, TrackS
 pub use drifter::DrifterPhysics;
 pub use error::OceanError;
 pub use field::{ComponentStats, FlowField, LandFill, PointStatus};
+pub use geo::{GeoError, GeoFrame};
 pub use grid::{Grid, Point};

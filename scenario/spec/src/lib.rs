@@ -36,6 +36,8 @@ pub struct Scenario {
     /// A field imported from a CF/ROMS netCDF file instead of `field` (needs a build with
     /// the `netcdf` feature).
     pub import: Option<Import>,
+    /// Where the grid is on the Earth (needed for real drifters' latitude and longitude).
+    pub frame: Option<Frame>,
     pub fleet: Fleet,
     pub strategy: StrategySpec,
     pub estimate: EstimateSpec,
@@ -83,6 +85,20 @@ impl Default for Import {
     }
 }
 
+/// The local frame pinned to WGS84: its (0, 0), the grid's origin, at this latitude and
+/// longitude, its x axis turned anticlockwise from east by `rotation_deg`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Frame {
+    /// Latitude of the grid's origin (degrees north).
+    pub origin_lat_deg: f64,
+    /// Longitude of the grid's origin (degrees east).
+    pub origin_lon_deg: f64,
+    /// The grid's x axis, degrees anticlockwise from east (0: x east, y north).
+    #[serde(default)]
+    pub rotation_deg: f64,
+}
+
 /// The vehicles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -110,6 +126,11 @@ pub struct Fleet {
     pub slip_velocity_mps: [f64; 2],
     /// One GPS fix (and flow sample) per drifter this often, e.g. "5s".
     pub fix_period: String,
+    /// Real drifters: ids whose fixes come from outside (a GPS peer publishing on
+    /// `…/drifter/{id}/fix`, a replayed track). An id below `drifters` is carried by the
+    /// ASV and dropped on its order (published on `…/drifter/{id}/deploy`); any other is
+    /// in the water from its first fix. Needs `[frame]`.
+    pub external_drifters: Vec<u32>,
 }
 
 /// The survey strategy and the planner's parameters.
@@ -201,6 +222,7 @@ impl Default for Scenario {
             seed: 1,
             field: "norkyst:0".into(),
             import: None,
+            frame: None,
             fleet: Fleet::default(),
             strategy: StrategySpec::default(),
             estimate: EstimateSpec::default(),
@@ -236,6 +258,7 @@ impl Default for Fleet {
             slip_factor: p.physics.slip_factor,
             slip_velocity_mps: p.physics.slip_velocity_mps,
             fix_period: human(p.fix_period_s),
+            external_drifters: p.external_drifters,
         }
     }
 }
@@ -544,6 +567,19 @@ impl Scenario {
         cfg.comms
             .validate()
             .map_err(|(name, value, expected)| invalid(format!("{name} = {value}: expected {expected}")))?;
+        if let Some(fr) = &self.frame {
+            let frame = driftfleet_ocean::GeoFrame::new(fr.origin_lat_deg, fr.origin_lon_deg, fr.rotation_deg)
+                .map_err(|e| self.bad("frame", format!("{fr:?}"), &e.to_string()))?;
+            cfg.frame = Some(frame);
+        }
+        cfg.external_drifters = f.external_drifters.clone();
+        if !cfg.external_drifters.is_empty() && cfg.frame.is_none() {
+            return Err(self.bad(
+                "fleet.external_drifters",
+                format!("{:?}", cfg.external_drifters),
+                "a [frame] section (origin_lat_deg, origin_lon_deg) so that real drifters' fixes can be placed",
+            ));
+        }
         Ok(cfg)
     }
 

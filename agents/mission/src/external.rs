@@ -1,0 +1,301 @@
+//! Real drifters: the fix an external peer publishes (a GPS drifter's firmware, a Python
+//! script, a replayed track), how its time becomes mission time, and the gate every fix
+//! passes before it reaches the drifter agent. docs/real-drifters.md documents the format.
+//!
+//! The gate is pure: the driver that owns the wire (the Zenoh runtime, or the in-memory
+//! driver feeding a recorded track) parses and gates; the drifter agent gets accepted fixes
+//! as [`Body::Fix`](crate::msg::Body::Fix) and a notice for each rejected one, so both
+//! drivers count the same rejections.
+
+use std::collections::BTreeMap;
+
+use driftfleet_ocean::{GeoError, GeoFrame};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::msg::{AgentId, Body, Envelope, FixMsg, Xy};
+
+/// A fix as a peer publishes it on `driftfleet/v1/{run}/drifter/{id}/fix` (JSON, not
+/// framed: the key names the version and the run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExternalFix {
+    /// UTC: an RFC 3339 string (`"2026-12-15T10:00:05Z"`, `"…+01:00"`) or seconds since
+    /// 1970-01-01T00:00:00Z.
+    pub time: FixTime,
+    /// WGS84 degrees.
+    pub lat: f64,
+    pub lon: f64,
+    /// Horizontal accuracy (m): the 1-σ radial error (DRMS) the receiver reports; each
+    /// axis then has σ = accuracy / √2. Left out: the noise model's σ̂_gps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accuracy_m: Option<f64>,
+    /// Other measurements at the fix (e.g. `"temperature_c": 7.9`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub scalars: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum FixTime {
+    UnixS(f64),
+    Rfc3339(String),
+}
+
+impl FixTime {
+    /// Seconds since the Unix epoch.
+    pub fn unix_s(&self) -> Result<f64, FixRejection> {
+        match self {
+            FixTime::UnixS(s) if s.is_finite() => Ok(*s),
+            FixTime::UnixS(s) => Err(FixRejection::Time(s.to_string())),
+            FixTime::Rfc3339(text) => chrono::DateTime::parse_from_rfc3339(text)
+                .map(|t| t.timestamp() as f64 + t.timestamp_subsec_nanos() as f64 * 1e-9)
+                .map_err(|e| FixRejection::Time(format!("`{text}`: {e}"))),
+        }
+    }
+}
+
+/// Why a fix was refused. Every class is counted per drifter.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FixRejection {
+    #[error("not a fix: {0} (expected JSON with time, lat, lon and optional accuracy_m and scalars)")]
+    Malformed(String),
+    #[error("time {0} is not a time: expected RFC 3339 UTC or seconds since the Unix epoch")]
+    Time(String),
+    #[error(transparent)]
+    Coordinates(#[from] GeoError),
+    #[error("accuracy_m = {0}: expected a positive number of metres")]
+    Accuracy(f64),
+    #[error("scalar `{name}` = {value}: expected a finite number")]
+    Scalar { name: String, value: f64 },
+    #[error("time goes backwards: t = {t_s} s after a fix at {last_s} s")]
+    Backwards { t_s: f64, last_s: f64 },
+    #[error("a duplicate of the fix at t = {t_s} s")]
+    Duplicate { t_s: f64 },
+    #[error("from the future: t = {t_s} s when the run is at {now_s} s")]
+    Future { t_s: f64, now_s: f64 },
+}
+
+impl FixRejection {
+    /// The class, for counting.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            FixRejection::Malformed(_) => "malformed",
+            FixRejection::Time(_) => "time",
+            FixRejection::Coordinates(_) => "coordinates",
+            FixRejection::Accuracy(_) => "accuracy",
+            FixRejection::Scalar { .. } => "scalar",
+            FixRejection::Backwards { .. } => "backwards",
+            FixRejection::Duplicate { .. } => "duplicate",
+            FixRejection::Future { .. } => "future",
+        }
+    }
+}
+
+/// Parses a fix as published. Missing fields and wrong types are `Malformed`.
+pub fn parse_fix(bytes: &[u8]) -> Result<ExternalFix, FixRejection> {
+    serde_json::from_slice(bytes).map_err(|e| FixRejection::Malformed(e.to_string()))
+}
+
+/// Mission time is kept to 1/1024 s for external fixes: finer than any GPS reports, and a
+/// grid on which differences of times are exact, so a track's samples do not depend on
+/// the offset it was replayed at.
+pub fn quantize_s(t_s: f64) -> f64 {
+    (t_s * 1024.0).round() / 1024.0
+}
+
+/// How a UTC instant becomes mission time in a run: t = (T − epoch) × speed, quantized.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunEpoch {
+    /// The UTC second mission time 0 is (seconds since the Unix epoch, whole).
+    pub epoch_unix_s: f64,
+    /// Mission seconds per second of UTC (1 with real drifters; more to rehearse).
+    pub speed: f64,
+}
+
+impl RunEpoch {
+    pub fn mission_s(&self, unix_s: f64) -> f64 {
+        quantize_s((unix_s - self.epoch_unix_s) * self.speed)
+    }
+
+    /// The UTC instant of a mission time (for stamping replayed fixes).
+    pub fn unix_s(&self, mission_s: f64) -> f64 {
+        self.epoch_unix_s + mission_s / self.speed
+    }
+}
+
+/// How far ahead of the run's clock a fix may be stamped before it is "from the future"
+/// (clocks of a GPS and a laptop disagree by a little; more is a wrong clock).
+pub const FUTURE_TOLERANCE_S: f64 = 2.0;
+
+/// One peer's gate: converts to the local frame and refuses what cannot be a new fix.
+#[derive(Debug, Clone)]
+pub struct FixGate {
+    frame: GeoFrame,
+    last_s: Option<f64>,
+}
+
+impl FixGate {
+    pub fn new(frame: GeoFrame) -> Self {
+        Self { frame, last_s: None }
+    }
+
+    /// Checks `fix`, stamped at mission time `t_s`, arriving when the run is at `now_s`.
+    pub fn check(&mut self, fix: &ExternalFix, t_s: f64, now_s: f64) -> Result<FixMsg, FixRejection> {
+        let at = self.frame.to_local(fix.lat, fix.lon)?;
+        let sd_m = match fix.accuracy_m {
+            Some(a) if !(a.is_finite() && a > 0.0) => return Err(FixRejection::Accuracy(a)),
+            Some(a) => Some(a / std::f64::consts::SQRT_2),
+            None => None,
+        };
+        if let Some((name, value)) = fix.scalars.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(FixRejection::Scalar {
+                name: name.clone(),
+                value: *value,
+            });
+        }
+        if t_s > now_s + FUTURE_TOLERANCE_S {
+            return Err(FixRejection::Future { t_s, now_s });
+        }
+        match self.last_s {
+            Some(last_s) if t_s == last_s => return Err(FixRejection::Duplicate { t_s }),
+            Some(last_s) if t_s < last_s => return Err(FixRejection::Backwards { t_s, last_s }),
+            _ => {}
+        }
+        self.last_s = Some(t_s);
+        Ok(FixMsg {
+            t_s,
+            at: Xy { x_m: at.x_m, y_m: at.y_m },
+            sd_m,
+            scalars: fix.scalars.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+        })
+    }
+}
+
+/// A recorded track as the in-memory driver feeds it to real drifter `drifter`: each fix
+/// through the gate at mission time `start_s` + (its time − the first fix's time), as the
+/// drifter's device would get it live (`Body::Fix`, or `Body::FixRejected` with its class).
+pub fn track_feed(drifter: u32, track: &[ExternalFix], frame: GeoFrame, start_s: f64) -> Vec<Envelope> {
+    let mut gate = FixGate::new(frame);
+    let first = track.iter().find_map(|f| f.time.unix_s().ok());
+    let mut last_s = start_s;
+    track
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let checked = f.time.unix_s().and_then(|unix_s| {
+                let t_s = quantize_s(start_s + (unix_s - first.unwrap_or(unix_s)));
+                last_s = last_s.max(t_s);
+                gate.check(f, t_s, t_s)
+            });
+            let (deliver_s, body) = match checked {
+                Ok(fix) => (fix.t_s, Body::Fix(fix)),
+                Err(e) => (last_s, Body::FixRejected { kind: e.kind().into() }),
+            };
+            Envelope {
+                from: AgentId::Clock,
+                to: AgentId::Drifter(drifter),
+                seq: k as u64,
+                round: 0,
+                sent_s: deliver_s,
+                deliver_s,
+                body,
+            }
+        })
+        .collect()
+}
+
+/// The order to put a real drifter in the water, for the crew or a release mechanism:
+/// JSON on `driftfleet/v1/{run}/drifter/{id}/deploy`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DeployOrder {
+    pub drifter: u32,
+    /// When the ASV reached the spot (mission seconds, and UTC when the run has an epoch).
+    pub t_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time: Option<String>,
+    pub lat: f64,
+    pub lon: f64,
+    /// The spot in the run's local frame (m).
+    pub x_m: f64,
+    pub y_m: f64,
+}
+
+/// RFC 3339 UTC with milliseconds.
+pub fn rfc3339(unix_s: f64) -> String {
+    let ms = (unix_s * 1000.0).round() as i64;
+    chrono::DateTime::from_timestamp_millis(ms)
+        .map(|t| t.to_rfc3339_opts(chrono::SecondsFormat::Millis, true))
+        .unwrap_or_else(|| format!("{unix_s}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame() -> GeoFrame {
+        GeoFrame::new(60.4, 5.3, 0.0).unwrap()
+    }
+
+    fn fix(json: &str) -> Result<ExternalFix, FixRejection> {
+        parse_fix(json.as_bytes())
+    }
+
+    #[test]
+    fn both_time_forms_parse_and_map_to_mission_time() {
+        let a = fix(r#"{"time": "2026-12-15T10:00:05.5Z", "lat": 60.4, "lon": 5.3}"#).unwrap();
+        let b = fix(r#"{"time": "2026-12-15T11:00:05.5+01:00", "lat": 60.4, "lon": 5.3}"#).unwrap();
+        let c = fix(r#"{"time": 1797328805.5, "lat": 60.4, "lon": 5.3, "accuracy_m": 2.0}"#).unwrap();
+        let (ta, tb, tc) = (a.time.unix_s().unwrap(), b.time.unix_s().unwrap(), c.time.unix_s().unwrap());
+        assert_eq!(ta, tb);
+        assert_eq!(ta, tc);
+        let epoch = RunEpoch {
+            epoch_unix_s: 1_797_328_800.0,
+            speed: 1.0,
+        };
+        assert_eq!(epoch.mission_s(ta), 5.5);
+        let fast = RunEpoch { speed: 20.0, ..epoch };
+        assert_eq!(fast.mission_s(fast.unix_s(1234.0)), 1234.0);
+    }
+
+    #[test]
+    fn every_class_of_bad_fix_is_refused_and_named() {
+        let mut gate = FixGate::new(frame());
+        let check = |gate: &mut FixGate, json: &str, t_s: f64| -> Result<FixMsg, FixRejection> {
+            let f = fix(json)?;
+            f.time.unix_s()?;
+            gate.check(&f, t_s, 100.0)
+        };
+        let good = r#"{"time": 0, "lat": 60.401, "lon": 5.301, "accuracy_m": 3.0}"#;
+        let accepted = check(&mut gate, good, 10.0).unwrap();
+        assert!((accepted.sd_m.unwrap() - 3.0 / 2f64.sqrt()).abs() < 1e-12);
+        assert!(accepted.at.x_m > 50.0 && accepted.at.y_m > 100.0, "{accepted:?}");
+        for (json, t_s, kind, says) in [
+            (r#"{"lat": 60.4, "lon": 5.3}"#, 20.0, "malformed", "missing field `time`"),
+            (r#"{"time": 0, "lat": "60.4", "lon": 5.3}"#, 20.0, "malformed", "invalid type"),
+            (r#"not json"#, 20.0, "malformed", "expected"),
+            (r#"{"time": "yesterday", "lat": 60.4, "lon": 5.3}"#, 20.0, "time", "yesterday"),
+            (r#"{"time": 0, "lat": 95.0, "lon": 5.3}"#, 20.0, "coordinates", "latitude 95"),
+            (r#"{"time": 0, "lat": 60.4, "lon": -200.0}"#, 20.0, "coordinates", "longitude -200"),
+            (r#"{"time": 0, "lat": 60.4, "lon": 5.3, "accuracy_m": -1}"#, 20.0, "accuracy", "-1"),
+            (r#"{"time": 0, "lat": 60.4, "lon": 5.3, "scalars": {"t": "warm"}}"#, 20.0, "malformed", "invalid type"),
+            (good, 10.0, "duplicate", "t = 10"),
+            (good, 5.0, "backwards", "after a fix at 10"),
+            (good, 103.0, "future", "run is at 100"),
+        ] {
+            let e = check(&mut gate, json, t_s).unwrap_err();
+            assert_eq!(e.kind(), kind, "{json}: {e}");
+            assert!(e.to_string().contains(says), "{json}: {e}");
+        }
+        // None of them moved the gate: the next good fix is accepted.
+        assert!(check(&mut gate, good, 11.0).is_ok());
+    }
+
+    #[test]
+    fn differences_of_quantized_times_are_exact() {
+        for offset in [0.0, 0.3, 1234.56789, 86_399.9] {
+            let a = quantize_s(offset + 10.0);
+            let b = quantize_s(offset + 15.0);
+            assert_eq!(b - a, 5.0, "{offset}");
+        }
+    }
+}
