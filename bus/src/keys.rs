@@ -84,6 +84,26 @@ impl KeySpace {
         format!("{}/**/alive", self.prefix())
     }
 
+    /// Where real drifter `id` (a GPS peer, a replay) puts its fixes, as JSON.
+    pub fn fix(&self, id: u32) -> String {
+        format!("{}/drifter/{id}/fix", self.prefix())
+    }
+
+    /// Where the run puts the order to put real drifter `id` in the water, as JSON.
+    pub fn deploy(&self, id: u32) -> String {
+        format!("{}/drifter/{id}/deploy", self.prefix())
+    }
+
+    /// Real drifter `id`'s own liveliness token (its device, not the run's agent for it).
+    pub fn peer(&self, id: u32) -> String {
+        format!("{}/drifter/{id}/peer", self.prefix())
+    }
+
+    /// Served by a realtime clock: the UTC second mission time 0 is and the speed, as JSON.
+    pub fn epoch(&self) -> String {
+        format!("{}/clock/epoch", self.prefix())
+    }
+
     /// The entity named by a key under this run (`…/{entity}/{subject}`), if any.
     pub fn entity_of<'k>(&self, key: &'k str, subject: &str) -> Option<&'k str> {
         let rest = key.strip_prefix(self.prefix().as_str())?.strip_prefix('/')?;

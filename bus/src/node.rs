@@ -177,6 +177,7 @@ pub struct Presence {
 pub struct Node {
     session: zenoh::Session,
     subscribers: Mutex<Vec<zenoh::pubsub::Subscriber<()>>>,
+    queryables: Mutex<Vec<zenoh::query::Queryable<()>>>,
     tokens: Mutex<Vec<(String, zenoh::liveliness::LivelinessToken)>>,
 }
 
@@ -191,6 +192,7 @@ impl Node {
         Ok(Self {
             session,
             subscribers: Mutex::new(Vec::new()),
+            queryables: Mutex::new(Vec::new()),
             tokens: Mutex::new(Vec::new()),
         })
     }
@@ -289,8 +291,64 @@ impl Node {
         Ok(rx)
     }
 
+    /// Answers every query on `key` with `payload` for as long as the node lives: a value
+    /// that peers joining at any time can ask for (a put reaches only those already there).
+    pub async fn serve(&self, key: &str, payload: Vec<u8>, format: Format) -> Result<(), BusError> {
+        let encoding = match format {
+            Format::Postcard => Encoding::APPLICATION_OCTET_STREAM,
+            Format::Json => Encoding::APPLICATION_JSON,
+        };
+        let reply_key = key.to_string();
+        let q = self
+            .session
+            .declare_queryable(key)
+            .callback(move |q: zenoh::query::Query| {
+                let _ = q
+                    .reply(reply_key.as_str(), payload.clone())
+                    .encoding(encoding.clone())
+                    .wait();
+            })
+            .await
+            .map_err(|e| BusError::Zenoh {
+                op: "queryable",
+                key: key.to_string(),
+                reason: e.to_string(),
+            })?;
+        self.queryables.lock().map(|mut v| v.push(q)).ok();
+        Ok(())
+    }
+
+    /// Asks whoever serves `key` ([`Node::serve`]); the replies that came within `timeout`.
+    pub async fn get(&self, key: &str, timeout: std::time::Duration) -> Result<Vec<Incoming>, BusError> {
+        let replies = self
+            .session
+            .get(key)
+            .timeout(timeout)
+            .await
+            .map_err(|e| BusError::Zenoh {
+                op: "get",
+                key: key.to_string(),
+                reason: e.to_string(),
+            })?;
+        let mut out = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(s) = reply.result() {
+                let json = *s.encoding() == Encoding::APPLICATION_JSON || *s.encoding() == Encoding::TEXT_JSON;
+                out.push(Incoming {
+                    key: s.key_expr().as_str().to_string(),
+                    format: if json { Format::Json } else { Format::Postcard },
+                    payload: s.payload().to_bytes().into_owned(),
+                });
+            }
+        }
+        Ok(out)
+    }
+
     /// Undeclares everything and closes the session.
     pub async fn close(self) {
+        if let Ok(mut v) = self.queryables.lock() {
+            v.clear();
+        }
         if let Ok(mut v) = self.tokens.lock() {
             v.clear();
         }

@@ -80,15 +80,18 @@ pub struct DrifterRow {
     pub received: u64,
     pub unsent: u64,
     pub lost: bool,
+    /// A real drifter's refused fixes: "class:count;…".
+    pub fixes_rejected: String,
 }
 
-/// Reads a run's drifters.csv (drifter,released_s,made,received,unsent,overflowed,lost).
+/// Reads a run's drifters.csv (drifter,released_s,made,received,unsent,overflowed,lost,
+/// fixes_rejected).
 pub fn read_drifters_csv(path: &std::path::Path) -> Vec<DrifterRow> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("drifter,released_s,made,received,unsent,overflowed,lost"),
+        Some("drifter,released_s,made,received,unsent,overflowed,lost,fixes_rejected"),
         "{}",
         path.display()
     );
@@ -101,6 +104,7 @@ pub fn read_drifters_csv(path: &std::path::Path) -> Vec<DrifterRow> {
                 received: f[3].parse().unwrap(),
                 unsent: f[4].parse().unwrap(),
                 lost: f[6] == "true",
+                fixes_rejected: f[7].to_string(),
             }
         })
         .collect()

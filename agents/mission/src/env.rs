@@ -335,6 +335,7 @@ impl EnvAgent {
         let drifters = runs
             .into_iter()
             .map(|(n, (released_s, fixes))| DrifterRun {
+                drifter: n,
                 released_s,
                 fixes,
                 predicted: predicted.remove(&n).unwrap_or_default(),

@@ -164,7 +164,10 @@ impl FixGate {
         self.last_s = Some(t_s);
         Ok(FixMsg {
             t_s,
-            at: Xy { x_m: at.x_m, y_m: at.y_m },
+            at: Xy {
+                x_m: at.x_m,
+                y_m: at.y_m,
+            },
             sd_m,
             scalars: fix.scalars.iter().map(|(k, v)| (k.clone(), *v)).collect(),
         })
@@ -245,7 +248,11 @@ mod tests {
         let a = fix(r#"{"time": "2026-12-15T10:00:05.5Z", "lat": 60.4, "lon": 5.3}"#).unwrap();
         let b = fix(r#"{"time": "2026-12-15T11:00:05.5+01:00", "lat": 60.4, "lon": 5.3}"#).unwrap();
         let c = fix(r#"{"time": 1797328805.5, "lat": 60.4, "lon": 5.3, "accuracy_m": 2.0}"#).unwrap();
-        let (ta, tb, tc) = (a.time.unix_s().unwrap(), b.time.unix_s().unwrap(), c.time.unix_s().unwrap());
+        let (ta, tb, tc) = (
+            a.time.unix_s().unwrap(),
+            b.time.unix_s().unwrap(),
+            c.time.unix_s().unwrap(),
+        );
         assert_eq!(ta, tb);
         assert_eq!(ta, tc);
         let epoch = RunEpoch {
@@ -270,14 +277,49 @@ mod tests {
         assert!((accepted.sd_m.unwrap() - 3.0 / 2f64.sqrt()).abs() < 1e-12);
         assert!(accepted.at.x_m > 50.0 && accepted.at.y_m > 100.0, "{accepted:?}");
         for (json, t_s, kind, says) in [
-            (r#"{"lat": 60.4, "lon": 5.3}"#, 20.0, "malformed", "missing field `time`"),
-            (r#"{"time": 0, "lat": "60.4", "lon": 5.3}"#, 20.0, "malformed", "invalid type"),
+            (
+                r#"{"lat": 60.4, "lon": 5.3}"#,
+                20.0,
+                "malformed",
+                "missing field `time`",
+            ),
+            (
+                r#"{"time": 0, "lat": "60.4", "lon": 5.3}"#,
+                20.0,
+                "malformed",
+                "invalid type",
+            ),
             (r#"not json"#, 20.0, "malformed", "expected"),
-            (r#"{"time": "yesterday", "lat": 60.4, "lon": 5.3}"#, 20.0, "time", "yesterday"),
-            (r#"{"time": 0, "lat": 95.0, "lon": 5.3}"#, 20.0, "coordinates", "latitude 95"),
-            (r#"{"time": 0, "lat": 60.4, "lon": -200.0}"#, 20.0, "coordinates", "longitude -200"),
-            (r#"{"time": 0, "lat": 60.4, "lon": 5.3, "accuracy_m": -1}"#, 20.0, "accuracy", "-1"),
-            (r#"{"time": 0, "lat": 60.4, "lon": 5.3, "scalars": {"t": "warm"}}"#, 20.0, "malformed", "invalid type"),
+            (
+                r#"{"time": "yesterday", "lat": 60.4, "lon": 5.3}"#,
+                20.0,
+                "time",
+                "yesterday",
+            ),
+            (
+                r#"{"time": 0, "lat": 95.0, "lon": 5.3}"#,
+                20.0,
+                "coordinates",
+                "latitude 95",
+            ),
+            (
+                r#"{"time": 0, "lat": 60.4, "lon": -200.0}"#,
+                20.0,
+                "coordinates",
+                "longitude -200",
+            ),
+            (
+                r#"{"time": 0, "lat": 60.4, "lon": 5.3, "accuracy_m": -1}"#,
+                20.0,
+                "accuracy",
+                "-1",
+            ),
+            (
+                r#"{"time": 0, "lat": 60.4, "lon": 5.3, "scalars": {"t": "warm"}}"#,
+                20.0,
+                "malformed",
+                "invalid type",
+            ),
             (good, 10.0, "duplicate", "t = 10"),
             (good, 5.0, "backwards", "after a fix at 10"),
             (good, 103.0, "future", "run is at 100"),

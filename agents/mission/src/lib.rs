@@ -288,6 +288,7 @@ pub struct DecisionState {
 /// A drifter's whole life.
 #[derive(Debug, Clone)]
 pub struct DrifterRun {
+    pub drifter: u32,
     pub released_s: f64,
     /// True positions at every fix: (t_s, position), inside the domain.
     pub fixes: Vec<(f64, Point)>,

@@ -155,7 +155,10 @@ mod tests {
             for (x, y) in [(0.0, 0.0), (775.0, 500.0), (-3.0, 12_000.0), (15_000.0, -15_000.0)] {
                 let (lat, lon) = f.to_geographic(Point::new(x, y));
                 let q = f.to_local(lat, lon).unwrap();
-                assert!((q.x_m - x).abs() < 1e-6 && (q.y_m - y).abs() < 1e-6, "{rot}: {x},{y} -> {q:?}");
+                assert!(
+                    (q.x_m - x).abs() < 1e-6 && (q.y_m - y).abs() < 1e-6,
+                    "{rot}: {x},{y} -> {q:?}"
+                );
             }
         }
     }

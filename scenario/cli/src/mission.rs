@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use driftfleet_mission::{MissionConfig, MissionResult, run_mission_with};
+use driftfleet_mission::{MissionConfig, MissionResult};
 use driftfleet_ocean::FlowField;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -21,6 +21,65 @@ pub struct MissionArgs {
     /// Output directory for metrics.csv, summary.json and figures [outputs.dir].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Feed a recorded track (CSV t,lat,lon[,accuracy_m]) to real drifter ID, its first fix
+    /// at mission time START_S (default 0), as its device would get it live; ID joins
+    /// fleet.external_drifters. Needs the scenario's [frame]. Repeat for more drifters.
+    #[arg(long = "track", value_name = "ID=FILE[@START_S]")]
+    tracks: Vec<String>,
+}
+
+/// A `--track ID=FILE[@START_S]` flag, read.
+pub struct TrackFlag {
+    pub drifter: u32,
+    pub fixes: Vec<driftfleet_mission::external::ExternalFix>,
+    pub start_s: f64,
+}
+
+pub fn read_track_flag(text: &str) -> anyhow::Result<TrackFlag> {
+    let bad = || anyhow::anyhow!("--track {text:?}: expected ID=FILE or ID=FILE@START_S, e.g. 7=track.csv@600");
+    let (id, rest) = text.split_once('=').ok_or_else(bad)?;
+    let drifter: u32 = id.trim().parse().map_err(|_| bad())?;
+    let (file, start_s) = match rest.rsplit_once('@') {
+        Some((f, s)) => (
+            f,
+            s.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|s| s.is_finite() && *s >= 0.0)
+                .ok_or_else(bad)?,
+        ),
+        None => (rest, 0.0),
+    };
+    let fixes = driftfleet_formats::track_csv::read(Path::new(file))?;
+    Ok(TrackFlag {
+        drifter,
+        fixes,
+        start_s,
+    })
+}
+
+/// The messages that feed `tracks` to their drifters, after adding them to the config's
+/// real drifters.
+pub fn track_feeds(
+    cfg: &mut MissionConfig,
+    tracks: &[TrackFlag],
+) -> anyhow::Result<Vec<driftfleet_mission::msg::Envelope>> {
+    let mut feed = Vec::new();
+    for t in tracks {
+        let frame = cfg.frame.ok_or_else(|| {
+            anyhow::anyhow!(
+                "--track {}: the scenario has no [frame] (origin_lat_deg, origin_lon_deg) to place a track's fixes in",
+                t.drifter
+            )
+        })?;
+        if !cfg.external_drifters.contains(&t.drifter) {
+            cfg.external_drifters.push(t.drifter);
+        }
+        feed.extend(driftfleet_mission::external::track_feed(
+            t.drifter, &t.fixes, frame, t.start_s,
+        ));
+    }
+    Ok(feed)
 }
 
 pub fn run(a: MissionArgs) -> anyhow::Result<()> {
@@ -32,13 +91,19 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
     } else {
         vec![scenario.strategy.name.clone()]
     };
+    let tracks = a
+        .tracks
+        .iter()
+        .map(|t| read_track_flag(t))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let mut series = Vec::new();
     for name in &names {
         let mut one = scenario.clone();
         one.strategy.name = name.clone();
-        let cfg = mission_config(&one, &truth)?;
+        let mut cfg = mission_config(&one, &truth)?;
+        let feed = track_feeds(&mut cfg, &tracks)?;
         let dir = if names.len() > 1 { out.join(name) } else { out.clone() };
-        let result = run_one(&truth, &cfg, &dir, &scenario.field_name())?;
+        let result = run_one(&truth, &cfg, feed, &dir, &scenario.field_name())?;
         series.push((
             name.to_string(),
             result
@@ -75,13 +140,20 @@ pub fn progress_bar(cfg: &MissionConfig) -> ProgressBar {
     pb
 }
 
-fn run_one(truth: &Arc<FlowField>, cfg: &MissionConfig, dir: &Path, field: &str) -> anyhow::Result<MissionResult> {
+pub fn run_one(
+    truth: &Arc<FlowField>,
+    cfg: &MissionConfig,
+    feed: Vec<driftfleet_mission::msg::Envelope>,
+    dir: &Path,
+    field: &str,
+) -> anyhow::Result<MissionResult> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let pb = progress_bar(cfg);
     let clock = Instant::now();
     let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || clock.elapsed().as_secs_f64());
     let mut progress = |t: f64| pb.set_position(((t / 60.0).round() as u64).min(pb.length().unwrap_or(0)));
-    let result = run_mission_with(truth.clone(), cfg, stopwatch, &mut progress).map_err(by_flag)?;
+    let agents = driftfleet_mission::build_agents(truth.clone(), cfg, stopwatch).map_err(by_flag)?;
+    let result = driftfleet_mission::sim::run_agents(agents, &[], feed, &mut progress).map_err(by_flag)?;
     let wall = clock.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let line = crate::results::write_results(dir, truth, cfg, field, &result, wall, "in-memory")?;

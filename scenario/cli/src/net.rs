@@ -226,8 +226,10 @@ async fn wait_for_stop() {
 
 #[derive(Args)]
 pub struct AgentArgs {
-    /// environment | planner | asv | drifter | clock
+    /// environment | planner | asv | drifter | clock | replay-drifter
     role: String,
+    /// replay-drifter: the recorded track (CSV t,lat,lon[,accuracy_m]).
+    track: Option<PathBuf>,
     /// The drifter's id (0 … drifters − 1).
     #[arg(long)]
     id: Option<u32>,
@@ -242,8 +244,74 @@ pub struct AgentArgs {
     out: Option<PathBuf>,
 }
 
+/// `driftfleet agent replay-drifter TRACK --id N`: a recorded track published as a real
+/// drifter's live fixes into a realtime run, as a GPS peer would, stamped by the run's
+/// epoch so that each fix lands at mission time (first fix) + its offset in the track.
+fn replay_drifter(a: &AgentArgs) -> anyhow::Result<()> {
+    use driftfleet_mission::external::{ExternalFix, FixTime};
+    let (Some(track), Some(id)) = (&a.track, a.id) else {
+        bail!("agent replay-drifter: expected TRACK and --id N (the real drifter it plays)");
+    };
+    let fixes = driftfleet_formats::track_csv::read(track)?;
+    let mut scenario = a.net.settings.scenario()?;
+    if let Some(r) = &a.net.run {
+        scenario.clock.run = r.clone();
+    }
+    let keys = KeySpace::new(&scenario.clock.run)?;
+    let first = fixes.iter().find_map(|f| f.time.unix_s().ok()).unwrap_or(0.0);
+    let rt = tokio_runtime()?;
+    rt.block_on(async {
+        let node = Node::open(&NodeConfig::client(&a.connect)).await?;
+        node.announce(&keys.peer(id)).await?;
+        let epoch = driftfleet_runtime::fetch_epoch(&node, &keys, Duration::from_secs(60)).await?;
+        if let Some(x) = a.net.speed
+            && x != epoch.speed
+        {
+            bail!(
+                "--speed {x}: the run goes at {}×; a track replayed at another speed would move {} times as fast as it was recorded",
+                epoch.speed,
+                epoch.speed / x
+            );
+        }
+        let unix_now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+        // Start on a whole mission second a little ahead, so the first fix is not late.
+        let m0 = ((unix_now() - epoch.epoch_unix_s) * epoch.speed).ceil() + epoch.speed.max(1.0);
+        println!("drifter/{id}: replaying {} fixes from {} at {}×, first at t = {m0} s", fixes.len(), track.display(), epoch.speed);
+        for f in &fixes {
+            let fix = match f.time.unix_s() {
+                Ok(t) => {
+                    let stamp = epoch.unix_s(m0 + (t - first));
+                    let wait = stamp - unix_now();
+                    if wait > 0.0 {
+                        tokio::time::sleep(Duration::from_secs_f64(wait)).await;
+                    }
+                    ExternalFix {
+                        time: FixTime::UnixS(stamp),
+                        ..f.clone()
+                    }
+                }
+                // A time that does not parse goes out as recorded, for the run to refuse.
+                Err(_) => f.clone(),
+            };
+            let json = serde_json::to_vec(&fix)?;
+            node.put(&keys.fix(id), json, driftfleet_bus::Format::Json).await?;
+        }
+        println!("drifter/{id}: {} fixes sent", fixes.len());
+        // Give the last put time to leave before the session closes.
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        node.close().await;
+        Ok(())
+    })
+}
+
 /// `driftfleet agent`: one agent, or the clock, in this process.
 pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
+    if a.role == "replay-drifter" {
+        return replay_drifter(&a);
+    }
+    if a.track.is_some() {
+        bail!("agent {}: a TRACK is for replay-drifter only", a.role);
+    }
     let net = a.net.resolve()?;
     let (truth, cfg, clock, keys) = (net.truth.clone(), net.cfg.clone(), net.clock, net.keys.clone());
     let id = match (a.role.as_str(), a.id) {
@@ -308,14 +376,22 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                 let mut seen_water = false;
                 // A line when a drifter goes into the water, for whoever watches the process.
                 let mut observe = |e: &driftfleet_mission::msg::Envelope| {
-                    if let Body::Position { .. } = e.body
+                    if let Body::Position { .. } | Body::Fix(_) = e.body
                         && !seen_water
                     {
                         seen_water = true;
                         println!("{who}: in the water at t = {:.1} s", e.deliver_s);
                     }
                 };
-                let mut out = run_agent_observed(&node, &keys, agent, digest, &mut observe).await?;
+                let mut out = run_agent_observed(
+                    &node,
+                    &keys,
+                    agent,
+                    digest,
+                    driftfleet_runtime::real_drifter_frame(&cfg, id),
+                    &mut observe,
+                )
+                .await?;
                 if let Some(dir) = &a.out {
                     let file = format!("bus-{}.json", name.replace('/', "-"));
                     write_bus(

@@ -320,16 +320,28 @@ fn write_links(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
 /// What became of each drifter's samples.
 fn write_drifters(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
     let mut w = create(path)?;
-    writeln!(w, "drifter,released_s,made,received,unsent,overflowed,lost")?;
+    writeln!(
+        w,
+        "drifter,released_s,made,received,unsent,overflowed,lost,fixes_rejected"
+    )?;
     for c in &r.drifter_comms {
         let released = r
             .drifters
-            .get(c.drifter as usize)
+            .iter()
+            .find(|d| d.drifter == c.drifter)
             .map_or(String::new(), |d| format!("{:.1}", d.released_s));
+        // A real drifter's refused fixes by class: "future:2;malformed:1".
+        let rejected: Vec<String> = c.rejected.iter().map(|(k, n)| format!("{k}:{n}")).collect();
         writeln!(
             w,
-            "{},{released},{},{},{},{},{}",
-            c.drifter, c.made, c.received, c.unsent, c.overflowed, c.lost
+            "{},{released},{},{},{},{},{},{}",
+            c.drifter,
+            c.made,
+            c.received,
+            c.unsent,
+            c.overflowed,
+            c.lost,
+            rejected.join(";")
         )?;
     }
     w.flush()?;

@@ -1,6 +1,7 @@
 //! The files driftfleet reads and writes, and nothing else: flow fields as CSV
 //! (`i,j,x_m,y_m,u_mps,v_mps`), seeds (`id,x_m,y_m`), trajectories
-//! (`id,t_seconds,x_m,y_m,inside`, OpenDrift's reference layout) and, behind the
+//! (`id,t_seconds,x_m,y_m,inside`, OpenDrift's reference layout), real drifters' tracks
+//! (`t,lat,lon[,accuracy_m]`) and, behind the
 //! `netcdf` feature, CF/ROMS netCDF surface currents. Every error names the file and the
 //! line, field or variable. Samples (`x_m,y_m,u_mps,v_mps[,scalar]`) and posteriors
 //! (`i,j,x_m,y_m,u_mean,v_mean,variance`) too.
@@ -12,6 +13,7 @@ pub mod posterior_csv;
 pub mod roms;
 pub mod samples_csv;
 pub mod seeds_csv;
+pub mod track_csv;
 pub mod trajectory_csv;
 
 pub use error::FormatError;

@@ -21,9 +21,10 @@ use std::time::{Duration, Instant};
 
 use driftfleet_bus::{CodecError, Format, Incoming, KeySpace, Node, NodeConfig, decode, encode_postcard};
 use driftfleet_mission::agent::{Agent, Host, Phase, Scheduler, Step};
-use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_mission::external::{DeployOrder, FixGate, RunEpoch, parse_fix, rfc3339};
+use driftfleet_mission::msg::{AgentId, Body, Envelope, Xy};
 use driftfleet_mission::{MissionConfig, MissionError, MissionResult, Stopwatch, build_agents, sim};
-use driftfleet_ocean::FlowField;
+use driftfleet_ocean::{FlowField, GeoFrame, Point};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -50,6 +51,38 @@ pub enum ClockMsg {
     Start { digest: u64, epoch_unix_s: f64, speed: f64 },
     /// The run is over.
     Finish,
+}
+
+/// What a realtime clock serves on `…/clock/epoch` (JSON): mission time t is
+/// (UTC − `epoch_unix_s`) × `speed`. A replayed track stamps its fixes by it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochInfo {
+    pub epoch_unix_s: f64,
+    pub speed: f64,
+    /// The same instant in RFC 3339.
+    pub epoch: String,
+}
+
+/// Asks the run's realtime clock for its epoch, waiting up to `timeout` for it to start.
+pub async fn fetch_epoch(node: &Node, keys: &KeySpace, timeout: Duration) -> Result<RunEpoch, RuntimeError> {
+    let started = Instant::now();
+    loop {
+        for r in node.get(&keys.epoch(), Duration::from_secs(2)).await? {
+            if let Ok(e) = serde_json::from_slice::<EpochInfo>(&r.payload) {
+                return Ok(RunEpoch {
+                    epoch_unix_s: e.epoch_unix_s,
+                    speed: e.speed,
+                });
+            }
+        }
+        if started.elapsed() >= timeout {
+            return Err(RuntimeError::NoEpoch {
+                key: keys.epoch(),
+                waited_s: timeout.as_secs(),
+            });
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
 }
 
 /// An agent's report of a lockstep step, on `…/{agent}/done`.
@@ -90,6 +123,10 @@ pub enum RuntimeError {
     ClockLost,
     #[error("the bus closed under agent `{0}`")]
     Closed(String),
+    #[error(
+        "no realtime run answered on `{key}` within {waited_s} s (is the run started with --clock realtime, on this run name?)"
+    )]
+    NoEpoch { key: String, waited_s: u64 },
     #[error("agent task failed: {0}")]
     Task(String),
 }
@@ -127,15 +164,89 @@ pub struct AgentOutcome {
     pub stats: BusStats,
 }
 
+/// The frame a real drifter's agent places its device's fixes with; `None` for every
+/// other agent. (What `run_agent` needs of the config beyond the agent itself.)
+pub fn real_drifter_frame(cfg: &MissionConfig, id: AgentId) -> Option<GeoFrame> {
+    match id {
+        AgentId::Drifter(n) if cfg.is_external(n) => cfg.frame,
+        _ => None,
+    }
+}
+
 /// Runs one agent on `node` until the clock says the run is over (lockstep) or the agent
-/// has done its part (realtime).
+/// has done its part (realtime). `real` is the frame of a real drifter's agent
+/// ([`real_drifter_frame`]): it then also takes its device's fixes from
+/// `…/drifter/{id}/fix` and publishes its deploy order on `…/drifter/{id}/deploy`.
 pub async fn run_agent(
     node: &Node,
     keys: &KeySpace,
     agent: Box<dyn Agent>,
     digest: u64,
+    real: Option<GeoFrame>,
 ) -> Result<AgentOutcome, RuntimeError> {
-    run_agent_observed(node, keys, agent, digest, &mut |_| {}).await
+    run_agent_observed(node, keys, agent, digest, real, &mut |_| {}).await
+}
+
+/// A real drifter's device as its agent hears it: fixes through the gate, presence.
+struct Device {
+    id: u32,
+    frame: GeoFrame,
+    gate: FixGate,
+    seq: u64,
+    peer: String,
+}
+
+impl Device {
+    /// A fix as published → the envelope its agent gets (the fix, or the notice of its
+    /// refusal), or nothing when the run has no realtime clock to place it in.
+    fn take(&mut self, m: &Incoming, epoch: Option<RunEpoch>, bad: &mut BadMessages) -> Option<Envelope> {
+        let Some(epoch) = epoch else {
+            bad.note_other(&self.peer, "not-realtime", "a fix before the realtime clock started");
+            return None;
+        };
+        let now_s = ((unix_now_s() - epoch.epoch_unix_s) * epoch.speed).max(0.0);
+        let body = match parse_fix(&m.payload).and_then(|f| {
+            let t_s = epoch.mission_s(f.time.unix_s()?);
+            self.gate.check(&f, t_s, now_s)
+        }) {
+            Ok(fix) => Body::Fix(fix),
+            Err(e) => {
+                bad.note_other(&self.peer, e.kind(), &e.to_string());
+                Body::FixRejected { kind: e.kind().into() }
+            }
+        };
+        self.seq += 1;
+        Some(Envelope {
+            from: AgentId::Clock,
+            to: AgentId::Drifter(self.id),
+            seq: self.seq,
+            round: 0,
+            sent_s: now_s,
+            deliver_s: now_s,
+            body,
+        })
+    }
+
+    fn deploy_order(&self, t_s: f64, at: Xy, epoch: Option<RunEpoch>) -> DeployOrder {
+        let (lat, lon) = self.frame.to_geographic(Point::new(at.x_m, at.y_m));
+        DeployOrder {
+            drifter: self.id,
+            t_s,
+            time: epoch.map(|e| rfc3339(e.unix_s(t_s))),
+            lat,
+            lon,
+            x_m: at.x_m,
+            y_m: at.y_m,
+        }
+    }
+}
+
+/// Waits on a channel that may not exist (then never).
+async fn recv_or_never<T>(rx: &mut Option<tokio::sync::mpsc::UnboundedReceiver<T>>) -> Option<T> {
+    match rx {
+        Some(rx) => rx.recv().await,
+        None => std::future::pending().await,
+    }
 }
 
 /// [`run_agent`], showing `observe` every message the agent accepts (a process's log).
@@ -144,6 +255,7 @@ pub async fn run_agent_observed(
     keys: &KeySpace,
     agent: Box<dyn Agent>,
     digest: u64,
+    real: Option<GeoFrame>,
     observe: &mut (dyn FnMut(&Envelope) + Send),
 ) -> Result<AgentOutcome, RuntimeError> {
     let me = agent.id();
@@ -151,6 +263,20 @@ pub async fn run_agent_observed(
     let mut inbox = node.subscribe(&keys.inbox_all(&name)).await?;
     let mut orders = node.subscribe(&keys.clock_step()).await?;
     let mut presence = node.presence(&keys.alive_all()).await?;
+    let (mut device, mut fixes, mut device_presence) = match (me, real) {
+        (AgentId::Drifter(id), Some(frame)) => (
+            Some(Device {
+                id,
+                frame,
+                gate: FixGate::new(frame),
+                seq: 0,
+                peer: format!("{name}'s device"),
+            }),
+            Some(node.subscribe(&keys.fix(id)).await?),
+            Some(node.presence(&keys.peer(id)).await?),
+        ),
+        _ => (None, None, None),
+    };
     // Subscriptions first, then the token: whoever sees the token can reach us.
     node.announce(&keys.alive(&name)).await?;
     let mut host = Host::new(agent);
@@ -198,7 +324,28 @@ pub async fn run_agent_observed(
             biased;
             m = inbox.recv() => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                receive(keys, me, &m, &mut host, &mut bad, observe);
+                let deploys = receive(keys, me, &m, &mut host, &mut bad, observe);
+                if let Some(d) = &device {
+                    let epoch = realtime.map(|(epoch_unix_s, speed)| RunEpoch { epoch_unix_s, speed });
+                    for (t_s, at) in deploys {
+                        let order = d.deploy_order(t_s, at, epoch);
+                        eprintln!("driftfleet: deploy order for drifter {} at {:.6} N {:.6} E (t = {t_s:.0} s)", d.id, order.lat, order.lon);
+                        let json = serde_json::to_vec(&order).map_err(|e| RuntimeError::Task(e.to_string()))?;
+                        node.put(&keys.deploy(d.id), json, Format::Json).await?;
+                    }
+                }
+            }
+            m = recv_or_never(&mut fixes) => {
+                let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                let epoch = realtime.map(|(epoch_unix_s, speed)| RunEpoch { epoch_unix_s, speed });
+                if let Some(e) = device.as_mut().and_then(|d| d.take(&m, epoch, &mut bad)) {
+                    observe(&e);
+                    host.deliver(e);
+                }
+            }
+            p = recv_or_never(&mut device_presence) => {
+                let p = p.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                eprintln!("driftfleet: {name}'s device {}", if p.alive { "is up" } else { "has gone" });
             }
             m = orders.recv() => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
@@ -315,6 +462,8 @@ async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incomi
 }
 
 /// Accepts an inbox sample: decoded, addressed to `me`, from the sender its key names.
+/// Returns the deploy orders among them (when and where), for a real drifter's agent to
+/// publish.
 fn receive(
     keys: &KeySpace,
     me: AgentId,
@@ -322,7 +471,8 @@ fn receive(
     host: &mut Host,
     bad: &mut BadMessages,
     observe: &mut (dyn FnMut(&Envelope) + Send),
-) {
+) -> Vec<(f64, Xy)> {
+    let mut deploys = Vec::new();
     let sender = keys.inbox_sender(&me.key(), &m.key).unwrap_or("?").to_string();
     match decode::<Vec<Envelope>>(keys.run(), m.format, &m.payload) {
         Ok(batch) => {
@@ -344,11 +494,15 @@ fn receive(
                     continue;
                 }
                 observe(&e);
+                if let Body::Deploy { at } = e.body {
+                    deploys.push((e.deliver_s, at));
+                }
                 host.deliver(e);
             }
         }
         Err(e) => bad.note(&sender, &e),
     }
+    deploys
 }
 
 /// The agents whose liveliness tokens this agent has seen.
@@ -532,7 +686,15 @@ pub async fn run_clock(
     };
     let mut out = ClockOutcome::default();
     if let Clock::Realtime { speed } = opts.clock {
-        let epoch_unix_s = unix_now_s();
+        // A whole second, so that a replayed track's times map onto mission time exactly.
+        let epoch_unix_s = unix_now_s().ceil();
+        let epoch = EpochInfo {
+            epoch_unix_s,
+            speed,
+            epoch: rfc3339(epoch_unix_s),
+        };
+        let json = serde_json::to_vec(&epoch).map_err(|e| RuntimeError::Task(e.to_string()))?;
+        node.serve(&keys.epoch(), json, Format::Json).await?;
         put_order(ClockMsg::Start {
             digest,
             epoch_unix_s,
@@ -736,8 +898,9 @@ pub async fn run_in_process(
     let mut tasks = Vec::new();
     for (agent, node) in agents.into_iter().zip(nodes) {
         let keys = keys.clone();
+        let real = real_drifter_frame(cfg, agent.id());
         tasks.push(tokio::spawn(async move {
-            let r = run_agent(&node, &keys, agent, digest).await;
+            let r = run_agent(&node, &keys, agent, digest, real).await;
             node.close().await;
             r
         }));
