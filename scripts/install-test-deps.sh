@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what the tests need beyond Rust when it is missing: libnetcdf-dev (Debian), for
-# the `netcdf` feature's import tests.
+# the `netcdf` feature's import tests, and eclipse-zenoh for the Python real-drifter peer.
 set -euo pipefail
+bash "$(dirname "$0")/install-python-deps.sh"
 if ! pkg-config --exists netcdf 2>/dev/null; then
   echo "installing libnetcdf-dev (for the netcdf feature's tests)" >&2
   SUDO=""

@@ -1,0 +1,217 @@
+//! A real drifter as a Zenoh peer: the example Python peer (deploy/drifter-peer) replays a
+//! recorded track through a `driftfleet run --listen` router into a realtime run; the
+//! planner's samples from it are those of the same track fed to the in-memory driver
+//! (`mission --track`), bit for bit, and bad fixes put among its good ones are refused,
+//! counted by class, and change nothing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use driftfleet_mission::external::{ExternalFix, FixTime};
+use driftfleet_ocean::{GeoFrame, Point};
+use driftfleet_system_tests::{driftfleet_exe, read_drifters_csv};
+
+const SCENARIO: &str = r#"
+seed = 3
+[frame]
+origin_lat_deg = 60.4
+origin_lon_deg = 5.3
+rotation_deg = 20.0
+[fleet]
+asv_time = "10min"
+external_drifters = [7]
+[strategy]
+name = "lawnmower"
+[clock]
+mode = "realtime"
+speed = 20.0
+"#;
+
+/// A drifter track in the region: 60 fixes 5 s apart, with its receiver's accuracy.
+fn write_track(path: &Path) {
+    let frame = GeoFrame::new(60.4, 5.3, 20.0).unwrap();
+    let fixes: Vec<ExternalFix> = (0..60)
+        .map(|k| {
+            let k = k as f64;
+            let (lat, lon) = frame.to_geographic(Point::new(200.0 + 0.6 * k + 3.0 * (k / 5.0).sin(), 150.0 + 0.25 * k));
+            ExternalFix {
+                time: FixTime::UnixS(1_797_328_800.0 + 5.0 * k),
+                lat,
+                lon,
+                accuracy_m: Some(2.5),
+                scalars: Default::default(),
+            }
+        })
+        .collect();
+    driftfleet_formats::track_csv::write(path, &fixes).unwrap();
+}
+
+/// The drifter's samples (position, components, noise; not when they arrived), sorted.
+fn drifter_samples(dir: &Path, source: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    let mut rows: Vec<String> = text
+        .lines()
+        .filter(|l| l.split(',').nth(1) == Some(source))
+        .map(|l| l.splitn(3, ',').nth(2).unwrap().to_string())
+        .collect();
+    rows.sort();
+    rows
+}
+
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn peer_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/drifter-peer/drifter_peer.py")
+}
+
+/// Puts bad fixes on the drifter's key once the run is up: three malformed, one with
+/// an impossible latitude, one from the future.
+fn put_bad_fixes(endpoint: &str, run: &str) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let node = driftfleet_bus::Node::open(&driftfleet_bus::NodeConfig::client(endpoint))
+            .await
+            .unwrap();
+        let keys = driftfleet_bus::KeySpace::new(run).unwrap();
+        let epoch = driftfleet_runtime::fetch_epoch(&node, &keys, Duration::from_secs(60))
+            .await
+            .unwrap();
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64();
+        let bad = [
+            "garbage".to_string(),
+            r#"{"lat": 60.4, "lon": 5.3}"#.to_string(),
+            r#"{"time": 0, "lat": "north", "lon": 5.3}"#.to_string(),
+            format!(r#"{{"time": {now}, "lat": 95.0, "lon": 5.3}}"#),
+            format!(r#"{{"time": {}, "lat": 60.401, "lon": 5.301}}"#, epoch.unix_s(1e6)),
+        ];
+        for b in bad {
+            node.put(&keys.fix(7), b.into_bytes(), driftfleet_bus::Format::Json)
+                .await
+                .unwrap();
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        node.close().await;
+    });
+}
+
+#[test]
+fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory() {
+    let python_has_zenoh = Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        python_has_zenoh,
+        "python3 cannot import zenoh: run scripts/install-python-deps.sh (pip install eclipse-zenoh==1.10.2)"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("real.toml");
+    std::fs::write(&scenario, SCENARIO).unwrap();
+    let track = dir.path().join("track.csv");
+    write_track(&track);
+
+    // The reference: the same track fed to drifter 7 by the in-memory driver.
+    let memory = dir.path().join("memory");
+    let o = Command::new(driftfleet_exe())
+        .arg("mission")
+        .arg("--scenario")
+        .arg(&scenario)
+        .arg("--track")
+        .arg(format!("7={}", track.display()))
+        .arg("--out")
+        .arg(&memory)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run_name = format!("real-{port}");
+    let live = dir.path().join("live");
+    let mut run = Killed(
+        Command::new(driftfleet_exe())
+            .arg("run")
+            .arg("--scenario")
+            .arg(&scenario)
+            .args(["--run", &run_name, "--listen", &endpoint])
+            .arg("--out")
+            .arg(&live)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut peer = Killed(
+        Command::new("python3")
+            .arg(peer_script())
+            .args(["--connect", &endpoint, "--run", &run_name, "--id", "7", "--replay"])
+            .arg(&track)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    put_bad_fixes(&endpoint, &run_name);
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = run.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(240),
+            "the realtime run did not end in 4 minutes"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let peer_status = peer.0.wait().unwrap();
+    let mut peer_out = String::new();
+    std::io::Read::read_to_string(peer.0.stdout.as_mut().unwrap(), &mut peer_out).unwrap();
+    std::io::Read::read_to_string(peer.0.stderr.as_mut().unwrap(), &mut peer_out).unwrap();
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(run.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert!(status.success(), "{stderr}");
+    assert!(peer_status.success(), "{peer_out}");
+
+    let (ours, reference) = (drifter_samples(&live, "drifter7"), drifter_samples(&memory, "drifter7"));
+    assert_eq!(reference.len(), 30, "60 fixes with GPS error make 30 disjoint samples");
+    assert_eq!(
+        ours, reference,
+        "the live drifter's samples differ from the same track in memory"
+    );
+    let row = read_drifters_csv(&live.join("drifters.csv"))
+        .into_iter()
+        .find(|r| r.drifter == 7)
+        .unwrap();
+    assert_eq!((row.made, row.received, row.unsent), (30, 30, 0));
+    assert_eq!(row.fixes_rejected, "coordinates:1;future:1;malformed:3", "{row:?}");
+    // Five refusals, one line in the log for the peer.
+    assert_eq!(
+        stderr.matches("refused a message from `drifter/7's device`").count(),
+        1,
+        "{stderr}"
+    );
+    assert!(stderr.contains("drifter/7's device is up"), "{stderr}");
+}
