@@ -34,7 +34,7 @@ fn write_track(path: &Path) {
     let fixes: Vec<ExternalFix> = (0..60)
         .map(|k| {
             let k = k as f64;
-            let (lat, lon) = frame.to_geographic(Point::new(200.0 + 0.6 * k + 3.0 * (k / 5.0).sin(), 150.0 + 0.25 * k));
+            let (lat, lon) = frame.geographic(Point::new(200.0 + 0.6 * k + 3.0 * (k / 5.0).sin(), 150.0 + 0.25 * k));
             ExternalFix {
                 time: FixTime::UnixS(1_797_328_800.0 + 5.0 * k),
                 lat,
@@ -151,12 +151,15 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let run_name = format!("real-{port}");
     let live = dir.path().join("live");
+    let rec = dir.path().join("live.mcap");
     let mut run = Killed(
         Command::new(driftfleet_exe())
             .arg("run")
             .arg("--scenario")
             .arg(&scenario)
             .args(["--run", &run_name, "--listen", &endpoint])
+            .arg("--record")
+            .arg(&rec)
             .arg("--out")
             .arg(&live)
             .stdout(Stdio::null())
@@ -214,4 +217,21 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
         "{stderr}"
     );
     assert!(stderr.contains("drifter/7's device is up"), "{stderr}");
+
+    // The recording replays the drifter's fixes, good and bad, through the gate again.
+    let again = dir.path().join("again");
+    let o = Command::new(driftfleet_exe())
+        .arg("replay")
+        .arg(&rec)
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(drifter_samples(&again, "drifter7"), reference);
+    let row = read_drifters_csv(&again.join("drifters.csv"))
+        .into_iter()
+        .find(|r| r.drifter == 7)
+        .unwrap();
+    assert_eq!(row.fixes_rejected, "coordinates:1;future:1;malformed:3", "{row:?}");
 }

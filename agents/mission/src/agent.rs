@@ -77,7 +77,7 @@ pub trait Agent: Send {
 }
 
 /// Which step an agent takes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Phase {
     /// t = 0, every agent, once.
     Start,
@@ -88,7 +88,7 @@ pub enum Phase {
 }
 
 /// A simulated time as a totally ordered key (times are finite and ≥ 0).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Time(pub f64);
 
 impl Eq for Time {}
@@ -226,7 +226,7 @@ impl Host {
 
 /// One step the scheduler orders: at `t_s`, this phase, for these agents, each after it
 /// has received the given number of messages in all.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Step {
     pub t_s: f64,
     pub phase: Phase,

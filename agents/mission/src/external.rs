@@ -17,7 +17,7 @@ use crate::msg::{AgentId, Body, Envelope, FixMsg, Xy};
 
 /// A fix as a peer publishes it on `driftfleet/v1/{run}/drifter/{id}/fix` (JSON, not
 /// framed: the key names the version and the run).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ExternalFix {
     /// UTC: an RFC 3339 string (`"2026-12-15T10:00:05Z"`, `"…+01:00"`) or seconds since
     /// 1970-01-01T00:00:00Z.
@@ -34,7 +34,7 @@ pub struct ExternalFix {
     pub scalars: BTreeMap<String, f64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum FixTime {
     UnixS(f64),
@@ -104,7 +104,7 @@ pub fn quantize_s(t_s: f64) -> f64 {
 }
 
 /// How a UTC instant becomes mission time in a run: t = (T − epoch) × speed, quantized.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RunEpoch {
     /// The UTC second mission time 0 is (seconds since the Unix epoch, whole).
     pub epoch_unix_s: f64,
@@ -141,7 +141,7 @@ impl FixGate {
 
     /// Checks `fix`, stamped at mission time `t_s`, arriving when the run is at `now_s`.
     pub fn check(&mut self, fix: &ExternalFix, t_s: f64, now_s: f64) -> Result<FixMsg, FixRejection> {
-        let at = self.frame.to_local(fix.lat, fix.lon)?;
+        let at = self.frame.local(fix.lat, fix.lon)?;
         let sd_m = match fix.accuracy_m {
             Some(a) if !(a.is_finite() && a > 0.0) => return Err(FixRejection::Accuracy(a)),
             Some(a) => Some(a / std::f64::consts::SQRT_2),
@@ -209,7 +209,7 @@ pub fn track_feed(drifter: u32, track: &[ExternalFix], frame: GeoFrame, start_s:
 
 /// The order to put a real drifter in the water, for the crew or a release mechanism:
 /// JSON on `driftfleet/v1/{run}/drifter/{id}/deploy`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DeployOrder {
     pub drifter: u32,
     /// When the ASV reached the spot (mission seconds, and UTC when the run has an epoch).

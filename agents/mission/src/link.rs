@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::msg::AgentId;
 
 /// Burst loss: a two-state Markov chain stepped once per message.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct GilbertElliott {
     pub p_good_to_bad: f64,
     pub p_bad_to_good: f64,
@@ -33,14 +33,14 @@ impl GilbertElliott {
 
 /// Distance-dependent delivery: always within `critical_range_m`, never beyond
 /// `comms_range_m`, with the loss probability rising linearly in between.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RangeModel {
     pub comms_range_m: f64,
     pub critical_range_m: f64,
 }
 
 /// One link's model.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LinkConfig {
     pub latency_s: f64,
     /// Added delay, uniform in [0, jitter_s].
@@ -177,7 +177,7 @@ impl LinkConfig {
 }
 
 /// Why a message was lost.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum DropCause {
     Loss,
     Burst,
@@ -188,7 +188,7 @@ pub enum DropCause {
 pub const DELAY_BINS_S: [f64; 7] = [0.0, 0.1, 0.5, 1.0, 2.0, 5.0, 10.0];
 
 /// What a link saw.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LinkCounters {
     pub sent: u64,
     pub delivered: u64,
@@ -303,7 +303,7 @@ impl Link {
 }
 
 /// Where the planner runs, which sets the far end of every drifter's radio link.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum PlannerSite {
     /// On the ASV (the default): drifters talk to the ASV; ASV and planner share a wire.
     Asv,
@@ -313,7 +313,7 @@ pub enum PlannerSite {
 }
 
 /// The communication settings of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CommsConfig {
     /// Every radio link's model (drifter ↔ planner; ASV ↔ planner when it is ashore).
     pub link: LinkConfig,
@@ -374,7 +374,7 @@ impl CommsConfig {
 }
 
 /// One directed link's counters at the end of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LinkReport {
     pub from: AgentId,
     pub to: AgentId,

@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Who sends and receives. The order is the canonical order of senders at one instant.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum AgentId {
     /// The driver itself, for the notices it injects (an agent's process has died).
     Clock,
@@ -57,7 +57,7 @@ impl std::fmt::Display for AgentId {
 /// instant), the scheduler step it was sent in (a lockstep agent handles only messages
 /// from earlier steps, however early a transport brings the rest), when it was sent and
 /// when it is delivered (simulated seconds).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Envelope {
     pub from: AgentId,
     pub to: AgentId,
@@ -69,14 +69,14 @@ pub struct Envelope {
 }
 
 /// A position (m).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Xy {
     pub x_m: f64,
     pub y_m: f64,
 }
 
 /// A flow sample as it travels: position, components, noise variance ((m/s)²).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SampleMsg {
     pub x_m: f64,
     pub y_m: f64,
@@ -90,7 +90,7 @@ pub struct SampleMsg {
 /// A real drifter's fix as its device gets it from the gate (`crate::external`): mission
 /// time, position in the local frame, per-axis GPS error (m) when it reported one, and its
 /// scalar measurements.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct FixMsg {
     pub t_s: f64,
     pub at: Xy,
@@ -99,7 +99,7 @@ pub struct FixMsg {
 }
 
 /// A drifter's stored sample with its sequence number.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Stored {
     pub seq: u64,
     pub sample: SampleMsg,
@@ -107,14 +107,14 @@ pub struct Stored {
 
 /// One leg of a plan: the cells to drive, in order, and whether to deploy a drifter at the
 /// last one (or where the ASV is, for a leg with no cells).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Leg {
     pub cells: Vec<(u32, u32)>,
     pub deploy: bool,
 }
 
 /// A drifter the ASV released: which, where and when.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Released {
     pub drifter: u32,
     pub at: Xy,
@@ -122,7 +122,7 @@ pub struct Released {
 }
 
 /// What travels by radio.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Radio {
     /// Drifter → planner: the samples it has not had acknowledged (store and forward),
     /// oldest first, its newest sample's sequence number (so the planner knows what it
@@ -158,7 +158,7 @@ pub enum Radio {
 }
 
 /// The estimate at an update, for the metrics (instrumentation).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EstimateMsg {
     pub t_s: f64,
     /// Posterior mean at every cell, row-major (NaN on land).
@@ -173,7 +173,7 @@ pub struct EstimateMsg {
 }
 
 /// Everything the messages carry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Body {
     // Physics.
     /// ASV → env: it has entered this cell.

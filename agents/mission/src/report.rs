@@ -6,14 +6,14 @@ use serde::{Deserialize, Serialize};
 use crate::msg::{SampleMsg, Xy};
 
 /// Where a delivered sample came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Source {
     Asv,
     Drifter(u32),
 }
 
 /// A proposal as it was scored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ProposalReport {
     pub cell: (u32, u32),
     pub likelihood: f64,
@@ -22,7 +22,7 @@ pub struct ProposalReport {
 }
 
 /// The state at a deploy decision (the decision-state figure).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DecisionReport {
     pub t_s: f64,
     pub asv: (u32, u32),
@@ -36,7 +36,7 @@ pub struct DecisionReport {
 }
 
 /// What the planner knew of one drifter's samples at the end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DrifterTally {
     pub drifter: u32,
     /// Distinct samples received.
@@ -46,7 +46,7 @@ pub struct DrifterTally {
 }
 
 /// One agent's report.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Report {
     Planner {
         /// Every sample the planner received, in order, with when and from whom.

@@ -64,43 +64,43 @@ impl GeoFrame {
     }
 
     /// East and north (m) of the origin → the local frame's x and y.
-    fn from_east_north(&self, east_m: f64, north_m: f64) -> Point {
+    fn local_from_east_north(&self, east_m: f64, north_m: f64) -> Point {
         let (s, c) = self.rotation_deg.to_radians().sin_cos();
         Point::new(c * east_m + s * north_m, -s * east_m + c * north_m)
     }
 
-    fn to_east_north(&self, p: Point) -> (f64, f64) {
+    fn east_north(&self, p: Point) -> (f64, f64) {
         let (s, c) = self.rotation_deg.to_radians().sin_cos();
         (c * p.x_m - s * p.y_m, s * p.x_m + c * p.y_m)
     }
 
     /// Where a WGS84 position is in the local frame (m).
-    pub fn to_local(&self, lat_deg: f64, lon_deg: f64) -> Result<Point, GeoError> {
+    pub fn local(&self, lat_deg: f64, lon_deg: f64) -> Result<Point, GeoError> {
         check_lat_lon(lat_deg, lon_deg)?;
         let g = Geodesic::wgs84();
         let (s12, azi1, _azi2, _a12): (f64, f64, f64, f64) =
             g.inverse(self.origin_lat_deg, self.origin_lon_deg, lat_deg, lon_deg);
         let (sin, cos) = azi1.to_radians().sin_cos();
-        Ok(self.from_east_north(s12 * sin, s12 * cos))
+        Ok(self.local_from_east_north(s12 * sin, s12 * cos))
     }
 
     /// The WGS84 latitude and longitude (degrees, longitude in [-180, 180]) of a point of
     /// the local frame.
-    pub fn to_geographic(&self, p: Point) -> (f64, f64) {
-        let (east, north) = self.to_east_north(p);
+    pub fn geographic(&self, p: Point) -> (f64, f64) {
+        let (east, north) = self.east_north(p);
         let s12 = east.hypot(north);
         let azi1 = east.atan2(north).to_degrees();
         Geodesic::wgs84().direct(self.origin_lat_deg, self.origin_lon_deg, azi1, s12)
     }
 
     /// Velocity components along the frame's axes → east and north.
-    pub fn to_east_north_mps(&self, u_mps: f64, v_mps: f64) -> (f64, f64) {
-        self.to_east_north(Point::new(u_mps, v_mps))
+    pub fn east_north_mps(&self, u_mps: f64, v_mps: f64) -> (f64, f64) {
+        self.east_north(Point::new(u_mps, v_mps))
     }
 
     /// East and north velocity components → along the frame's axes.
-    pub fn from_east_north_mps(&self, east_mps: f64, north_mps: f64) -> (f64, f64) {
-        let p = self.from_east_north(east_mps, north_mps);
+    pub fn grid_mps(&self, east_mps: f64, north_mps: f64) -> (f64, f64) {
+        let p = self.local_from_east_north(east_mps, north_mps);
         (p.x_m, p.y_m)
     }
 }
@@ -117,21 +117,21 @@ mod tests {
     fn positions_land_where_geodesics_put_them() {
         let f = GeoFrame::new(BERGEN.0, BERGEN.1, 0.0).unwrap();
         // 500 m at azimuth 30° (GeodSolve: 60.403886264855906 N, 5.304535685559735 E).
-        let p = f.to_local(60.403886264855906, 5.304535685559735).unwrap();
+        let p = f.local(60.403886264855906, 5.304535685559735).unwrap();
         assert!((p.x_m - 250.0).abs() < 1e-6, "{p:?}");
         assert!((p.y_m - 433.01270189221935).abs() < 1e-6, "{p:?}");
         // 1000 m due north.
-        let p = f.to_local(60.40897511912532, 5.3).unwrap();
+        let p = f.local(60.40897511912532, 5.3).unwrap();
         assert!(p.x_m.abs() < 1e-9 && (p.y_m - 1000.0).abs() < 1e-6, "{p:?}");
         // 783.700001 m at azimuth 44.691291894° to (60.405 N, 5.31 E).
-        let p = f.to_local(60.405, 5.31).unwrap();
+        let p = f.local(60.405, 5.31).unwrap();
         let az = 44.69129189451674_f64.to_radians();
         assert!((p.x_m - 783.7000014316599 * az.sin()).abs() < 1e-6, "{p:?}");
         assert!((p.y_m - 783.7000014316599 * az.cos()).abs() < 1e-6, "{p:?}");
         // A long one: JFK (40.6 N, 73.8 W) to LHR (51.6 N, 0.5 W) is 5,551,759.400 m at
         // azimuth 51.198882845°.
         let jfk = GeoFrame::new(40.6, -73.8, 0.0).unwrap();
-        let p = jfk.to_local(51.6, -0.5).unwrap();
+        let p = jfk.local(51.6, -0.5).unwrap();
         assert!((p.x_m.hypot(p.y_m) - 5_551_759.400_318_678_5).abs() < 1e-4, "{p:?}");
         assert!((p.x_m.atan2(p.y_m).to_degrees() - 51.19888284557983).abs() < 1e-9);
     }
@@ -140,11 +140,11 @@ mod tests {
     fn a_rotated_frame_turns_positions_and_velocities_alike() {
         let f = GeoFrame::new(BERGEN.0, BERGEN.1, 90.0).unwrap();
         // x is north, y is west: 1000 m north is x = 1000.
-        let p = f.to_local(60.40897511912532, 5.3).unwrap();
+        let p = f.local(60.40897511912532, 5.3).unwrap();
         assert!((p.x_m - 1000.0).abs() < 1e-6 && p.y_m.abs() < 1e-6, "{p:?}");
-        let (u, v) = f.from_east_north_mps(0.0, 0.3);
+        let (u, v) = f.grid_mps(0.0, 0.3);
         assert!((u - 0.3).abs() < 1e-15 && v.abs() < 1e-15);
-        let (e, n) = f.to_east_north_mps(u, v);
+        let (e, n) = f.east_north_mps(u, v);
         assert!(e.abs() < 1e-15 && (n - 0.3).abs() < 1e-15);
     }
 
@@ -153,8 +153,8 @@ mod tests {
         for rot in [0.0, 24.7, -65.3] {
             let f = GeoFrame::new(BERGEN.0, BERGEN.1, rot).unwrap();
             for (x, y) in [(0.0, 0.0), (775.0, 500.0), (-3.0, 12_000.0), (15_000.0, -15_000.0)] {
-                let (lat, lon) = f.to_geographic(Point::new(x, y));
-                let q = f.to_local(lat, lon).unwrap();
+                let (lat, lon) = f.geographic(Point::new(x, y));
+                let q = f.local(lat, lon).unwrap();
                 assert!(
                     (q.x_m - x).abs() < 1e-6 && (q.y_m - y).abs() < 1e-6,
                     "{rot}: {x},{y} -> {q:?}"
@@ -172,7 +172,7 @@ mod tests {
             (60.0, 400.0, "longitude 400"),
             (60.0, f64::INFINITY, "longitude inf"),
         ] {
-            let e = f.to_local(lat, lon).unwrap_err().to_string();
+            let e = f.local(lat, lon).unwrap_err().to_string();
             assert!(e.contains(what), "{e}");
         }
         assert!(GeoFrame::new(90.0, 0.0, 0.0).unwrap_err().to_string().contains("pole"));

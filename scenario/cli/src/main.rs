@@ -50,6 +50,8 @@ enum Command {
     Agent(net::AgentArgs),
     /// Run a mission as a router plus one process per agent, supervised.
     Launch(net::LaunchArgs),
+    /// Run a recorded mission (`run --record FILE.mcap`) again from its recording.
+    Replay(net::ReplayArgs),
     /// Show the resolved scenario or check a scenario file.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
@@ -111,6 +113,7 @@ fn main() -> ExitCode {
         Command::Router(a) => net::router(a),
         Command::Agent(a) => net::agent(a),
         Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
+        Command::Replay(a) => net::replay(a),
         Command::Scenario(c) => scenario::run(c),
         Command::Study(c) => study::run(c),
         Command::Report { dir } => study::report(&dir),

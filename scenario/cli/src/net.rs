@@ -103,6 +103,10 @@ pub struct RunArgs {
     /// (default: the agents' sessions form a private mesh, one hop a message).
     #[arg(long)]
     listen: Option<String>,
+    /// Record every message of the run, with its JSON Schema, into this MCAP file
+    /// (Foxglove opens it; `driftfleet replay FILE` runs the mission again from it).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 fn tokio_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -123,8 +127,15 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         progress: Some(Arc::new(move |t: f64| {
             bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
         })),
+        record: a.record.as_ref().map(|path| driftfleet_runtime::record::RecordTo {
+            path: path.clone(),
+            scenario_toml: net.scenario.to_toml(),
+        }),
         ..ClockOptions::default()
     };
+    if let Some(path) = &a.record {
+        crate::ensure_parent(path)?;
+    }
     let started = Instant::now();
     let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || started.elapsed().as_secs_f64());
     let out = tokio_runtime()?
@@ -151,6 +162,43 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     )?;
     write_bus(&out_dir.join("bus.json"), &out.stats, &out.bad, wall, Some(out.steps))?;
     println!("{line}");
+    if let (Some(path), Some(n)) = (&a.record, out.recorded) {
+        println!("recorded {n} messages in {}", path.display());
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct ReplayArgs {
+    /// A recording `driftfleet run --record` wrote.
+    file: PathBuf,
+    /// Output directory for what `mission` writes.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// `driftfleet replay FILE.mcap`: the recorded mission again, in memory, from the file
+/// alone: its scenario, and its real drifters' fixes through the gate at the mission
+/// times they arrived. A lockstep recording gives the run's results exactly; a realtime
+/// one the same real drifters' samples (the rest of a realtime run hangs on its timing).
+pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
+    let label = a.file.display().to_string();
+    let frame_of = |toml: &str, id: u32| {
+        let s = driftfleet_scenario::Scenario::parse(&label, toml).ok()?;
+        let cfg = s.mission_config(5.0).ok()?;
+        cfg.is_external(id).then_some(cfg.frame).flatten()
+    };
+    let r = driftfleet_runtime::record::read_recording(&a.file, &frame_of)?;
+    let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
+    let truth = Arc::new(load_scenario_field(&scenario)?);
+    let cfg = mission_config(&scenario, &truth)?;
+    println!(
+        "replaying run `{}` from {label}: {} messages recorded, {} from real drifters",
+        r.run,
+        r.messages,
+        r.feed.len()
+    );
+    crate::mission::run_one(&truth, &cfg, r.feed, &a.out, &scenario.field_name())?;
     Ok(())
 }
 

@@ -28,6 +28,7 @@ use driftfleet_ocean::{FlowField, GeoFrame, Point};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub mod record;
 pub mod stats;
 
 pub use stats::{BadMessages, BusStats};
@@ -43,7 +44,7 @@ pub enum Clock {
 }
 
 /// The clock's orders, on `…/clock/step`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum ClockMsg {
     /// Lockstep step number `n`.
     Step { n: u64, digest: u64, step: Step },
@@ -55,7 +56,7 @@ pub enum ClockMsg {
 
 /// What a realtime clock serves on `…/clock/epoch` (JSON): mission time t is
 /// (UTC − `epoch_unix_s`) × `speed`. A replayed track stamps its fixes by it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EpochInfo {
     pub epoch_unix_s: f64,
     pub speed: f64,
@@ -86,7 +87,7 @@ pub async fn fetch_epoch(node: &Node, keys: &KeySpace, timeout: Duration) -> Res
 }
 
 /// An agent's report of a lockstep step, on `…/{agent}/done`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Done {
     pub n: u64,
     pub agent: AgentId,
@@ -127,6 +128,8 @@ pub enum RuntimeError {
         "no realtime run answered on `{key}` within {waited_s} s (is the run started with --clock realtime, on this run name?)"
     )]
     NoEpoch { key: String, waited_s: u64 },
+    #[error("recording: {0}")]
+    Record(String),
     #[error("agent task failed: {0}")]
     Task(String),
 }
@@ -205,30 +208,16 @@ impl Device {
             return None;
         };
         let now_s = ((unix_now_s() - epoch.epoch_unix_s) * epoch.speed).max(0.0);
-        let body = match parse_fix(&m.payload).and_then(|f| {
-            let t_s = epoch.mission_s(f.time.unix_s()?);
-            self.gate.check(&f, t_s, now_s)
-        }) {
-            Ok(fix) => Body::Fix(fix),
-            Err(e) => {
-                bad.note_other(&self.peer, e.kind(), &e.to_string());
-                Body::FixRejected { kind: e.kind().into() }
-            }
-        };
         self.seq += 1;
-        Some(Envelope {
-            from: AgentId::Clock,
-            to: AgentId::Drifter(self.id),
-            seq: self.seq,
-            round: 0,
-            sent_s: now_s,
-            deliver_s: now_s,
-            body,
-        })
+        let (e, refused) = fix_envelope(&mut self.gate, self.id, self.seq, &m.payload, epoch, now_s);
+        if let Some(r) = refused {
+            bad.note_other(&self.peer, r.kind(), &r.to_string());
+        }
+        Some(e)
     }
 
     fn deploy_order(&self, t_s: f64, at: Xy, epoch: Option<RunEpoch>) -> DeployOrder {
-        let (lat, lon) = self.frame.to_geographic(Point::new(at.x_m, at.y_m));
+        let (lat, lon) = self.frame.geographic(Point::new(at.x_m, at.y_m));
         DeployOrder {
             drifter: self.id,
             t_s,
@@ -239,6 +228,37 @@ impl Device {
             y_m: at.y_m,
         }
     }
+}
+
+/// A fix's bytes, arriving at mission time `now_s`, through real drifter `id`'s gate: the
+/// envelope its agent gets (the fix, or the notice of its refusal) and why it was refused.
+/// The one place the live run and a replay of its recording place fixes.
+pub fn fix_envelope(
+    gate: &mut FixGate,
+    id: u32,
+    seq: u64,
+    payload: &[u8],
+    epoch: RunEpoch,
+    now_s: f64,
+) -> (Envelope, Option<driftfleet_mission::external::FixRejection>) {
+    let checked = parse_fix(payload).and_then(|f| {
+        let t_s = epoch.mission_s(f.time.unix_s()?);
+        gate.check(&f, t_s, now_s)
+    });
+    let (body, refused) = match checked {
+        Ok(fix) => (Body::Fix(fix), None),
+        Err(e) => (Body::FixRejected { kind: e.kind().into() }, Some(e)),
+    };
+    let e = Envelope {
+        from: AgentId::Clock,
+        to: AgentId::Drifter(id),
+        seq,
+        round: 0,
+        sent_s: now_s,
+        deliver_s: now_s,
+        body,
+    };
+    (e, refused)
 }
 
 /// Waits on a channel that may not exist (then never).
@@ -618,6 +638,8 @@ pub struct ClockOptions {
     pub warn_every: Duration,
     /// Called with the simulated time as a lockstep run advances.
     pub progress: Option<Arc<dyn Fn(f64) + Send + Sync>>,
+    /// `run_in_process`: record every message of the run into this MCAP file.
+    pub record: Option<record::RecordTo>,
 }
 
 impl Default for ClockOptions {
@@ -627,6 +649,7 @@ impl Default for ClockOptions {
             start_timeout: Duration::from_secs(120),
             warn_every: Duration::from_secs(10),
             progress: None,
+            record: None,
         }
     }
 }
@@ -842,6 +865,8 @@ pub struct InProcessOutcome {
     pub stats: BusStats,
     pub bad: Vec<BadMessages>,
     pub steps: u64,
+    /// Messages written to the recording, when there was one.
+    pub recorded: Option<u64>,
 }
 
 /// How the sessions of a run in one process reach each other.
@@ -878,10 +903,13 @@ pub async fn run_in_process(
     };
     let mut router = None;
     let mut nodes = Vec::new();
+    // The recorder's session comes first, so that every agent's session knows its
+    // subscription before time starts.
+    let extra = usize::from(opts.record.is_some());
     match topology {
         Topology::Mesh => {
             let mut endpoints: Vec<String> = Vec::new();
-            for _ in 0..=agents.len() {
+            for _ in 0..=agents.len() + extra {
                 let endpoint = free_endpoint()?;
                 nodes.push(Node::open(&NodeConfig::peer(&endpoint, &endpoints)).await?);
                 endpoints.push(endpoint);
@@ -889,11 +917,15 @@ pub async fn run_in_process(
         }
         Topology::Router(endpoint) => {
             router = Some(Node::open(&NodeConfig::router(endpoint)).await?);
-            for _ in 0..=agents.len() {
+            for _ in 0..=agents.len() + extra {
                 nodes.push(Node::open(&NodeConfig::client(endpoint)).await?);
             }
         }
     }
+    let recording = match &opts.record {
+        Some(to) => Some(record::Recording::start(nodes.remove(0), &keys, to).await?),
+        None => None,
+    };
     let clock_node = nodes.pop().expect("one node per agent and the clock");
     let mut tasks = Vec::new();
     for (agent, node) in agents.into_iter().zip(nodes) {
@@ -920,10 +952,15 @@ pub async fn run_in_process(
         }
     }
     clock_node.close().await;
+    let recorded = match recording {
+        Some(r) => Some(r.finish().await),
+        None => None,
+    };
     if let Some(r) = router {
         r.close().await;
     }
     let clock = clock?;
+    let recorded = recorded.transpose()?;
     if let Some(e) = first_err {
         return Err(e);
     }
@@ -943,5 +980,6 @@ pub async fn run_in_process(
         stats,
         bad,
         steps: clock.steps,
+        recorded,
     })
 }

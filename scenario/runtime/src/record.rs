@@ -1,0 +1,277 @@
+//! Recording a run: every message on its keys, decoded and written as JSON into an MCAP
+//! file, one channel per key with the message's JSON Schema, so that Foxglove opens it;
+//! the scenario goes in first, on `…/scenario`, so that `driftfleet replay` can run the
+//! mission again from the file alone. The recorder is a session of its own that hears
+//! the bus as any peer would.
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use driftfleet_bus::{Incoming, KeySpace, Node, decode};
+use driftfleet_mission::external::{DeployOrder, ExternalFix, FixGate, RunEpoch};
+use driftfleet_mission::msg::Envelope;
+use serde::Serialize;
+
+use crate::{ClockMsg, Done, RuntimeError};
+
+/// Where to record, and the scenario (TOML) the run resolved.
+#[derive(Debug, Clone)]
+pub struct RecordTo {
+    pub path: PathBuf,
+    pub scenario_toml: String,
+}
+
+/// The message on `…/scenario`.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct ScenarioRecord {
+    pub run: String,
+    /// The resolved scenario, as `driftfleet scenario show` prints it.
+    pub toml: String,
+}
+
+/// A fix that was not JSON of a fix's shape, as its bytes said.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct RawFix {
+    pub text: String,
+}
+
+/// The schema names of the channels.
+pub const ENVELOPE_SCHEMA: &str = "driftfleet.Envelope";
+pub const FIX_SCHEMA: &str = "driftfleet.ExternalFix";
+pub const RAW_FIX_SCHEMA: &str = "driftfleet.RawFix";
+pub const SCENARIO_SCHEMA: &str = "driftfleet.Scenario";
+
+/// A recording under way.
+pub struct Recording {
+    node: Node,
+    writer: tokio::task::JoinHandle<Result<u64, RuntimeError>>,
+}
+
+fn mcap_err(path: &Path, e: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::Record(format!("{}: {e}", path.display()))
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+struct Channels {
+    w: mcap::Writer<BufWriter<std::fs::File>>,
+    schemas: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<String, u16>,
+    sequence: u32,
+    messages: u64,
+    path: PathBuf,
+}
+
+impl Channels {
+    fn write<T: Serialize + schemars::JsonSchema>(
+        &mut self,
+        schema: &'static str,
+        topic: &str,
+        value: &T,
+        publish_ns: u64,
+    ) -> Result<(), RuntimeError> {
+        let path = self.path.clone();
+        let schema_id = match self.schemas.get(schema) {
+            Some(&id) => id,
+            None => {
+                let json = serde_json::to_vec(&schemars::schema_for!(T)).map_err(|e| mcap_err(&path, e))?;
+                let id = self
+                    .w
+                    .add_schema(schema, "jsonschema", &json)
+                    .map_err(|e| mcap_err(&path, e))?;
+                self.schemas.insert(schema, id);
+                id
+            }
+        };
+        let channel_id = match self.channels.get(topic) {
+            Some(&id) => id,
+            None => {
+                let id = self
+                    .w
+                    .add_channel(schema_id, topic, "json", &BTreeMap::new())
+                    .map_err(|e| mcap_err(&path, e))?;
+                self.channels.insert(topic.to_string(), id);
+                id
+            }
+        };
+        let data = serde_json::to_vec(value).map_err(|e| mcap_err(&path, e))?;
+        self.sequence += 1;
+        self.messages += 1;
+        self.w
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: self.sequence,
+                    log_time: now_ns(),
+                    publish_time: publish_ns,
+                },
+                &data,
+            )
+            .map_err(|e| mcap_err(&path, e))
+    }
+
+    /// One sample off the bus, by what its key says it is. What does not decode is not
+    /// recorded (the agents refuse it too, and count it).
+    fn take(&mut self, keys: &KeySpace, m: &Incoming) -> Result<(), RuntimeError> {
+        let now = now_ns();
+        let run = keys.run();
+        if m.key.contains("/inbox/") {
+            if let Ok(batch) = decode::<Vec<Envelope>>(run, m.format, &m.payload) {
+                for e in batch {
+                    self.write(ENVELOPE_SCHEMA, &m.key, &e, (e.sent_s * 1e9) as u64)?;
+                }
+            }
+        } else if m.key == keys.clock_step() {
+            if let Ok(c) = decode::<ClockMsg>(run, m.format, &m.payload) {
+                self.write("driftfleet.ClockMsg", &m.key, &c, now)?;
+            }
+        } else if m.key.ends_with("/done") {
+            if let Ok(d) = decode::<Done>(run, m.format, &m.payload) {
+                self.write("driftfleet.Done", &m.key, &d, now)?;
+            }
+        } else if m.key.ends_with("/fix") {
+            // As published, good or bad: a replay passes them through the gate again.
+            match serde_json::from_slice::<ExternalFix>(&m.payload) {
+                Ok(f) => self.write(FIX_SCHEMA, &m.key, &f, now)?,
+                Err(_) => self.write(
+                    RAW_FIX_SCHEMA,
+                    &format!("{}/unparsed", m.key),
+                    &RawFix {
+                        text: String::from_utf8_lossy(&m.payload).into_owned(),
+                    },
+                    now,
+                )?,
+            }
+        } else if m.key.ends_with("/deploy")
+            && let Ok(d) = serde_json::from_slice::<DeployOrder>(&m.payload)
+        {
+            self.write("driftfleet.DeployOrder", &m.key, &d, now)?;
+        }
+        Ok(())
+    }
+}
+
+impl Recording {
+    /// Starts recording every message of `keys`' run heard on `node` into `to.path`.
+    pub async fn start(node: Node, keys: &KeySpace, to: &RecordTo) -> Result<Self, RuntimeError> {
+        let path = to.path.clone();
+        let file = std::fs::File::create(&path).map_err(|e| mcap_err(&path, e))?;
+        let w = mcap::WriteOptions::new()
+            .compression(None)
+            .profile("driftfleet")
+            .create(BufWriter::new(file))
+            .map_err(|e| mcap_err(&path, e))?;
+        let mut ch = Channels {
+            w,
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            sequence: 0,
+            messages: 0,
+            path: path.clone(),
+        };
+        ch.write(
+            SCENARIO_SCHEMA,
+            &format!("{}/scenario", keys.prefix()),
+            &ScenarioRecord {
+                run: keys.run().to_string(),
+                toml: to.scenario_toml.clone(),
+            },
+            0,
+        )?;
+        let mut rx = node.subscribe(&format!("{}/**", keys.prefix())).await?;
+        let keys = keys.clone();
+        let writer = tokio::task::spawn_blocking(move || {
+            while let Some(m) = rx.blocking_recv() {
+                ch.take(&keys, &m)?;
+            }
+            ch.w.finish().map_err(|e| mcap_err(&ch.path, e))?;
+            Ok(ch.messages)
+        });
+        Ok(Self { node, writer })
+    }
+
+    /// Stops listening, writes the file's summary; returns how many messages it holds.
+    pub async fn finish(self) -> Result<u64, RuntimeError> {
+        self.node.close().await;
+        self.writer.await.map_err(|e| RuntimeError::Task(e.to_string()))?
+    }
+}
+
+/// What `driftfleet replay` needs from a recording: the scenario and the messages from
+/// outside the run (real drifters' fixes, through the gate again at the mission time they
+/// arrived), in the order recorded.
+pub struct Replay {
+    pub run: String,
+    pub scenario_toml: String,
+    pub feed: Vec<Envelope>,
+    /// Every message in the file.
+    pub messages: u64,
+}
+
+/// Reads a recording; `frame_of(id)` is the frame of real drifter `id` (from the
+/// recorded scenario), `None` for an id the scenario does not make real.
+pub fn read_recording(
+    path: &Path,
+    frame_of: &dyn Fn(&str, u32) -> Option<driftfleet_ocean::GeoFrame>,
+) -> Result<Replay, RuntimeError> {
+    let bytes = std::fs::read(path).map_err(|e| mcap_err(path, e))?;
+    let mut scenario: Option<ScenarioRecord> = None;
+    let mut epoch: Option<RunEpoch> = None;
+    let mut gates: BTreeMap<u32, (FixGate, u64)> = BTreeMap::new();
+    let mut feed = Vec::new();
+    let mut messages = 0;
+    for m in mcap::MessageStream::new(&bytes).map_err(|e| mcap_err(path, e))? {
+        let m = m.map_err(|e| mcap_err(path, e))?;
+        messages += 1;
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        match schema {
+            SCENARIO_SCHEMA => scenario = serde_json::from_slice(&m.data).ok(),
+            "driftfleet.ClockMsg" => {
+                if let Ok(ClockMsg::Start {
+                    epoch_unix_s, speed, ..
+                }) = serde_json::from_slice(&m.data)
+                {
+                    epoch = Some(RunEpoch { epoch_unix_s, speed });
+                }
+            }
+            FIX_SCHEMA | RAW_FIX_SCHEMA => {
+                let topic = m.channel.topic.trim_end_matches("/unparsed");
+                let id = topic
+                    .strip_suffix("/fix")
+                    .and_then(|t| t.rsplit_once("/drifter/"))
+                    .and_then(|(_, n)| n.parse::<u32>().ok());
+                let (Some(id), Some(epoch), Some(s)) = (id, epoch, &scenario) else {
+                    continue;
+                };
+                let Some(frame) = frame_of(&s.toml, id) else { continue };
+                let payload: Vec<u8> = if schema == RAW_FIX_SCHEMA {
+                    serde_json::from_slice::<RawFix>(&m.data).map_or_else(|_| Vec::new(), |r| r.text.into_bytes())
+                } else {
+                    m.data.to_vec()
+                };
+                let (gate, seq) = gates.entry(id).or_insert_with(|| (FixGate::new(frame), 0));
+                let now_s = ((m.log_time as f64 * 1e-9 - epoch.epoch_unix_s) * epoch.speed).max(0.0);
+                *seq += 1;
+                feed.push(crate::fix_envelope(gate, id, *seq, &payload, epoch, now_s).0);
+            }
+            _ => {}
+        }
+    }
+    let s = scenario.ok_or_else(|| {
+        mcap_err(
+            path,
+            "no scenario in the recording (not one `driftfleet run --record` wrote)",
+        )
+    })?;
+    Ok(Replay {
+        run: s.run,
+        scenario_toml: s.toml,
+        feed,
+        messages,
+    })
+}

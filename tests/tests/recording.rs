@@ -1,0 +1,76 @@
+//! `run --record FILE.mcap` then `replay FILE.mcap`: the recording holds every envelope
+//! the run put on the bus, each channel with its JSON Schema and each message JSON (what
+//! Foxglove needs), and the replay gives the run's results exactly.
+
+use std::process::Command;
+
+use driftfleet_system_tests::{deterministic_outputs, driftfleet_exe};
+
+#[test]
+fn a_recorded_run_replays_to_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (live, again, rec) = (
+        dir.path().join("live"),
+        dir.path().join("again"),
+        dir.path().join("run.mcap"),
+    );
+    let o = Command::new(driftfleet_exe())
+        .args([
+            "run",
+            "--field",
+            "norkyst:3",
+            "--asv-time",
+            "15min",
+            "--drifters",
+            "2",
+            "--seed",
+            "5",
+        ])
+        .args(["--links", "latency=0.5,jitter=1,loss=0.2"])
+        .arg("--record")
+        .arg(&rec)
+        .arg("--out")
+        .arg(&live)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(driftfleet_exe())
+        .arg("replay")
+        .arg(&rec)
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(deterministic_outputs(&again), deterministic_outputs(&live));
+
+    let bytes = std::fs::read(&rec).unwrap();
+    let mut envelopes = 0u64;
+    let mut topics = std::collections::BTreeSet::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        assert_eq!(m.channel.message_encoding, "json");
+        let _: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        let _: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        if schema.name == "driftfleet.Envelope" {
+            envelopes += 1;
+        }
+        topics.insert(m.channel.topic.clone());
+    }
+    let bus: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(live.join("bus.json")).unwrap()).unwrap();
+    assert_eq!(
+        envelopes,
+        bus["envelopes"].as_u64().unwrap(),
+        "the recording missed envelopes"
+    );
+    for t in [
+        "driftfleet/v1/default/scenario",
+        "driftfleet/v1/default/clock/step",
+        "driftfleet/v1/default/planner/inbox/env",
+    ] {
+        assert!(topics.contains(t), "{t} not in {topics:?}");
+    }
+}
