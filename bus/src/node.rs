@@ -173,6 +173,24 @@ pub struct Presence {
     pub alive: bool,
 }
 
+/// The Zenoh encoding a format travels with.
+fn encoding(format: Format) -> Encoding {
+    match format {
+        Format::Postcard => Encoding::APPLICATION_OCTET_STREAM,
+        Format::Json => Encoding::APPLICATION_JSON,
+    }
+}
+
+/// A sample as it arrived, its format told by its encoding.
+fn incoming(s: &zenoh::sample::Sample) -> Incoming {
+    let json = *s.encoding() == Encoding::APPLICATION_JSON || *s.encoding() == Encoding::TEXT_JSON;
+    Incoming {
+        key: s.key_expr().as_str().to_string(),
+        format: if json { Format::Json } else { Format::Postcard },
+        payload: s.payload().to_bytes().into_owned(),
+    }
+}
+
 /// One Zenoh session and what it has declared.
 pub struct Node {
     session: zenoh::Session,
@@ -199,13 +217,9 @@ impl Node {
 
     /// Puts `payload` on `key`, blocking under congestion rather than dropping.
     pub async fn put(&self, key: &str, payload: Vec<u8>, format: Format) -> Result<(), BusError> {
-        let encoding = match format {
-            Format::Postcard => Encoding::APPLICATION_OCTET_STREAM,
-            Format::Json => Encoding::APPLICATION_JSON,
-        };
         self.session
             .put(key, payload)
-            .encoding(encoding)
+            .encoding(encoding(format))
             .congestion_control(CongestionControl::Block)
             .await
             .map_err(|e| BusError::Zenoh {
@@ -226,12 +240,7 @@ impl Node {
                 if s.kind() != SampleKind::Put {
                     return;
                 }
-                let json = *s.encoding() == Encoding::APPLICATION_JSON || *s.encoding() == Encoding::TEXT_JSON;
-                let _ = tx.send(Incoming {
-                    key: s.key_expr().as_str().to_string(),
-                    format: if json { Format::Json } else { Format::Postcard },
-                    payload: s.payload().to_bytes().into_owned(),
-                });
+                let _ = tx.send(incoming(&s));
             })
             .await
             .map_err(|e| BusError::Zenoh {
@@ -294,10 +303,7 @@ impl Node {
     /// Answers every query on `key` with `payload` for as long as the node lives: a value
     /// that peers joining at any time can ask for (a put reaches only those already there).
     pub async fn serve(&self, key: &str, payload: Vec<u8>, format: Format) -> Result<(), BusError> {
-        let encoding = match format {
-            Format::Postcard => Encoding::APPLICATION_OCTET_STREAM,
-            Format::Json => Encoding::APPLICATION_JSON,
-        };
+        let encoding = encoding(format);
         let reply_key = key.to_string();
         let q = self
             .session
@@ -333,12 +339,7 @@ impl Node {
         let mut out = Vec::new();
         while let Ok(reply) = replies.recv_async().await {
             if let Ok(s) = reply.result() {
-                let json = *s.encoding() == Encoding::APPLICATION_JSON || *s.encoding() == Encoding::TEXT_JSON;
-                out.push(Incoming {
-                    key: s.key_expr().as_str().to_string(),
-                    format: if json { Format::Json } else { Format::Postcard },
-                    payload: s.payload().to_bytes().into_owned(),
-                });
+                out.push(incoming(s));
             }
         }
         Ok(out)

@@ -72,6 +72,21 @@ pub fn driftfleet_exe() -> PathBuf {
     exe
 }
 
+/// Runs `driftfleet ARGS…` to its end and fails the test with its stderr, naming `what`,
+/// unless it succeeded; returns its output.
+pub fn driftfleet_ok<I, S>(what: &str, args: I) -> std::process::Output
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<std::ffi::OsStr>,
+{
+    let out = std::process::Command::new(driftfleet_exe())
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
 /// One drifter's row of a run's drifters.csv.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DrifterRow {

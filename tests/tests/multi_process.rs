@@ -5,7 +5,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use driftfleet_system_tests::{DrifterRow, deterministic_outputs, driftfleet_exe, read_drifters_csv};
+use driftfleet_system_tests::{DrifterRow, deterministic_outputs, driftfleet_exe, driftfleet_ok, read_drifters_csv};
 
 /// A short mission with latency, jitter and 20 % loss (no range limit, so that every
 /// surviving drifter can deliver everything before the run ends).
@@ -143,17 +143,10 @@ fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
             ("launch", &["launch", "--processes"][..]),
         ] {
             let out = dir.path().join(format!("{name}-{}", links.len()));
-            let output = Command::new(driftfleet_exe())
-                .args(head)
-                .args(scenario)
-                .arg("--out")
-                .arg(&out)
-                .output()
-                .unwrap();
-            assert!(
-                output.status.success(),
-                "{name} with {links}: {}",
-                String::from_utf8_lossy(&output.stderr)
+            let args = head.iter().chain(scenario.iter()).map(|a| a.as_ref());
+            driftfleet_ok(
+                &format!("{name} with {links}"),
+                args.chain(["--out".as_ref(), out.as_os_str()]),
             );
             results.push((name, deterministic_outputs(&out)));
         }
@@ -193,19 +186,13 @@ fn a_scenario_file_gives_identical_results_from_mission_run_and_launch() {
         ("launch", &["launch", "--processes"][..]),
     ] {
         let out = dir.path().join(name);
-        let output = Command::new(driftfleet_exe())
-            .args(head)
-            .arg("--scenario")
-            .arg(&scenario)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(
-            output.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&output.stderr)
-        );
+        let tail = [
+            "--scenario".as_ref(),
+            scenario.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ];
+        driftfleet_ok(name, head.iter().map(|a| a.as_ref()).chain(tail));
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary["field"], "norkyst:5", "{name}");

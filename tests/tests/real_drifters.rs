@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use driftfleet_mission::external::{ExternalFix, FixTime};
 use driftfleet_ocean::{GeoFrame, Point};
-use driftfleet_system_tests::{driftfleet_exe, read_drifters_csv};
+use driftfleet_system_tests::{driftfleet_exe, driftfleet_ok, read_drifters_csv};
 
 const SCENARIO: &str = r#"
 seed = 3
@@ -135,17 +135,19 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
 
     // The reference: the same track fed to drifter 7 by the in-memory driver.
     let memory = dir.path().join("memory");
-    let o = Command::new(driftfleet_exe())
-        .arg("mission")
-        .arg("--scenario")
-        .arg(&scenario)
-        .arg("--track")
-        .arg(format!("7={}", track.display()))
-        .arg("--out")
-        .arg(&memory)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let track_flag = format!("7={}", track.display());
+    driftfleet_ok(
+        "mission --track",
+        [
+            "mission".as_ref(),
+            "--scenario".as_ref(),
+            scenario.as_os_str(),
+            "--track".as_ref(),
+            track_flag.as_ref(),
+            "--out".as_ref(),
+            memory.as_os_str(),
+        ],
+    );
 
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -220,14 +222,10 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
 
     // The recording replays the drifter's fixes, good and bad, through the gate again.
     let again = dir.path().join("again");
-    let o = Command::new(driftfleet_exe())
-        .arg("replay")
-        .arg(&rec)
-        .arg("--out")
-        .arg(&again)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    driftfleet_ok(
+        "replay",
+        ["replay".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
+    );
     assert_eq!(drifter_samples(&again, "drifter7"), reference);
     let row = read_drifters_csv(&again.join("drifters.csv"))
         .into_iter()

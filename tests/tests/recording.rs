@@ -2,9 +2,7 @@
 //! the run put on the bus, each channel with its JSON Schema and each message JSON (what
 //! Foxglove needs), and the replay gives the run's results exactly.
 
-use std::process::Command;
-
-use driftfleet_system_tests::{deterministic_outputs, driftfleet_exe};
+use driftfleet_system_tests::{deterministic_outputs, driftfleet_ok};
 
 #[test]
 fn a_recorded_run_replays_to_the_same_results() {
@@ -14,34 +12,17 @@ fn a_recorded_run_replays_to_the_same_results() {
         dir.path().join("again"),
         dir.path().join("run.mcap"),
     );
-    let o = Command::new(driftfleet_exe())
-        .args([
-            "run",
-            "--field",
-            "norkyst:3",
-            "--asv-time",
-            "15min",
-            "--drifters",
-            "2",
-            "--seed",
-            "5",
-        ])
-        .args(["--links", "latency=0.5,jitter=1,loss=0.2"])
-        .arg("--record")
-        .arg(&rec)
-        .arg("--out")
-        .arg(&live)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = Command::new(driftfleet_exe())
-        .arg("replay")
-        .arg(&rec)
-        .arg("--out")
-        .arg(&again)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run: Vec<&std::ffi::OsStr> = ["run", "--field", "norkyst:3", "--asv-time", "15min", "--drifters", "2"]
+        .into_iter()
+        .chain(["--seed", "5", "--links", "latency=0.5,jitter=1,loss=0.2"])
+        .map(|a| a.as_ref())
+        .chain(["--record".as_ref(), rec.as_os_str(), "--out".as_ref(), live.as_os_str()])
+        .collect();
+    driftfleet_ok("run --record", run);
+    driftfleet_ok(
+        "replay",
+        ["replay".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
+    );
     assert_eq!(deterministic_outputs(&again), deterministic_outputs(&live));
 
     let bytes = std::fs::read(&rec).unwrap();

@@ -121,6 +121,11 @@ impl RunEpoch {
     pub fn unix_s(&self, mission_s: f64) -> f64 {
         self.epoch_unix_s + mission_s / self.speed
     }
+
+    /// The run's clock at UTC `unix_s`: mission seconds, not quantized, never before 0.
+    pub fn elapsed_s(&self, unix_s: f64) -> f64 {
+        ((unix_s - self.epoch_unix_s) * self.speed).max(0.0)
+    }
 }
 
 /// How far ahead of the run's clock a fix may be stamped before it is "from the future"
@@ -174,9 +179,46 @@ impl FixGate {
     }
 }
 
+/// What real drifter `id`'s agent gets from the driver for a fix that passed the gate or
+/// was refused, delivered at `deliver_s`.
+fn to_device(id: u32, seq: u64, deliver_s: f64, checked: Result<FixMsg, FixRejection>) -> Envelope {
+    let body = match checked {
+        Ok(fix) => Body::Fix(fix),
+        Err(e) => Body::FixRejected { kind: e.kind().into() },
+    };
+    Envelope {
+        from: AgentId::Clock,
+        to: AgentId::Drifter(id),
+        seq,
+        round: 0,
+        sent_s: deliver_s,
+        deliver_s,
+        body,
+    }
+}
+
+/// A fix's bytes as a device published them, arriving when the run is at mission time
+/// `now_s`, through real drifter `id`'s gate: the envelope its agent gets and, when it was
+/// refused, why. The one place a live run and a replay of its recording place fixes.
+pub fn gate_published(
+    gate: &mut FixGate,
+    id: u32,
+    seq: u64,
+    payload: &[u8],
+    epoch: RunEpoch,
+    now_s: f64,
+) -> (Envelope, Option<FixRejection>) {
+    let checked = parse_fix(payload).and_then(|f| {
+        let t_s = epoch.mission_s(f.time.unix_s()?);
+        gate.check(&f, t_s, now_s)
+    });
+    let refused = checked.as_ref().err().cloned();
+    (to_device(id, seq, now_s, checked), refused)
+}
+
 /// A recorded track as the in-memory driver feeds it to real drifter `drifter`: each fix
 /// through the gate at mission time `start_s` + (its time − the first fix's time), as the
-/// drifter's device would get it live (`Body::Fix`, or `Body::FixRejected` with its class).
+/// drifter's device would get it live.
 pub fn track_feed(drifter: u32, track: &[ExternalFix], frame: GeoFrame, start_s: f64) -> Vec<Envelope> {
     let mut gate = FixGate::new(frame);
     let first = track.iter().find_map(|f| f.time.unix_s().ok());
@@ -190,19 +232,9 @@ pub fn track_feed(drifter: u32, track: &[ExternalFix], frame: GeoFrame, start_s:
                 last_s = last_s.max(t_s);
                 gate.check(f, t_s, t_s)
             });
-            let (deliver_s, body) = match checked {
-                Ok(fix) => (fix.t_s, Body::Fix(fix)),
-                Err(e) => (last_s, Body::FixRejected { kind: e.kind().into() }),
-            };
-            Envelope {
-                from: AgentId::Clock,
-                to: AgentId::Drifter(drifter),
-                seq: k as u64,
-                round: 0,
-                sent_s: deliver_s,
-                deliver_s,
-                body,
-            }
+            // A refused fix reaches the device when the last placed one did.
+            let deliver_s = checked.as_ref().map_or(last_s, |fix| fix.t_s);
+            to_device(drifter, k as u64, deliver_s, checked)
         })
         .collect()
 }

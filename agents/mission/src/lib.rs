@@ -519,6 +519,12 @@ impl MissionConfig {
         self.external_drifters.contains(&drifter)
     }
 
+    /// Whether `drifter` is one of the run's ([`MissionConfig::drifter_ids`]), without
+    /// listing them.
+    pub fn has_drifter(&self, drifter: u32) -> bool {
+        (self.strategy.uses_drifters() && (drifter as usize) < self.drifters) || self.is_external(drifter)
+    }
+
     /// The bound on any path length the ASV is asked to plan (F_n, B_n): the moves it can
     /// make in its mission time or the grid's cell count, whichever is larger.
     pub fn max_moves(&self, grid: &driftfleet_ocean::Grid) -> usize {

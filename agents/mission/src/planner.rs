@@ -191,7 +191,7 @@ impl PlannerAgent {
         else {
             return;
         };
-        if !self.cfg.drifter_ids().contains(drifter) {
+        if !self.cfg.has_drifter(*drifter) {
             return;
         }
         let d = self.drifters.entry(*drifter).or_default();

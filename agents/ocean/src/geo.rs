@@ -4,11 +4,12 @@
 //!
 //! The local frame is the azimuthal equidistant projection about the origin (GeographicLib's
 //! `AzimuthalEquidistant`), computed with the geodesic of the WGS84 ellipsoid
-//! (geographiclib-rs, Karney's algorithms, nanometre accurate): a point's distance and
-//! azimuth from the origin are its geodesic distance and azimuth. Distances between two
+//! (geographiclib-rs, Karney's algorithms, accurate to 15 nm by GeographicLib's account):
+//! a point's distance and azimuth from the origin are its geodesic distance and azimuth. Distances between two
 //! points away from the origin are off by the projection's scale, 1 + (s/R)²/6 across
-//! the line to the origin at distance s: 4 × 10⁻⁹ (4 mm per km) at 1 km, 1 × 10⁻⁶ at
-//! 15 km. Within the default region (775 m × 500 m) that is under a millimetre.
+//! the line to the origin at distance s: 4 × 10⁻⁹ (4 µm per km) at 1 km, 1 × 10⁻⁶ (1 mm
+//! per km) at 15 km. Across the default region (775 m × 500 m) a distance is its geodesic
+//! within a millimetre (tested; the formula says micrometres).
 
 use geographiclib_rs::{DirectGeodesic, Geodesic, InverseGeodesic};
 use thiserror::Error;
@@ -161,6 +162,29 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn distances_across_the_default_region_are_geodesic_within_a_millimetre() {
+        // The projection's scale error, between points away from the origin: the default
+        // region's diagonals (775 m × 500 m), and a 1.4 km chord 0.7 km out (3 µm by the
+        // formula (s/R)²/6 · length).
+        let f = GeoFrame::new(BERGEN.0, BERGEN.1, 24.7).unwrap();
+        let g = Geodesic::wgs84();
+        let mut worst: f64 = 0.0;
+        for (a, b) in [
+            ((0.0, 0.0), (775.0, 500.0)),
+            ((775.0, 0.0), (0.0, 500.0)),
+            ((1000.0, 0.0), (0.0, 1000.0)),
+        ] {
+            let (pa, pb) = (Point::new(a.0, a.1), Point::new(b.0, b.1));
+            let ((la, oa), (lb, ob)) = (f.geographic(pa), f.geographic(pb));
+            let s: f64 = g.inverse(la, oa, lb, ob);
+            let err = (s - pa.distance_m(pb)).abs();
+            assert!(err < 1e-3, "{a:?}–{b:?}: {err} m");
+            worst = worst.max(err);
+        }
+        assert!(worst > 0.0, "a projection has some scale error");
     }
 
     #[test]

@@ -183,22 +183,18 @@ pub struct ReplayArgs {
 /// one the same real drifters' samples (the rest of a realtime run hangs on its timing).
 pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
     let label = a.file.display().to_string();
-    let frame_of = |toml: &str, id: u32| {
-        let s = driftfleet_scenario::Scenario::parse(&label, toml).ok()?;
-        let cfg = s.mission_config(5.0).ok()?;
-        cfg.is_external(id).then_some(cfg.frame).flatten()
-    };
-    let r = driftfleet_runtime::record::read_recording(&a.file, &frame_of)?;
+    let r = driftfleet_runtime::record::read_recording(&a.file)?;
     let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
     let truth = Arc::new(load_scenario_field(&scenario)?);
     let cfg = mission_config(&scenario, &truth)?;
+    let feed = r.feed(&cfg);
     println!(
         "replaying run `{}` from {label}: {} messages recorded, {} from real drifters",
         r.run,
         r.messages,
-        r.feed.len()
+        feed.len()
     );
-    crate::mission::run_one(&truth, &cfg, r.feed, &a.out, &scenario.field_name())?;
+    crate::mission::run_one(&truth, &cfg, feed, &a.out, &scenario.field_name())?;
     Ok(())
 }
 
@@ -321,15 +317,14 @@ fn replay_drifter(a: &AgentArgs) -> anyhow::Result<()> {
                 epoch.speed / x
             );
         }
-        let unix_now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
         // Start on a whole mission second a little ahead, so the first fix is not late.
-        let m0 = ((unix_now() - epoch.epoch_unix_s) * epoch.speed).ceil() + epoch.speed.max(1.0);
+        let m0 = epoch.elapsed_s(driftfleet_runtime::unix_now_s()).ceil() + epoch.speed.max(1.0);
         println!("drifter/{id}: replaying {} fixes from {} at {}×, first at t = {m0} s", fixes.len(), track.display(), epoch.speed);
         for f in &fixes {
             let fix = match f.time.unix_s() {
                 Ok(t) => {
                     let stamp = epoch.unix_s(m0 + (t - first));
-                    let wait = stamp - unix_now();
+                    let wait = stamp - driftfleet_runtime::unix_now_s();
                     if wait > 0.0 {
                         tokio::time::sleep(Duration::from_secs_f64(wait)).await;
                     }

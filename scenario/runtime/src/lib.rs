@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use driftfleet_bus::{CodecError, Format, Incoming, KeySpace, Node, NodeConfig, decode, encode_postcard};
 use driftfleet_mission::agent::{Agent, Host, Phase, Scheduler, Step};
-use driftfleet_mission::external::{DeployOrder, FixGate, RunEpoch, parse_fix, rfc3339};
+use driftfleet_mission::external::{DeployOrder, FixGate, RunEpoch, gate_published, rfc3339};
 use driftfleet_mission::msg::{AgentId, Body, Envelope, Xy};
 use driftfleet_mission::{MissionConfig, MissionError, MissionResult, Stopwatch, build_agents, sim};
 use driftfleet_ocean::{FlowField, GeoFrame, Point};
@@ -154,7 +154,8 @@ pub fn digest(cfg: &MissionConfig, truth: &FlowField) -> u64 {
     h
 }
 
-fn unix_now_s() -> f64 {
+/// The wall clock, in seconds since the Unix epoch (UTC).
+pub fn unix_now_s() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
@@ -207,9 +208,15 @@ impl Device {
             bad.note_other(&self.peer, "not-realtime", "a fix before the realtime clock started");
             return None;
         };
-        let now_s = ((unix_now_s() - epoch.epoch_unix_s) * epoch.speed).max(0.0);
         self.seq += 1;
-        let (e, refused) = fix_envelope(&mut self.gate, self.id, self.seq, &m.payload, epoch, now_s);
+        let (e, refused) = gate_published(
+            &mut self.gate,
+            self.id,
+            self.seq,
+            &m.payload,
+            epoch,
+            epoch.elapsed_s(unix_now_s()),
+        );
         if let Some(r) = refused {
             bad.note_other(&self.peer, r.kind(), &r.to_string());
         }
@@ -228,37 +235,6 @@ impl Device {
             y_m: at.y_m,
         }
     }
-}
-
-/// A fix's bytes, arriving at mission time `now_s`, through real drifter `id`'s gate: the
-/// envelope its agent gets (the fix, or the notice of its refusal) and why it was refused.
-/// The one place the live run and a replay of its recording place fixes.
-pub fn fix_envelope(
-    gate: &mut FixGate,
-    id: u32,
-    seq: u64,
-    payload: &[u8],
-    epoch: RunEpoch,
-    now_s: f64,
-) -> (Envelope, Option<driftfleet_mission::external::FixRejection>) {
-    let checked = parse_fix(payload).and_then(|f| {
-        let t_s = epoch.mission_s(f.time.unix_s()?);
-        gate.check(&f, t_s, now_s)
-    });
-    let (body, refused) = match checked {
-        Ok(fix) => (Body::Fix(fix), None),
-        Err(e) => (Body::FixRejected { kind: e.kind().into() }, Some(e)),
-    };
-    let e = Envelope {
-        from: AgentId::Clock,
-        to: AgentId::Drifter(id),
-        seq,
-        round: 0,
-        sent_s: now_s,
-        deliver_s: now_s,
-        body,
-    };
-    (e, refused)
 }
 
 /// Waits on a channel that may not exist (then never).
@@ -303,7 +279,7 @@ pub async fn run_agent_observed(
     let mut bad = BadMessages::new(&name);
     let mut stats = BusStats::default();
     let mut order: Option<(u64, Step, u64)> = None;
-    let mut realtime: Option<(f64, f64)> = None;
+    let mut realtime: Option<RunEpoch> = None;
     let mut peers = Peers::default();
     // Realtime has no barrier to say an instant is quiet: a settle waits this long.
     let mut settle_at: Option<tokio::time::Instant> = None;
@@ -328,12 +304,12 @@ pub async fn run_agent_observed(
             continue;
         }
         // Realtime: the next thing due, as a wall-clock deadline.
-        let deadline = realtime.and_then(|(epoch, speed)| {
+        let deadline = realtime.and_then(|epoch| {
             let next = [host.next_delivery(), host.next_wake()]
                 .into_iter()
                 .flatten()
                 .reduce(f64::min)?;
-            let wall = epoch + next / speed;
+            let wall = epoch.unix_s(next);
             Some(tokio::time::Instant::now() + Duration::from_secs_f64((wall - unix_now_s()).max(0.0)))
         });
         let deadline = match (deadline, settle_at) {
@@ -346,9 +322,8 @@ pub async fn run_agent_observed(
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
                 let deploys = receive(keys, me, &m, &mut host, &mut bad, observe);
                 if let Some(d) = &device {
-                    let epoch = realtime.map(|(epoch_unix_s, speed)| RunEpoch { epoch_unix_s, speed });
                     for (t_s, at) in deploys {
-                        let order = d.deploy_order(t_s, at, epoch);
+                        let order = d.deploy_order(t_s, at, realtime);
                         eprintln!("driftfleet: deploy order for drifter {} at {:.6} N {:.6} E (t = {t_s:.0} s)", d.id, order.lat, order.lon);
                         let json = serde_json::to_vec(&order).map_err(|e| RuntimeError::Task(e.to_string()))?;
                         node.put(&keys.deploy(d.id), json, Format::Json).await?;
@@ -357,8 +332,7 @@ pub async fn run_agent_observed(
             }
             m = recv_or_never(&mut fixes) => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                let epoch = realtime.map(|(epoch_unix_s, speed)| RunEpoch { epoch_unix_s, speed });
-                if let Some(e) = device.as_mut().and_then(|d| d.take(&m, epoch, &mut bad)) {
+                if let Some(e) = device.as_mut().and_then(|d| d.take(&m, realtime, &mut bad)) {
                     observe(&e);
                     host.deliver(e);
                 }
@@ -391,7 +365,7 @@ pub async fn run_agent_observed(
                         if theirs != digest {
                             return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
                         }
-                        realtime = Some((epoch_unix_s, speed));
+                        realtime = Some(RunEpoch { epoch_unix_s, speed });
                         let r = host.step(0.0, Phase::Start, Host::REALTIME);
                         if r.settle {
                             settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
@@ -414,8 +388,8 @@ pub async fn run_agent_observed(
                 }
             }
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
-                let Some((epoch, speed)) = realtime else { continue };
-                let t_s = ((unix_now_s() - epoch) * speed).max(0.0);
+                let Some(epoch) = realtime else { continue };
+                let t_s = epoch.elapsed_s(unix_now_s());
                 let r = host.step(t_s, Phase::Round, Host::REALTIME);
                 if r.settle {
                     settle_at.get_or_insert(tokio::time::Instant::now() + REALTIME_QUIET);
@@ -778,7 +752,7 @@ pub async fn run_clock(
                 // the results); nobody is left to end the run for the others.
                 break;
             }
-            let t_s = ((unix_now_s() - epoch_unix_s) * speed).max(0.0);
+            let t_s = RunEpoch { epoch_unix_s, speed }.elapsed_s(unix_now_s());
             clock_seq += 1;
             put_agent_lost(node, keys, clock_seq, 0, t_s, a).await?;
         }

@@ -9,7 +9,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use driftfleet_bus::{Incoming, KeySpace, Node, decode};
-use driftfleet_mission::external::{DeployOrder, ExternalFix, FixGate, RunEpoch};
+use driftfleet_mission::external::{DeployOrder, ExternalFix, FixGate, RunEpoch, gate_published};
 use driftfleet_mission::msg::Envelope;
 use serde::Serialize;
 
@@ -202,28 +202,58 @@ impl Recording {
     }
 }
 
-/// What `driftfleet replay` needs from a recording: the scenario and the messages from
-/// outside the run (real drifters' fixes, through the gate again at the mission time they
-/// arrived), in the order recorded.
+/// A fix as the recorder heard it: whose, its bytes, when it arrived (UTC).
+pub struct RecordedFix {
+    pub drifter: u32,
+    pub payload: Vec<u8>,
+    pub arrived_unix_s: f64,
+}
+
+/// What `driftfleet replay` needs from a recording: the scenario, the realtime clock's
+/// epoch and the messages from outside the run (devices' fixes as published), in the
+/// order recorded.
 pub struct Replay {
     pub run: String,
     pub scenario_toml: String,
-    pub feed: Vec<Envelope>,
+    pub epoch: Option<RunEpoch>,
+    pub fixes: Vec<RecordedFix>,
     /// Every message in the file.
     pub messages: u64,
 }
 
-/// Reads a recording; `frame_of(id)` is the frame of real drifter `id` (from the
-/// recorded scenario), `None` for an id the scenario does not make real.
-pub fn read_recording(
-    path: &Path,
-    frame_of: &dyn Fn(&str, u32) -> Option<driftfleet_ocean::GeoFrame>,
-) -> Result<Replay, RuntimeError> {
+impl Replay {
+    /// The recorded fixes of `cfg`'s real drifters through their gates again, at the mission
+    /// times they arrived: what the in-memory driver feeds them.
+    pub fn feed(&self, cfg: &driftfleet_mission::MissionConfig) -> Vec<Envelope> {
+        let (Some(epoch), Some(frame)) = (self.epoch, cfg.frame) else {
+            return Vec::new();
+        };
+        let mut gates: BTreeMap<u32, (FixGate, u64)> = BTreeMap::new();
+        self.fixes
+            .iter()
+            .filter(|f| cfg.is_external(f.drifter))
+            .map(|f| {
+                let (gate, seq) = gates.entry(f.drifter).or_insert_with(|| (FixGate::new(frame), 0));
+                *seq += 1;
+                gate_published(
+                    gate,
+                    f.drifter,
+                    *seq,
+                    &f.payload,
+                    epoch,
+                    epoch.elapsed_s(f.arrived_unix_s),
+                )
+                .0
+            })
+            .collect()
+    }
+}
+
+pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
     let bytes = std::fs::read(path).map_err(|e| mcap_err(path, e))?;
     let mut scenario: Option<ScenarioRecord> = None;
-    let mut epoch: Option<RunEpoch> = None;
-    let mut gates: BTreeMap<u32, (FixGate, u64)> = BTreeMap::new();
-    let mut feed = Vec::new();
+    let mut epoch = None;
+    let mut fixes = Vec::new();
     let mut messages = 0;
     for m in mcap::MessageStream::new(&bytes).map_err(|e| mcap_err(path, e))? {
         let m = m.map_err(|e| mcap_err(path, e))?;
@@ -240,24 +270,26 @@ pub fn read_recording(
                 }
             }
             FIX_SCHEMA | RAW_FIX_SCHEMA => {
-                let topic = m.channel.topic.trim_end_matches("/unparsed");
-                let id = topic
+                let Some(drifter) = m
+                    .channel
+                    .topic
+                    .trim_end_matches("/unparsed")
                     .strip_suffix("/fix")
                     .and_then(|t| t.rsplit_once("/drifter/"))
-                    .and_then(|(_, n)| n.parse::<u32>().ok());
-                let (Some(id), Some(epoch), Some(s)) = (id, epoch, &scenario) else {
+                    .and_then(|(_, n)| n.parse::<u32>().ok())
+                else {
                     continue;
                 };
-                let Some(frame) = frame_of(&s.toml, id) else { continue };
-                let payload: Vec<u8> = if schema == RAW_FIX_SCHEMA {
+                let payload = if schema == RAW_FIX_SCHEMA {
                     serde_json::from_slice::<RawFix>(&m.data).map_or_else(|_| Vec::new(), |r| r.text.into_bytes())
                 } else {
                     m.data.to_vec()
                 };
-                let (gate, seq) = gates.entry(id).or_insert_with(|| (FixGate::new(frame), 0));
-                let now_s = ((m.log_time as f64 * 1e-9 - epoch.epoch_unix_s) * epoch.speed).max(0.0);
-                *seq += 1;
-                feed.push(crate::fix_envelope(gate, id, *seq, &payload, epoch, now_s).0);
+                fixes.push(RecordedFix {
+                    drifter,
+                    payload,
+                    arrived_unix_s: m.log_time as f64 * 1e-9,
+                });
             }
             _ => {}
         }
@@ -271,7 +303,8 @@ pub fn read_recording(
     Ok(Replay {
         run: s.run,
         scenario_toml: s.toml,
-        feed,
+        epoch,
+        fixes,
         messages,
     })
 }
