@@ -334,20 +334,7 @@ pub fn rmse_png(path: &Path, title: &str, series: &[(String, Vec<(f64, f64)>)]) 
     root.fill(&WHITE).map_err(|e| draw_err(path, e))?;
     let t_max = series.iter().flat_map(|s| s.1.iter().map(|p| p.0)).fold(1.0, f64::max);
     let r_max = series.iter().flat_map(|s| s.1.iter().map(|p| p.1)).fold(0.01, f64::max) * 1.05;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(0.0..t_max, 0.0..r_max)
-        .map_err(|e| draw_err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc("mission time (min)")
-        .y_desc("RMSE of the flow estimate (m/s)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(|e| draw_err(path, e))?;
+    let mut chart = rmse_chart(&root, path, title, t_max, r_max)?;
     for (n, (name, pts)) in series.iter().enumerate() {
         let colour = Palette99::pick(n).to_rgba();
         chart
@@ -356,14 +343,65 @@ pub fn rmse_png(path: &Path, title: &str, series: &[(String, Vec<(f64, f64)>)]) 
             .label(name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
     }
+    legend(&mut chart, path, None)?;
+    root.present().map_err(|e| draw_err(path, e))
+}
+
+/// A chart of two f64 axes on `root` with the house caption, margin and label areas.
+pub(crate) type XyChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+pub(crate) fn xy_chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    path: &Path,
+    title: &str,
+    x_label_area: u32,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<XyChart<'a, 'b>, FigureError> {
+    ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(x_label_area)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| draw_err(path, e))
+}
+
+/// RMSE (m/s, from 0 to `r_max`) against mission time (min, 0 to `t_max`), axes drawn.
+pub(crate) fn rmse_chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    path: &Path,
+    title: &str,
+    t_max: f64,
+    r_max: f64,
+) -> Result<XyChart<'a, 'b>, FigureError> {
+    let mut chart = xy_chart(root, path, title, 45, 0.0..t_max, 0.0..r_max)?;
     chart
-        .configure_series_labels()
+        .configure_mesh()
+        .x_desc("mission time (min)")
+        .y_desc("RMSE of the flow estimate (m/s)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
+    Ok(chart)
+}
+
+/// The series' legend in the house style (at `position`, or plotters' default).
+pub(crate) fn legend<'a, 'b: 'a>(
+    chart: &mut XyChart<'a, 'b>,
+    path: &Path,
+    position: Option<SeriesLabelPosition>,
+) -> Result<(), FigureError> {
+    let mut labels = chart.configure_series_labels();
+    if let Some(p) = position {
+        labels.position(p);
+    }
+    labels
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 15))
         .draw()
-        .map_err(|e| draw_err(path, e))?;
-    root.present().map_err(|e| draw_err(path, e))
+        .map_err(|e| draw_err(path, e))
 }
 
 /// A mission's final state, as in the paper's Figure 4: the ASV path with its sample

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::{FigureError, draw_err, register_font};
+use crate::{FigureError, draw_err, legend, register_font, rmse_chart, xy_chart};
 
 /// One strategy's RMSE points (min, m/s) and its regression line with a band: (min, fit,
 /// low, high).
@@ -30,20 +30,7 @@ pub fn rmse_bands_png(path: &Path, title: &str, series: &[BandSeries]) -> Result
         .flat_map(|s| s.points.iter().map(|p| p.1).chain(s.band.iter().map(|b| b.3)))
         .fold(0.01, f64::max)
         * 1.05;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(0.0..t_max, 0.0..r_max)
-        .map_err(|e| draw_err(path, e))?;
-    chart
-        .configure_mesh()
-        .x_desc("mission time (min)")
-        .y_desc("RMSE of the flow estimate (m/s)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(|e| draw_err(path, e))?;
+    let mut chart = rmse_chart(&root, path, title, t_max, r_max)?;
     for (n, s) in series.iter().enumerate() {
         let colour = Palette99::pick(n).to_rgba();
         chart
@@ -68,14 +55,7 @@ pub fn rmse_bands_png(path: &Path, title: &str, series: &[BandSeries]) -> Result
             .label(s.name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|e| draw_err(path, e))?;
+    legend(&mut chart, path, Some(SeriesLabelPosition::UpperRight))?;
     root.present().map_err(|e| draw_err(path, e))
 }
 
@@ -98,13 +78,7 @@ pub fn boxplot_png(path: &Path, title: &str, y_desc: &str, groups: &[(String, Ve
         .fold(0.01, f64::max)
         * 1.1;
     let n = groups.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(70)
-        .y_label_area_size(65)
-        .build_cartesian_2d(0.0..n, 0.0..y_max)
-        .map_err(|e| draw_err(path, e))?;
+    let mut chart = xy_chart(&root, path, title, 70, 0.0..n, 0.0..y_max)?;
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
     chart
         .configure_mesh()
