@@ -1,18 +1,14 @@
 //! The `driftfleet` binary end to end: what a user types and what they get.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::driftfleet;
 
 use driftfleet_formats::trajectory_csv;
 use driftfleet_system_tests::{max_trajectory_difference_m, opendrift_file};
-
-fn driftfleet(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_driftfleet"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("run driftfleet")
-}
 
 fn ok(out: &Output) -> String {
     assert!(

@@ -1,16 +1,12 @@
 //! Scenario files: what `scenario show` and `scenario check` say, and every class of bad
 //! input named by file, line and key with what was expected.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn driftfleet(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_driftfleet"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("run driftfleet")
-}
+use std::path::Path;
+use std::process::Output;
+
+use common::driftfleet;
 
 fn stderr(out: &Output) -> String {
     assert!(
