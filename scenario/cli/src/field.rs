@@ -82,6 +82,20 @@ pub struct NcArgs {
     pub u_var: String,
     #[arg(long, default_value = "v")]
     pub v_var: String,
+    /// Turn the velocity components, cell by cell, from the file's grid axes to a frame whose
+    /// x axis is this many degrees anticlockwise from east (0: east and north), as a
+    /// scenario's `[frame] rotation_deg`. Left out: the grid's components as stored.
+    #[arg(long, value_name = "DEG")]
+    pub frame_rotation_deg: Option<f64>,
+}
+
+/// The components an import gives: the grid's, or turned to a frame's axes.
+#[cfg(feature = "netcdf")]
+fn components(frame_rotation_deg: Option<f64>) -> driftfleet_formats::roms::Components {
+    match frame_rotation_deg {
+        None => driftfleet_formats::roms::Components::Grid,
+        Some(x_axis_from_east_deg) => driftfleet_formats::roms::Components::Frame { x_axis_from_east_deg },
+    }
 }
 
 #[cfg_attr(not(feature = "netcdf"), allow(dead_code))]
@@ -228,6 +242,7 @@ fn request(nc: &NcArgs, times: Vec<usize>) -> anyhow::Result<driftfleet_formats:
         rows: parse_range("rows", &nc.rows)?,
         cols: parse_range("cols", &nc.cols)?,
         cell_size_m: nc.cell_size,
+        components: components(nc.frame_rotation_deg),
     })
 }
 
@@ -288,9 +303,13 @@ fn no_netcdf(nc: &NcArgs) -> anyhow::Result<()> {
     )
 }
 
-/// A scenario's `[import]`: one time step of a netCDF file as a field.
+/// A scenario's `[import]`: one time step of a netCDF file as a field, its components along
+/// the scenario's `[frame]` when it has one (else the grid's, as stored).
 #[cfg(feature = "netcdf")]
-pub fn import_for_scenario(i: &driftfleet_scenario::Import) -> anyhow::Result<driftfleet_ocean::FlowField> {
+pub fn import_for_scenario(
+    i: &driftfleet_scenario::Import,
+    frame: Option<&driftfleet_scenario::Frame>,
+) -> anyhow::Result<driftfleet_ocean::FlowField> {
     let req = driftfleet_formats::roms::RomsRequest {
         path: PathBuf::from(&i.file),
         u_var: i.u_var.clone(),
@@ -300,13 +319,17 @@ pub fn import_for_scenario(i: &driftfleet_scenario::Import) -> anyhow::Result<dr
         rows: parse_range("rows", &i.rows).context("scenario key import.rows")?,
         cols: parse_range("cols", &i.cols).context("scenario key import.cols")?,
         cell_size_m: i.cell_size_m,
+        components: components(frame.map(|f| f.rotation_deg)),
     };
     Ok(driftfleet_formats::roms::import(&req)?.remove(0).field)
 }
 
 /// Without the `netcdf` feature a scenario's `[import]` cannot be read.
 #[cfg(not(feature = "netcdf"))]
-pub fn import_for_scenario(i: &driftfleet_scenario::Import) -> anyhow::Result<driftfleet_ocean::FlowField> {
+pub fn import_for_scenario(
+    i: &driftfleet_scenario::Import,
+    _frame: Option<&driftfleet_scenario::Frame>,
+) -> anyhow::Result<driftfleet_ocean::FlowField> {
     anyhow::bail!(
         "scenario [import] of {}: this driftfleet was built without netCDF support; install libnetcdf-dev and rebuild with `cargo build --release --features netcdf`, or import it once with `driftfleet field import` and name the CSV in `field`",
         i.file

@@ -90,7 +90,7 @@ pub(crate) fn load_field(spec: &str) -> anyhow::Result<driftfleet_ocean::FlowFie
 /// A scenario's field: its netCDF import when it has one, else its `field`.
 pub(crate) fn load_scenario_field(s: &driftfleet_scenario::Scenario) -> anyhow::Result<driftfleet_ocean::FlowField> {
     match &s.import {
-        Some(i) => field::import_for_scenario(i),
+        Some(i) => field::import_for_scenario(i, s.frame.as_ref()),
         None => load_field(&s.field),
     }
 }

@@ -21,7 +21,8 @@ pub struct MissionArgs {
     /// Output directory for metrics.csv, summary.json and figures [outputs.dir].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Feed a recorded track (CSV t,lat,lon[,accuracy_m]) to real drifter ID, its first fix
+    /// Feed a recorded track (CSV t,lat,lon[,accuracy_m], or FILE.nc#K: trajectory K of a CF
+    /// trajectory netCDF as OpenDrift writes it) to real drifter ID, its first fix
     /// at mission time START_S (default 0), as its device would get it live; ID joins
     /// fleet.external_drifters. Needs the scenario's [frame]. Repeat for more drifters.
     #[arg(long = "track", value_name = "ID=FILE[@START_S]")]
@@ -35,8 +36,51 @@ pub struct TrackFlag {
     pub start_s: f64,
 }
 
+/// A recorded track: a CSV (`t,lat,lon[,accuracy_m]…`), or trajectory K of a CF trajectory
+/// netCDF file as OpenDrift writes it, named `FILE.nc#K` (`#K` may be left out when the
+/// file holds one trajectory).
+pub fn read_track(spec: &Path) -> anyhow::Result<Vec<driftfleet_mission::external::ExternalFix>> {
+    let text = spec.to_string_lossy();
+    let (file, trajectory) = match text.rsplit_once('#') {
+        Some((f, k)) if f.to_ascii_lowercase().ends_with(".nc") => {
+            let k: usize = k.parse().map_err(|_| {
+                anyhow::anyhow!("{text}: `#{k}` is not a trajectory index; expected FILE.nc#K, e.g. drift.nc#0")
+            })?;
+            (Path::new(f), Some(k))
+        }
+        _ => (spec, None),
+    };
+    if file.to_string_lossy().to_ascii_lowercase().ends_with(".nc") {
+        return read_trajectory_nc(file, trajectory);
+    }
+    Ok(driftfleet_formats::track_csv::read(file)?)
+}
+
+#[cfg(feature = "netcdf")]
+fn read_trajectory_nc(
+    file: &Path,
+    trajectory: Option<usize>,
+) -> anyhow::Result<Vec<driftfleet_mission::external::ExternalFix>> {
+    Ok(driftfleet_formats::trajectory_nc::read(file, trajectory)?)
+}
+
+#[cfg(not(feature = "netcdf"))]
+fn read_trajectory_nc(
+    file: &Path,
+    _trajectory: Option<usize>,
+) -> anyhow::Result<Vec<driftfleet_mission::external::ExternalFix>> {
+    anyhow::bail!(
+        "{}: this driftfleet was built without netCDF support; install libnetcdf-dev and rebuild with `cargo build --release --features netcdf`, or write the track as CSV (t,lat,lon)",
+        file.display()
+    )
+}
+
 pub fn read_track_flag(text: &str) -> anyhow::Result<TrackFlag> {
-    let bad = || anyhow::anyhow!("--track {text:?}: expected ID=FILE or ID=FILE@START_S, e.g. 7=track.csv@600");
+    let bad = || {
+        anyhow::anyhow!(
+            "--track {text:?}: expected ID=FILE or ID=FILE@START_S, e.g. 7=track.csv@600 or 7=drift.nc#0@600"
+        )
+    };
     let (id, rest) = text.split_once('=').ok_or_else(bad)?;
     let drifter: u32 = id.trim().parse().map_err(|_| bad())?;
     let (file, start_s) = match rest.rsplit_once('@') {
@@ -50,7 +94,7 @@ pub fn read_track_flag(text: &str) -> anyhow::Result<TrackFlag> {
         ),
         None => (rest, 0.0),
     };
-    let fixes = driftfleet_formats::track_csv::read(Path::new(file))?;
+    let fixes = read_track(Path::new(file))?;
     Ok(TrackFlag {
         drifter,
         fixes,

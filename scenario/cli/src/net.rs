@@ -272,7 +272,8 @@ async fn wait_for_stop() {
 pub struct AgentArgs {
     /// environment | planner | asv | drifter | clock | replay-drifter
     role: String,
-    /// replay-drifter: the recorded track (CSV t,lat,lon[,accuracy_m]).
+    /// replay-drifter: the recorded track: a CSV (t,lat,lon[,accuracy_m]) or trajectory K of
+    /// a CF trajectory netCDF as OpenDrift writes it, FILE.nc#K (needs the netcdf feature).
     track: Option<PathBuf>,
     /// The drifter's id (0 … drifters − 1).
     #[arg(long)]
@@ -296,7 +297,7 @@ fn replay_drifter(a: &AgentArgs) -> anyhow::Result<()> {
     let (Some(track), Some(id)) = (&a.track, a.id) else {
         bail!("agent replay-drifter: expected TRACK and --id N (the real drifter it plays)");
     };
-    let fixes = driftfleet_formats::track_csv::read(track)?;
+    let fixes = crate::mission::read_track(track)?;
     let mut scenario = a.net.settings.scenario()?;
     if let Some(r) = &a.net.run {
         scenario.clock.run = r.clone();

@@ -171,3 +171,49 @@ fn a_scenario_may_import_its_field_from_netcdf() {
         "{text}"
     );
 }
+
+/// With a `[frame]`, an imported field's components are turned from NorKyst's grid axes
+/// (θ = 70° − lon from east) to the frame's: the ASV's first sample has the same speed,
+/// turned by about 66° at the window's west edge.
+#[test]
+fn an_imported_field_is_turned_to_the_scenarios_frame() {
+    if !cfg!(feature = "netcdf") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let nc = repo().join("data/roms/norkyst800_subset_16Nov2015.nc");
+    let import = format!(
+        "[import]\nfile = {:?}\n[fleet]\nasv_time = \"1min\"\n[strategy]\nname = \"lawnmower\"\n",
+        nc.display().to_string()
+    );
+    std::fs::write(dir.path().join("grid.toml"), &import).unwrap();
+    std::fs::write(
+        dir.path().join("east.toml"),
+        format!("{import}[frame]\norigin_lat_deg = 59.62\norigin_lon_deg = 3.83\nrotation_deg = 0.0\n"),
+    )
+    .unwrap();
+    let first_sample = |name: &str| -> (f64, f64) {
+        let out = driftfleet(
+            &["mission", "--scenario", &format!("{name}.toml"), "--out", name],
+            dir.path(),
+        );
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = std::fs::read_to_string(dir.path().join(name).join("samples.csv")).unwrap();
+        let row: Vec<f64> = text
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .skip(4)
+            .take(2)
+            .map(|x| x.parse().unwrap())
+            .collect();
+        (row[0], row[1])
+    };
+    let (grid, east) = (first_sample("grid"), first_sample("east"));
+    assert!((grid.0.hypot(grid.1) - east.0.hypot(east.1)).abs() < 1e-9);
+    let turn = (east.1.atan2(east.0) - grid.1.atan2(grid.0))
+        .to_degrees()
+        .rem_euclid(360.0);
+    assert!((turn - 66.2).abs() < 0.5, "turned {turn}°");
+}

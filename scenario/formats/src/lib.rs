@@ -2,10 +2,13 @@
 //! (`i,j,x_m,y_m,u_mps,v_mps`), seeds (`id,x_m,y_m`), trajectories
 //! (`id,t_seconds,x_m,y_m,inside`, OpenDrift's reference layout), real drifters' tracks
 //! (`t,lat,lon[,accuracy_m]`) and, behind the
-//! `netcdf` feature, CF/ROMS netCDF surface currents. Every error names the file and the
+//! `netcdf` feature, CF/ROMS netCDF surface currents and CF trajectory files (OpenDrift's
+//! output) as tracks. Every error names the file and the
 //! line, field or variable. Samples (`x_m,y_m,u_mps,v_mps[,scalar]`) and posteriors
 //! (`i,j,x_m,y_m,u_mean,v_mean,variance`) too.
 
+#[cfg(feature = "netcdf")]
+mod cf;
 mod error;
 pub mod field_csv;
 pub mod posterior_csv;
@@ -15,5 +18,7 @@ pub mod samples_csv;
 pub mod seeds_csv;
 pub mod track_csv;
 pub mod trajectory_csv;
+#[cfg(feature = "netcdf")]
+pub mod trajectory_nc;
 
 pub use error::FormatError;

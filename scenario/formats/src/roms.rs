@@ -12,9 +12,10 @@ use std::path::{Path, PathBuf};
 
 use driftfleet_ocean::packed::{PackedField, PackedFieldSet};
 use driftfleet_ocean::{FlowField, Grid, Point};
-use netcdf::{AttributeValue, Extent, Variable};
+use netcdf::{Extent, Variable};
 
 use crate::FormatError;
+use crate::cf::{attr_f64, attr_str, nc_err, unix_times};
 
 /// What to import.
 #[derive(Debug, Clone)]
@@ -31,6 +32,21 @@ pub struct RomsRequest {
     pub cols: Range<usize>,
     /// Target cell size (m); velocities are kept as they are.
     pub cell_size_m: f64,
+    /// Which axes the imported velocity components are along.
+    pub components: Components,
+}
+
+/// Which axes an import's velocity components are along.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Components {
+    /// As stored, along the file's grid axes. The paper's windows are rescaled to 5 m cells
+    /// and used as a flat field (SPEC §3), so their grid axes are the field's axes.
+    Grid,
+    /// Along a frame whose x axis is turned `x_axis_from_east_deg` anticlockwise from east
+    /// (a scenario's `[frame]`; 0 gives east and north). Each cell is turned by the grid's
+    /// own angle there, which for a polar-stereographic grid changes with longitude
+    /// (NorKyst-800m: θ = 70° − lon, 2.3° across the paper's window).
+    Frame { x_axis_from_east_deg: f64 },
 }
 
 impl RomsRequest {
@@ -45,6 +61,7 @@ impl RomsRequest {
             rows: 100..200,
             cols: 0..155,
             cell_size_m: 5.0,
+            components: Components::Grid,
         }
     }
 }
@@ -73,23 +90,6 @@ struct Component {
     values: Vec<f64>,
     valid: Vec<bool>,
     packed: Option<(Vec<i16>, f64)>,
-}
-
-fn nc_err(path: &Path, what: impl std::fmt::Display, e: netcdf::Error) -> FormatError {
-    FormatError::content(path, format!("{what}: {e}"))
-}
-
-fn attr_f64(var: &Variable<'_>, name: &str) -> Option<f64> {
-    match var.attribute_value(name)?.ok()? {
-        AttributeValue::Double(x) => Some(x),
-        AttributeValue::Float(x) => Some(x as f64),
-        AttributeValue::Short(x) => Some(x as f64),
-        AttributeValue::Int(x) => Some(x as f64),
-        AttributeValue::Doubles(x) => x.first().copied(),
-        AttributeValue::Floats(x) => x.first().map(|&v| v as f64),
-        AttributeValue::Shorts(x) => x.first().map(|&v| v as f64),
-        _ => None,
-    }
 }
 
 fn read_component(path: &Path, var: &Variable<'_>, extents: Vec<Extent>, n: usize) -> Result<Component, FormatError> {
@@ -153,6 +153,117 @@ fn read_component(path: &Path, var: &Variable<'_>, extents: Vec<Extent>, n: usiz
             valid,
             packed: None,
         })
+    }
+}
+
+/// Reads a 2-D (Y, X) variable over the window, as f64.
+fn read_window_2d(
+    path: &Path,
+    var: &Variable<'_>,
+    req: &RomsRequest,
+    y_len: usize,
+    x_len: usize,
+) -> Result<Vec<f64>, FormatError> {
+    let name = var.name();
+    let dims: Vec<usize> = var.dimensions().iter().map(|d| d.len()).collect();
+    if dims != [y_len, x_len] {
+        return Err(FormatError::content(
+            path,
+            format!("`{name}` has shape {dims:?}; expected the velocity grid's ({y_len}, {x_len})"),
+        ));
+    }
+    var.get_values::<f64, _>((req.rows.clone(), req.cols.clone()))
+        .map_err(|e| nc_err(path, format!("reading `{name}`"), e))
+}
+
+/// The angle of the grid's x axis anticlockwise from east at each window cell (degrees,
+/// row-major like the field), from what the file says about its grid: eastward components
+/// by their CF standard name (0°); a ROMS `angle` variable (the angle between the XI axis
+/// and east); or a polar-stereographic grid mapping, where the angle is
+/// λ0 − lon in the north (λ0 the straight vertical longitude) and lon − λ0 in the south,
+/// with lon from a `lon` variable or, failing that, from the projection coordinates
+/// (lon = λ0 + atan2(X, −Y) in the north; NorKyst-800m's own `lon` equals it within 3e-14°).
+fn grid_x_from_east_deg(
+    path: &Path,
+    file: &netcdf::File,
+    u: &Variable<'_>,
+    req: &RomsRequest,
+    (y_len, x_len): (usize, usize),
+) -> Result<Vec<f64>, FormatError> {
+    let n = req.rows.len() * req.cols.len();
+    let standard = attr_str(u, "standard_name").unwrap_or_default();
+    if standard.starts_with("eastward") {
+        return Ok(vec![0.0; n]);
+    }
+    if let Some(angle) = file.variable("angle") {
+        let values = read_window_2d(path, &angle, req, y_len, x_len)?;
+        let degrees = attr_str(&angle, "units").is_some_and(|u| u.starts_with("degree"));
+        return Ok(values
+            .into_iter()
+            .map(|a| if degrees { a } else { a.to_degrees() })
+            .collect());
+    }
+    let mapping = attr_str(u, "grid_mapping").and_then(|name| file.variable(&name));
+    let polar = mapping
+        .as_ref()
+        .filter(|m| attr_str(m, "grid_mapping_name").as_deref() == Some("polar_stereographic"));
+    let Some(m) = polar else {
+        return Err(FormatError::content(
+            path,
+            format!(
+                "cannot tell which way `{}` points: it is not an eastward component (standard_name `{standard}`), the file has no ROMS `angle` variable and no polar_stereographic grid mapping; to use the grid's components as they are, leave out the scenario's [frame]",
+                req.u_var
+            ),
+        ));
+    };
+    let lon0 = attr_f64(m, "straight_vertical_longitude_from_pole")
+        .or_else(|| attr_f64(m, "longitude_of_projection_origin"))
+        .ok_or_else(|| {
+            FormatError::content(
+                path,
+                format!(
+                    "grid mapping `{}` has no straight_vertical_longitude_from_pole",
+                    m.name()
+                ),
+            )
+        })?;
+    let north = attr_f64(m, "latitude_of_projection_origin").unwrap_or(90.0) > 0.0;
+    let lon: Vec<f64> = match file.variable("lon") {
+        Some(lon) => read_window_2d(path, &lon, req, y_len, x_len)?,
+        None => {
+            let dims = u.dimensions();
+            let coord = |d: &netcdf::Dimension<'_>, range: &Range<usize>| {
+                let name = d.name();
+                let var = file.variable(&name).ok_or_else(|| {
+                    FormatError::content(
+                        path,
+                        format!("no coordinate variable `{name}` to place the grid's cells"),
+                    )
+                })?;
+                var.get_values::<f64, _>(range.clone())
+                    .map_err(|e| nc_err(path, format!("reading `{name}`"), e))
+            };
+            let ys = coord(&dims[dims.len() - 2], &req.rows)?;
+            let xs = coord(&dims[dims.len() - 1], &req.cols)?;
+            ys.iter()
+                .flat_map(|&y| {
+                    xs.iter()
+                        .map(move |&x| lon0 + if north { x.atan2(-y) } else { x.atan2(y) }.to_degrees())
+                })
+                .collect()
+        }
+    };
+    Ok(lon
+        .into_iter()
+        .map(|l| if north { lon0 - l } else { l - lon0 })
+        .collect())
+}
+
+/// Turns grid-axis components (u, v) by `alpha_deg` anticlockwise, in place.
+fn turn(u: &mut [f64], v: &mut [f64], alpha_deg: &[f64]) {
+    for ((u, v), a) in u.iter_mut().zip(v.iter_mut()).zip(alpha_deg) {
+        let (s, c) = a.to_radians().sin_cos();
+        (*u, *v) = (*u * c - *v * s, *u * s + *v * c);
     }
 }
 
@@ -220,12 +331,18 @@ pub fn import(req: &RomsRequest) -> Result<Vec<RomsSnapshot>, FormatError> {
             format!("depth index {} is off the depth axis (0..{depth_len})", req.depth_index),
         ));
     }
-    // Times are kept only when they are CF seconds since the Unix epoch, the unit these
-    // files use; anything else is left unlabelled rather than mislabelled.
-    let times: Option<Vec<f64>> = file.variable("time").and_then(|t| {
-        let unix = matches!(t.attribute_value("units"), Some(Ok(AttributeValue::Str(u))) if u.trim().starts_with("seconds since 1970-01-01"));
-        if unix { t.get_values::<f64, _>(..).ok() } else { None }
-    });
+    // Times are kept only when their unit is a CF "UNIT since DATE"; anything else is left
+    // unlabelled rather than mislabelled.
+    let times: Option<Vec<f64>> = file.variable("time").and_then(|t| unix_times(path, &t).ok());
+    let turn_by_deg: Option<Vec<f64>> = match req.components {
+        Components::Grid => None,
+        Components::Frame { x_axis_from_east_deg } => Some(
+            grid_x_from_east_deg(path, &file, &u, req, (y_len, x_len))?
+                .into_iter()
+                .map(|theta| theta - x_axis_from_east_deg)
+                .collect(),
+        ),
+    };
     let (rows, cols) = (req.rows.len(), req.cols.len());
     let grid = Grid::new(cols, rows, req.cell_size_m, Point::default()).map_err(|source| FormatError::Field {
         path: path.into(),
@@ -248,17 +365,19 @@ pub fn import(req: &RomsRequest) -> Result<Vec<RomsSnapshot>, FormatError> {
         }
         ext.push(req.rows.clone().into());
         ext.push(req.cols.clone().into());
-        let cu = read_component(path, &u, ext.clone(), grid.len())?;
-        let cv = read_component(path, &v, ext, grid.len())?;
+        let mut cu = read_component(path, &u, ext.clone(), grid.len())?;
+        let mut cv = read_component(path, &v, ext, grid.len())?;
         let water: Vec<bool> = cu.valid.iter().zip(&cv.valid).map(|(a, b)| *a && *b).collect();
-        let field = FlowField::new(grid, cu.values.clone(), cv.values.clone(), water.clone()).map_err(|source| {
-            FormatError::Field {
-                path: path.into(),
-                source,
-            }
+        if let Some(alpha) = &turn_by_deg {
+            turn(&mut cu.values, &mut cv.values, alpha);
+        }
+        let field = FlowField::new(grid, cu.values, cv.values, water.clone()).map_err(|source| FormatError::Field {
+            path: path.into(),
+            source,
         })?;
+        // Turned components are no longer the file's integers, so they have no exact packed form.
         let packed = match (cu.packed, cv.packed) {
-            (Some((pu, du)), Some((pv, dv))) if du == dv => Some((pu, pv, du)),
+            (Some((pu, du)), Some((pv, dv))) if du == dv && turn_by_deg.is_none() => Some((pu, pv, du)),
             _ => None,
         };
         out.push(RomsSnapshot {
@@ -309,7 +428,11 @@ pub fn pack(req: &RomsRequest, snapshots: &[RomsSnapshot], credit: &str) -> Resu
         let (u, v, d) = s.packed.clone().ok_or_else(|| {
             FormatError::content(
                 path,
-                "velocities are not int16 with a whole-number 1/scale_factor; only such files pack exactly",
+                if req.components == Components::Grid {
+                    "velocities are not int16 with a whole-number 1/scale_factor; only such files pack exactly"
+                } else {
+                    "velocities turned to a frame are not the file's integers; pack grid components"
+                },
             )
         })?;
         if *scale.get_or_insert(d) != d {
