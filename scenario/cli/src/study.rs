@@ -26,6 +26,13 @@ pub enum StudyCommand {
     /// adaptive + drifters (B_n 30, 90, 150), random deployment and deploy at start ×
     /// F_n 5 and 15, each mission the base scenario with those changed.
     Paper(PaperArgs),
+    /// What communication loss does to a survey: the drifter strategies over the embedded
+    /// fields with each link parameter swept from the ideal link, one at a time (loss,
+    /// burst length, latency, comms range), with and without store and forward, against
+    /// the ASV alone. Outputs in the study format, with figures of RMSE at 30 and 120 min
+    /// and of samples lost against each parameter, and the threshold per strategy beyond
+    /// which drifters stop paying off.
+    Comms(CommsArgs),
     /// Combine the folders of shards (or of interrupted studies) into one study folder,
     /// whose tables and figures are those of the whole study run at once.
     Merge {
@@ -54,6 +61,52 @@ pub struct PaperArgs {
     /// A subset to try things: fields 0 and 12, F_n 15 (14 missions).
     #[arg(long)]
     quick: bool,
+    #[command(flatten)]
+    how: HowArgs,
+    /// The study folder: runs/ and the tables and figures.
+    #[arg(long, default_value = "runs/study-paper")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct CommsArgs {
+    /// Fields to run, e.g. 0,8,16 or 0-4 [default: 0,8,16].
+    #[arg(long)]
+    fields: Option<String>,
+    /// Strategies, by label as in `study paper`; those with drifters are swept, those
+    /// without run once as the reference [default: adaptive-drifters-b90,adaptive].
+    #[arg(long)]
+    strategies: Option<String>,
+    /// F_n values [default: 15].
+    #[arg(long = "fn")]
+    f_n: Option<String>,
+    /// Independent loss probabilities to sweep, or `none` [default: 0.2,0.4,0.6,0.8].
+    #[arg(long)]
+    loss: Option<String>,
+    /// Mean burst lengths (messages) of Gilbert–Elliott loss at 30 % long-run loss, or
+    /// `none` [default: 2,10,50].
+    #[arg(long)]
+    burst: Option<String>,
+    /// Latencies (s), or `none` [default: 10,60,300].
+    #[arg(long)]
+    latency: Option<String>,
+    /// Comms ranges (m; the critical range 0.3 of each), or `none` [default: 100,200,400,800].
+    #[arg(long)]
+    range: Option<String>,
+    /// A subset to try things: field 0, one value of each parameter (loss 0.6, burst 10,
+    /// latency 60, range 200).
+    #[arg(long)]
+    quick: bool,
+    #[command(flatten)]
+    how: HowArgs,
+    /// The study folder: runs/ and the tables and figures.
+    #[arg(long, default_value = "runs/study-comms")]
+    out: PathBuf,
+}
+
+/// How a study runs, whatever its matrix.
+#[derive(Args)]
+pub struct HowArgs {
     /// Run only shard i of n (1-based): every n-th run of the study from the i-th, so
     /// that n machines (a Slurm array, a Kubernetes indexed job) share it.
     #[arg(long, value_name = "I/N")]
@@ -73,9 +126,6 @@ pub struct PaperArgs {
     /// paper's default].
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
-    /// The study folder: runs/ and the tables and figures.
-    #[arg(long, default_value = "runs/study-paper")]
-    out: PathBuf,
 }
 
 /// `0,3,10-14` → [0, 3, 10, 11, 12, 13, 14].
@@ -106,6 +156,7 @@ fn numbers(flag: &str, text: &str) -> anyhow::Result<Vec<u64>> {
 pub fn run(c: StudyCommand) -> anyhow::Result<()> {
     match c {
         StudyCommand::Paper(a) => paper(a),
+        StudyCommand::Comms(a) => comms(a),
         StudyCommand::Merge { out, dirs } => {
             let n = driftfleet_study::merge(&out, &dirs)?;
             println!("merged {n} runs into {}", out.display());
@@ -114,61 +165,171 @@ pub fn run(c: StudyCommand) -> anyhow::Result<()> {
     }
 }
 
-fn paper(a: PaperArgs) -> anyhow::Result<()> {
-    let base = match &a.scenario {
+fn base_scenario(how: &HowArgs) -> anyhow::Result<Scenario> {
+    Ok(match &how.scenario {
         Some(p) => SettingsArgs::file(p.clone()).scenario()?,
         None => Scenario::default(),
-    };
-    let (fields, f_ns) = if a.quick {
-        (vec![0, 12], vec![15])
-    } else {
-        ((0..25).collect(), PAPER_F_N.to_vec())
-    };
-    let fields: Vec<u32> = match &a.fields {
+    })
+}
+
+fn fields_flag(text: &Option<String>, default: Vec<u32>) -> anyhow::Result<Vec<u32>> {
+    Ok(match text {
         Some(t) => numbers("--fields", t)?
             .into_iter()
             .map(|x| x.min(u32::MAX as u64) as u32)
             .collect(),
-        None => fields,
-    };
-    let f_ns: Vec<usize> = match &a.f_n {
+        None => default,
+    })
+}
+
+fn f_n_flag(text: &Option<String>, default: Vec<usize>) -> anyhow::Result<Vec<usize>> {
+    Ok(match text {
         Some(t) => numbers("--fn", t)?.into_iter().map(|x| x as usize).collect(),
-        None => f_ns,
-    };
-    let labels: Vec<String> = a
-        .strategies
-        .as_deref()
+        None => default,
+    })
+}
+
+fn labels_flag(text: &Option<String>) -> Vec<String> {
+    text.as_deref()
         .map(|t| {
             t.split(',')
                 .map(|s| s.trim().to_string())
                 .filter(|s| !s.is_empty())
                 .collect()
         })
-        .unwrap_or_default();
-    let shard = a
+        .unwrap_or_default()
+}
+
+fn paper(a: PaperArgs) -> anyhow::Result<()> {
+    let base = base_scenario(&a.how)?;
+    let (fields, f_ns) = if a.quick {
+        (vec![0, 12], vec![15])
+    } else {
+        ((0..25).collect(), PAPER_F_N.to_vec())
+    };
+    let fields = fields_flag(&a.fields, fields)?;
+    let f_ns = f_n_flag(&a.f_n, f_ns)?;
+    let runs = driftfleet_study::paper_runs(&fields, &labels_flag(&a.strategies), &f_ns)?;
+    execute(runs, &base, &a.out, &a.how)
+}
+
+/// A swept parameter's values: a list of positive numbers, or `none`.
+fn sweep_values(
+    flag: &str,
+    text: &Option<String>,
+    default: Vec<f64>,
+    valid: impl Fn(f64) -> bool,
+    expected: &str,
+) -> anyhow::Result<Vec<f64>> {
+    let Some(t) = text else { return Ok(default) };
+    if t.trim() == "none" {
+        return Ok(Vec::new());
+    }
+    t.split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            p.parse::<f64>()
+                .ok()
+                .filter(|&v| valid(v))
+                .with_context(|| format!("{flag} {t:?}: `{p}` is not {expected}"))
+        })
+        .collect()
+}
+
+fn comms(a: CommsArgs) -> anyhow::Result<()> {
+    use driftfleet_study::Swept;
+    let base = base_scenario(&a.how)?;
+    let fields = fields_flag(&a.fields, if a.quick { vec![0] } else { vec![0, 8, 16] })?;
+    let f_ns = f_n_flag(&a.f_n, vec![15])?;
+    let mut labels = labels_flag(&a.strategies);
+    if labels.is_empty() {
+        labels = driftfleet_study::COMMS_LABELS.iter().map(|l| l.to_string()).collect();
+    }
+    let defaults: BTreeMap<Swept, Vec<f64>> = if a.quick {
+        [
+            (Swept::Loss, vec![0.6]),
+            (Swept::Burst, vec![10.0]),
+            (Swept::Latency, vec![60.0]),
+            (Swept::Range, vec![200.0]),
+        ]
+        .into_iter()
+        .collect()
+    } else {
+        driftfleet_study::default_sweep().into_iter().collect()
+    };
+    let take = |s: Swept| defaults.get(&s).cloned().unwrap_or_default();
+    let sweep = vec![
+        (
+            Swept::Loss,
+            sweep_values(
+                "--loss",
+                &a.loss,
+                take(Swept::Loss),
+                |v| v > 0.0 && v < 1.0,
+                "a probability in (0, 1)",
+            )?,
+        ),
+        (
+            Swept::Burst,
+            sweep_values(
+                "--burst",
+                &a.burst,
+                take(Swept::Burst),
+                |v| v >= 1.0 && v.is_finite(),
+                "a mean burst length of at least 1 message",
+            )?,
+        ),
+        (
+            Swept::Latency,
+            sweep_values(
+                "--latency",
+                &a.latency,
+                take(Swept::Latency),
+                |v| v > 0.0 && v.is_finite(),
+                "a positive latency in seconds",
+            )?,
+        ),
+        (
+            Swept::Range,
+            sweep_values(
+                "--range",
+                &a.range,
+                take(Swept::Range),
+                |v| v > 0.0 && v.is_finite(),
+                "a positive range in metres",
+            )?,
+        ),
+    ];
+    let runs = driftfleet_study::comms_runs(&fields, &labels, &f_ns, &sweep)?;
+    execute(runs, &base, &a.out, &a.how)
+}
+
+/// Runs a study's missions (those not yet done) into `out`, many at once, then its report.
+fn execute(runs: Vec<StudyRun>, base: &Scenario, out: &Path, how: &HowArgs) -> anyhow::Result<()> {
+    let shard = how
         .shard
         .as_deref()
         .map(Shard::parse)
         .transpose()?
         .unwrap_or(Shard::WHOLE);
-    let runs = shard.select(&driftfleet_study::paper_runs(&fields, &labels, &f_ns)?);
-    if !matches!(a.driver.as_str(), "memory" | "zenoh") {
-        bail!("--driver {:?}: expected memory or zenoh", a.driver);
+    let runs = shard.select(&runs);
+    if !matches!(how.driver.as_str(), "memory" | "zenoh") {
+        bail!("--driver {:?}: expected memory or zenoh", how.driver);
     }
     // Every run's mission is checked before any runs: a bad setting fails now, not later.
     for r in &runs {
-        let s = r.scenario(&base);
+        let s = r.scenario(base);
         let truth = load_scenario_field(&s)?;
         mission_config(&s, &truth).with_context(|| format!("run {}", r.id()))?;
     }
-    let out = &a.out;
     std::fs::create_dir_all(out.join("runs")).with_context(|| format!("creating {}", out.display()))?;
     let todo: Vec<StudyRun> = runs
         .iter()
         .filter(|r| !driftfleet_study::is_done(out, &r.id()))
         .cloned()
         .collect();
-    let jobs = a
+    let jobs = how
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .clamp(1, 64);
@@ -198,7 +359,7 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
                         break;
                     }
                     let r = &todo[k];
-                    match run_one(out, r, &base, &a.driver, a.figures_for.as_deref() == Some(&r.id())) {
+                    match run_one(out, r, base, &how.driver, how.figures_for.as_deref() == Some(&r.id())) {
                         Ok(final_rmse) => {
                             if let Ok(mut f) = finals.lock() {
                                 f.entry(r.label.clone()).or_default().push(final_rmse);
@@ -280,6 +441,10 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
         return Err(driftfleet_study::StudyError::Empty(dir.display().to_string()).into());
     }
     driftfleet_study::write_tables(dir, &runs)?;
+    // A comms study's tables of strategies are of its ideal-link runs; the sweep has its own part.
+    let all = runs;
+    let ideal = |r: &&driftfleet_study::RunRecord| r.link.is_none_or(|l| l == driftfleet_study::LinkPoint::IDEAL);
+    let runs: Vec<driftfleet_study::RunRecord> = all.iter().filter(ideal).cloned().collect();
     let mut f_ns: Vec<u64> = runs.iter().map(|r| r.f_n).collect();
     f_ns.sort();
     f_ns.dedup();
@@ -288,9 +453,14 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
     labels.sort_by_key(|l| (order.iter().position(|o| o == l).unwrap_or(usize::MAX), l.clone()));
     labels.dedup();
     let mut md = format!(
-        "# Study {}\n\n{} runs. Tables: `metrics.csv` (one row per run per update), `summary.csv` (one row per run).\n",
+        "# Study {}\n\n{} runs. Tables: `metrics.csv` (one row per run per update), `summary.csv` (one row per run).{}\n",
         dir.display(),
-        runs.len()
+        all.len(),
+        if all.len() > runs.len() {
+            " The strategies' tables and Figures 5 and 6 are of the runs at the ideal link."
+        } else {
+            ""
+        }
     );
     let ts: Vec<f64> = (0..=24).map(|k| k as f64 * 5.0).collect();
     for f_n in &f_ns {
@@ -378,6 +548,9 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
         driftfleet_figures::boxplot_png(&dir.join(&fig6), &title, axis, &groups)?;
         md += &format!("\n![RMSE against time]({fig5})\n\n![RMSE after 2 h]({fig6})\n");
     }
+    if all.iter().any(|r| r.link.is_some()) {
+        md += &comms_report(dir, &all, &f_ns)?;
+    }
     std::fs::write(dir.join("report.md"), md)
         .with_context(|| format!("writing {}", dir.join("report.md").display()))?;
     println!(
@@ -385,4 +558,213 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
         dir.display()
     );
     Ok(())
+}
+
+/// A comms study's part of the report: per swept parameter, a figure of RMSE at 30 and
+/// 120 min and of drifter samples lost against it (mean over fields with a bootstrapped
+/// 95 % band, every run a dot), `comms.csv` (those means and bands), and the threshold
+/// per strategy beyond which drifters stop paying off: where the strategy's mean RMSE
+/// reaches that of the ASV alone (the reference strategy without drifters).
+fn comms_report(dir: &Path, runs: &[driftfleet_study::RunRecord], f_ns: &[u64]) -> anyhow::Result<String> {
+    use driftfleet_study::{LinkPoint, RunRecord, Swept, first_crossing, mean_band};
+    let mut md = String::from("\n## Communication loss\n");
+    let mut csv = String::from("f_n,strategy,link,link_value,store_and_forward,measure,runs,mean,low_95,high_95\n");
+    let reached = |k: usize| runs.iter().any(|r| r.rmse_at[k].is_some());
+    // RMSE at 30 and 120 min, or the final RMSE when the missions were shorter (said so).
+    type Measure = (String, Box<dyn Fn(&RunRecord) -> Option<f64>>);
+    let mut measures: Vec<Measure> = Vec::new();
+    for (k, name) in [(1usize, "RMSE at 30 min (m/s)"), (3, "RMSE at 120 min (m/s)")] {
+        if reached(k) {
+            measures.push((name.into(), Box::new(move |r: &RunRecord| r.rmse_at[k])));
+        }
+    }
+    if measures.is_empty() {
+        measures.push((
+            "final RMSE (m/s; no run reached 30 min)".into(),
+            Box::new(|r: &RunRecord| Some(r.final_rmse)),
+        ));
+    }
+    measures.push((
+        "drifter samples lost".into(),
+        Box::new(|r: &RunRecord| Some(r.samples_lost() as f64)),
+    ));
+    let rmse_measures = measures.len() - 1;
+    for &f_n in f_ns {
+        let mine: Vec<&RunRecord> = runs.iter().filter(|r| r.f_n == f_n && r.link.is_some()).collect();
+        let no_drifters = |l: &str| l == "lawnmower" || l == "adaptive";
+        let mut drifter_labels: Vec<String> = mine
+            .iter()
+            .filter(|r| !no_drifters(&r.label))
+            .map(|r| r.label.clone())
+            .collect();
+        drifter_labels.sort();
+        drifter_labels.dedup();
+        let reference = ["adaptive", "lawnmower"]
+            .into_iter()
+            .find(|l| mine.iter().any(|r| r.label == *l));
+        let band_of = |these: &[&RunRecord], m: &dyn Fn(&RunRecord) -> Option<f64>| {
+            let v: Vec<f64> = these.iter().filter_map(|r| m(r)).filter(|x| x.is_finite()).collect();
+            mean_band(&v, 1000, 1).map(|b| (b, v))
+        };
+        let at = |label: &str, p: &LinkPoint| -> Vec<&RunRecord> {
+            mine.iter()
+                .filter(|r| r.label == label && r.link.as_ref() == Some(p))
+                .copied()
+                .collect()
+        };
+        md += &format!("\n### F_n = {f_n}\n\n");
+        if let Some(reference) = reference {
+            md += &format!(
+                "Drifters stop paying off where a strategy's mean RMSE reaches that of `{reference}` (the ASV alone, whose links the sweep does not touch), interpolated between swept values; mean over {} field(s).\n\n| strategy | parameter | store and forward | {} |\n|---|---|---|{}\n",
+                mine.iter().filter(|r| r.label == reference).count(),
+                measures[..rmse_measures]
+                    .iter()
+                    .map(|m| format!("beyond ({})", m.0))
+                    .collect::<Vec<_>>()
+                    .join(" | "),
+                "---|".repeat(rmse_measures)
+            );
+        } else {
+            md += "No strategy without drifters in the study, so no threshold (add `adaptive` to --strategies).\n\n";
+        }
+        let mut swept: Vec<Swept> = mine
+            .iter()
+            .filter_map(|r| r.link.map(|l| l.swept))
+            .filter(|s| *s != Swept::Ideal)
+            .collect();
+        swept.sort();
+        swept.dedup();
+        let mut table = String::new();
+        let mut figures = String::new();
+        for param in &swept {
+            let mut panels = Vec::new();
+            // Threshold cells per (strategy, store and forward), one per RMSE measure.
+            let mut cells: BTreeMap<(String, bool), Vec<String>> = BTreeMap::new();
+            for (mk, (measure, get)) in measures.iter().enumerate() {
+                let mut series = Vec::new();
+                for label in &drifter_labels {
+                    for saf in [true, false] {
+                        let mut points: Vec<LinkPoint> = mine
+                            .iter()
+                            .filter_map(|r| r.link)
+                            .filter(|l| l.swept == *param && l.store_and_forward == saf && r_label_has(&mine, label, l))
+                            .collect();
+                        points.sort_by(|a, b| a.value.total_cmp(&b.value));
+                        points.dedup();
+                        if points.is_empty() {
+                            continue;
+                        }
+                        // Loss and latency start from the ideal link at 0.
+                        let mut xs: Vec<(f64, LinkPoint)> = points.iter().map(|p| (p.value, *p)).collect();
+                        if matches!(param, Swept::Loss | Swept::Latency) && !at(label, &LinkPoint::IDEAL).is_empty() {
+                            xs.insert(0, (0.0, LinkPoint::IDEAL));
+                        }
+                        let mut dots = Vec::new();
+                        let mut band = Vec::new();
+                        for (x, p) in &xs {
+                            let these = at(label, p);
+                            if let Some(((m, lo, hi), v)) = band_of(&these, get.as_ref()) {
+                                dots.extend(v.iter().map(|y| (*x, *y)));
+                                band.push((*x, m, lo, hi));
+                                if p.swept != Swept::Ideal || *param == Swept::Loss {
+                                    csv += &format!(
+                                        "{f_n},{label},{},{x},{saf},{measure},{},{m:.6},{lo:.6},{hi:.6}\n",
+                                        param.name(),
+                                        these.len()
+                                    );
+                                }
+                            }
+                        }
+                        if mk < rmse_measures
+                            && let Some(reference) = reference
+                        {
+                            let curve: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.1)).collect();
+                            let cell = match band_of(&at(reference, &LinkPoint::IDEAL), get.as_ref()) {
+                                None => "– (the reference has no value)".to_string(),
+                                Some(((base, _, _), _)) => match first_crossing(&curve, base) {
+                                    Some(_) if curve.first().is_some_and(|c| c.1 >= base) => {
+                                        "never pays off (even at the first point)".to_string()
+                                    }
+                                    Some(x) => format!("{x:.3}"),
+                                    None => format!("not within the sweep (≤ {})", curve.last().map_or(0.0, |c| c.0)),
+                                },
+                            };
+                            cells.entry((label.clone(), !saf)).or_default().push(cell);
+                        }
+                        series.push(BandSeries {
+                            name: format!(
+                                "{label}, {}",
+                                if saf {
+                                    "store and forward"
+                                } else {
+                                    "no store and forward"
+                                }
+                            ),
+                            points: dots,
+                            band,
+                        });
+                    }
+                }
+                // The references, flat across the sweep: the drifter strategy at the ideal
+                // link, and the ASV alone.
+                let (x0, x1) = series
+                    .iter()
+                    .flat_map(|s| s.band.iter().map(|b| b.0))
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+                if x0.is_finite() {
+                    let mut refs: Vec<(String, Vec<&RunRecord>)> = drifter_labels
+                        .iter()
+                        .map(|l| (format!("{l}, ideal link"), at(l, &LinkPoint::IDEAL)))
+                        .collect();
+                    if mk < rmse_measures
+                        && let Some(reference) = reference
+                    {
+                        refs.push((format!("{reference} (ASV alone)"), at(reference, &LinkPoint::IDEAL)));
+                    }
+                    for (name, these) in refs {
+                        if let Some(((m, lo, hi), _)) = band_of(&these, get.as_ref()) {
+                            series.push(BandSeries {
+                                name,
+                                points: Vec::new(),
+                                band: vec![(x0, m, lo, hi), (x1, m, lo, hi)],
+                            });
+                        }
+                    }
+                }
+                panels.push(driftfleet_figures::SweepPanel {
+                    title: measure.clone(),
+                    x_desc: param.describe().into(),
+                    y_desc: measure.clone(),
+                    series,
+                });
+            }
+            for ((label, no_saf), row) in cells {
+                table += &format!(
+                    "| {label} | {} | {} | {} |\n",
+                    param.name(),
+                    if no_saf { "no" } else { "yes" },
+                    row.join(" | ")
+                );
+            }
+            let fig = format!("comms_{}_fn{f_n:02}.png", param.name());
+            driftfleet_figures::sweep_png(
+                &dir.join(&fig),
+                &format!(
+                    "{} swept from the ideal link, F_n = {f_n}: mean over fields with its bootstrapped 95 % band",
+                    param.describe()
+                ),
+                &panels,
+            )?;
+            figures += &format!("![{}]({fig})\n\n", param.describe());
+        }
+        md += &format!("{table}\n{figures}");
+    }
+    std::fs::write(dir.join("comms.csv"), csv)
+        .with_context(|| format!("writing {}", dir.join("comms.csv").display()))?;
+    Ok(md)
+}
+
+/// Whether `label` has runs at link point `l`.
+fn r_label_has(runs: &[&driftfleet_study::RunRecord], label: &str, l: &driftfleet_study::LinkPoint) -> bool {
+    runs.iter().any(|r| r.label == label && r.link.as_ref() == Some(l))
 }

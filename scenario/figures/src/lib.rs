@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use thiserror::Error;
 
 mod study;
-pub use study::{BandSeries, boxplot_png, rmse_bands_png};
+pub use study::{BandSeries, SweepPanel, boxplot_png, rmse_bands_png, sweep_png};
 
 mod colour;
 pub use colour::viridis;

@@ -57,22 +57,29 @@ fn file_err(path: &Path, e: impl std::fmt::Display) -> StudyError {
 }
 
 /// One run of a study.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StudyRun {
     pub field: u32,
     pub label: String,
     pub strategy: String,
     pub f_n: usize,
     pub b_n: usize,
+    /// A comms study's link for this run; `None`: the base scenario's links.
+    pub link: Option<LinkPoint>,
 }
 
 impl StudyRun {
-    /// The run's folder name, sortable: `f07-adaptive-drifters-b90-fn05`.
+    /// The run's folder name, sortable: `f07-adaptive-drifters-b90-fn05`, and for a comms
+    /// study's run its link after it (`…-fn15-loss-0.400-saf`).
     pub fn id(&self) -> String {
-        format!("f{:02}-{}-fn{:02}", self.field, self.label, self.f_n)
+        let base = format!("f{:02}-{}-fn{:02}", self.field, self.label, self.f_n);
+        match &self.link {
+            Some(l) => format!("{base}-{}", l.suffix()),
+            None => base,
+        }
     }
 
-    /// The base scenario with this run's field, strategy, F_n and B_n.
+    /// The base scenario with this run's field, strategy, F_n and B_n (and link).
     pub fn scenario(&self, base: &Scenario) -> Scenario {
         let mut s = base.clone();
         s.source = None;
@@ -80,8 +87,186 @@ impl StudyRun {
         s.strategy.name = self.strategy.clone();
         s.strategy.f_n = self.f_n;
         s.strategy.b_n = self.b_n;
+        if let Some(l) = &self.link {
+            s.comms.links = l.links();
+            s.comms.store_and_forward = l.store_and_forward;
+        }
         s
     }
+}
+
+/// A link parameter a comms study sweeps, each from the ideal link (lossless, instant)
+/// one at a time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Swept {
+    /// No impairment: every curve's reference.
+    Ideal,
+    /// Independent loss probability per message.
+    Loss,
+    /// Mean burst length (messages) of Gilbert–Elliott loss at [`BURST_LONG_RUN_LOSS`].
+    Burst,
+    /// Fixed latency (s).
+    Latency,
+    /// Comms range (m), the critical range [`CRITICAL_OF_RANGE`] of it.
+    Range,
+}
+
+/// The long-run loss of the burst sweep: only the burst length changes along it.
+pub const BURST_LONG_RUN_LOSS: f64 = 0.3;
+
+/// The critical range as a share of the comms range in the range sweep (uFldNodeComms's
+/// defaults, 30 m of 100 m).
+pub const CRITICAL_OF_RANGE: f64 = 0.3;
+
+impl Swept {
+    pub const ALL: [Swept; 4] = [Swept::Loss, Swept::Burst, Swept::Latency, Swept::Range];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Swept::Ideal => "ideal",
+            Swept::Loss => "loss",
+            Swept::Burst => "burst",
+            Swept::Latency => "latency",
+            Swept::Range => "range",
+        }
+    }
+
+    /// What the swept value is, for axes and tables.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Swept::Ideal => "ideal link",
+            Swept::Loss => "independent loss probability",
+            Swept::Burst => "mean burst length (messages), 30 % long-run loss",
+            Swept::Latency => "latency (s)",
+            Swept::Range => "comms range (m), critical range 0.3 of it",
+        }
+    }
+
+    fn parse(name: &str) -> Option<Swept> {
+        [Swept::Ideal, Swept::Loss, Swept::Burst, Swept::Latency, Swept::Range]
+            .into_iter()
+            .find(|s| s.name() == name)
+    }
+}
+
+/// One point of a comms sweep: a parameter's value, with or without store and forward.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkPoint {
+    pub swept: Swept,
+    pub value: f64,
+    pub store_and_forward: bool,
+}
+
+impl LinkPoint {
+    pub const IDEAL: LinkPoint = LinkPoint {
+        swept: Swept::Ideal,
+        value: 0.0,
+        store_and_forward: true,
+    };
+
+    /// The scenario's `comms.links` for this point (docs/actors.md's key=value form).
+    pub fn links(&self) -> String {
+        match self.swept {
+            Swept::Ideal => "ideal".into(),
+            Swept::Loss => format!("loss={}", self.value),
+            Swept::Burst => {
+                // Mean burst length L = 1 / p(bad → good); long-run loss π = p_gb / (p_gb + p_bg).
+                let p_bg = 1.0 / self.value;
+                let p_gb = BURST_LONG_RUN_LOSS * p_bg / (1.0 - BURST_LONG_RUN_LOSS);
+                format!("burst={p_gb}/{p_bg}/0/1")
+            }
+            Swept::Latency => format!("latency={}", self.value),
+            Swept::Range => format!("range={}/{}", self.value, self.value * CRITICAL_OF_RANGE),
+        }
+    }
+
+    /// How the point is written in a run's id: `loss-0.400-saf`, `range-200.000-nosaf`, `ideal`.
+    pub fn suffix(&self) -> String {
+        match self.swept {
+            Swept::Ideal => "ideal".into(),
+            s => format!(
+                "{}-{:.3}-{}",
+                s.name(),
+                self.value,
+                if self.store_and_forward { "saf" } else { "nosaf" }
+            ),
+        }
+    }
+
+    /// The point of a run id's suffix (what follows `-fnNN-`).
+    pub fn parse(suffix: &str) -> Option<LinkPoint> {
+        if suffix == "ideal" {
+            return Some(LinkPoint::IDEAL);
+        }
+        let mut parts = suffix.split('-');
+        let swept = Swept::parse(parts.next()?)?;
+        let value: f64 = parts.next()?.parse().ok()?;
+        let store_and_forward = match parts.next()? {
+            "saf" => true,
+            "nosaf" => false,
+            _ => return None,
+        };
+        parts.next().is_none().then_some(LinkPoint {
+            swept,
+            value,
+            store_and_forward,
+        })
+    }
+}
+
+/// The comms study's default sweep: loss, burst length, latency and range, each with and
+/// without store and forward (latency loses nothing, so only with).
+pub fn default_sweep() -> Vec<(Swept, Vec<f64>)> {
+    vec![
+        (Swept::Loss, vec![0.2, 0.4, 0.6, 0.8]),
+        (Swept::Burst, vec![2.0, 10.0, 50.0]),
+        (Swept::Latency, vec![10.0, 60.0, 300.0]),
+        (Swept::Range, vec![100.0, 200.0, 400.0, 800.0]),
+    ]
+}
+
+/// The strategies a comms study runs by default: the paper's default drifter strategy
+/// and its ASV-only counterpart, the reference drifters must beat.
+pub const COMMS_LABELS: [&str; 2] = ["adaptive-drifters-b90", "adaptive"];
+
+/// The comms study's runs: every drifter strategy of `labels` at the ideal link and at
+/// every point of `sweep` (with and without store and forward, except latency, which
+/// loses nothing), and every strategy without drifters once, at the ideal link (the
+/// drifters' links cannot change it), in id order.
+pub fn comms_runs(
+    fields: &[u32],
+    labels: &[String],
+    f_ns: &[usize],
+    sweep: &[(Swept, Vec<f64>)],
+) -> Result<Vec<StudyRun>, StudyError> {
+    let base = paper_runs(fields, labels, f_ns)?;
+    let mut points = vec![LinkPoint::IDEAL];
+    for (swept, values) in sweep {
+        for &value in values {
+            for store_and_forward in [true, false] {
+                if *swept == Swept::Latency && !store_and_forward {
+                    continue;
+                }
+                points.push(LinkPoint {
+                    swept: *swept,
+                    value,
+                    store_and_forward,
+                });
+            }
+        }
+    }
+    let mut runs = Vec::new();
+    for r in base {
+        let with_drifters = !matches!(r.strategy.as_str(), "lawnmower" | "adaptive");
+        for p in if with_drifters { &points[..] } else { &points[..1] } {
+            runs.push(StudyRun {
+                link: Some(*p),
+                ..r.clone()
+            });
+        }
+    }
+    runs.sort_by_key(StudyRun::id);
+    Ok(runs)
 }
 
 /// The paper's run matrix over `fields`, the strategies labelled `labels` (all when
@@ -109,6 +294,7 @@ pub fn paper_runs(fields: &[u32], labels: &[String], f_ns: &[usize]) -> Result<V
                     strategy: strategy.into(),
                     f_n,
                     b_n,
+                    link: None,
                 });
             }
         }
@@ -200,12 +386,31 @@ pub struct RunRecord {
     pub final_rmse: f64,
     pub samples: u64,
     pub drifters_deployed: u64,
+    /// A comms study's link point (from the run's id).
+    pub link: Option<LinkPoint>,
+    /// Drifter samples made and received by the planner (summary.json's `comms`).
+    pub drifter_samples_made: u64,
+    pub drifter_samples_received: u64,
+}
+
+impl RunRecord {
+    /// Drifter samples that never reached the planner.
+    pub fn samples_lost(&self) -> u64 {
+        self.drifter_samples_made.saturating_sub(self.drifter_samples_received)
+    }
 }
 
 /// The label of a run folder (`f07-adaptive-drifters-b90-fn05` → `adaptive-drifters-b90`).
 fn label_of(id: &str) -> String {
     let rest = id.split_once('-').map_or(id, |x| x.1);
     rest.rsplit_once("-fn").map_or(rest, |x| x.0).to_string()
+}
+
+/// The link point of a run folder (`…-fn15-loss-0.400-saf`), if it has one.
+fn link_of(id: &str) -> Option<LinkPoint> {
+    let (_, tail) = id.rsplit_once("-fn")?;
+    let (_, suffix) = tail.split_once('-')?;
+    LinkPoint::parse(suffix)
 }
 
 fn read_run(dir: &Path) -> Result<RunRecord, StudyError> {
@@ -250,7 +455,7 @@ fn read_run(dir: &Path) -> Result<RunRecord, StudyError> {
     }
     Ok(RunRecord {
         label: label_of(&id),
-        id,
+        link: link_of(&id),
         field: s["field"].as_str().unwrap_or_default().to_string(),
         f_n: s["f_n"].as_u64().unwrap_or(0),
         b_n: s["b_n"].as_u64().unwrap_or(0),
@@ -264,6 +469,9 @@ fn read_run(dir: &Path) -> Result<RunRecord, StudyError> {
         final_rmse: num("final_rmse_mps").unwrap_or(f64::NAN),
         samples: s["samples"].as_u64().unwrap_or(0),
         drifters_deployed: s["drifters_deployed"].as_u64().unwrap_or(0),
+        id,
+        drifter_samples_made: s["comms"]["drifter_samples_made"].as_u64().unwrap_or(0),
+        drifter_samples_received: s["comms"]["drifter_samples_received"].as_u64().unwrap_or(0),
         updates,
     })
 }
@@ -289,7 +497,7 @@ fn opt(x: Option<f64>) -> String {
 pub fn write_tables(study: &Path, runs: &[RunRecord]) -> Result<(), StudyError> {
     let mut m = String::from("run,field,strategy,f_n,b_n,seed,t_s,rmse_mps,samples,drifters_deployed\n");
     let mut s = String::from(
-        "run,field,strategy,f_n,b_n,seed,updates,rmse_15_min_mps,rmse_30_min_mps,rmse_60_min_mps,rmse_120_min_mps,final_rmse_mps,samples,drifters_deployed\n",
+        "run,field,strategy,f_n,b_n,seed,updates,rmse_15_min_mps,rmse_30_min_mps,rmse_60_min_mps,rmse_120_min_mps,final_rmse_mps,samples,drifters_deployed,link,link_value,store_and_forward,drifter_samples_made,drifter_samples_received\n",
     );
     for r in runs {
         for (t, rmse, n, d) in &r.updates {
@@ -298,8 +506,16 @@ pub fn write_tables(study: &Path, runs: &[RunRecord]) -> Result<(), StudyError> 
                 r.id, r.field, r.label, r.f_n, r.b_n, r.seed
             );
         }
+        let (link, value, saf) = match &r.link {
+            Some(l) => (
+                l.swept.name().to_string(),
+                format!("{}", l.value),
+                l.store_and_forward.to_string(),
+            ),
+            None => Default::default(),
+        };
         s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{:.6},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{:.6},{},{},{link},{value},{saf},{},{}\n",
             r.id,
             r.field,
             r.label,
@@ -313,7 +529,9 @@ pub fn write_tables(study: &Path, runs: &[RunRecord]) -> Result<(), StudyError> 
             opt(r.rmse_at[3]),
             r.final_rmse,
             r.samples,
-            r.drifters_deployed
+            r.drifters_deployed,
+            r.drifter_samples_made,
+            r.drifter_samples_received
         );
     }
     for (name, text) in [("metrics.csv", m), ("summary.csv", s)] {
@@ -383,6 +601,40 @@ pub fn bootstrap_regression(runs: &[Vec<(f64, f64)>], ts: &[f64], resamples: usi
     Some(Band { points })
 }
 
+/// The mean of `values` (one per run) with a 95 % band from `resamples` bootstrap
+/// resamples of the runs. Seeded: the same input gives the same band.
+pub fn mean_band(values: &[f64], resamples: usize, seed: u64) -> Option<(f64, f64, f64)> {
+    if values.is_empty() {
+        return None;
+    }
+    let mean = |v: &mut dyn Iterator<Item = f64>| {
+        let (sum, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+        sum / n as f64
+    };
+    let m = mean(&mut values.iter().copied());
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut means: Vec<f64> = (0..resamples)
+        .map(|_| mean(&mut (0..values.len()).map(|_| values[rng.random_range(0..values.len())])))
+        .collect();
+    means.sort_by(f64::total_cmp);
+    if means.is_empty() {
+        return Some((m, m, m));
+    }
+    Some((m, percentile(&means, 0.025), percentile(&means, 0.975)))
+}
+
+/// Where a curve (x ascending, its value) first reaches `reference`: the x of the crossing,
+/// linearly interpolated from the point before, or the first x when it starts there.
+/// `None` when it never does within the curve.
+pub fn first_crossing(curve: &[(f64, f64)], reference: f64) -> Option<f64> {
+    let k = curve.iter().position(|p| p.1 >= reference)?;
+    if k == 0 {
+        return Some(curve[0].0);
+    }
+    let ((x0, y0), (x1, y1)) = (curve[k - 1], curve[k]);
+    Some(x0 + (x1 - x0) * (reference - y0) / (y1 - y0))
+}
+
 /// Copies the finished runs of `shards` into `out/runs` (a run found in two shards must be
 /// the same run; the first is kept).
 pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<usize, StudyError> {
@@ -438,6 +690,59 @@ mod tests {
                 .to_string()
                 .contains("lawnmower")
         );
+    }
+
+    #[test]
+    fn a_comms_sweep_runs_drifter_strategies_at_every_point_and_the_rest_once() {
+        let labels = vec!["adaptive-drifters-b90".to_string(), "adaptive".to_string()];
+        let sweep = vec![(Swept::Loss, vec![0.2, 0.6]), (Swept::Latency, vec![60.0])];
+        let runs = comms_runs(&[0, 3], &labels, &[15], &sweep).unwrap();
+        // Per field: drifters at ideal + 2 loss × (saf, nosaf) + 1 latency (saf), ASV alone once.
+        assert_eq!(runs.len(), 2 * (1 + 4 + 1 + 1));
+        let ids: Vec<String> = runs.iter().map(StudyRun::id).collect();
+        assert!(
+            ids.contains(&"f03-adaptive-drifters-b90-fn15-loss-0.600-nosaf".to_string()),
+            "{ids:?}"
+        );
+        assert!(ids.contains(&"f00-adaptive-fn15-ideal".to_string()));
+        assert!(!ids.iter().any(|i| i.contains("latency") && i.ends_with("nosaf")));
+        for r in &runs {
+            let id = r.id();
+            assert_eq!(link_of(&id), r.link, "{id}");
+            assert_eq!(label_of(&id), r.label, "{id}");
+        }
+        let s = runs[1].scenario(&Scenario::default());
+        assert!(!s.comms.links.is_empty());
+        // The burst point's chain: mean burst L = 1 / p_bg and long-run loss 0.3.
+        let b = LinkPoint {
+            swept: Swept::Burst,
+            value: 10.0,
+            store_and_forward: true,
+        };
+        assert_eq!(b.links(), format!("burst={}/0.1/0/1", 0.3 * 0.1 / 0.7));
+        assert_eq!(LinkPoint::parse("range-200.000-nosaf").unwrap().value, 200.0);
+        for bad in [
+            "range-x-saf",
+            "loss-0.2",
+            "loss-0.2-maybe",
+            "warp-1-saf",
+            "loss-0.2-saf-x",
+        ] {
+            assert_eq!(LinkPoint::parse(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn mean_bands_and_crossings() {
+        let (m, lo, hi) = mean_band(&[1.0, 2.0, 3.0, 4.0], 1000, 1).unwrap();
+        assert_eq!(m, 2.5);
+        assert!(lo < m && m < hi && lo >= 1.0 && hi <= 4.0, "{lo} {hi}");
+        assert_eq!(mean_band(&[2.0], 1000, 1), Some((2.0, 2.0, 2.0)));
+        assert_eq!(mean_band(&[], 1000, 1), None);
+        let curve = [(0.0, 0.10), (0.2, 0.12), (0.4, 0.16), (0.6, 0.20)];
+        assert!((first_crossing(&curve, 0.14).unwrap() - 0.3).abs() < 1e-12);
+        assert_eq!(first_crossing(&curve, 0.05), Some(0.0));
+        assert_eq!(first_crossing(&curve, 0.30), None);
     }
 
     #[test]
