@@ -5,7 +5,7 @@ mod common;
 use std::path::Path;
 use std::process::Output;
 
-use common::driftfleet;
+use common::{driftfleet, figure};
 
 use driftfleet_formats::trajectory_csv;
 use driftfleet_system_tests::{max_trajectory_difference_m, opendrift_file};
@@ -18,16 +18,6 @@ fn ok(out: &Output) -> String {
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// Width, height and the number of distinct colours of a PNG figure.
-fn figure(path: &Path) -> (u32, u32, usize) {
-    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    let colours: std::collections::HashSet<&[u8]> = buf[..info.buffer_size()].chunks(3).collect();
-    (info.width, info.height, colours.len())
 }
 
 /// A user error: exit code 1 (not a panic's 101 or an abort's signal) and a message

@@ -5,6 +5,10 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+
+use common::figure;
+
 const EXE: &str = env!("CARGO_BIN_EXE_driftfleet");
 
 /// A small study on a short base mission: 2 fields × 2 strategies × F_n 15 = 4 runs.
@@ -191,4 +195,86 @@ fn the_zenoh_driver_gives_the_same_study() {
     study_on(dir.path(), "1", &["--driver", "zenoh"], &zenoh);
     assert_eq!(tables(&zenoh), tables(&memory));
     assert_eq!(tables(&memory).1.lines().count(), 3);
+}
+
+/// A comms study: a drifter strategy at the ideal link and at 60 % independent loss with
+/// and without store and forward, the ASV alone once; its tables, comms.csv, figure and
+/// thresholds.
+#[test]
+fn a_comms_study_sweeps_links_and_counts_what_store_and_forward_saves() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("comms");
+    let o = Command::new(EXE)
+        .args([
+            "study",
+            "comms",
+            "--fields",
+            "0",
+            "--loss",
+            "0.6",
+            "--burst",
+            "none",
+            "--latency",
+            "none",
+        ])
+        .args([
+            "--range",
+            "none",
+            "--strategies",
+            "drifters-at-start,adaptive",
+            "--jobs",
+            "2",
+            "--scenario",
+        ])
+        .arg(base(dir.path()))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, summary) = tables(&out);
+    let ids: Vec<&str> = summary.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(
+        ids,
+        [
+            "f00-adaptive-fn15-ideal",
+            "f00-drifters-at-start-fn15-ideal",
+            "f00-drifters-at-start-fn15-loss-0.600-nosaf",
+            "f00-drifters-at-start-fn15-loss-0.600-saf",
+        ]
+    );
+    let header: Vec<&str> = summary.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let row = |id: &str| -> Vec<String> {
+        let line = summary.lines().find(|l| l.starts_with(&format!("{id},"))).unwrap();
+        line.split(',').map(String::from).collect()
+    };
+    let lost = |id: &str| {
+        let r = row(id);
+        let made: u64 = r[col("drifter_samples_made")].parse().unwrap();
+        let got: u64 = r[col("drifter_samples_received")].parse().unwrap();
+        (made, made - got)
+    };
+    let (made, lost_saf) = lost("f00-drifters-at-start-fn15-loss-0.600-saf");
+    let (made_nosaf, lost_nosaf) = lost("f00-drifters-at-start-fn15-loss-0.600-nosaf");
+    assert!(made > 50 && made_nosaf > 50, "{summary}");
+    assert_eq!(lost_saf, 0, "store and forward delivers every sample: {summary}");
+    // Without it each sample is sent once: about 60 % never arrive.
+    let share = lost_nosaf as f64 / made_nosaf as f64;
+    assert!((0.5..0.7).contains(&share), "lost {lost_nosaf} of {made_nosaf}");
+    assert_eq!(row("f00-drifters-at-start-fn15-loss-0.600-nosaf")[col("link")], "loss");
+    let comms = std::fs::read_to_string(out.join("comms.csv")).unwrap();
+    assert!(
+        comms.contains("15,drifters-at-start,loss,0.6,false,drifter samples lost,1,"),
+        "{comms}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| drifters-at-start | loss | no |"), "{report}");
+    assert!(
+        report.contains("![independent loss probability](comms_loss_fn15.png)"),
+        "{report}"
+    );
+    let (w, h, colours) = figure(&out.join("comms_loss_fn15.png"));
+    // Missions this short reach no 30 min: the final RMSE and samples lost, side by side.
+    assert!((w, h) == (1240, 620) && colours > 20, "{w}×{h}, {colours} colours");
 }
