@@ -55,6 +55,14 @@ pub trait Agent: Send {
     /// Called once at t = 0, before anything else.
     fn start(&mut self, _out: &mut Outbox) {}
 
+    /// Called once, instead of `start`, on an agent whose process started again at `t_s`
+    /// after its first one was lost: it has none of its old state and gets it back from
+    /// the others. Only the planner can rejoin a run (the others' state lives in bodies
+    /// the environment has stopped).
+    fn rejoin(&mut self, _t_s: f64, out: &mut Outbox) {
+        self.start(out)
+    }
+
     /// One message delivered at `t_s`.
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox);
 
@@ -85,6 +93,8 @@ pub enum Phase {
     Round,
     /// The instant is quiet.
     Settle,
+    /// The agent's process started again mid-run: once, instead of `Start`.
+    Rejoin,
 }
 
 /// A simulated time as a totally ordered key (times are finite and ≥ 0).
@@ -197,6 +207,7 @@ impl Host {
                 }
             }
             Phase::Settle => self.agent.settle(t_s, &mut out),
+            Phase::Rejoin => self.agent.rejoin(t_s, &mut out),
         }
         let from = self.agent.id();
         let sent = out
@@ -247,6 +258,8 @@ pub struct Scheduler {
     future: BTreeMap<(Time, AgentId), u32>,
     wakes: BTreeMap<AgentId, f64>,
     settle: BTreeSet<AgentId>,
+    /// Agents back in the run, to be stepped `Rejoin` before anything else.
+    rejoining: BTreeSet<AgentId>,
 }
 
 impl Scheduler {
@@ -259,6 +272,7 @@ impl Scheduler {
             future: BTreeMap::new(),
             wakes: BTreeMap::new(),
             settle: BTreeSet::new(),
+            rejoining: BTreeSet::new(),
         }
     }
 
@@ -282,6 +296,14 @@ impl Scheduler {
                 t_s: 0.0,
                 phase: Phase::Start,
                 agents: self.agents.iter().map(|&a| self.expect(a)).collect(),
+            });
+        }
+        if !self.rejoining.is_empty() {
+            let back = std::mem::take(&mut self.rejoining);
+            return Some(Step {
+                t_s: self.t_s,
+                phase: Phase::Rejoin,
+                agents: back.into_iter().map(|a| self.expect(a)).collect(),
             });
         }
         loop {
@@ -354,6 +376,39 @@ impl Scheduler {
         self.wakes.remove(&agent);
         self.settle.remove(&agent);
         self.future.retain(|k, _| k.1 != agent);
+    }
+
+    /// When the next step will be, if anything is left to happen (without taking it).
+    pub fn next_event_s(&self) -> Option<f64> {
+        if !self.started || !self.rejoining.is_empty() || !self.settle.is_empty() {
+            return Some(self.t_s);
+        }
+        let next_delivery = self.future.keys().next().map(|k| k.0.0);
+        let next_wake = self.wakes.values().copied().reduce(f64::min);
+        [next_delivery, next_wake]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min)
+            .map(|t| t.max(self.t_s))
+    }
+
+    /// Moves the current instant on to `t_s` when nothing happens before it (a driver's own
+    /// event, such as a process starting again, falls in idle time).
+    pub fn skip_to(&mut self, t_s: f64) {
+        if self.next_event_s().is_none_or(|next| t_s <= next) {
+            self.t_s = self.t_s.max(t_s);
+        }
+    }
+
+    /// Puts an agent taken out back into the run (its process started again): a new
+    /// process that has received nothing, stepped `Rejoin` at the current instant before
+    /// anything else. Call it between steps: what was sent to it before is not counted.
+    pub fn rejoin(&mut self, agent: AgentId) {
+        self.agents.insert(agent);
+        self.sent_to.insert(agent, 0);
+        self.wakes.remove(&agent);
+        self.settle.remove(&agent);
+        self.rejoining.insert(agent);
     }
 
     /// Whether `agent` is still in the run.

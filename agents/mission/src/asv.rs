@@ -59,6 +59,10 @@ pub struct AsvAgent {
     wake: Option<f64>,
     /// The run is over.
     ended: bool,
+    /// Every sample taken and every drifter dropped, for a planner that starts again.
+    history: Vec<SampleMsg>,
+    all_released: Vec<Released>,
+    resynced_for: Option<f64>,
 }
 
 impl AsvAgent {
@@ -91,6 +95,9 @@ impl AsvAgent {
             last_report: None,
             wake: None,
             ended: false,
+            history: Vec::new(),
+            all_released: Vec::new(),
+            resynced_for: None,
         }
     }
 
@@ -204,6 +211,7 @@ impl Agent for AsvAgent {
                     noise_var: self.noise_var,
                     t_s,
                 };
+                self.history.push(sample);
                 self.to_planner(Radio::AsvSample { sample }, out);
                 self.advance(t_s, out);
             }
@@ -224,6 +232,31 @@ impl Agent for AsvAgent {
                     self.wake = Some((t_s + idle_s).min(self.time_s));
                 } else if matches!(self.state, State::Waiting) {
                     self.advance(t_s, out);
+                }
+            }
+            Body::Received {
+                msg: Radio::Resync { incarnation_s },
+                ..
+            } => {
+                if self.resynced_for == Some(*incarnation_s) {
+                    return;
+                }
+                self.resynced_for = Some(*incarnation_s);
+                self.to_planner(
+                    Radio::AsvHistory {
+                        samples: self.history.clone(),
+                        plan: self.plan,
+                        released: self.all_released.clone(),
+                    },
+                    out,
+                );
+                // Waiting for a plan (or done): the report the new planner answers.
+                // Driving, it reports when the leg is done, as always.
+                if matches!(self.state, State::Waiting | State::Stopped) {
+                    match self.last_report.clone() {
+                        Some(r) => self.to_planner(r, out),
+                        None => self.report(t_s, self.state == State::Stopped, out),
+                    }
                 }
             }
             Body::EndRun => {
@@ -254,6 +287,7 @@ impl Agent for AsvAgent {
                 self.on_board -= 1;
                 let at = self.centre(self.at);
                 self.released.push(Released { drifter, at, t_s });
+                self.all_released.push(Released { drifter, at, t_s });
                 out.send(AgentId::Env, Body::Release { drifter, at });
                 self.legs.pop_front();
                 self.next_cell = 0;

@@ -32,6 +32,10 @@ pub struct DrifterAgent {
     fix_period_s: f64,
     /// Samples not yet acknowledged, oldest first.
     store: VecDeque<Stored>,
+    /// Samples acknowledged, oldest first (as many as the store holds), sent again to a
+    /// planner that starts again and asks.
+    kept: VecDeque<Stored>,
+    resynced_for: Option<f64>,
     made: u64,
     overflowed: u64,
     released_s: Option<f64>,
@@ -58,6 +62,8 @@ impl DrifterAgent {
             max_batch: c.max_batch,
             fix_period_s: cfg.fix_period_s,
             store: VecDeque::new(),
+            kept: VecDeque::new(),
+            resynced_for: None,
             made: 0,
             overflowed: 0,
             released_s: None,
@@ -168,11 +174,33 @@ impl Agent for DrifterAgent {
                 msg: Radio::Ack { through, .. },
                 ..
             } => {
-                while self.store.front().is_some_and(|s| s.seq <= *through) {
+                while let Some(s) = self.store.front().copied().filter(|s| s.seq <= *through) {
                     self.store.pop_front();
+                    if self.kept.len() >= self.capacity {
+                        self.kept.pop_front();
+                    }
+                    self.kept.push_back(s);
                 }
                 if self.store.is_empty() {
                     self.wake = None;
+                }
+            }
+            Body::Received {
+                msg: Radio::Resync { incarnation_s },
+                ..
+            } => {
+                if self.resynced_for == Some(*incarnation_s) || !self.store_and_forward {
+                    return;
+                }
+                // A planner that started again has none of our samples: everything kept
+                // goes back in front of what it has not had, and is sent again.
+                self.resynced_for = Some(*incarnation_s);
+                let mut all = std::mem::take(&mut self.kept);
+                all.extend(self.store.drain(..));
+                self.store = all;
+                self.transmit(out);
+                if self.ended && !self.store.is_empty() {
+                    self.wake = Some(t_s + self.fix_period_s);
                 }
             }
             Body::EndRun => {

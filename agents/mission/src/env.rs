@@ -19,8 +19,8 @@ use crate::link::{Link, LinkReport, link_seed};
 use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{Report, Source, cell, point, xy};
 use crate::{
-    DecisionState, DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, PlannerSite,
-    SampleSource, StageTimes, UpdateMetrics, rmse_of,
+    DecisionState, DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage,
+    PlannerSite, SampleSource, StageTimes, UpdateMetrics, rmse_of,
 };
 
 /// A drifter's body in the water.
@@ -48,6 +48,7 @@ pub struct EnvAgent {
     asv_path: Vec<Point>,
     asv_stopped: bool,
     lost: Vec<AgentId>,
+    outages: Vec<Outage>,
     failure: Option<(AgentId, String)>,
     updates: Vec<UpdateMetrics>,
     end_at: Option<f64>,
@@ -77,6 +78,7 @@ impl EnvAgent {
             asv_path: vec![g.cell_centre(0, 0)],
             asv_stopped: false,
             lost: Vec::new(),
+            outages: Vec::new(),
             failure: None,
             updates: Vec::new(),
             end_at: None,
@@ -409,6 +411,7 @@ impl EnvAgent {
             links,
             drifter_comms,
             lost: self.lost.iter().map(|a| a.key()).collect(),
+            outages: self.outages.clone(),
         })
     }
 }
@@ -524,6 +527,17 @@ impl Agent for EnvAgent {
                 }
                 self.check_end(t_s, out);
             }
+            Body::AgentBack { agent } => {
+                self.lost.retain(|a| a != agent);
+                if let Some(o) = self
+                    .outages
+                    .iter_mut()
+                    .rev()
+                    .find(|o| o.agent == agent.key() && o.back_s.is_none())
+                {
+                    o.back_s = Some(t_s);
+                }
+            }
             Body::AgentLost { agent } => {
                 // Under the realtime clock every agent leaves once it has done its part;
                 // only one that leaves before is lost.
@@ -538,6 +552,11 @@ impl Agent for EnvAgent {
                 }
                 if !self.lost.contains(agent) {
                     self.lost.push(*agent);
+                    self.outages.push(Outage {
+                        agent: agent.key(),
+                        lost_s: t_s,
+                        back_s: None,
+                    });
                 }
                 match agent {
                     AgentId::Drifter(n) => {

@@ -316,8 +316,26 @@ pub struct MissionResult {
     pub links: Vec<LinkReport>,
     /// What became of each drifter's samples.
     pub drifter_comms: Vec<DrifterComms>,
-    /// Agents whose process died during the run.
+    /// Agents whose process died during the run (and did not come back).
     pub lost: Vec<String>,
+    /// Every time an agent's process was gone: the planner's may end, when it started
+    /// again and took the run up.
+    pub outages: Vec<Outage>,
+}
+
+/// An agent's process gone during a run, from `lost_s` until `back_s` (None: for good).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Outage {
+    pub agent: String,
+    pub lost_s: f64,
+    pub back_s: Option<f64>,
+}
+
+impl Outage {
+    /// How long it was gone, up to `end_s` when it never came back.
+    pub fn gone_s(&self, end_s: f64) -> f64 {
+        self.back_s.unwrap_or(end_s) - self.lost_s
+    }
 }
 
 /// Equal bit for bit (so NaN on land equals NaN).

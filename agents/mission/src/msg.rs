@@ -155,6 +155,16 @@ pub enum Radio {
     /// Planner → ASV: plan number `plan`, the legs to drive next; with no legs, wait
     /// `idle_s` and report again.
     Plan { plan: u64, legs: Vec<Leg>, idle_s: f64 },
+    /// Planner → ASV and drifters, from a planner whose process started again mid-run
+    /// (`incarnation_s` is when): send everything you hold again, acknowledged or not.
+    Resync { incarnation_s: f64 },
+    /// ASV → a planner that asked to resync: every sample it has taken, the plan it is on
+    /// and every drifter it has dropped.
+    AsvHistory {
+        samples: Vec<SampleMsg>,
+        plan: u64,
+        released: Vec<Released>,
+    },
 }
 
 /// The estimate at an update, for the metrics (instrumentation).
@@ -209,4 +219,6 @@ pub enum Body {
     Failed { reason: String },
     /// Clock → env: an agent's process is gone.
     AgentLost { agent: AgentId },
+    /// Clock → env: a lost agent's process is back (the planner, started again).
+    AgentBack { agent: AgentId },
 }

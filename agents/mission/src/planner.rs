@@ -69,6 +69,12 @@ pub struct PlannerAgent {
     over: bool,
     failed: bool,
     wake: Option<f64>,
+    /// When this planner's process started again mid-run (None: it ran from the start).
+    rejoined_s: Option<f64>,
+    /// Since rejoining: the ASV has sent its history; drifters yet to send theirs again.
+    asv_resynced: bool,
+    resyncing: BTreeSet<u32>,
+    lawn_resynced: bool,
 }
 
 impl PlannerAgent {
@@ -132,7 +138,18 @@ impl PlannerAgent {
             over: false,
             failed: false,
             wake: None,
+            rejoined_s: None,
+            asv_resynced: false,
+            resyncing: BTreeSet::new(),
+            lawn_resynced: false,
         })
+    }
+
+    /// Asks `to` to send everything it holds again (this planner started again).
+    fn ask_resync(&self, to: AgentId, out: &mut Outbox) {
+        if let Some(incarnation_s) = self.rejoined_s {
+            self.send_radio(to, Radio::Resync { incarnation_s }, out);
+        }
     }
 
     fn send_radio(&self, to: AgentId, msg: Radio, out: &mut Outbox) {
@@ -195,6 +212,20 @@ impl PlannerAgent {
             return;
         }
         let d = self.drifters.entry(*drifter).or_default();
+        if self.resyncing.contains(drifter) {
+            // A drifter that sends from beyond what this planner has did not hear the
+            // request to send its whole store again: ask again.
+            match samples.first() {
+                Some(first) if first.seq > d.through + 1 => {
+                    self.ask_resync(AgentId::Drifter(*drifter), out);
+                }
+                Some(_) => {
+                    self.resyncing.remove(drifter);
+                }
+                None => {}
+            }
+        }
+        let d = self.drifters.entry(*drifter).or_default();
         d.released_s.get_or_insert(*released_s);
         d.newest = d.newest.max(*newest);
         if d.last_fix.is_none_or(|(t, _)| *fix_s > t) {
@@ -253,8 +284,20 @@ impl PlannerAgent {
         if *plan < self.plan {
             return;
         }
+        // A planner started again numbers its plans on from the ASV's (which ignores
+        // numbers it has driven); otherwise this is the plan it sent.
+        self.plan = *plan;
         self.answered = *plan;
         self.asv_at = cell(*c);
+        if self.rejoined_s.is_some() && !self.lawn_resynced && !self.lawn.is_empty() {
+            // Take the pattern up again from the lane cell nearest the ASV.
+            self.lawn_resynced = true;
+            let at = self.asv_at;
+            let d = |c: &Cell| c.0.abs_diff(at.0) + c.1.abs_diff(at.1);
+            if let Some(k) = (0..self.lawn.len()).min_by_key(|&k| d(&self.lawn[k])) {
+                self.lawn_at = k + 1;
+            }
+        }
         self.on_board = *on_board;
         self.asv_done = *done;
         for r in released {
@@ -274,6 +317,35 @@ impl PlannerAgent {
         }
         self.update_due = true;
         out.settle();
+    }
+
+    /// The ASV's answer to a resync: every sample it has taken, its plan, its drops.
+    fn asv_history(&mut self, t_s: f64, msg: &Radio) {
+        let Radio::AsvHistory {
+            samples,
+            plan,
+            released,
+        } = msg
+        else {
+            return;
+        };
+        if self.rejoined_s.is_none() || self.asv_resynced {
+            return;
+        }
+        self.asv_resynced = true;
+        for m in samples {
+            self.asv_pending
+                .push(Sample::flow(m.x_m, m.y_m, m.u_mps, m.v_mps, m.noise_var));
+            self.delivered.push((t_s, Source::Asv, *m));
+        }
+        self.plan = self.plan.max(*plan);
+        for r in released {
+            let d = self.drifters.entry(r.drifter).or_default();
+            d.released_s.get_or_insert(r.t_s);
+            if d.last_fix.is_none() {
+                d.last_fix = Some((r.t_s, point(r.at)));
+            }
+        }
     }
 
     fn fail(&mut self, e: impl std::fmt::Display, out: &mut Outbox) {
@@ -482,6 +554,21 @@ impl Agent for PlannerAgent {
         AgentId::Planner
     }
 
+    fn rejoin(&mut self, t_s: f64, out: &mut Outbox) {
+        // The run is under way: no start manoeuvre; the state comes back from the ASV
+        // (its samples, plan and drops, then its report, which is answered with a plan)
+        // and from what the drifters still hold.
+        self.start_legs.clear();
+        self.rejoined_s = Some(t_s);
+        self.ask_resync(AgentId::Asv, out);
+        if self.cfg.comms.store_and_forward {
+            for n in self.cfg.drifter_ids() {
+                self.resyncing.insert(n);
+                self.ask_resync(AgentId::Drifter(n), out);
+            }
+        }
+    }
+
     fn start(&mut self, out: &mut Outbox) {
         if self.start_legs.is_empty() {
             // The lawnmower plans from the start cell's sample, at once.
@@ -507,6 +594,7 @@ impl Agent for PlannerAgent {
                     self.delivered.push((t_s, Source::Asv, *m));
                 }
                 (AgentId::Asv, Radio::LegDone { .. }) => self.leg_done(radio, out),
+                (AgentId::Asv, Radio::AsvHistory { .. }) => self.asv_history(t_s, radio),
                 (AgentId::Drifter(_), Radio::DrifterSamples { .. }) => self.receive_drifter(t_s, radio, out),
                 (AgentId::Drifter(_), Radio::DrifterEnded { drifter, .. }) => {
                     self.drifters.entry(*drifter).or_default().ended = true;

@@ -72,12 +72,21 @@ pub struct Kill {
     pub at_s: f64,
 }
 
-/// Runs `agents` to the end in memory. `feed` are messages from outside the run (a
-/// recorded real drifter's fixes, `external::track_feed`), delivered at their times;
-/// `progress(t_s)` is called as simulated time moves.
+/// Starts a fresh agent mid-run in the place of one killed before (the planner's process
+/// started again): it rejoins at the first step at or after `at_s`.
+pub struct Restart {
+    pub agent: Box<dyn Agent>,
+    pub at_s: f64,
+}
+
+/// Runs `agents` to the end in memory. `kills` and `restarts` are process faults at
+/// simulated times; `feed` are messages from outside the run (a recorded real drifter's
+/// fixes, `external::track_feed`), delivered at their times; `progress(t_s)` is called as
+/// simulated time moves.
 pub fn run_agents(
     agents: Vec<Box<dyn Agent>>,
     kills: &[Kill],
+    restarts: Vec<Restart>,
     feed: Vec<Envelope>,
     progress: &mut dyn FnMut(f64),
 ) -> Result<MissionResult, MissionError> {
@@ -91,32 +100,55 @@ pub fn run_agents(
     }
     let mut kills: Vec<Kill> = kills.to_vec();
     kills.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    let mut restarts = restarts;
+    restarts.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
     let mut clock_seq = 0;
     let mut last_progress = f64::NEG_INFINITY;
     let mut n = 0u64;
-    while let Some(step) = sched.next_step() {
+    // The driver tells the environment, as the Zenoh runtime's clock does when a
+    // liveliness token goes or comes back.
+    let mut notify = |sched: &mut Scheduler, hosts: &mut BTreeMap<AgentId, Host>, n: u64, body: Body| {
+        clock_seq += 1;
+        let notice = Envelope {
+            from: AgentId::Clock,
+            to: AgentId::Env,
+            seq: clock_seq,
+            round: n,
+            sent_s: sched.t_s(),
+            deliver_s: sched.t_s(),
+            body,
+        };
+        sched.report(AgentId::Clock, &[(AgentId::Env, notice.deliver_s)], None, false);
+        if let Some(env) = hosts.get_mut(&AgentId::Env) {
+            env.deliver(notice);
+        }
+    };
+    loop {
+        // A restart due joins between steps, so nothing sent before is counted for it; at
+        // its own time when that falls in idle time.
+        if let Some(r) = restarts.first()
+            && !hosts.contains_key(&r.agent.id())
+        {
+            sched.skip_to(r.at_s);
+        }
+        if let Some(r) = restarts.first()
+            && r.at_s <= sched.t_s()
+            && !hosts.contains_key(&r.agent.id())
+        {
+            let r = restarts.remove(0);
+            let id = r.agent.id();
+            hosts.insert(id, Host::new(r.agent));
+            sched.rejoin(id);
+            notify(&mut sched, &mut hosts, n, Body::AgentBack { agent: id });
+        }
+        let Some(step) = sched.next_step() else { break };
         while let Some(k) = kills.first().copied()
             && k.at_s <= step.t_s
         {
             kills.remove(0);
             sched.remove(k.agent);
             hosts.remove(&k.agent);
-            // The driver tells the environment, as the Zenoh runtime does when a
-            // liveliness token goes.
-            clock_seq += 1;
-            let notice = Envelope {
-                from: AgentId::Clock,
-                to: AgentId::Env,
-                seq: clock_seq,
-                round: n,
-                sent_s: sched.t_s(),
-                deliver_s: sched.t_s(),
-                body: Body::AgentLost { agent: k.agent },
-            };
-            sched.report(AgentId::Clock, &[(AgentId::Env, notice.deliver_s)], None, false);
-            if let Some(env) = hosts.get_mut(&AgentId::Env) {
-                env.deliver(notice);
-            }
+            notify(&mut sched, &mut hosts, n, Body::AgentLost { agent: k.agent });
         }
         let mut sent = Vec::new();
         for &(id, expected) in &step.agents {
@@ -159,7 +191,7 @@ pub fn run_mission_with(
     progress: &mut dyn FnMut(f64),
 ) -> Result<MissionResult, MissionError> {
     let agents = build_agents(truth, cfg, stopwatch)?;
-    run_agents(agents, &[], Vec::new(), progress)
+    run_agents(agents, &[], Vec::new(), Vec::new(), progress)
 }
 
 /// [`run_mission_with`] for a borrowed field.

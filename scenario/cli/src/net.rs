@@ -482,13 +482,23 @@ pub struct LaunchArgs {
     /// [outputs.dir].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Start the planner's process again when it dies (up to 3 times), as a supervisor
+    /// (systemd's Restart=on-failure) would: the new planner takes the run up from what the
+    /// ASV and the drifters hold (lockstep), and the results' `outages` say how long it
+    /// was gone. Without it a dead planner stops the run.
+    #[arg(long)]
+    restart_planner: bool,
 }
 
 /// A child process, killed when dropped.
 struct Child {
     role: String,
+    args: Vec<String>,
     child: std::process::Child,
 }
+
+/// How many times `launch --restart-planner` starts a dead planner again.
+const PLANNER_RESTARTS: usize = 3;
 
 impl Drop for Child {
     fn drop(&mut self) {
@@ -524,6 +534,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             .with_context(|| format!("starting {role}"))?;
         Ok(Child {
             role: role.to_string(),
+            args: args.to_vec(),
             child,
         })
     };
@@ -552,14 +563,16 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
         args.extend(passthrough.iter().cloned());
         children.push(spawn(role, &args)?);
     }
-    let pids: serde_json::Map<String, serde_json::Value> =
-        std::iter::once(("router".to_string(), router.child.id().into()))
-            .chain(children.iter().map(|c| (c.role.clone(), c.child.id().into())))
-            .collect();
-    std::fs::write(
-        out_dir.join("processes.json"),
-        serde_json::to_string_pretty(&pids)? + "\n",
-    )?;
+    let write_pids = |router: &Child, children: &[Child]| -> anyhow::Result<()> {
+        let pids: serde_json::Map<String, serde_json::Value> =
+            std::iter::once(("router".to_string(), router.child.id().into()))
+                .chain(children.iter().map(|c| (c.role.clone(), c.child.id().into())))
+                .collect();
+        let path = out_dir.join("processes.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&pids)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))
+    };
+    write_pids(&router, &children)?;
     println!(
         "launched {} processes on {endpoint}; pids in {}/processes.json",
         children.len() + 1,
@@ -573,6 +586,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let essential = |role: &str| matches!(role, "clock" | "env" | "planner");
     let mut failure: Option<String> = None;
     let mut lost = Vec::new();
+    let mut restarts = 0;
     loop {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             failure = Some("stopped by Ctrl-C".into());
@@ -583,11 +597,20 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             break;
         }
         let mut running = 0;
+        let mut respawned = false;
         for c in &mut children {
             match c.child.try_wait() {
                 Ok(None) => running += 1,
                 Ok(Some(status)) if !status.success() => {
-                    if essential(&c.role) {
+                    if c.role == "planner" && a.restart_planner && restarts < PLANNER_RESTARTS {
+                        restarts += 1;
+                        eprintln!(
+                            "driftfleet launch: the planner exited ({status}); starting it again ({restarts} of {PLANNER_RESTARTS})"
+                        );
+                        *c = spawn("planner", &c.args)?;
+                        respawned = true;
+                        running += 1;
+                    } else if essential(&c.role) {
                         failure.get_or_insert(format!("{} failed ({status})", c.role));
                     } else if !lost.contains(&c.role) {
                         eprintln!(
@@ -599,6 +622,9 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
                 }
                 _ => {}
             }
+        }
+        if respawned {
+            write_pids(&router, &children)?;
         }
         if failure.is_some() || running == 0 {
             break;
@@ -619,7 +645,7 @@ fn passthrough_args(raw: &[String]) -> Vec<String> {
     let mut it = raw.iter().skip_while(|a| a.as_str() != "launch").skip(1);
     while let Some(arg) = it.next() {
         match arg.as_str() {
-            "--processes" => {}
+            "--processes" | "--restart-planner" => {}
             "--out" => {
                 it.next();
             }

@@ -56,6 +56,13 @@ pub fn write_run(
     let (true_lo, true_hi) = truth.speed_range_mps();
     let estimate = result.final_posterior.mean_field();
     let (est_lo, est_hi) = estimate.speed_range_mps();
+    let outages: Vec<serde_json::Value> = result
+        .outages
+        .iter()
+        .map(|o| {
+            serde_json::json!({"agent": o.agent, "lost_s": o.lost_s, "back_s": o.back_s, "gone_s": o.gone_s(result.end_s)})
+        })
+        .collect();
     let summary = serde_json::json!({
         "field": field,
         "driver": driver,
@@ -108,6 +115,9 @@ pub fn write_run(
             "radio_sent": result.links.iter().map(|l| l.counters.sent).sum::<u64>(),
             "radio_dropped": result.links.iter().map(|l| l.counters.dropped()).sum::<u64>(),
             "lost_agents": result.lost,
+            // Each time an agent's process was gone, and for how long (until the end when
+            // it never came back).
+            "outages": outages,
         },
     });
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")

@@ -281,6 +281,7 @@ pub async fn run_agent_observed(
     let mut order: Option<(u64, Step, u64)> = None;
     let mut realtime: Option<RunEpoch> = None;
     let mut peers = Peers::default();
+    let mut joined = Joined::Waiting(Vec::new());
     // Realtime has no barrier to say an instant is quiet: a settle waits this long.
     let mut settle_at: Option<tokio::time::Instant> = None;
     loop {
@@ -320,7 +321,14 @@ pub async fn run_agent_observed(
             biased;
             m = inbox.recv() => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                let deploys = receive(keys, me, &m, &mut host, &mut bad, observe);
+                let mut deploys = Vec::new();
+                for e in joined.admit(receive(keys, me, &m, &mut bad)) {
+                    observe(&e);
+                    if let Body::Deploy { at } = e.body {
+                        deploys.push((e.deliver_s, at));
+                    }
+                    host.deliver(e);
+                }
                 if let Some(d) = &device {
                     for (t_s, at) in deploys {
                         let order = d.deploy_order(t_s, at, realtime);
@@ -353,6 +361,10 @@ pub async fn run_agent_observed(
                 match msg {
                     ClockMsg::Step { n, digest: theirs, step } => {
                         let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == me) else { continue };
+                        for e in joined.open(n) {
+                            observe(&e);
+                            host.deliver(e);
+                        }
                         if theirs != digest {
                             let done = Done { n, agent: me, deliveries: Vec::new(), next_wake: None, settle: false,
                                 error: Some(format!("settings digest {digest:016x}, the clock's {theirs:016x}")) };
@@ -366,6 +378,10 @@ pub async fn run_agent_observed(
                             return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
                         }
                         realtime = Some(RunEpoch { epoch_unix_s, speed });
+                        for e in joined.open(0) {
+                            observe(&e);
+                            host.deliver(e);
+                        }
                         let r = host.step(0.0, Phase::Start, Host::REALTIME);
                         if r.settle {
                             settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
@@ -455,18 +471,10 @@ async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incomi
     }
 }
 
-/// Accepts an inbox sample: decoded, addressed to `me`, from the sender its key names.
-/// Returns the deploy orders among them (when and where), for a real drifter's agent to
-/// publish.
-fn receive(
-    keys: &KeySpace,
-    me: AgentId,
-    m: &Incoming,
-    host: &mut Host,
-    bad: &mut BadMessages,
-    observe: &mut (dyn FnMut(&Envelope) + Send),
-) -> Vec<(f64, Xy)> {
-    let mut deploys = Vec::new();
+/// An inbox sample's envelopes: decoded, addressed to `me`, from the sender its key names
+/// (the rest counted as bad).
+fn receive(keys: &KeySpace, me: AgentId, m: &Incoming, bad: &mut BadMessages) -> Vec<Envelope> {
+    let mut accepted = Vec::new();
     let sender = keys.inbox_sender(&me.key(), &m.key).unwrap_or("?").to_string();
     match decode::<Vec<Envelope>>(keys.run(), m.format, &m.payload) {
         Ok(batch) => {
@@ -487,16 +495,49 @@ fn receive(
                     );
                     continue;
                 }
-                observe(&e);
-                if let Body::Deploy { at } = e.body {
-                    deploys.push((e.deliver_s, at));
-                }
-                host.deliver(e);
+                accepted.push(e);
             }
         }
         Err(e) => bad.note(&sender, &e),
     }
-    deploys
+    accepted
+}
+
+/// What an agent's process has of the run's messages before its first order: a process
+/// that joins a lockstep run mid-way (a planner started again) is counted from its
+/// `Rejoin` step, so what was sent to its name before is not its own.
+enum Joined {
+    /// No order yet: envelopes wait here.
+    Waiting(Vec<Envelope>),
+    /// Its first step was this one; envelopes from earlier steps are dropped.
+    From(u64),
+}
+
+impl Joined {
+    /// The envelopes to deliver now.
+    fn admit(&mut self, batch: Vec<Envelope>) -> Vec<Envelope> {
+        match self {
+            Joined::Waiting(early) => {
+                early.extend(batch);
+                Vec::new()
+            }
+            Joined::From(n) => {
+                let n = *n;
+                batch.into_iter().filter(|e| e.round >= n).collect()
+            }
+        }
+    }
+
+    /// The first order (step `n`) has come: what waited and belongs to this process.
+    fn open(&mut self, n: u64) -> Vec<Envelope> {
+        match std::mem::replace(self, Joined::From(n)) {
+            Joined::Waiting(early) => early.into_iter().filter(|e| e.round >= n).collect(),
+            Joined::From(first) => {
+                *self = Joined::From(first);
+                Vec::new()
+            }
+        }
+    }
 }
 
 /// The agents whose liveliness tokens this agent has seen.
@@ -525,14 +566,15 @@ fn token_agent(keys: &KeySpace, p: &driftfleet_bus::Presence) -> Option<AgentId>
     keys.entity_of(&p.key, "alive").and_then(AgentId::parse)
 }
 
-/// Tells the environment, from the clock, that `agent`'s process is gone.
-async fn put_agent_lost(
+/// Tells the environment, from the clock, that an agent's process is gone or back
+/// (`Body::AgentLost`, `Body::AgentBack`).
+async fn put_notice(
     node: &Node,
     keys: &KeySpace,
     seq: u64,
     round: u64,
     t_s: f64,
-    agent: AgentId,
+    body: Body,
 ) -> Result<(), RuntimeError> {
     let notice = Envelope {
         from: AgentId::Clock,
@@ -541,7 +583,7 @@ async fn put_agent_lost(
         round,
         sent_s: t_s,
         deliver_s: t_s,
-        body: Body::AgentLost { agent },
+        body,
     };
     let bytes = encode_postcard(keys.run(), &vec![notice])?;
     node.put(
@@ -754,7 +796,7 @@ pub async fn run_clock(
             }
             let t_s = RunEpoch { epoch_unix_s, speed }.elapsed_s(unix_now_s());
             clock_seq += 1;
-            put_agent_lost(node, keys, clock_seq, 0, t_s, a).await?;
+            put_notice(node, keys, clock_seq, 0, t_s, Body::AgentLost { agent: a }).await?;
         }
         put_order(ClockMsg::Finish).await?;
         out.bad = bad;
@@ -764,7 +806,19 @@ pub async fn run_clock(
     let mut n = 0u64;
     let mut clock_seq = 0u64;
     let mut last_progress = f64::NEG_INFINITY;
-    while let Some(step) = sched.next_step() {
+    // Lost agents whose token is back (a planner started again), rejoined between steps.
+    let mut back: BTreeSet<AgentId> = BTreeSet::new();
+    loop {
+        for a in std::mem::take(&mut back) {
+            let t_s = sched.t_s();
+            eprintln!("driftfleet: {a} is back at t = {t_s:.1} s; it takes the run up again");
+            sched.rejoin(a);
+            out.lost.retain(|l| *l != a);
+            clock_seq += 1;
+            sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
+            put_notice(node, keys, clock_seq, n, t_s, Body::AgentBack { agent: a }).await?;
+        }
+        let Some(step) = sched.next_step() else { break };
         let t_s = step.t_s;
         if let Some(p) = &opts.progress
             && t_s >= last_progress + 60.0
@@ -799,6 +853,14 @@ pub async fn run_clock(
                 p = presence.recv() => {
                     let p = p.ok_or_else(|| RuntimeError::Closed("clock".into()))?;
                     let Some(a) = token_agent(keys, &p) else { continue };
+                    if p.alive && out.lost.contains(&a) {
+                        if a == AgentId::Planner {
+                            back.insert(a);
+                        } else {
+                            eprintln!("driftfleet: {a} is up again, but only the planner can rejoin a run (its body has stopped); the run goes on without it");
+                        }
+                        continue;
+                    }
                     if p.alive || !sched.contains(a) {
                         continue;
                     }
@@ -811,7 +873,7 @@ pub async fn run_clock(
                     out.lost.push(a);
                     clock_seq += 1;
                     sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
-                    put_agent_lost(node, keys, clock_seq, n, t_s, a).await?;
+                    put_notice(node, keys, clock_seq, n, t_s, Body::AgentLost { agent: a }).await?;
                 }
                 _ = tokio::time::sleep(opts.warn_every.saturating_sub(last_warn.elapsed())) => {
                     last_warn = Instant::now();

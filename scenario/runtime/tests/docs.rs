@@ -26,6 +26,7 @@ fn body_name(b: &Body) -> &'static str {
         Body::Report(_) => "Report",
         Body::Failed { .. } => "Failed",
         Body::AgentLost { .. } => "AgentLost",
+        Body::AgentBack { .. } => "AgentBack",
     }
 }
 
@@ -37,6 +38,8 @@ fn radio_name(r: &Radio) -> &'static str {
         Radio::AsvSample { .. } => "AsvSample",
         Radio::LegDone { .. } => "LegDone",
         Radio::Plan { .. } => "Plan",
+        Radio::Resync { .. } => "Resync",
+        Radio::AsvHistory { .. } => "AsvHistory",
     }
 }
 

@@ -1,0 +1,150 @@
+//! Process faults in the in-memory driver (the Zenoh runtime's clock does the same when a
+//! liveliness token goes and comes back: tests/tests/faults.rs): the planner's process
+//! killed mid-run and a new one started takes the run up again from what the ASV and the
+//! drifters still hold, while the ASV finishes the leg it was driving.
+
+use std::sync::Arc;
+
+use driftfleet_mission::msg::AgentId;
+use driftfleet_mission::sim::{Kill, Restart, build_agent, run_agents};
+use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, build_agents};
+use driftfleet_ocean::{FlowField, embedded};
+
+fn truth() -> Arc<FlowField> {
+    Arc::new(embedded::norkyst(0).unwrap())
+}
+
+fn config(strategy: Strategy) -> MissionConfig {
+    let mut cfg = MissionConfig::paper(strategy, 15.0);
+    cfg.asv_time_s = 40.0 * 60.0;
+    cfg.drifter_life_s = 30.0 * 60.0;
+    cfg.proposals.horizon_s = cfg.drifter_life_s;
+    cfg.drifters = 3;
+    cfg.seed = 5;
+    cfg
+}
+
+fn run(cfg: &MissionConfig, kills: &[Kill], restarts: Vec<Restart>) -> MissionResult {
+    let agents = build_agents(truth(), cfg, Box::new(|| 0.0)).unwrap();
+    run_agents(agents, kills, restarts, Vec::new(), &mut |_| {}).unwrap()
+}
+
+const LOST_S: f64 = 900.0;
+const BACK_S: f64 = 1500.0;
+
+fn faulted(cfg: &MissionConfig) -> MissionResult {
+    let planner = build_agent(truth(), cfg, AgentId::Planner, Box::new(|| 0.0)).unwrap();
+    run(
+        cfg,
+        &[Kill {
+            agent: AgentId::Planner,
+            at_s: LOST_S,
+        }],
+        vec![Restart {
+            agent: planner,
+            at_s: BACK_S,
+        }],
+    )
+}
+
+#[test]
+fn a_planner_started_again_takes_the_run_up_from_what_the_asv_and_drifters_hold() {
+    let cfg = config(Strategy::DriftersAtStart);
+    let whole = run(&cfg, &[], Vec::new());
+    let r = faulted(&cfg);
+    // The results say how long it was gone, and it is not lost.
+    assert!(r.lost.is_empty(), "{:?}", r.lost);
+    assert_eq!(r.outages.len(), 1);
+    let o = &r.outages[0];
+    assert_eq!(o.agent, "planner");
+    let back = o.back_s.expect("the planner came back");
+    assert!((LOST_S..LOST_S + 10.0).contains(&o.lost_s), "{o:?}");
+    assert!((BACK_S..BACK_S + 10.0).contains(&back), "{o:?}");
+    assert!((o.gone_s(r.end_s) - (back - o.lost_s)).abs() < 1e-9);
+    // No estimate while it was away; updates again after.
+    assert!(!r.updates.iter().any(|u| u.t_s > o.lost_s && u.t_s < back));
+    let after: Vec<_> = r.updates.iter().filter(|u| u.t_s >= back).collect();
+    assert!(after.len() > 5, "{} updates after the restart", after.len());
+    // The ASV finished the leg it was driving and waited: it moved while the planner was
+    // away, by no more than one leg (F_n cells).
+    let before = r.updates.iter().rfind(|u| u.t_s <= o.lost_s).unwrap();
+    let moved = after[0].asv_distance_m - before.asv_distance_m;
+    let leg_m = cfg.f_n as f64 * 5.0 * std::f64::consts::SQRT_2;
+    assert!(moved > 0.0 && moved <= leg_m + 1e-9, "moved {moved} m while away");
+    // Its state came back: every sample each drifter made reached the new planner (they
+    // kept the acknowledged ones), and every ASV sample (from the ASV's history), once.
+    for d in &r.drifter_comms {
+        assert!(d.made > 50, "{d:?}");
+        assert_eq!(d.received, d.made, "{d:?}");
+    }
+    let asv = r.delivered.iter().filter(|d| d.source == SampleSource::Asv).count();
+    assert_eq!(asv, r.asv_path.len(), "one ASV sample per cell entered");
+    let drifters = r.delivered.len() - asv;
+    assert_eq!(drifters as u64, r.drifter_comms.iter().map(|d| d.made).sum::<u64>());
+    assert_eq!(r.final_posterior.samples, r.delivered.len());
+    // So the survey ends about where the one without a fault does (it lost 10 min of the
+    // ASV's 40).
+    let (a, b) = (
+        whole.updates.last().unwrap().rmse.vector_mps,
+        r.updates.last().unwrap().rmse.vector_mps,
+    );
+    assert!((b - a).abs() < 0.15 * a, "final RMSE {b} against {a} without the fault");
+}
+
+#[test]
+fn a_lawnmower_planner_started_again_takes_the_pattern_up_near_the_asv() {
+    let cfg = config(Strategy::Lawnmower { lane_spacing_cells: 4 });
+    let whole = run(&cfg, &[], Vec::new());
+    let r = faulted(&cfg);
+    let back = r.outages[0].back_s.expect("the planner came back");
+    // Picking the pattern up where the ASV is, not from its start: every leg after the
+    // restart is one leg's length (no drive back to the corner), and the ASV covers the
+    // distance of the run without the fault less what it waited (within a leg).
+    let leg_m = cfg.f_n as f64 * 5.0;
+    let after: Vec<f64> = r
+        .updates
+        .iter()
+        .filter(|u| u.t_s >= back)
+        .map(|u| u.asv_distance_m)
+        .collect();
+    assert!(after.len() > 5);
+    for w in after.windows(2) {
+        assert!(
+            w[1] - w[0] <= leg_m * std::f64::consts::SQRT_2 + 1e-9,
+            "a leg of {} m",
+            w[1] - w[0]
+        );
+    }
+    let waited = back - r.updates.iter().rfind(|u| u.t_s < back).unwrap().t_s;
+    let (d_whole, d) = (
+        whole.updates.last().unwrap().asv_distance_m,
+        r.updates.last().unwrap().asv_distance_m,
+    );
+    assert!(
+        (d_whole - waited * cfg.asv_speed_mps - d).abs() <= leg_m * 1.5,
+        "{d} m against {d_whole} m, waited {waited} s"
+    );
+    let (a, b) = (
+        whole.updates.last().unwrap().rmse.vector_mps,
+        r.updates.last().unwrap().rmse.vector_mps,
+    );
+    assert!(b < 1.2 * a, "final RMSE {b} against {a}");
+}
+
+#[test]
+fn a_planner_lost_for_good_leaves_the_run_without_results_and_says_so() {
+    let cfg = config(Strategy::DriftersAtStart);
+    let agents = build_agents(truth(), &cfg, Box::new(|| 0.0)).unwrap();
+    let e = run_agents(
+        agents,
+        &[Kill {
+            agent: AgentId::Planner,
+            at_s: LOST_S,
+        }],
+        Vec::new(),
+        Vec::new(),
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("planner"), "{e}");
+}
