@@ -146,3 +146,86 @@ pub fn deterministic_outputs(dir: &std::path::Path) -> Vec<String> {
         read("links.csv"),
     ]
 }
+
+/// A `driftfleet launch --processes …` under watch: its output read line by line (so a
+/// test can act when something happens), its processes by role from processes.json.
+pub struct Launch {
+    child: std::process::Child,
+    lines: Option<std::io::Lines<std::io::BufReader<std::process::ChildStdout>>>,
+    out: PathBuf,
+    pub log: Vec<String>,
+}
+
+impl Launch {
+    /// Starts `driftfleet launch --processes ARGS… --out OUT`.
+    pub fn start(args: &[&str], out: &std::path::Path) -> Launch {
+        use std::io::BufRead;
+        let mut child = std::process::Command::new(driftfleet_exe())
+            .args(["launch", "--processes"])
+            .args(args)
+            .arg("--out")
+            .arg(out)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("start driftfleet launch");
+        let lines = std::io::BufReader::new(child.stdout.take().expect("piped")).lines();
+        Launch {
+            child,
+            lines: Some(lines),
+            out: out.to_path_buf(),
+            log: Vec::new(),
+        }
+    }
+
+    /// Reads its output until a line starts with `prefix`; fails the test if it ends first.
+    pub fn wait_for_line(&mut self, prefix: &str) {
+        let lines = self.lines.as_mut().expect("still reading");
+        loop {
+            let Some(Ok(line)) = lines.next() else {
+                let _ = self.child.kill();
+                panic!("launch ended before a line starting {prefix:?}: {:#?}", self.log);
+            };
+            self.log.push(line.clone());
+            if line.starts_with(prefix) {
+                return;
+            }
+        }
+    }
+
+    /// The pid of a role's process now (processes.json, rewritten when one is restarted).
+    pub fn pid(&self, role: &str) -> i64 {
+        let path = self.out.join("processes.json");
+        let pids: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        pids[role].as_i64().unwrap_or_else(|| panic!("no {role} in {pids}"))
+    }
+
+    /// Waits for it to end (at most `timeout`), draining its output; returns whether it
+    /// succeeded and every line it printed.
+    pub fn finish(mut self, timeout: std::time::Duration) -> (std::process::ExitStatus, Vec<String>) {
+        let lines = self.lines.take().expect("still reading");
+        let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+        let started = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                break s;
+            }
+            if started.elapsed() > timeout {
+                let _ = self.child.kill();
+                panic!("launch did not finish within {} s: {:#?}", timeout.as_secs(), self.log);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        };
+        let mut log = std::mem::take(&mut self.log);
+        log.extend(drain.join().unwrap());
+        (status, log)
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}

@@ -1,11 +1,12 @@
 //! The multi-process run: `driftfleet launch --processes` (a router and one process per
 //! agent), with one drifter's process killed mid-run.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use driftfleet_system_tests::{DrifterRow, deterministic_outputs, driftfleet_exe, driftfleet_ok, read_drifters_csv};
+use driftfleet_system_tests::{
+    DrifterRow, Launch, deterministic_outputs, driftfleet_exe, driftfleet_ok, read_drifters_csv,
+};
 
 /// A short mission with latency, jitter and 20 % loss (no range limit, so that every
 /// surviving drifter can deliver everything before the run ends).
@@ -42,56 +43,23 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
     let dir = tempfile::tempdir().unwrap();
     let whole = mission(&dir.path().join("whole"));
     let out = dir.path().join("killed");
-    let mut launch = Command::new(driftfleet_exe())
-        .args(["launch", "--processes"])
-        .args(SCENARIO)
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut launch = Launch::start(SCENARIO, &out);
     // Kill drifter 0's process once drifter 1 is in the water: drifter 0 has been sampling
     // and sending for a while by then.
-    let mut lines = BufReader::new(launch.stdout.take().unwrap()).lines();
-    let mut log = Vec::new();
-    let killed = loop {
-        let Some(Ok(line)) = lines.next() else {
-            let _ = launch.kill();
-            panic!("launch ended before drifter 1 went into the water: {log:#?}");
-        };
-        log.push(line.clone());
-        if line.starts_with("drifter/1: in the water") {
-            let pids: serde_json::Value =
-                serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
-            let pid = pids["drifter/0"].as_i64().unwrap() as libc::pid_t;
-            assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
-            break pid;
-        }
-    };
-    // Drain the rest so launch never blocks on a full pipe.
-    let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-    let started = Instant::now();
-    let status = loop {
-        if let Some(s) = launch.try_wait().unwrap() {
-            break s;
-        }
-        if started.elapsed() > Duration::from_secs(600) {
-            let _ = launch.kill();
-            panic!("launch did not finish within 10 minutes");
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let rest = drain.join().unwrap();
-    assert!(status.success(), "launch failed: {status}; {log:#?} {rest:#?}");
+    launch.wait_for_line("drifter/1: in the water");
+    let pids_before: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
+    let killed = launch.pid("drifter/0") as libc::pid_t;
+    assert_eq!(unsafe { libc::kill(killed, libc::SIGKILL) }, 0);
+    let (status, log) = launch.finish(Duration::from_secs(600));
+    assert!(status.success(), "launch failed: {status}; {log:#?}");
     // The killed process is gone, and launch left no other behind.
     assert_ne!(
         unsafe { libc::kill(killed, 0) },
         0,
         "drifter 0's process is still there"
     );
-    let pids: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
-    for (role, pid) in pids.as_object().unwrap() {
+    for (role, pid) in pids_before.as_object().unwrap() {
         let pid = pid.as_i64().unwrap() as libc::pid_t;
         // Reaped children no longer exist (ESRCH).
         assert_ne!(unsafe { libc::kill(pid, 0) }, 0, "{role} ({pid}) is still running");

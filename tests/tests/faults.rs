@@ -1,0 +1,81 @@
+//! Process faults across processes: the planner's process killed mid-run under `launch
+//! --processes --restart-planner` (a supervisor starting it again, as systemd would). The
+//! new planner takes the run up from what the ASV and the drifters hold; the results say
+//! how long it was gone; nothing the drifters made is lost.
+
+use std::time::Duration;
+
+use driftfleet_system_tests::{Launch, read_drifters_csv};
+
+const SCENARIO: &[&str] = &[
+    "--field",
+    "norkyst:0",
+    "--asv-time",
+    "30min",
+    "--drifter-life",
+    "40min",
+    "--drifters",
+    "3",
+    "--strategy",
+    "drifters-at-start",
+    "--links",
+    "latency=0.5,jitter=1,loss=0.2",
+    "--seed",
+    "4",
+    "--restart-planner",
+];
+
+#[test]
+fn a_killed_planner_process_is_started_again_and_takes_the_run_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("faulted");
+    let mut launch = Launch::start(SCENARIO, &out);
+    // Kill the planner a moment after the last drifter is in the water: it has a state to
+    // lose by then (samples, its updates, plans, deployments).
+    launch.wait_for_line("drifter/2: in the water");
+    std::thread::sleep(Duration::from_millis(1000));
+    let planner = launch.pid("planner") as libc::pid_t;
+    assert_eq!(unsafe { libc::kill(planner, libc::SIGKILL) }, 0);
+    let (status, log) = launch.finish(Duration::from_secs(600));
+    assert!(status.success(), "launch failed: {status}; {log:#?}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let comms = &summary["comms"];
+    assert_eq!(comms["lost_agents"], serde_json::json!([]), "{summary}");
+    let outages = comms["outages"].as_array().unwrap();
+    assert_eq!(outages.len(), 1, "{summary}");
+    let o = &outages[0];
+    assert_eq!(o["agent"], "planner");
+    let (lost_s, back_s) = (
+        o["lost_s"].as_f64().unwrap(),
+        o["back_s"].as_f64().expect("it came back"),
+    );
+    assert!(
+        back_s > lost_s && (o["gone_s"].as_f64().unwrap() - (back_s - lost_s)).abs() < 1e-9,
+        "{o}"
+    );
+    // Estimates stop while it is away and start again after (metrics.csv keeps t_s to
+    // 0.1 s).
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let times: Vec<f64> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        !times.iter().any(|&t| t > lost_s + 0.1 && t < back_s - 0.1),
+        "{times:?} {o}"
+    );
+    assert!(
+        times.iter().any(|&t| t < lost_s),
+        "no update before the kill: {times:?}"
+    );
+    assert!(times.iter().filter(|&&t| t >= back_s - 0.1).count() >= 3, "{times:?}");
+    // Every sample each drifter made reached the planner that finished the run.
+    let drifters = read_drifters_csv(&out.join("drifters.csv"));
+    assert_eq!(drifters.len(), 3);
+    for d in &drifters {
+        assert!(!d.lost && d.made > 100, "{d:?}");
+        assert_eq!((d.received, d.unsent), (d.made, 0), "{d:?}");
+    }
+}
