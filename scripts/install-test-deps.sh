@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Installs what the tests need beyond Rust when it is missing: libnetcdf-dev (Debian), for
-# the `netcdf` feature's import tests, and eclipse-zenoh for the Python real-drifter peer.
+# Installs what the tests need beyond Rust when it is missing: what the system tests need
+# (install-system-test-deps.sh: eclipse-zenoh, iproute2), and libnetcdf-dev (Debian) for
+# the `netcdf` feature's import tests.
 set -euo pipefail
-bash "$(dirname "$0")/install-python-deps.sh"
+bash "$(dirname "$0")/install-system-test-deps.sh"
 if ! pkg-config --exists netcdf 2>/dev/null; then
   echo "installing libnetcdf-dev (for the netcdf feature's tests)" >&2
   SUDO=""

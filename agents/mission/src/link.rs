@@ -197,6 +197,11 @@ pub struct LinkCounters {
     pub dropped_range: u64,
     /// Delivered messages per delay bin: ≤ 0, ≤ 0.1, ≤ 0.5, ≤ 1, ≤ 2, ≤ 5, ≤ 10, > 10 s.
     pub delay_histogram: [u64; 8],
+    /// The longest time (simulated ms) between two messages the medium heard on this link,
+    /// lost or not. A drifter sends every fix period, so a longer silence is time its
+    /// messages did not reach the medium at all: a real network's outage under a realtime
+    /// run, or a process away.
+    pub longest_silence_ms: u64,
 }
 
 impl LinkCounters {
@@ -212,6 +217,7 @@ pub struct Link {
     rng: ChaCha8Rng,
     bad: bool,
     pub counters: LinkCounters,
+    last_heard_s: Option<f64>,
 }
 
 /// The seed of the link from `a` to `b` in a run seeded `seed`.
@@ -233,6 +239,7 @@ impl Link {
             rng: ChaCha8Rng::seed_from_u64(seed),
             bad: false,
             counters: LinkCounters::default(),
+            last_heard_s: None,
         }
     }
 
@@ -247,6 +254,11 @@ impl Link {
             self.rng.random(),
         );
         self.counters.sent += 1;
+        if let Some(last) = self.last_heard_s {
+            let ms = ((sent_s - last).max(0.0) * 1000.0).round() as u64;
+            self.counters.longest_silence_ms = self.counters.longest_silence_ms.max(ms);
+        }
+        self.last_heard_s = Some(sent_s);
         let c = self.config;
         let outcome = (|| {
             if let Some(r) = c.range {

@@ -304,7 +304,7 @@ fn write_links(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
         .collect();
     writeln!(
         w,
-        "from,to,sent,delivered,dropped_loss,dropped_burst,dropped_range,{}",
+        "from,to,sent,delivered,dropped_loss,dropped_burst,dropped_range,{},longest_silence_s",
         bins.join(",")
     )?;
     for l in &r.links {
@@ -312,7 +312,7 @@ fn write_links(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
         let h: Vec<String> = c.delay_histogram.iter().map(|n| n.to_string()).collect();
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{:.3}",
             l.from,
             l.to,
             c.sent,
@@ -320,7 +320,8 @@ fn write_links(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
             c.dropped_loss,
             c.dropped_burst,
             c.dropped_range,
-            h.join(",")
+            h.join(","),
+            c.longest_silence_ms as f64 / 1000.0
         )?;
     }
     w.flush()?;

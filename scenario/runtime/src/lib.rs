@@ -282,6 +282,8 @@ pub async fn run_agent_observed(
     let mut realtime: Option<RunEpoch> = None;
     let mut peers = Peers::default();
     let mut joined = Joined::Waiting(Vec::new());
+    // When the clock's token went without its Finish: it counts as lost LOST_AFTER later.
+    let mut clock_gone: Option<tokio::time::Instant> = None;
     // Realtime has no barrier to say an instant is quiet: a settle waits this long.
     let mut settle_at: Option<tokio::time::Instant> = None;
     loop {
@@ -393,15 +395,23 @@ pub async fn run_agent_observed(
             }
             p = presence.recv() => {
                 let p = p.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                if peers.see(keys, &p) == Some(AgentId::Clock) && !p.alive {
+                if peers.see(keys, &p) == Some(AgentId::Clock) {
+                    if p.alive {
+                        clock_gone = None;
+                        continue;
+                    }
                     // The clock withdraws its token as it closes, right after its last
                     // order; the two come through different channels, so the order may
                     // still be on its way.
                     if finish_follows(&mut orders, keys).await {
                         break;
                     }
-                    return Err(RuntimeError::ClockLost);
+                    // Or the link to it is down: lost only if it stays away.
+                    clock_gone.get_or_insert_with(|| tokio::time::Instant::now() + LOST_AFTER);
                 }
+            }
+            _ = async { tokio::time::sleep_until(clock_gone.unwrap_or_else(tokio::time::Instant::now)).await }, if clock_gone.is_some() => {
+                return Err(RuntimeError::ClockLost);
             }
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
                 let Some(epoch) = realtime else { continue };
@@ -451,6 +461,13 @@ const REALTIME_QUIET: Duration = Duration::from_millis(100);
 
 /// The step number of a realtime agent's last report: it has done its part and leaves.
 pub const FINISHED: u64 = u64::MAX;
+
+/// How long a token may be gone before its agent counts as lost: under the realtime clock
+/// (the clock's view of every agent) and for every agent's view of the clock. Longer
+/// than Zenoh's session lease (10 s) and a client's reconnection, so that a link down for
+/// a while (a drifter out of WiFi, a cable pulled and put back) is not taken for a dead
+/// process.
+pub const LOST_AFTER: Duration = Duration::from_secs(30);
 
 /// Whether the clock's `Finish` arrives within a grace period.
 async fn finish_follows(orders: &mut tokio::sync::mpsc::UnboundedReceiver<Incoming>, keys: &KeySpace) -> bool {
@@ -745,7 +762,15 @@ pub async fn run_clock(
         // had reported.
         let mut clock_seq = 0u64;
         let mut finished: BTreeSet<AgentId> = BTreeSet::new();
-        while !up.is_empty() {
+        // Tokens gone without a last report: lost only when not back within LOST_AFTER (a
+        // drifter out of WiFi for a while is not a dead process).
+        let mut gone: BTreeMap<AgentId, Instant> = BTreeMap::new();
+        let mut env_lost = false;
+        while !(env_lost || up.is_empty() && gone.is_empty()) {
+            let lost_at = gone
+                .values()
+                .min()
+                .map(|&t| tokio::time::Instant::from_std(t + LOST_AFTER));
             let p = tokio::select! {
                 p = presence.recv() => p,
                 m = dones.recv() => {
@@ -757,6 +782,27 @@ pub async fn run_clock(
                     }
                     continue;
                 }
+                _ = async { tokio::time::sleep_until(lost_at.unwrap_or_else(tokio::time::Instant::now)).await }, if lost_at.is_some() => {
+                    let expired: Vec<AgentId> = gone
+                        .iter()
+                        .filter(|(_, t)| t.elapsed() >= LOST_AFTER)
+                        .map(|(a, _)| *a)
+                        .collect();
+                    for a in expired {
+                        gone.remove(&a);
+                        eprintln!("driftfleet: {a} has been gone {} s; it is lost", LOST_AFTER.as_secs());
+                        if a == AgentId::Env {
+                            // Whether it had finished is for its own process to say (only
+                            // it holds the results); nobody is left to end the run.
+                            env_lost = true;
+                            break;
+                        }
+                        let t_s = RunEpoch { epoch_unix_s, speed }.elapsed_s(unix_now_s());
+                        clock_seq += 1;
+                        put_notice(node, keys, clock_seq, 0, t_s, Body::AgentLost { agent: a }).await?;
+                    }
+                    continue;
+                }
             };
             let Some(p) = p else { break };
             let Some(a) = token_agent(keys, &p).filter(|a| wanted.contains(a)) else {
@@ -764,6 +810,12 @@ pub async fn run_clock(
             };
             if p.alive {
                 up.insert(a);
+                if let Some(t) = gone.remove(&a) {
+                    eprintln!(
+                        "driftfleet: {a} is back after {:.1} s (its link was down, not its process)",
+                        t.elapsed().as_secs_f64()
+                    );
+                }
                 continue;
             }
             up.remove(&a);
@@ -789,14 +841,11 @@ pub async fn run_clock(
             if left_finished {
                 continue;
             }
-            if a == AgentId::Env {
-                // Whether it had finished is for its own process to say (only it holds
-                // the results); nobody is left to end the run for the others.
-                break;
-            }
-            let t_s = RunEpoch { epoch_unix_s, speed }.elapsed_s(unix_now_s());
-            clock_seq += 1;
-            put_notice(node, keys, clock_seq, 0, t_s, Body::AgentLost { agent: a }).await?;
+            eprintln!(
+                "driftfleet: {a}'s token has gone; it is lost unless it is back within {} s",
+                LOST_AFTER.as_secs()
+            );
+            gone.insert(a, Instant::now());
         }
         put_order(ClockMsg::Finish).await?;
         out.bad = bad;

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Installs what the system tests (tests/) need beyond Rust, for either feature set:
+# eclipse-zenoh for the Python real-drifter peer (install-python-deps.sh), and iproute2
+# (`ip`, `tc`) for the network-namespace test, which runs as root.
+set -euo pipefail
+bash "$(dirname "$0")/install-python-deps.sh"
+if ! command -v ip >/dev/null 2>&1 || ! command -v tc >/dev/null 2>&1; then
+  echo "installing iproute2 (for the network-namespace test)" >&2
+  SUDO=""
+  [ "$(id -u)" = 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq iproute2 >/dev/null
+fi

@@ -1,0 +1,314 @@
+//! Real network faults under the bus's own model: the shore side (router, environment,
+//! planner, ASV, clock) and the drifters run in two Linux network namespaces joined by a
+//! veth pair, under the realtime clock. Mid-run the drifters' interface goes down for
+//! longer than Zenoh's session lease (their sessions drop and their puts are lost), comes
+//! back (they reconnect), and is then throttled with a `tbf` rate limit (and netem delay
+//! and loss where the kernel has netem). The run completes; store and forward delivers
+//! every sample the drifters kept; the links' counters saw the outage as silence.
+//!
+//! Needs root and iproute2 (`ip`, `tc`), as CI has; elsewhere it says why and passes.
+//! The namespaces' addresses (10.199.x.0/24) exist only inside them.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use driftfleet_system_tests::{driftfleet_exe, read_drifters_csv};
+
+/// Realtime at 40×: the 30-minute mission takes about 50 s of wall time.
+const SCENARIO: &[&str] = &[
+    "--field",
+    "norkyst:0",
+    "--asv-time",
+    "30min",
+    "--drifter-life",
+    "15min",
+    "--drifters",
+    "3",
+    "--strategy",
+    "drifters-at-start",
+    "--clock",
+    "realtime",
+    "--speed",
+    "40",
+    "--seed",
+    "2",
+];
+
+/// Wall seconds the drifters' link is down: longer than Zenoh's 10 s lease.
+const OUTAGE_S: u64 = 15;
+const SPEED: f64 = 40.0;
+
+fn sh(args: &[&str]) -> Result<String, String> {
+    let out = Command::new(args[0])
+        .args(&args[1..])
+        .output()
+        .map_err(|e| format!("{}: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(format!(
+            "{}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Two namespaces joined by a veth pair, removed on drop (with whatever still runs there).
+struct Namespaces {
+    shore: String,
+    water: String,
+    veth_water: String,
+    subnet: u8,
+}
+
+impl Namespaces {
+    fn new() -> Result<Namespaces, String> {
+        let id = std::process::id() % 100_000;
+        let n = Namespaces {
+            shore: format!("dfshore{id}"),
+            water: format!("dfwater{id}"),
+            veth_water: format!("dfw{id}"),
+            subnet: (id % 200 + 20) as u8,
+        };
+        let veth_shore = format!("dfs{id}");
+        sh(&["ip", "netns", "add", &n.shore])?;
+        sh(&["ip", "netns", "add", &n.water])?;
+        sh(&[
+            "ip",
+            "link",
+            "add",
+            &veth_shore,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            &n.veth_water,
+        ])?;
+        sh(&["ip", "link", "set", &veth_shore, "netns", &n.shore])?;
+        sh(&["ip", "link", "set", &n.veth_water, "netns", &n.water])?;
+        for (ns, dev, host) in [(&n.shore, &veth_shore, 1), (&n.water, &n.veth_water, 2)] {
+            let addr = format!("10.199.{}.{host}/24", n.subnet);
+            sh(&["ip", "-n", ns, "addr", "add", &addr, "dev", dev])?;
+            sh(&["ip", "-n", ns, "link", "set", dev, "up"])?;
+            sh(&["ip", "-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(n)
+    }
+
+    fn router_endpoint(&self) -> String {
+        format!("tcp/10.199.{}.1:7447", self.subnet)
+    }
+
+    /// Runs `tc`/`ip` on the drifters' end of the veth.
+    fn water(&self, args: &[&str]) -> Result<String, String> {
+        let mut all = vec!["ip", "netns", "exec", &self.water];
+        all.extend_from_slice(args);
+        sh(&all)
+    }
+}
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        let _ = sh(&["ip", "netns", "del", &self.water]);
+        let _ = sh(&["ip", "netns", "del", &self.shore]);
+    }
+}
+
+/// A process in a namespace, killed when dropped.
+struct InNs(Child);
+
+impl Drop for InNs {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn_in(ns: &str, args: &[String], stdout: Stdio) -> InNs {
+    InNs(
+        Command::new("ip")
+            .args(["netns", "exec", ns])
+            .arg(driftfleet_exe())
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .spawn()
+            .expect("start a driftfleet process in a namespace"),
+    )
+}
+
+/// Whether this machine can do it, and why not.
+fn unable() -> Option<String> {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return Some("not root (network namespaces need CAP_SYS_ADMIN)".into());
+    }
+    sh(&["ip", "-V"]).err().or_else(|| sh(&["tc", "-V"]).err())
+}
+
+#[test]
+fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
+    if let Some(why) = unable() {
+        eprintln!("netns test skipped: {why}");
+        return;
+    }
+    let ns = Namespaces::new().unwrap_or_else(|e| panic!("setting up the namespaces: {e}"));
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("netns");
+    let endpoint = ns.router_endpoint();
+    let args = |head: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = head.iter().map(|s| s.to_string()).collect();
+        a.extend(["--connect", &endpoint, "--run", "netns"].map(String::from));
+        a.extend(SCENARIO.iter().map(|s| s.to_string()));
+        a
+    };
+    let _router = spawn_in(
+        &ns.shore,
+        &["router".into(), "--listen".into(), endpoint.clone()],
+        Stdio::null(),
+    );
+    let mut env_args = args(&["agent", "environment"]);
+    env_args.extend(["--out".to_string(), out.display().to_string()]);
+    let mut env = spawn_in(&ns.shore, &env_args, Stdio::null());
+    let mut shore = vec![
+        spawn_in(&ns.shore, &args(&["agent", "planner"]), Stdio::null()),
+        spawn_in(&ns.shore, &args(&["agent", "asv"]), Stdio::null()),
+        spawn_in(&ns.shore, &args(&["agent", "clock"]), Stdio::null()),
+    ];
+    let (tx, rx) = mpsc::channel::<String>();
+    let mut drifters = Vec::new();
+    for n in 0..3 {
+        let mut p = spawn_in(
+            &ns.water,
+            &args(&["agent", "drifter", "--id", &n.to_string()]),
+            Stdio::piped(),
+        );
+        let tx = tx.clone();
+        let lines = BufReader::new(p.0.stdout.take().unwrap()).lines();
+        std::thread::spawn(move || {
+            for l in lines.map_while(Result::ok) {
+                let _ = tx.send(l);
+            }
+        });
+        drifters.push(p);
+    }
+    // Cut the link once two drifters are in the water, for longer than the lease.
+    let started = Instant::now();
+    let mut seen = Vec::new();
+    while !seen.iter().any(|l: &String| l.starts_with("drifter/1: in the water")) {
+        match rx.recv_timeout(Duration::from_secs(120)) {
+            Ok(l) => seen.push(l),
+            Err(_) => panic!("no drifter went into the water within 120 s: {seen:?}"),
+        }
+    }
+    ns.water(&["ip", "link", "set", &ns.veth_water, "down"]).unwrap();
+    let cut_at = Instant::now();
+    std::thread::sleep(Duration::from_secs(OUTAGE_S));
+    ns.water(&["ip", "link", "set", &ns.veth_water, "up"]).unwrap();
+    // Then throttle it: 64 kbit/s with a 400 ms queue.
+    ns.water(&[
+        "tc",
+        "qdisc",
+        "add",
+        "dev",
+        &ns.veth_water,
+        "root",
+        "tbf",
+        "rate",
+        "64kbit",
+        "burst",
+        "8kb",
+        "latency",
+        "400ms",
+    ])
+    .unwrap();
+    let qdisc = ns.water(&["tc", "qdisc", "show", "dev", &ns.veth_water]).unwrap();
+    assert!(qdisc.contains("tbf"), "{qdisc}");
+    std::thread::sleep(Duration::from_secs(5));
+    // netem's delay and loss where the kernel has it.
+    match ns.water(&[
+        "tc",
+        "qdisc",
+        "replace",
+        "dev",
+        &ns.veth_water,
+        "root",
+        "netem",
+        "delay",
+        "100ms",
+        "20ms",
+        "loss",
+        "5%",
+    ]) {
+        Ok(_) => eprintln!("netem: 100 ± 20 ms delay and 5 % loss on the drifters' link"),
+        Err(e) => eprintln!("netem cases skipped: this kernel has no netem qdisc ({e})"),
+    }
+    // The run ends by itself.
+    let status = loop {
+        if let Some(s) = env.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "the run did not end within 300 s"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(status.success(), "the environment failed: {status}");
+    for p in shore.iter_mut().chain(drifters.iter_mut()) {
+        let s = wait(&mut p.0, Duration::from_secs(60));
+        assert!(s.success(), "an agent failed: {s}");
+    }
+    let cut_wall_s = cut_at.duration_since(started).as_secs_f64();
+    // Store and forward delivered what the drifters kept: every sample each made reached
+    // the planner, none was lost with its drifter.
+    let rows = read_drifters_csv(&out.join("drifters.csv"));
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    for d in &rows {
+        assert!(!d.lost && d.made > 20, "{d:?}");
+        assert_eq!(
+            (d.received, d.unsent),
+            (d.made, 0),
+            "{d:?} (the link was cut at {cut_wall_s:.0} s)"
+        );
+    }
+    // The links' counters saw the outage: silences on the drifters' uplinks of about the
+    // outage in mission time (at least half of it; the rest of the fix period and the
+    // reconnection make it longer), where a fix period (5 s) is the usual.
+    let links = std::fs::read_to_string(out.join("links.csv")).unwrap();
+    let header: Vec<&str> = links.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "longest_silence_s").unwrap();
+    let longest = links
+        .lines()
+        .skip(1)
+        .filter(|l| l.starts_with("drifter/"))
+        .map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap())
+        .fold(0.0, f64::max);
+    let outage_mission_s = OUTAGE_S as f64 * SPEED;
+    eprintln!(
+        "link down {OUTAGE_S} s wall ({outage_mission_s} s of mission time); longest silence on a drifter's uplink {longest} s; samples made/received {:?}",
+        rows.iter().map(|d| (d.made, d.received)).collect::<Vec<_>>()
+    );
+    assert!(
+        longest > 0.5 * outage_mission_s,
+        "longest silence {longest} s, outage {outage_mission_s} s: {links}"
+    );
+}
+
+fn wait(c: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = c.try_wait().unwrap() {
+            return s;
+        }
+        assert!(
+            t.elapsed() < timeout,
+            "an agent did not end within {} s",
+            timeout.as_secs()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
