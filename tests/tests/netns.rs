@@ -173,7 +173,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     let mut env_args = args(&["agent", "environment"]);
     env_args.extend(["--out".to_string(), out.display().to_string()]);
     let mut env = spawn_in(&ns.shore, &env_args, Stdio::null());
-    let mut shore = vec![
+    let mut shore = [
         spawn_in(&ns.shore, &args(&["agent", "planner"]), Stdio::null()),
         spawn_in(&ns.shore, &args(&["agent", "asv"]), Stdio::null()),
         spawn_in(&ns.shore, &args(&["agent", "clock"]), Stdio::null()),
