@@ -47,6 +47,10 @@ pub struct NodeConfig {
     pub multicast_scouting: bool,
     /// A client waits for its router rather than failing when it is not up yet.
     pub wait_for_router: bool,
+    /// A Zenoh configuration file (JSON5, as zenohd reads) to start from: a deployment's
+    /// router configuration (deploy/zenoh/). The mode is this config's; endpoints given
+    /// here replace the file's; scouting is the file's.
+    pub file: Option<std::path::PathBuf>,
 }
 
 impl NodeConfig {
@@ -57,6 +61,7 @@ impl NodeConfig {
             listen: Vec::new(),
             multicast_scouting: false,
             wait_for_router: true,
+            file: None,
         }
     }
 
@@ -67,6 +72,7 @@ impl NodeConfig {
             listen: vec![listen.to_string()],
             multicast_scouting: false,
             wait_for_router: false,
+            file: None,
         }
     }
 
@@ -79,6 +85,7 @@ impl NodeConfig {
             listen: vec![listen.to_string()],
             multicast_scouting: false,
             wait_for_router: false,
+            file: None,
         }
     }
 
@@ -86,15 +93,27 @@ impl NodeConfig {
         for e in self.connect.iter().chain(&self.listen) {
             validate_endpoint(e)?;
         }
-        let mut c = zenoh::Config::default();
+        let mut c = match &self.file {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| BusError::ConfigFile {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            })?,
+            None => zenoh::Config::default(),
+        };
         set(&mut c, "mode", &self.mode.name())?;
-        set(&mut c, "connect/endpoints", &self.connect)?;
-        set(&mut c, "listen/endpoints", &self.listen)?;
-        set(&mut c, "scouting/multicast/enabled", &self.multicast_scouting)?;
-        // Gossip would have every session dial every other's listeners.
-        set(&mut c, "scouting/gossip/enabled", &false)?;
-        // Routers and peers wait 500 ms before their first routing decision by default.
-        set(&mut c, "scouting/delay", &0)?;
+        if self.file.is_none() || !self.connect.is_empty() {
+            set(&mut c, "connect/endpoints", &self.connect)?;
+        }
+        if self.file.is_none() || !self.listen.is_empty() {
+            set(&mut c, "listen/endpoints", &self.listen)?;
+        }
+        if self.file.is_none() {
+            set(&mut c, "scouting/multicast/enabled", &self.multicast_scouting)?;
+            // Gossip would have every session dial every other's listeners.
+            set(&mut c, "scouting/gossip/enabled", &false)?;
+            // Routers and peers wait 500 ms before their first routing decision by default.
+            set(&mut c, "scouting/delay", &0)?;
+        }
         if self.mode == Mode::Client && self.wait_for_router {
             set(&mut c, "connect/timeout_ms", &-1)?;
         }
@@ -143,6 +162,8 @@ pub enum BusError {
         value: String,
         reason: String,
     },
+    #[error("zenoh configuration {path}: {reason}")]
+    ConfigFile { path: String, reason: String },
     #[error("could not open a zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
     Open {
         mode: &'static str,

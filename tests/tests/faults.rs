@@ -27,9 +27,21 @@ const SCENARIO: &[&str] = &[
 
 #[test]
 fn a_killed_planner_process_is_started_again_and_takes_the_run_up() {
+    killed_planner_takes_the_run_up(&[]);
+}
+
+/// The same under the realtime clock (at 60×): the new process, which has no epoch, joins
+/// the run under way when the clock sees its token back.
+#[test]
+fn a_killed_realtime_planner_process_is_started_again_and_takes_the_run_up() {
+    killed_planner_takes_the_run_up(&["--clock", "realtime", "--speed", "60"]);
+}
+
+fn killed_planner_takes_the_run_up(clock: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("faulted");
-    let mut launch = Launch::start(SCENARIO, &out);
+    let args: Vec<&str> = SCENARIO.iter().chain(clock).copied().collect();
+    let mut launch = Launch::start(&args, &out);
     // Kill the planner a moment after the last drifter is in the water: it has a state to
     // lose by then (samples, its updates, plans, deployments).
     launch.wait_for_line("drifter/2: in the water");

@@ -49,6 +49,8 @@ pub struct EnvAgent {
     asv_stopped: bool,
     lost: Vec<AgentId>,
     outages: Vec<Outage>,
+    /// When each agent was last heard from (what an outage nobody announced started at).
+    heard_from: BTreeMap<AgentId, f64>,
     failure: Option<(AgentId, String)>,
     updates: Vec<UpdateMetrics>,
     end_at: Option<f64>,
@@ -79,6 +81,7 @@ impl EnvAgent {
             asv_stopped: false,
             lost: Vec::new(),
             outages: Vec::new(),
+            heard_from: BTreeMap::new(),
             failure: None,
             updates: Vec::new(),
             end_at: None,
@@ -427,6 +430,9 @@ impl Agent for EnvAgent {
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
         self.now_s = t_s;
+        if !matches!(msg.body, Body::AgentBack { .. }) {
+            self.heard_from.insert(msg.from, t_s);
+        }
         match &msg.body {
             Body::Arrived { cell: c } => {
                 let g = *self.truth.grid();
@@ -529,13 +535,20 @@ impl Agent for EnvAgent {
             }
             Body::AgentBack { agent } => {
                 self.lost.retain(|a| a != agent);
-                if let Some(o) = self
+                match self
                     .outages
                     .iter_mut()
                     .rev()
                     .find(|o| o.agent == agent.key() && o.back_s.is_none())
                 {
-                    o.back_s = Some(t_s);
+                    Some(o) => o.back_s = Some(t_s),
+                    // Back before anyone called it lost (a realtime planner started again
+                    // within LOST_AFTER): gone since it was last heard.
+                    None => self.outages.push(Outage {
+                        agent: agent.key(),
+                        lost_s: self.heard_from.get(agent).copied().unwrap_or(t_s),
+                        back_s: Some(t_s),
+                    }),
                 }
             }
             Body::AgentLost { agent } => {

@@ -46,6 +46,9 @@ enum Command {
     Run(net::RunArgs),
     /// A Zenoh router for agents in other processes or on other machines.
     Router(net::RouterArgs),
+    /// Who is up in a run: every agent's liveliness token, every real drifter's device,
+    /// and the realtime clock's epoch, as seen through a router (a pre-flight check).
+    Status(net::StatusArgs),
     /// Run one agent (or the clock) of a mission in this process, through a router.
     Agent(net::AgentArgs),
     /// Run a mission as a router plus one process per agent, supervised.
@@ -111,6 +114,7 @@ fn main() -> ExitCode {
         Command::Mission(a) => mission::run(a),
         Command::Run(a) => net::run(a),
         Command::Router(a) => net::router(a),
+        Command::Status(a) => net::status(a),
         Command::Agent(a) => net::agent(a),
         Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
         Command::Replay(a) => net::replay(a),

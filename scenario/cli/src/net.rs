@@ -230,18 +230,114 @@ fn write_bus(
 
 #[derive(Args)]
 pub struct RouterArgs {
-    /// Endpoint to listen on.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    listen: String,
+    /// Endpoint to listen on [default: tcp/127.0.0.1:7447, or the --config file's].
+    #[arg(long)]
+    listen: Option<String>,
+    /// Routers to connect to (another machine's router: the ASV's to the shore's).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A Zenoh configuration file (JSON5, as zenohd reads: deploy/zenoh/shore-router.json5,
+    /// asv-router.json5); --listen and --connect replace its endpoints.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
 }
 
 /// `driftfleet router`: a Zenoh router for agents in other processes or machines.
 pub fn router(a: RouterArgs) -> anyhow::Result<()> {
+    let listen = match (&a.listen, &a.config) {
+        (Some(l), _) => vec![l.clone()],
+        (None, Some(_)) => Vec::new(),
+        (None, None) => vec!["tcp/127.0.0.1:7447".to_string()],
+    };
+    let cfg = NodeConfig {
+        listen,
+        connect: a.connect.clone(),
+        file: a.config.clone(),
+        ..NodeConfig::router("tcp/127.0.0.1:7447")
+    };
     tokio_runtime()?.block_on(async {
-        let node = Node::open(&NodeConfig::router(&a.listen)).await?;
-        println!("router listening on {}", a.listen);
+        let node = Node::open(&cfg).await?;
+        match &a.config {
+            Some(f) => println!(
+                "router up ({}; listen {:?}, connect {:?})",
+                f.display(),
+                cfg.listen,
+                cfg.connect
+            ),
+            None => println!("router listening on {}", cfg.listen.join(", ")),
+        }
         wait_for_stop().await;
         node.close().await;
+        Ok(())
+    })
+}
+
+#[derive(Args)]
+pub struct StatusArgs {
+    /// The router to ask through.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    connect: String,
+    /// The run's name.
+    #[arg(long, default_value = "default")]
+    run: String,
+    /// How long to listen for tokens (s).
+    #[arg(long, default_value_t = 2.0)]
+    wait: f64,
+    /// Fail (exit 1) unless every one of these is up, e.g. env,planner,asv,drifter/0,clock.
+    #[arg(long, value_delimiter = ',')]
+    expect: Vec<String>,
+}
+
+/// `driftfleet status`: the run's liveliness tokens (agents, and real drifters' devices on
+/// `…/drifter/{id}/peer`) and the realtime clock's epoch, through a router.
+pub fn status(a: StatusArgs) -> anyhow::Result<()> {
+    let keys = KeySpace::new(&a.run)?;
+    if !(a.wait.is_finite() && a.wait > 0.0 && a.wait <= 600.0) {
+        bail!("--wait {}: expected seconds in (0, 600]", a.wait);
+    }
+    tokio_runtime()?.block_on(async {
+        let node = Node::open(&NodeConfig {
+            wait_for_router: false,
+            ..NodeConfig::client(&a.connect)
+        })
+        .await
+        .with_context(|| format!("no router answers on {}", a.connect))?;
+        let mut tokens = node.presence(&format!("{}/**", keys.prefix())).await?;
+        let epoch = node.get(&keys.epoch(), Duration::from_secs_f64(a.wait)).await?;
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(a.wait);
+        let mut up: std::collections::BTreeSet<String> = std::collections::BTreeSet::new();
+        while let Ok(Some(p)) = tokio::time::timeout_at(deadline, tokens.recv()).await {
+            let entity = keys
+                .entity_of(&p.key, "alive")
+                .map(str::to_string)
+                .or_else(|| keys.entity_of(&p.key, "peer").map(|d| format!("{d} (device)")));
+            if let Some(e) = entity {
+                if p.alive {
+                    up.insert(e);
+                } else {
+                    up.remove(&e);
+                }
+            }
+        }
+        node.close().await;
+        println!("run {:?} through {}: {} up", a.run, a.connect, up.len());
+        for e in &up {
+            println!("  {e}");
+        }
+        match epoch
+            .first()
+            .and_then(|r| serde_json::from_slice::<driftfleet_runtime::EpochInfo>(&r.payload).ok())
+        {
+            Some(e) => println!("realtime clock started at {} (×{})", e.epoch, e.speed),
+            None => println!("no realtime clock has started (lockstep, or not yet)"),
+        }
+        let missing: Vec<&String> = a.expect.iter().filter(|e| !up.contains(*e)).collect();
+        if !missing.is_empty() {
+            bail!(
+                "not up: {}",
+                missing.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
+            );
+        }
         Ok(())
     })
 }

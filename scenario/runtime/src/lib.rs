@@ -50,6 +50,15 @@ pub enum ClockMsg {
     Step { n: u64, digest: u64, step: Step },
     /// Realtime: simulated time is (wall − epoch) × speed.
     Start { digest: u64, epoch_unix_s: f64, speed: f64 },
+    /// Realtime: `agent`'s token is back after it had gone. A process that started again
+    /// (it has no epoch yet) joins the run under way from now; one that only lost its link
+    /// for a while goes on as it was.
+    Rejoin {
+        agent: AgentId,
+        digest: u64,
+        epoch_unix_s: f64,
+        speed: f64,
+    },
     /// The run is over.
     Finish,
 }
@@ -374,6 +383,44 @@ pub async fn run_agent_observed(
                             return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
                         }
                         order = Some((n, step, expected));
+                    }
+                    ClockMsg::Rejoin { agent, digest: theirs, epoch_unix_s, speed } => {
+                        if agent != me || realtime.is_some() {
+                            continue;
+                        }
+                        if theirs != digest {
+                            return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
+                        }
+                        if me != AgentId::Planner {
+                            return Err(RuntimeError::Task(format!(
+                                "{me} started while its run was under way: only the planner can rejoin a run (the others' state lives with their bodies)"
+                            )));
+                        }
+                        let epoch = RunEpoch { epoch_unix_s, speed };
+                        realtime = Some(epoch);
+                        for e in joined.open(0) {
+                            observe(&e);
+                            host.deliver(e);
+                        }
+                        let t_s = epoch.elapsed_s(unix_now_s());
+                        eprintln!("driftfleet: {name} joins the run under way at t = {t_s:.1} s");
+                        // Tell the environment, which records how long it was gone.
+                        let notice = Envelope {
+                            from: me,
+                            to: AgentId::Env,
+                            seq: 0,
+                            round: 0,
+                            sent_s: t_s,
+                            deliver_s: t_s,
+                            body: Body::AgentBack { agent: me },
+                        };
+                        let r = host.step(t_s, Phase::Rejoin, Host::REALTIME);
+                        let mut sent = vec![notice];
+                        sent.extend(r.sent);
+                        if r.settle {
+                            settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
+                        }
+                        publish(node, keys, &name, sent, &mut stats, &mut peers, &mut presence).await?;
                     }
                     ClockMsg::Start { digest: theirs, epoch_unix_s, speed } => {
                         if theirs != digest {
@@ -765,6 +812,7 @@ pub async fn run_clock(
         // Tokens gone without a last report: lost only when not back within LOST_AFTER (a
         // drifter out of WiFi for a while is not a dead process).
         let mut gone: BTreeMap<AgentId, Instant> = BTreeMap::new();
+        let mut lost_for_good: BTreeSet<AgentId> = BTreeSet::new();
         let mut env_lost = false;
         while !(env_lost || up.is_empty() && gone.is_empty()) {
             let lost_at = gone
@@ -800,6 +848,7 @@ pub async fn run_clock(
                         let t_s = RunEpoch { epoch_unix_s, speed }.elapsed_s(unix_now_s());
                         clock_seq += 1;
                         put_notice(node, keys, clock_seq, 0, t_s, Body::AgentLost { agent: a }).await?;
+                        lost_for_good.insert(a);
                     }
                     continue;
                 }
@@ -810,11 +859,21 @@ pub async fn run_clock(
             };
             if p.alive {
                 up.insert(a);
-                if let Some(t) = gone.remove(&a) {
-                    eprintln!(
-                        "driftfleet: {a} is back after {:.1} s (its link was down, not its process)",
-                        t.elapsed().as_secs_f64()
-                    );
+                let was_gone = gone.remove(&a);
+                if let Some(t) = was_gone {
+                    eprintln!("driftfleet: {a} is back after {:.1} s", t.elapsed().as_secs_f64());
+                }
+                if was_gone.is_some() || lost_for_good.contains(&a) {
+                    // Its link was down, or its process started again: only a new process
+                    // (which has no epoch) acts on this.
+                    lost_for_good.remove(&a);
+                    put_order(ClockMsg::Rejoin {
+                        agent: a,
+                        digest,
+                        epoch_unix_s,
+                        speed,
+                    })
+                    .await?;
                 }
                 continue;
             }

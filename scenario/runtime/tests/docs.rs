@@ -47,6 +47,7 @@ fn clock_name(m: &ClockMsg) -> &'static str {
     match m {
         ClockMsg::Step { .. } => "Step",
         ClockMsg::Start { .. } => "Start",
+        ClockMsg::Rejoin { .. } => "Rejoin",
         ClockMsg::Finish => "Finish",
     }
 }
