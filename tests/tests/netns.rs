@@ -1,10 +1,13 @@
-//! Real network faults under the bus's own model: the shore side (router, environment,
-//! planner, ASV, clock) and the drifters run in two Linux network namespaces joined by a
-//! veth pair, under the realtime clock. Mid-run the drifters' interface goes down for
-//! longer than Zenoh's session lease (their sessions drop and their puts are lost), comes
-//! back (they reconnect), and is then throttled with a `tbf` rate limit (and netem delay
-//! and loss where the kernel has netem). The run completes; store and forward delivers
-//! every sample the drifters kept; the links' counters saw the outage as silence.
+//! Real network faults under the bus's own model, in the deployment's topology
+//! (deploy/README.md): a shore station (its router from deploy/zenoh/shore-router.json5,
+//! the planner ashore, the clock) and the water (a router from asv-router.json5 connected
+//! to the shore's, the environment, the ASV, the drifters) in two Linux network namespaces
+//! joined by a veth pair, under the realtime clock. Mid-run the link goes down for longer
+//! than Zenoh's session lease (the routers' session drops; what crosses it is lost), comes
+//! back (the ASV's router reconnects), and is then throttled with a `tbf` rate limit (and
+//! netem delay and loss where the kernel has netem). The drifters keep sampling through the
+//! outage; the run completes; store and forward delivers every sample the drifters kept;
+//! the links' counters saw the outage as the planner's silence.
 //!
 //! Needs root and iproute2 (`ip`, `tc`), as CI has; elsewhere it says why and passes.
 //! The namespaces' addresses (10.199.x.0/24) exist only inside them.
@@ -16,8 +19,11 @@ use std::time::{Duration, Instant};
 
 use driftfleet_system_tests::{driftfleet_exe, read_drifters_csv};
 
-/// Realtime at 40×: the 30-minute mission takes about 50 s of wall time.
+/// Realtime at 40×, the planner at a shore station (so the ASV talks to it by radio, with
+/// retries): the 30-minute mission takes about 50 s of wall time.
 const SCENARIO: &[&str] = &[
+    "--shore",
+    "10,10",
     "--field",
     "norkyst:0",
     "--asv-time",
@@ -56,7 +62,7 @@ fn sh(args: &[&str]) -> Result<String, String> {
     }
 }
 
-/// Two namespaces joined by a veth pair, removed on drop (with whatever still runs there).
+/// Two namespaces joined by a veth pair, removed on drop.
 struct Namespaces {
     shore: String,
     water: String,
@@ -98,7 +104,8 @@ impl Namespaces {
         Ok(n)
     }
 
-    fn router_endpoint(&self) -> String {
+    /// The shore router's address on the veth.
+    fn shore_endpoint(&self) -> String {
         format!("tcp/10.199.{}.1:7447", self.subnet)
     }
 
@@ -158,28 +165,52 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     let ns = Namespaces::new().unwrap_or_else(|e| panic!("setting up the namespaces: {e}"));
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("netns");
-    let endpoint = ns.router_endpoint();
+    let local = "tcp/127.0.0.1:7447".to_string();
     let args = |head: &[&str]| -> Vec<String> {
         let mut a: Vec<String> = head.iter().map(|s| s.to_string()).collect();
-        a.extend(["--connect", &endpoint, "--run", "netns"].map(String::from));
+        a.extend(["--connect", &local, "--run", "netns"].map(String::from));
         a.extend(SCENARIO.iter().map(|s| s.to_string()));
         a
     };
-    let _router = spawn_in(
-        &ns.shore,
-        &["router".into(), "--listen".into(), endpoint.clone()],
-        Stdio::null(),
-    );
+    let config = |name: &str| {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../deploy/zenoh")
+            .join(name)
+            .display()
+            .to_string()
+    };
+    // Each side's agents are clients of their own router; only the routers cross the link.
+    let shore_router = [
+        "router".to_string(),
+        "--config".into(),
+        config("shore-router.json5"),
+        "--listen".into(),
+        local.clone(),
+        "--listen".into(),
+        ns.shore_endpoint(),
+    ];
+    let water_router = [
+        "router".to_string(),
+        "--config".into(),
+        config("asv-router.json5"),
+        "--listen".into(),
+        local.clone(),
+        "--connect".into(),
+        ns.shore_endpoint(),
+    ];
+    let _routers = [
+        spawn_in(&ns.shore, &shore_router, Stdio::null()),
+        spawn_in(&ns.water, &water_router, Stdio::null()),
+    ];
     let mut env_args = args(&["agent", "environment"]);
     env_args.extend(["--out".to_string(), out.display().to_string()]);
-    let mut env = spawn_in(&ns.shore, &env_args, Stdio::null());
-    let mut shore = [
+    let mut env = spawn_in(&ns.water, &env_args, Stdio::null());
+    let mut others = vec![
         spawn_in(&ns.shore, &args(&["agent", "planner"]), Stdio::null()),
-        spawn_in(&ns.shore, &args(&["agent", "asv"]), Stdio::null()),
         spawn_in(&ns.shore, &args(&["agent", "clock"]), Stdio::null()),
+        spawn_in(&ns.water, &args(&["agent", "asv"]), Stdio::null()),
     ];
     let (tx, rx) = mpsc::channel::<String>();
-    let mut drifters = Vec::new();
     for n in 0..3 {
         let mut p = spawn_in(
             &ns.water,
@@ -193,7 +224,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
                 let _ = tx.send(l);
             }
         });
-        drifters.push(p);
+        others.push(p);
     }
     // Cut the link once two drifters are in the water, for longer than the lease.
     let started = Instant::now();
@@ -258,7 +289,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         std::thread::sleep(Duration::from_millis(200));
     };
     assert!(status.success(), "the environment failed: {status}");
-    for p in shore.iter_mut().chain(drifters.iter_mut()) {
+    for p in others.iter_mut() {
         let s = wait(&mut p.0, Duration::from_secs(60));
         assert!(s.success(), "an agent failed: {s}");
     }
@@ -275,21 +306,41 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
             "{d:?} (the link was cut at {cut_wall_s:.0} s)"
         );
     }
-    // The links' counters saw the outage: silences on the drifters' uplinks of about the
-    // outage in mission time (at least half of it; the rest of the fix period and the
-    // reconnection make it longer), where a fix period (5 s) is the usual.
+    // The links' counters saw the outage: the medium (on the water's side) heard nothing
+    // from the planner ashore for about the outage in mission time (at least half of it;
+    // the reconnection makes it longer), where acknowledgements every fix period are the
+    // usual.
     let links = std::fs::read_to_string(out.join("links.csv")).unwrap();
     let header: Vec<&str> = links.lines().next().unwrap().split(',').collect();
     let col = header.iter().position(|h| *h == "longest_silence_s").unwrap();
     let longest = links
         .lines()
         .skip(1)
-        .filter(|l| l.starts_with("drifter/"))
+        .filter(|l| l.starts_with("planner,drifter/"))
         .map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap())
         .fold(0.0, f64::max);
     let outage_mission_s = OUTAGE_S as f64 * SPEED;
+    // What the drifters made while cut off arrived in a burst when the link came back: the
+    // longest gap between drifter samples reaching the planner is about the outage, and
+    // far more arrive in the 25 s after it than a link at its usual pace brings (three
+    // drifters, one sample each per 5 s fix period: 15).
+    let samples = std::fs::read_to_string(out.join("samples.csv")).unwrap();
+    let mut arrivals: Vec<f64> = samples
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1).is_some_and(|s| s.starts_with("drifter")))
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    arrivals.sort_by(f64::total_cmp);
+    let (gap, gap_end) = arrivals
+        .windows(2)
+        .map(|w| (w[1] - w[0], w[1]))
+        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
+    let backlog = arrivals.iter().filter(|&&t| t >= gap_end && t < gap_end + 25.0).count();
+    assert!(gap > 0.5 * outage_mission_s, "longest gap in arrivals {gap} s");
+    assert!(backlog > 60, "{backlog} samples arrived in the 25 s after the outage");
     eprintln!(
-        "link down {OUTAGE_S} s wall ({outage_mission_s} s of mission time); longest silence on a drifter's uplink {longest} s; samples made/received {:?}",
+        "link down {OUTAGE_S} s wall ({outage_mission_s} s of mission time); the planner's longest silence to a drifter {longest} s; arrivals: a gap of {gap:.0} s, then {backlog} samples within 25 s; samples made/received {:?}",
         rows.iter().map(|d| (d.made, d.received)).collect::<Vec<_>>()
     );
     assert!(

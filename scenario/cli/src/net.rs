@@ -230,9 +230,10 @@ fn write_bus(
 
 #[derive(Args)]
 pub struct RouterArgs {
-    /// Endpoint to listen on [default: tcp/127.0.0.1:7447, or the --config file's].
+    /// Endpoints to listen on (repeat for more) [default: tcp/127.0.0.1:7447, or the
+    /// --config file's].
     #[arg(long)]
-    listen: Option<String>,
+    listen: Vec<String>,
     /// Routers to connect to (another machine's router: the ASV's to the shore's).
     #[arg(long)]
     connect: Vec<String>,
@@ -244,10 +245,10 @@ pub struct RouterArgs {
 
 /// `driftfleet router`: a Zenoh router for agents in other processes or machines.
 pub fn router(a: RouterArgs) -> anyhow::Result<()> {
-    let listen = match (&a.listen, &a.config) {
-        (Some(l), _) => vec![l.clone()],
-        (None, Some(_)) => Vec::new(),
-        (None, None) => vec!["tcp/127.0.0.1:7447".to_string()],
+    let listen = match (a.listen.is_empty(), &a.config) {
+        (false, _) => a.listen.clone(),
+        (true, Some(_)) => Vec::new(),
+        (true, None) => vec!["tcp/127.0.0.1:7447".to_string()],
     };
     let cfg = NodeConfig {
         listen,

@@ -619,7 +619,7 @@ fn comms_report(dir: &Path, runs: &[driftfleet_study::RunRecord], f_ns: &[u64]) 
                 mine.iter().filter(|r| r.label == reference).count(),
                 measures[..rmse_measures]
                     .iter()
-                    .map(|m| format!("beyond ({})", m.0))
+                    .map(|m| format!("stops paying off at ({})", m.0))
                     .collect::<Vec<_>>()
                     .join(" | "),
                 "---|".repeat(rmse_measures)
@@ -678,15 +678,33 @@ fn comms_report(dir: &Path, runs: &[driftfleet_study::RunRecord], f_ns: &[u64]) 
                         if mk < rmse_measures
                             && let Some(reference) = reference
                         {
-                            let curve: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.1)).collect();
+                            // Walked from the gentlest link to the harshest: a shorter range is
+                            // harsher, more loss, longer bursts and more latency are.
+                            let mut curve: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.1)).collect();
+                            let (worse, unit) = match param {
+                                Swept::Range => ("<", " m"),
+                                Swept::Latency => (">", " s"),
+                                Swept::Burst => (">", " messages"),
+                                _ => (">", ""),
+                            };
+                            if *param == Swept::Range {
+                                curve.reverse();
+                                if let Some(((m, _, _), _)) = band_of(&at(label, &LinkPoint::IDEAL), get.as_ref()) {
+                                    curve.insert(0, (f64::INFINITY, m));
+                                }
+                            }
                             let cell = match band_of(&at(reference, &LinkPoint::IDEAL), get.as_ref()) {
                                 None => "– (the reference has no value)".to_string(),
                                 Some(((base, _, _), _)) => match first_crossing(&curve, base) {
                                     Some(_) if curve.first().is_some_and(|c| c.1 >= base) => {
-                                        "never pays off (even at the first point)".to_string()
+                                        "never pays off here (not even at the gentlest link)".to_string()
                                     }
-                                    Some(x) => format!("{x:.3}"),
-                                    None => format!("not within the sweep (≤ {})", curve.last().map_or(0.0, |c| c.0)),
+                                    Some(x) => format!("{worse} {x:.3}{unit}"),
+                                    None => format!(
+                                        "pays off across the sweep ({} {}{unit})",
+                                        if *param == Swept::Range { "down to" } else { "up to" },
+                                        curve.last().map_or(0.0, |c| c.0)
+                                    ),
                                 },
                             };
                             cells.entry((label.clone(), !saf)).or_default().push(cell);

@@ -623,15 +623,19 @@ pub fn mean_band(values: &[f64], resamples: usize, seed: u64) -> Option<(f64, f6
     Some((m, percentile(&means, 0.025), percentile(&means, 0.975)))
 }
 
-/// Where a curve (x ascending, its value) first reaches `reference`: the x of the crossing,
-/// linearly interpolated from the point before, or the first x when it starts there.
-/// `None` when it never does within the curve.
+/// Where a curve (x in the order to walk it, its value) first reaches `reference`: the x of
+/// the crossing, linearly interpolated from the point before (the point itself when the one
+/// before is at an infinite x, the ideal link's range), or the first x when it starts
+/// there. `None` when it never does within the curve.
 pub fn first_crossing(curve: &[(f64, f64)], reference: f64) -> Option<f64> {
     let k = curve.iter().position(|p| p.1 >= reference)?;
     if k == 0 {
         return Some(curve[0].0);
     }
     let ((x0, y0), (x1, y1)) = (curve[k - 1], curve[k]);
+    if !x0.is_finite() {
+        return Some(x1);
+    }
     Some(x0 + (x1 - x0) * (reference - y0) / (y1 - y0))
 }
 
@@ -743,6 +747,10 @@ mod tests {
         assert!((first_crossing(&curve, 0.14).unwrap() - 0.3).abs() < 1e-12);
         assert_eq!(first_crossing(&curve, 0.05), Some(0.0));
         assert_eq!(first_crossing(&curve, 0.30), None);
+        // A range walked from the ideal link (infinite) down.
+        let range = [(f64::INFINITY, 0.10), (800.0, 0.11), (100.0, 0.20)];
+        assert_eq!(first_crossing(&range, 0.105), Some(800.0));
+        assert!((first_crossing(&range, 0.155).unwrap() - 450.0).abs() < 1e-9);
     }
 
     #[test]
