@@ -204,17 +204,8 @@ impl Launch {
     pub fn finish(mut self, timeout: std::time::Duration) -> (std::process::ExitStatus, Vec<String>) {
         let lines = self.lines.take().expect("still reading");
         let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-        let started = std::time::Instant::now();
-        let status = loop {
-            if let Some(s) = self.child.try_wait().unwrap() {
-                break s;
-            }
-            if started.elapsed() > timeout {
-                let _ = self.child.kill();
-                panic!("launch did not finish within {} s: {:#?}", timeout.as_secs(), self.log);
-            }
-            std::thread::sleep(std::time::Duration::from_millis(100));
-        };
+        // On a timeout the panic drops self, which kills launch (and launch its children).
+        let status = wait_for_exit(&mut self.child, timeout, "launch");
         let mut log = std::mem::take(&mut self.log);
         log.extend(drain.join().unwrap());
         (status, log)
@@ -227,5 +218,35 @@ impl Drop for Launch {
             let _ = self.child.kill();
             let _ = self.child.wait();
         }
+    }
+}
+
+/// A child process killed (and reaped) when dropped, so a failing test leaves none behind.
+pub struct Killed(pub std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Waits for `child` to exit, failing the test (naming `what`) after `timeout`.
+pub fn wait_for_exit(
+    child: &mut std::process::Child,
+    timeout: std::time::Duration,
+    what: &str,
+) -> std::process::ExitStatus {
+    let started = std::time::Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("the child's status") {
+            return s;
+        }
+        assert!(
+            started.elapsed() < timeout,
+            "{what} did not end within {} s",
+            timeout.as_secs()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
     }
 }

@@ -13,11 +13,11 @@
 //! The namespaces' addresses (10.199.x.0/24) exist only inside them.
 
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use driftfleet_system_tests::{driftfleet_exe, read_drifters_csv};
+use driftfleet_system_tests::{Killed, driftfleet_exe, read_drifters_csv, wait_for_exit};
 
 /// Realtime at 40×, the planner at a shore station (so the ASV talks to it by radio, with
 /// retries): the 30-minute mission takes about 50 s of wall time.
@@ -124,18 +124,9 @@ impl Drop for Namespaces {
     }
 }
 
-/// A process in a namespace, killed when dropped.
-struct InNs(Child);
-
-impl Drop for InNs {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn spawn_in(ns: &str, args: &[String], stdout: Stdio) -> InNs {
-    InNs(
+/// A driftfleet process in a namespace.
+fn spawn_in(ns: &str, args: &[String], stdout: Stdio) -> Killed {
+    Killed(
         Command::new("ip")
             .args(["netns", "exec", ns])
             .arg(driftfleet_exe())
@@ -290,7 +281,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     };
     assert!(status.success(), "the environment failed: {status}");
     for p in others.iter_mut() {
-        let s = wait(&mut p.0, Duration::from_secs(60));
+        let s = wait_for_exit(&mut p.0, Duration::from_secs(60), "an agent");
         assert!(s.success(), "an agent failed: {s}");
     }
     let cut_wall_s = cut_at.duration_since(started).as_secs_f64();
@@ -347,19 +338,4 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         longest > 0.5 * outage_mission_s,
         "longest silence {longest} s, outage {outage_mission_s} s: {links}"
     );
-}
-
-fn wait(c: &mut Child, timeout: Duration) -> std::process::ExitStatus {
-    let t = Instant::now();
-    loop {
-        if let Some(s) = c.try_wait().unwrap() {
-            return s;
-        }
-        assert!(
-            t.elapsed() < timeout,
-            "an agent did not end within {} s",
-            timeout.as_secs()
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
 }

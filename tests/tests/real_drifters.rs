@@ -5,12 +5,12 @@
 //! counted by class, and change nothing.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use driftfleet_mission::external::{ExternalFix, FixTime};
 use driftfleet_ocean::{GeoFrame, Point};
-use driftfleet_system_tests::{driftfleet_exe, driftfleet_ok, read_drifters_csv};
+use driftfleet_system_tests::{Killed, driftfleet_exe, driftfleet_ok, read_drifters_csv, wait_for_exit};
 
 const SCENARIO: &str = r#"
 seed = 3
@@ -57,15 +57,6 @@ fn drifter_samples(dir: &Path, source: &str) -> Vec<String> {
         .collect();
     rows.sort();
     rows
-}
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 fn free_port() -> u16 {
@@ -180,17 +171,7 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
             .unwrap(),
     );
     put_bad_fixes(&endpoint, &run_name);
-    let started = Instant::now();
-    let status = loop {
-        if let Some(s) = run.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(240),
-            "the realtime run did not end in 4 minutes"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let status = wait_for_exit(&mut run.0, Duration::from_secs(240), "the realtime run");
     let peer_status = peer.0.wait().unwrap();
     let mut peer_out = String::new();
     std::io::Read::read_to_string(peer.0.stdout.as_mut().unwrap(), &mut peer_out).unwrap();

@@ -7,6 +7,17 @@ use netcdf::{AttributeValue, Variable};
 
 use crate::FormatError;
 
+/// Opens a netCDF file, saying which when it is missing or not netCDF.
+pub(crate) fn open(path: &Path) -> Result<netcdf::File, FormatError> {
+    if !path.exists() {
+        return Err(FormatError::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        ));
+    }
+    netcdf::open(path).map_err(|e| nc_err(path, "not a readable netCDF file", e))
+}
+
 pub(crate) fn nc_err(path: &Path, what: impl std::fmt::Display, e: netcdf::Error) -> FormatError {
     FormatError::content(path, format!("{what}: {e}"))
 }

@@ -270,13 +270,7 @@ fn turn(u: &mut [f64], v: &mut [f64], alpha_deg: &[f64]) {
 /// Imports the requested time steps.
 pub fn import(req: &RomsRequest) -> Result<Vec<RomsSnapshot>, FormatError> {
     let path = req.path.as_path();
-    if !path.exists() {
-        return Err(FormatError::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        ));
-    }
-    let file = netcdf::open(path).map_err(|e| nc_err(path, "not a readable netCDF file", e))?;
+    let file = crate::cf::open(path)?;
     let var = |name: &str| {
         file.variable(name).ok_or_else(|| {
             let names: Vec<String> = file.variables().map(|v| v.name()).collect();

@@ -20,13 +20,7 @@ const NC_FILL_FLOAT: f64 = 9.969_209_968_386_869e36;
 /// Reads trajectory `trajectory` (0-based, in file order) of `path`; a file of one
 /// trajectory needs no choice.
 pub fn read(path: &Path, trajectory: Option<usize>) -> Result<Vec<ExternalFix>, FormatError> {
-    if !path.exists() {
-        return Err(FormatError::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        ));
-    }
-    let file = netcdf::open(path).map_err(|e| nc_err(path, "not a readable netCDF file", e))?;
+    let file = crate::cf::open(path)?;
     let var = |name: &str| {
         file.variable(name).ok_or_else(|| {
             FormatError::content(
