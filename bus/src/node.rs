@@ -236,6 +236,13 @@ impl Node {
         })
     }
 
+    /// Whether this session reaches a router or a peer now (a client whose router has gone
+    /// reaches nobody until it reconnects).
+    pub async fn connected(&self) -> bool {
+        let info = self.session.info();
+        info.routers_zid().await.next().is_some() || info.peers_zid().await.next().is_some()
+    }
+
     /// Puts `payload` on `key`, blocking under congestion rather than dropping.
     pub async fn put(&self, key: &str, payload: Vec<u8>, format: Format) -> Result<(), BusError> {
         self.session

@@ -199,6 +199,18 @@ impl Launch {
         pids[role].as_i64().unwrap_or_else(|| panic!("no {role} in {pids}"))
     }
 
+    /// SIGKILLs a role's process (as a crash would); returns its pid.
+    pub fn kill(&self, role: &str) -> i64 {
+        let pid = self.pid(role);
+        // SAFETY: kill(2) on a pid launch started and wrote down; no memory is involved.
+        assert_eq!(
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) },
+            0,
+            "kill {role} ({pid})"
+        );
+        pid
+    }
+
     /// Waits for it to end (at most `timeout`), draining its output; returns whether it
     /// succeeded and every line it printed.
     pub fn finish(mut self, timeout: std::time::Duration) -> (std::process::ExitStatus, Vec<String>) {

@@ -49,8 +49,7 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
     launch.wait_for_line("drifter/1: in the water");
     let pids_before: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
-    let killed = launch.pid("drifter/0") as libc::pid_t;
-    assert_eq!(unsafe { libc::kill(killed, libc::SIGKILL) }, 0);
+    let killed = launch.kill("drifter/0") as libc::pid_t;
     let (status, log) = launch.finish(Duration::from_secs(600));
     assert!(status.success(), "launch failed: {status}; {log:#?}");
     // The killed process is gone, and launch left no other behind.

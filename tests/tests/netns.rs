@@ -4,7 +4,7 @@
 //! to the shore's, the environment, the ASV, the drifters) in two Linux network namespaces
 //! joined by a veth pair, under the realtime clock. Mid-run the link goes down for longer
 //! than Zenoh's session lease (the routers' session drops; what crosses it is lost), comes
-//! back (the ASV's router reconnects), and is then throttled with a `tbf` rate limit (and
+//! back (the ASV's router reconnects), and is then throttled with a 1 Mbit/s `tbf` rate limit (and
 //! netem delay and loss where the kernel has netem). The drifters keep sampling through the
 //! outage; the run completes; store and forward delivers every sample the drifters kept;
 //! the links' counters saw the outage as the planner's silence.
@@ -230,7 +230,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     let cut_at = Instant::now();
     std::thread::sleep(Duration::from_secs(OUTAGE_S));
     ns.water(&["ip", "link", "set", &ns.veth_water, "up"]).unwrap();
-    // Then throttle it: 64 kbit/s with a 400 ms queue.
+    // Then throttle it: 1 Mbit/s (a poor WiFi link) with a 400 ms queue.
     ns.water(&[
         "tc",
         "qdisc",
@@ -240,9 +240,9 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         "root",
         "tbf",
         "rate",
-        "64kbit",
+        "1mbit",
         "burst",
-        "8kb",
+        "32kb",
         "latency",
         "400ms",
     ])

@@ -137,6 +137,10 @@ pub struct Host {
     inbox: BTreeMap<(Time, AgentId, u64), Envelope>,
     seq: u64,
     received: u64,
+    /// Every envelope accepted, by sender, sequence number and send time (a sender's
+    /// process started again numbers from 1 again, later): a transport that sends one
+    /// again after an outage delivers it once.
+    seen: std::collections::HashSet<(AgentId, u64, u64)>,
 }
 
 impl Host {
@@ -146,6 +150,7 @@ impl Host {
             inbox: BTreeMap::new(),
             seq: 0,
             received: 0,
+            seen: std::collections::HashSet::new(),
         }
     }
 
@@ -157,8 +162,12 @@ impl Host {
         self.agent.as_mut()
     }
 
-    /// Accepts a message addressed to this agent (it is handled when due).
+    /// Accepts a message addressed to this agent (it is handled when due); one it has
+    /// accepted before is dropped.
     pub fn deliver(&mut self, e: Envelope) {
+        if !self.seen.insert((e.from, e.seq, e.sent_s.to_bits())) {
+            return;
+        }
         self.received += 1;
         self.inbox.insert((Time(e.deliver_s), e.from, e.seq), e);
     }

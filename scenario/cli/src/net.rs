@@ -585,6 +585,11 @@ pub struct LaunchArgs {
     /// was gone. Without it a dead planner stops the run.
     #[arg(long)]
     restart_planner: bool,
+    /// Start the router again when it dies (up to 3 times), on the same port: the agents'
+    /// sessions reconnect, and what was put while it was away is put again when each
+    /// sees the others' tokens come back. Without it a dead router stops the run.
+    #[arg(long)]
+    restart_router: bool,
 }
 
 /// A child process, killed when dropped.
@@ -594,7 +599,8 @@ struct Child {
     child: std::process::Child,
 }
 
-/// How many times `launch --restart-planner` starts a dead planner again.
+/// How many times `launch --restart-planner` (`--restart-router`) starts a dead planner
+/// (router) again.
 const PLANNER_RESTARTS: usize = 3;
 
 impl Drop for Child {
@@ -684,14 +690,24 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let mut failure: Option<String> = None;
     let mut lost = Vec::new();
     let mut restarts = 0;
+    let mut router_restarts = 0;
     loop {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             failure = Some("stopped by Ctrl-C".into());
             break;
         }
         if let Ok(Some(status)) = router.child.try_wait() {
-            failure = Some(format!("the router exited ({status})"));
-            break;
+            if a.restart_router && router_restarts < PLANNER_RESTARTS {
+                router_restarts += 1;
+                eprintln!(
+                    "driftfleet launch: the router exited ({status}); starting it again ({router_restarts} of {PLANNER_RESTARTS})"
+                );
+                router = spawn("router", &router.args)?;
+                write_pids(&router, &children)?;
+            } else {
+                failure = Some(format!("the router exited ({status})"));
+                break;
+            }
         }
         let mut running = 0;
         let mut respawned = false;
@@ -742,7 +758,7 @@ fn passthrough_args(raw: &[String]) -> Vec<String> {
     let mut it = raw.iter().skip_while(|a| a.as_str() != "launch").skip(1);
     while let Some(arg) = it.next() {
         match arg.as_str() {
-            "--processes" | "--restart-planner" => {}
+            "--processes" | "--restart-planner" | "--restart-router" => {}
             "--out" => {
                 it.next();
             }

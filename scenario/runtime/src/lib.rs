@@ -293,9 +293,14 @@ pub async fn run_agent_observed(
     let mut joined = Joined::Waiting(Vec::new());
     // When the clock's token went without its Finish: it counts as lost LOST_AFTER later.
     let mut clock_gone: Option<tokio::time::Instant> = None;
+    // The last lockstep step's report, put again when the clock asks again.
+    let mut last_done: Option<Done> = None;
     // Realtime has no barrier to say an instant is quiet: a settle waits this long.
     let mut settle_at: Option<tokio::time::Instant> = None;
     loop {
+        if !peers.back.is_empty() {
+            resend_to_returned(node, keys, &name, &mut peers, last_done.as_ref(), realtime.is_some()).await?;
+        }
         if let Some((n, step, expected)) = &order
             && host.received() >= *expected
         {
@@ -313,6 +318,7 @@ pub async fn run_agent_observed(
             publish(node, keys, &name, r.sent, &mut stats, &mut peers, &mut presence).await?;
             node.put(&keys.done(&name), encode_postcard(keys.run(), &done)?, Format::Postcard)
                 .await?;
+            last_done = Some(done);
             continue;
         }
         // Realtime: the next thing due, as a wall-clock deadline.
@@ -372,6 +378,29 @@ pub async fn run_agent_observed(
                 match msg {
                     ClockMsg::Step { n, digest: theirs, step } => {
                         let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == me) else { continue };
+                        if last_done.is_none() && order.is_none() && !matches!(step.phase, Phase::Start | Phase::Rejoin) {
+                            // A new process (started again), ordered as if it were the old one,
+                            // whose token the clock saw come back before it called it lost.
+                            let joining = Done { n: JOINING, agent: me, deliveries: Vec::new(), next_wake: None, settle: false, error: None };
+                            node.put(&keys.done(&name), encode_postcard(keys.run(), &joining)?, Format::Postcard).await?;
+                            continue;
+                        }
+                        if let Some(d) = last_done.as_ref().filter(|d| n <= d.n) {
+                            // An order again (the clock lost its way to us for a while):
+                            // that step is done; say so again, with what it sent.
+                            if n == d.n {
+                                let again: Vec<Envelope> = peers.log.iter().filter(|(_, e)| e.round == n).map(|(_, e)| e.clone()).collect();
+                                let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
+                                for e in again {
+                                    by_to.entry(e.to).or_default().push(e);
+                                }
+                                for (to, batch) in by_to {
+                                    node.put(&keys.inbox(&to.key(), &name), encode_postcard(keys.run(), &batch)?, Format::Postcard).await?;
+                                }
+                                node.put(&keys.done(&name), encode_postcard(keys.run(), d)?, Format::Postcard).await?;
+                            }
+                            continue;
+                        }
                         for e in joined.open(n) {
                             observe(&e);
                             host.deliver(e);
@@ -509,6 +538,15 @@ const REALTIME_QUIET: Duration = Duration::from_millis(100);
 /// The step number of a realtime agent's last report: it has done its part and leaves.
 pub const FINISHED: u64 = u64::MAX;
 
+/// The step number of a lockstep agent's report that it is a new process, ordered into a
+/// run under way (its first order is not a `Start` or a `Rejoin`): the clock takes the old
+/// one for lost and, for the planner, rejoins the new one.
+pub const JOINING: u64 = u64::MAX - 1;
+
+/// How long after a token goes under the lockstep clock the clock decides whether the agent
+/// is lost (it still reaches others) or its own router has gone (it reaches nobody).
+const HOLD_CONFIRM: Duration = Duration::from_secs(1);
+
 /// How long a token may be gone before its agent counts as lost: under the realtime clock
 /// (the clock's view of every agent) and for every agent's view of the clock. Longer
 /// than Zenoh's session lease (10 s) and a client's reconnection, so that a link down for
@@ -604,12 +642,23 @@ impl Joined {
     }
 }
 
-/// The agents whose liveliness tokens this agent has seen.
+/// The agents whose liveliness tokens this agent has seen, and what it sent lately: a put
+/// to a peer while the way to it is down (its router restarting, a link cut) is dropped,
+/// so when its token comes back what was sent since shortly before it went is sent again
+/// (receivers take each envelope once: `Host::deliver`).
 #[derive(Default)]
 struct Peers {
     seen: BTreeSet<AgentId>,
     gone: BTreeSet<AgentId>,
+    gone_since: BTreeMap<AgentId, Instant>,
+    /// Peers back since the last look, and since when they had gone.
+    back: Vec<(AgentId, Instant)>,
+    /// What was put in the last RESEND_WINDOW, oldest first, with when.
+    log: std::collections::VecDeque<(Instant, Envelope)>,
 }
+
+/// How far back a peer that comes back is sent again what it may have missed.
+const RESEND_WINDOW: Duration = Duration::from_secs(40);
 
 impl Peers {
     /// Takes in one token event; returns whose it was.
@@ -618,11 +667,76 @@ impl Peers {
         if p.alive {
             self.seen.insert(a);
             self.gone.remove(&a);
+            if let Some(since) = self.gone_since.remove(&a) {
+                self.back.push((a, since));
+            }
         } else {
             self.gone.insert(a);
+            self.gone_since.entry(a).or_insert_with(Instant::now);
         }
         Some(a)
     }
+
+    fn keep(&mut self, sent: &[Envelope]) {
+        let now = Instant::now();
+        self.log.extend(sent.iter().map(|e| (now, e.clone())));
+        while self
+            .log
+            .front()
+            .is_some_and(|(t, _)| now.duration_since(*t) > RESEND_WINDOW)
+        {
+            self.log.pop_front();
+        }
+    }
+
+    /// What was put to `to` since a moment before `since`.
+    fn since(&self, to: AgentId, since: Instant) -> Vec<Envelope> {
+        let from = since.checked_sub(Duration::from_secs(2)).unwrap_or(since);
+        self.log
+            .iter()
+            .filter(|(t, e)| e.to == to && *t >= from)
+            .map(|(_, e)| e.clone())
+            .collect()
+    }
+}
+
+/// Sends again to each peer back since the last look what it may have missed, and to the
+/// clock the last step's report. Under the realtime clock the planner's estimates (for the
+/// metrics, 250 kB each on the default grid) are not sent again: nothing waits for them,
+/// and on a slow link they would hold up what does.
+async fn resend_to_returned(
+    node: &Node,
+    keys: &KeySpace,
+    me: &str,
+    peers: &mut Peers,
+    last_done: Option<&Done>,
+    realtime: bool,
+) -> Result<(), RuntimeError> {
+    for (a, since) in std::mem::take(&mut peers.back) {
+        let mut again = peers.since(a, since);
+        if realtime {
+            again.retain(|e| !matches!(e.body, Body::Estimate(_)));
+        }
+        if !again.is_empty() {
+            eprintln!(
+                "driftfleet: {me} sends {} envelopes again to {a}, back after an outage",
+                again.len()
+            );
+            node.put(
+                &keys.inbox(&a.key(), me),
+                encode_postcard(keys.run(), &again)?,
+                Format::Postcard,
+            )
+            .await?;
+        }
+        if a == AgentId::Clock
+            && let Some(d) = last_done
+        {
+            node.put(&keys.done(me), encode_postcard(keys.run(), d)?, Format::Postcard)
+                .await?;
+        }
+    }
+    Ok(())
 }
 
 /// The agent whose liveliness token an event is about.
@@ -677,6 +791,7 @@ async fn publish(
     peers: &mut Peers,
     presence: &mut tokio::sync::mpsc::UnboundedReceiver<driftfleet_bus::Presence>,
 ) -> Result<(), RuntimeError> {
+    peers.keep(&sent);
     let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
     for e in sent {
         by_to.entry(e.to).or_default().push(e);
@@ -916,6 +1031,11 @@ pub async fn run_clock(
     let mut last_progress = f64::NEG_INFINITY;
     // Lost agents whose token is back (a planner started again), rejoined between steps.
     let mut back: BTreeSet<AgentId> = BTreeSet::new();
+    // Agents whose tokens went while the clock itself reached nobody: lost only if not back
+    // within LOST_AFTER.
+    let mut held: BTreeMap<AgentId, Instant> = BTreeMap::new();
+    let mut next_check = tokio::time::Instant::now();
+    let mut reported_cut = false;
     loop {
         for a in std::mem::take(&mut back) {
             let t_s = sched.t_s();
@@ -935,9 +1055,16 @@ pub async fn run_clock(
             p(t_s);
         }
         let mut pending: BTreeSet<AgentId> = step.agents.iter().map(|(a, _)| *a).collect();
-        put_order(ClockMsg::Step { n, digest, step }).await?;
+        let current = ClockMsg::Step { n, digest, step };
+        put_order(current.clone()).await?;
         let mut last_warn = Instant::now();
         while !pending.is_empty() {
+            // Held tokens are looked at HOLD_CONFIRM after they went, and again every
+            // HOLD_CONFIRM while the clock reaches nobody.
+            let lost_at = held
+                .values()
+                .min()
+                .map(|&t| tokio::time::Instant::from_std(t + HOLD_CONFIRM).max(next_check));
             tokio::select! {
                 m = dones.recv() => {
                     let m = m.ok_or_else(|| RuntimeError::Closed("clock".into()))?;
@@ -948,6 +1075,19 @@ pub async fn run_clock(
                     };
                     if d.agent.key() != sender {
                         bad.note_other(&sender, "misaddressed", &format!("a report of {} on {}", d.agent, m.key));
+                        continue;
+                    }
+                    if d.n == JOINING {
+                        let a = d.agent;
+                        if sched.contains(a) {
+                            held.remove(&a);
+                            remove_lost(a, &mut sched, &mut pending, &mut out, &mut clock_seq, n, t_s, node, keys).await?;
+                        }
+                        if a == AgentId::Planner {
+                            back.insert(a);
+                        } else {
+                            eprintln!("driftfleet: {a} is a new process, but only the planner can rejoin a run (its body has stopped); the run goes on without it");
+                        }
                         continue;
                     }
                     if d.n != n || !pending.remove(&d.agent) {
@@ -969,24 +1109,48 @@ pub async fn run_clock(
                         }
                         continue;
                     }
-                    if p.alive || !sched.contains(a) {
+                    if p.alive {
+                        if held.remove(&a).is_some() {
+                            // Back after the clock's way to it was down: what it may have
+                            // missed of this step, again (agents take an order once).
+                            put_order(current.clone()).await?;
+                        }
                         continue;
                     }
-                    if a == AgentId::Env {
-                        return Err(RuntimeError::EnvLost { t_s });
+                    if !sched.contains(a) {
+                        continue;
                     }
-                    eprintln!("driftfleet: {a} is gone at t = {t_s:.1} s; the run goes on without it");
-                    sched.remove(a);
-                    pending.remove(&a);
-                    out.lost.push(a);
-                    clock_seq += 1;
-                    sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
-                    put_notice(node, keys, clock_seq, n, t_s, Body::AgentLost { agent: a }).await?;
+                    // Lost, unless the clock's own router has gone (then every token goes
+                    // with its connection, not with the processes): decided a moment later,
+                    // when the session knows whether it still reaches anyone.
+                    held.entry(a).or_insert_with(Instant::now);
+                }
+                _ = async { tokio::time::sleep_until(lost_at.unwrap_or_else(tokio::time::Instant::now)).await }, if lost_at.is_some() => {
+                    let connected = node.connected().await;
+                    let decided: Vec<AgentId> = held
+                        .iter()
+                        .filter(|(_, t)| (connected && t.elapsed() >= HOLD_CONFIRM) || t.elapsed() >= LOST_AFTER)
+                        .map(|(a, _)| *a)
+                        .collect();
+                    if !connected && !reported_cut {
+                        reported_cut = true;
+                        eprintln!("driftfleet: the clock has lost its router at t = {t_s:.1} s; waiting for it");
+                    }
+                    for a in decided {
+                        held.remove(&a);
+                        remove_lost(a, &mut sched, &mut pending, &mut out, &mut clock_seq, n, t_s, node, keys).await?;
+                    }
+                    if connected {
+                        reported_cut = false;
+                    }
+                    next_check = tokio::time::Instant::now() + HOLD_CONFIRM;
                 }
                 _ = tokio::time::sleep(opts.warn_every.saturating_sub(last_warn.elapsed())) => {
                     last_warn = Instant::now();
                     let names: Vec<String> = pending.iter().map(|a| a.key()).collect();
-                    eprintln!("driftfleet: step {n} at t = {t_s:.1} s is waiting for {names:?}");
+                    eprintln!("driftfleet: step {n} at t = {t_s:.1} s is waiting for {names:?}; ordering it again");
+                    // An order lost on the way (a router restarting) costs a wait, not the run.
+                    put_order(current.clone()).await?;
                 }
             }
         }
@@ -996,6 +1160,32 @@ pub async fn run_clock(
     out.steps = n;
     out.bad = bad;
     Ok(out)
+}
+
+/// Takes a lost agent out of a lockstep run and tells the environment (whose own loss ends
+/// the run).
+#[allow(clippy::too_many_arguments)]
+async fn remove_lost(
+    a: AgentId,
+    sched: &mut Scheduler,
+    pending: &mut BTreeSet<AgentId>,
+    out: &mut ClockOutcome,
+    clock_seq: &mut u64,
+    n: u64,
+    t_s: f64,
+    node: &Node,
+    keys: &KeySpace,
+) -> Result<(), RuntimeError> {
+    if a == AgentId::Env {
+        return Err(RuntimeError::EnvLost { t_s });
+    }
+    eprintln!("driftfleet: {a} is gone at t = {t_s:.1} s; the run goes on without it");
+    sched.remove(a);
+    pending.remove(&a);
+    out.lost.push(a);
+    *clock_seq += 1;
+    sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
+    put_notice(node, keys, *clock_seq, n, t_s, Body::AgentLost { agent: a }).await
 }
 
 /// A free TCP port on 127.0.0.1 (for an in-process router).
