@@ -269,16 +269,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         Err(e) => eprintln!("netem cases skipped: this kernel has no netem qdisc ({e})"),
     }
     // The run ends by itself.
-    let status = loop {
-        if let Some(s) = env.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(300),
-            "the run did not end within 300 s"
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    };
+    let status = wait_for_exit(&mut env.0, Duration::from_secs(300), "the run");
     assert!(status.success(), "the environment failed: {status}");
     for p in others.iter_mut() {
         let s = wait_for_exit(&mut p.0, Duration::from_secs(60), "an agent");

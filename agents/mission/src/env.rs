@@ -49,8 +49,9 @@ pub struct EnvAgent {
     asv_stopped: bool,
     lost: Vec<AgentId>,
     outages: Vec<Outage>,
-    /// When each agent was last heard from (what an outage nobody announced started at).
-    heard_from: BTreeMap<AgentId, f64>,
+    /// When the planner was last heard from (what its outage starts at when nobody
+    /// announced it: only the planner rejoins).
+    planner_heard_s: Option<f64>,
     failure: Option<(AgentId, String)>,
     updates: Vec<UpdateMetrics>,
     end_at: Option<f64>,
@@ -81,7 +82,7 @@ impl EnvAgent {
             asv_stopped: false,
             lost: Vec::new(),
             outages: Vec::new(),
-            heard_from: BTreeMap::new(),
+            planner_heard_s: None,
             failure: None,
             updates: Vec::new(),
             end_at: None,
@@ -430,8 +431,8 @@ impl Agent for EnvAgent {
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
         self.now_s = t_s;
-        if !matches!(msg.body, Body::AgentBack { .. }) {
-            self.heard_from.insert(msg.from, t_s);
+        if msg.from == AgentId::Planner && !matches!(msg.body, Body::AgentBack { .. }) {
+            self.planner_heard_s = Some(t_s);
         }
         match &msg.body {
             Body::Arrived { cell: c } => {
@@ -546,7 +547,10 @@ impl Agent for EnvAgent {
                     // within LOST_AFTER): gone since it was last heard.
                     None => self.outages.push(Outage {
                         agent: agent.key(),
-                        lost_s: self.heard_from.get(agent).copied().unwrap_or(t_s),
+                        lost_s: self
+                            .planner_heard_s
+                            .filter(|_| *agent == AgentId::Planner)
+                            .unwrap_or(t_s),
                         back_s: Some(t_s),
                     }),
                 }

@@ -647,7 +647,7 @@ fn comms_report(dir: &Path, runs: &[driftfleet_study::RunRecord], f_ns: &[u64]) 
                         let mut points: Vec<LinkPoint> = mine
                             .iter()
                             .filter_map(|r| r.link)
-                            .filter(|l| l.swept == *param && l.store_and_forward == saf && r_label_has(&mine, label, l))
+                            .filter(|l| l.swept == *param && l.store_and_forward == saf && !at(label, l).is_empty())
                             .collect();
                         points.sort_by(|a, b| a.value.total_cmp(&b.value));
                         points.dedup();
@@ -780,9 +780,4 @@ fn comms_report(dir: &Path, runs: &[driftfleet_study::RunRecord], f_ns: &[u64]) 
     std::fs::write(dir.join("comms.csv"), csv)
         .with_context(|| format!("writing {}", dir.join("comms.csv").display()))?;
     Ok(md)
-}
-
-/// Whether `label` has runs at link point `l`.
-fn r_label_has(runs: &[&driftfleet_study::RunRecord], label: &str, l: &driftfleet_study::LinkPoint) -> bool {
-    runs.iter().any(|r| r.label == label && r.link.as_ref() == Some(l))
 }

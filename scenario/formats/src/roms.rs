@@ -182,7 +182,7 @@ fn read_window_2d(
 /// and east); or a polar-stereographic grid mapping, where the angle is
 /// λ0 − lon in the north (λ0 the straight vertical longitude) and lon − λ0 in the south,
 /// with lon from a `lon` variable or, failing that, from the projection coordinates
-/// (lon = λ0 + atan2(X, −Y) in the north; NorKyst-800m's own `lon` equals it within 3e-14°).
+/// (lon = λ0 + atan2(X, −Y) in the north, as PROJ's inverse gives it for NorKyst-800m).
 fn grid_x_from_east_deg(
     path: &Path,
     file: &netcdf::File,

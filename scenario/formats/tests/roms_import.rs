@@ -221,6 +221,7 @@ fn polar_stereographic_components_turn_to_east_and_north_by_the_cells_own_angle(
             worst_deg = worst_deg.max(((d + 180.0).rem_euclid(360.0) - 180.0).abs());
         }
     }
+    eprintln!("a frame turned to the window centre's grid angle leaves turns of up to {worst_deg:.2}°");
     assert!(
         worst_deg > 0.5 && worst_deg < 1.3,
         "turn across the window {worst_deg}°"

@@ -389,12 +389,8 @@ pub async fn run_agent_observed(
                             // An order again (the clock lost its way to us for a while):
                             // that step is done; say so again, with what it sent.
                             if n == d.n {
-                                let again: Vec<Envelope> = peers.log.iter().filter(|(_, e)| e.round == n).map(|(_, e)| e.clone()).collect();
-                                let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
-                                for e in again {
-                                    by_to.entry(e.to).or_default().push(e);
-                                }
-                                for (to, batch) in by_to {
+                                let again = peers.log.iter().filter(|(_, e)| e.round == n).map(|(_, e)| e.clone());
+                                for (to, batch) in by_addressee(again) {
                                     node.put(&keys.inbox(&to.key(), &name), encode_postcard(keys.run(), &batch)?, Format::Postcard).await?;
                                 }
                                 node.put(&keys.done(&name), encode_postcard(keys.run(), d)?, Format::Postcard).await?;
@@ -792,11 +788,7 @@ async fn publish(
     presence: &mut tokio::sync::mpsc::UnboundedReceiver<driftfleet_bus::Presence>,
 ) -> Result<(), RuntimeError> {
     peers.keep(&sent);
-    let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
-    for e in sent {
-        by_to.entry(e.to).or_default().push(e);
-    }
-    for (to, batch) in by_to {
+    for (to, batch) in by_addressee(sent) {
         let waited = Instant::now();
         while !peers.seen.contains(&to) && !peers.gone.contains(&to) {
             let left = PEER_WAIT.saturating_sub(waited.elapsed());
@@ -821,6 +813,15 @@ async fn publish(
         node.put(&keys.inbox(&to.key(), me), bytes, Format::Postcard).await?;
     }
     Ok(())
+}
+
+/// Envelopes grouped by addressee, in order: one batch (one put) each.
+fn by_addressee(envelopes: impl IntoIterator<Item = Envelope>) -> BTreeMap<AgentId, Vec<Envelope>> {
+    let mut by_to: BTreeMap<AgentId, Vec<Envelope>> = BTreeMap::new();
+    for e in envelopes {
+        by_to.entry(e.to).or_default().push(e);
+    }
+    by_to
 }
 
 /// Settings of the clock task.
