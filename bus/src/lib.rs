@@ -11,3 +11,9 @@ pub mod node;
 pub use codec::{CodecError, Format, SCHEMA_VERSION, decode, encode_json, encode_postcard};
 pub use keys::{KeyError, KeySpace};
 pub use node::{BusError, Incoming, Mode, Node, NodeConfig, Presence};
+
+/// Zenoh's own log on stderr when `RUST_LOG` asks for it (e.g. `RUST_LOG=zenoh=debug`
+/// to see sessions open, links come and go and routes form); silent otherwise.
+pub fn log_from_env() {
+    zenoh::try_init_log_from_env();
+}

@@ -124,6 +124,9 @@ def open_session(endpoint):
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # Wait for the router (the run may not be listening yet; on the water, the WiFi may not
+    # be up yet) instead of failing at once.
+    conf.insert_json5("connect/timeout_ms", "-1")
     return zenoh.open(conf)
 
 
@@ -186,6 +189,7 @@ def main():
     p.add_argument("--epoch-timeout-s", type=float, default=60.0)
     a = p.parse_args()
 
+    zenoh.try_init_log_from_env()  # RUST_LOG=zenoh=debug shows the session's links and routes
     session = open_session(a.connect)
     prefix = f"driftfleet/v1/{a.run}/drifter/{a.id}"
     token = session.liveliness().declare_token(f"{prefix}/peer")

@@ -262,3 +262,13 @@ pub fn wait_for_exit(
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
 }
+
+/// Reads a child's pipe to its end on a thread of its own (a pipe left unread fills, and
+/// the child blocks writing to it), giving what it read when joined.
+pub fn read_to_end_async(mut pipe: impl std::io::Read + Send + 'static) -> std::thread::JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = pipe.read_to_string(&mut text);
+        text
+    })
+}

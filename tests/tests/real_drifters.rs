@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use driftfleet_mission::external::{ExternalFix, FixTime};
 use driftfleet_ocean::{GeoFrame, Point};
-use driftfleet_system_tests::{Killed, driftfleet_exe, driftfleet_ok, read_drifters_csv, wait_for_exit};
+use driftfleet_system_tests::{
+    Killed, driftfleet_exe, driftfleet_ok, read_drifters_csv, read_to_end_async, wait_for_exit,
+};
 
 const SCENARIO: &str = r#"
 seed = 3
@@ -155,44 +157,62 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
             .arg(&rec)
             .arg("--out")
             .arg(&live)
+            .env("RUST_LOG", "zenoh=warn")
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap(),
     );
+    let run_stderr = read_to_end_async(run.0.stderr.take().unwrap());
     let mut peer = Killed(
         Command::new("python3")
+            .arg("-u")
             .arg(peer_script())
             .args(["--connect", &endpoint, "--run", &run_name, "--id", "7", "--replay"])
             .arg(&track)
+            .env("RUST_LOG", "zenoh=warn")
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap(),
     );
+    let peer_stdout = read_to_end_async(peer.0.stdout.take().unwrap());
+    let peer_stderr = read_to_end_async(peer.0.stderr.take().unwrap());
     put_bad_fixes(&endpoint, &run_name);
     let status = wait_for_exit(&mut run.0, Duration::from_secs(240), "the realtime run");
     let peer_status = peer.0.wait().unwrap();
-    let mut peer_out = String::new();
-    std::io::Read::read_to_string(peer.0.stdout.as_mut().unwrap(), &mut peer_out).unwrap();
-    std::io::Read::read_to_string(peer.0.stderr.as_mut().unwrap(), &mut peer_out).unwrap();
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(run.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    let stderr = run_stderr.join().unwrap();
+    let peer_out = peer_stdout.join().unwrap() + &peer_stderr.join().unwrap();
     assert!(status.success(), "{stderr}");
     assert!(peer_status.success(), "{peer_out}");
+    // What a failure below needs to be understood without running it again.
+    let context = {
+        let file = |name: &str| std::fs::read_to_string(live.join(name)).unwrap_or_else(|e| format!("({e})"));
+        let mut sources: std::collections::BTreeMap<String, usize> = Default::default();
+        for l in file("samples.csv").lines().skip(1) {
+            *sources
+                .entry(l.split(',').nth(1).unwrap_or("").to_string())
+                .or_default() += 1;
+        }
+        format!(
+            "\n--- the run's stderr:\n{stderr}\n--- the peer's output:\n{peer_out}\n--- drifters.csv:\n{}\n--- samples by source: {sources:?}\n--- links.csv:\n{}",
+            file("drifters.csv"),
+            file("links.csv")
+        )
+    };
 
     let (ours, reference) = (drifter_samples(&live, "drifter7"), drifter_samples(&memory, "drifter7"));
     assert_eq!(reference.len(), 30, "60 fixes with GPS error make 30 disjoint samples");
     assert_eq!(
         ours, reference,
-        "the live drifter's samples differ from the same track in memory"
+        "the live drifter's samples differ from the same track in memory{context}"
     );
     let row = read_drifters_csv(&live.join("drifters.csv"))
         .into_iter()
         .find(|r| r.drifter == 7)
         .unwrap();
-    assert_eq!((row.made, row.received, row.unsent), (30, 30, 0));
-    assert_eq!(row.fixes_rejected, "coordinates:1;future:1;malformed:3", "{row:?}");
+    assert_eq!((row.made, row.received, row.unsent), (30, 30, 0), "{context}");
+    assert_eq!(row.fixes_rejected, "coordinates:1;future:1;malformed:3", "{context}");
     // Five refusals, one line in the log for the peer.
     assert_eq!(
         stderr.matches("refused a message from `drifter/7's device`").count(),

@@ -107,6 +107,7 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
+    driftfleet_bus::log_from_env();
     let result = match cli.command {
         Command::Field(c) => field::run(c),
         Command::Advect(a) => advect::run(a),

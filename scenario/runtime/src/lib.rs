@@ -207,29 +207,71 @@ struct Device {
     gate: FixGate,
     seq: u64,
     peer: String,
+    /// Fixes that came before this agent had the realtime clock's start (a device may
+    /// publish as soon as the epoch is served, and the start order travels apart from
+    /// it), with when they came (UTC): placed at that time once the start is here.
+    early: Vec<(f64, Vec<u8>)>,
 }
+
+/// What a real drifter's agent knows of the run's clock when a fix comes.
+#[derive(Clone, Copy)]
+enum DeviceClock {
+    Realtime(RunEpoch),
+    /// No order yet.
+    NotYet,
+    Lockstep,
+}
+
+/// How many fixes a real drifter's agent holds before the run's start reaches it.
+const EARLY_FIXES: usize = 10_000;
 
 impl Device {
     /// A fix as published → the envelope its agent gets (the fix, or the notice of its
-    /// refusal), or nothing when the run has no realtime clock to place it in.
-    fn take(&mut self, m: &Incoming, epoch: Option<RunEpoch>, bad: &mut BadMessages) -> Option<Envelope> {
-        let Some(epoch) = epoch else {
-            bad.note_other(&self.peer, "not-realtime", "a fix before the realtime clock started");
-            return None;
-        };
+    /// refusal); nothing yet when this agent has not had the realtime start (the fix is
+    /// held, [`Device::started`]) or ever, when the run is lockstep.
+    fn take(&mut self, m: &Incoming, clock: DeviceClock, bad: &mut BadMessages) -> Option<Envelope> {
+        match clock {
+            DeviceClock::Realtime(epoch) => Some(self.place(&m.payload, epoch, unix_now_s(), bad)),
+            DeviceClock::NotYet if self.early.len() < EARLY_FIXES => {
+                self.early.push((unix_now_s(), m.payload.clone()));
+                None
+            }
+            DeviceClock::NotYet | DeviceClock::Lockstep => {
+                bad.note_other(&self.peer, "not-realtime", "a fix outside a realtime run");
+                None
+            }
+        }
+    }
+
+    /// The realtime start is here: the fixes held until now, placed when they came.
+    fn started(&mut self, epoch: RunEpoch, bad: &mut BadMessages) -> Vec<Envelope> {
+        std::mem::take(&mut self.early)
+            .into_iter()
+            .map(|(came_unix_s, payload)| self.place(&payload, epoch, came_unix_s, bad))
+            .collect()
+    }
+
+    /// The run is lockstep (it has no time to place a fix in): what was held is refused.
+    fn not_realtime(&mut self, bad: &mut BadMessages) {
+        for _ in self.early.drain(..) {
+            bad.note_other(&self.peer, "not-realtime", "a fix outside a realtime run");
+        }
+    }
+
+    fn place(&mut self, payload: &[u8], epoch: RunEpoch, came_unix_s: f64, bad: &mut BadMessages) -> Envelope {
         self.seq += 1;
         let (e, refused) = gate_published(
             &mut self.gate,
             self.id,
             self.seq,
-            &m.payload,
+            payload,
             epoch,
-            epoch.elapsed_s(unix_now_s()),
+            epoch.elapsed_s(came_unix_s),
         );
         if let Some(r) = refused {
             bad.note_other(&self.peer, r.kind(), &r.to_string());
         }
-        Some(e)
+        e
     }
 
     fn deploy_order(&self, t_s: f64, at: Xy, epoch: Option<RunEpoch>) -> DeployOrder {
@@ -276,6 +318,7 @@ pub async fn run_agent_observed(
                 gate: FixGate::new(frame),
                 seq: 0,
                 peer: format!("{name}'s device"),
+                early: Vec::new(),
             }),
             Some(node.subscribe(&keys.fix(id)).await?),
             Some(node.presence(&keys.peer(id)).await?),
@@ -289,6 +332,8 @@ pub async fn run_agent_observed(
     let mut stats = BusStats::default();
     let mut order: Option<(u64, Step, u64)> = None;
     let mut realtime: Option<RunEpoch> = None;
+    // A lockstep order has come (then a device's fixes have no time to be placed in).
+    let mut lockstep = false;
     let mut peers = Peers::default();
     let mut joined = Joined::Waiting(Vec::new());
     // When the clock's token went without its Finish: it counts as lost LOST_AFTER later.
@@ -357,7 +402,12 @@ pub async fn run_agent_observed(
             }
             m = recv_or_never(&mut fixes) => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                if let Some(e) = device.as_mut().and_then(|d| d.take(&m, realtime, &mut bad)) {
+                let clock = match (realtime, lockstep) {
+                    (Some(epoch), _) => DeviceClock::Realtime(epoch),
+                    (None, true) => DeviceClock::Lockstep,
+                    (None, false) => DeviceClock::NotYet,
+                };
+                if let Some(e) = device.as_mut().and_then(|d| d.take(&m, clock, &mut bad)) {
                     observe(&e);
                     host.deliver(e);
                 }
@@ -377,6 +427,12 @@ pub async fn run_agent_observed(
                 };
                 match msg {
                     ClockMsg::Step { n, digest: theirs, step } => {
+                        if !lockstep {
+                            lockstep = true;
+                            if let Some(d) = device.as_mut() {
+                                d.not_realtime(&mut bad);
+                            }
+                        }
                         let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == me) else { continue };
                         if last_done.is_none() && order.is_none() && !matches!(step.phase, Phase::Start | Phase::Rejoin) {
                             // A new process (started again), ordered as if it were the old one,
@@ -451,8 +507,10 @@ pub async fn run_agent_observed(
                         if theirs != digest {
                             return Err(RuntimeError::Settings { agent: name, theirs: digest, ours: theirs });
                         }
-                        realtime = Some(RunEpoch { epoch_unix_s, speed });
-                        for e in joined.open(0) {
+                        let epoch = RunEpoch { epoch_unix_s, speed };
+                        realtime = Some(epoch);
+                        let held = device.as_mut().map(|d| d.started(epoch, &mut bad)).unwrap_or_default();
+                        for e in joined.open(0).into_iter().chain(held) {
                             observe(&e);
                             host.deliver(e);
                         }
@@ -1317,4 +1375,85 @@ pub async fn run_in_process(
         steps: clock.steps,
         recorded,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn device() -> Device {
+        let frame = GeoFrame::new(60.4, 5.3, 0.0).unwrap();
+        Device {
+            id: 7,
+            frame,
+            gate: FixGate::new(frame),
+            seq: 0,
+            peer: "drifter/7's device".into(),
+            early: Vec::new(),
+        }
+    }
+
+    fn fix(unix_s: f64) -> Incoming {
+        Incoming {
+            key: "driftfleet/v1/r/drifter/7/fix".into(),
+            format: Format::Json,
+            payload: format!(r#"{{"time": {unix_s}, "lat": 60.401, "lon": 5.301}}"#).into_bytes(),
+        }
+    }
+
+    #[test]
+    fn a_fix_before_the_realtime_start_is_held_and_placed_when_it_came() {
+        let mut d = device();
+        let mut bad = BadMessages::new("drifter/7");
+        let now = unix_now_s();
+        let epoch = RunEpoch {
+            epoch_unix_s: (now - 5.0).floor(),
+            speed: 1.0,
+        };
+        assert!(d.take(&fix(now), DeviceClock::NotYet, &mut bad).is_none());
+        let placed = d.started(epoch, &mut bad);
+        assert_eq!(placed.len(), 1);
+        let Body::Fix(f) = &placed[0].body else {
+            panic!("{:?}", placed[0].body)
+        };
+        // Placed at its own time, delivered at the mission time it came (not when the
+        // start came).
+        assert_eq!(f.t_s, epoch.mission_s(now));
+        assert!(
+            (placed[0].deliver_s - epoch.elapsed_s(now)).abs() < 0.5,
+            "{:?}",
+            placed[0]
+        );
+        assert_eq!(bad.total(), 0);
+        // Once started, fixes go straight through.
+        assert!(
+            d.take(&fix(now + 1.0), DeviceClock::Realtime(epoch), &mut bad)
+                .is_some()
+        );
+    }
+
+    #[test]
+    fn fixes_in_a_lockstep_run_are_refused_as_not_realtime() {
+        let mut d = device();
+        let mut bad = BadMessages::new("drifter/7");
+        let now = unix_now_s();
+        assert!(d.take(&fix(now), DeviceClock::NotYet, &mut bad).is_none());
+        d.not_realtime(&mut bad);
+        assert!(d.take(&fix(now + 1.0), DeviceClock::Lockstep, &mut bad).is_none());
+        assert_eq!(
+            bad.counts
+                .get(&("drifter/7's device".to_string(), "not-realtime".to_string())),
+            Some(&2)
+        );
+        assert!(
+            d.started(
+                RunEpoch {
+                    epoch_unix_s: now,
+                    speed: 1.0
+                },
+                &mut bad
+            )
+            .is_empty()
+        );
+    }
 }
