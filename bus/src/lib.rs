@@ -13,7 +13,14 @@ pub use keys::{KeyError, KeySpace};
 pub use node::{BusError, Incoming, Mode, Node, NodeConfig, Presence};
 
 /// Zenoh's own log on stderr when `RUST_LOG` asks for it (e.g. `RUST_LOG=zenoh=debug`
-/// to see sessions open, links come and go and routes form); silent otherwise.
+/// to see sessions open, links come and go and routes form); silent otherwise. Stderr,
+/// not stdout as zenoh's own initialiser: stdout carries the commands' output.
 pub fn log_from_env() {
-    zenoh::try_init_log_from_env();
+    if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() {
+        let _ = tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .try_init();
+    }
 }
