@@ -71,8 +71,36 @@ struct Namespaces {
 }
 
 impl Namespaces {
+    /// Namespaces an interrupted earlier run of this test left (its process gone, its
+    /// drop never run), with whatever still runs in them: removed, so that they cannot
+    /// hold this run's ports or routers.
+    fn remove_stale() {
+        let Ok(list) = sh(&["ip", "netns", "list"]) else { return };
+        for name in list.lines().filter_map(|l| l.split_whitespace().next()) {
+            let Some(id) = name
+                .strip_prefix("dfshore")
+                .or_else(|| name.strip_prefix("dfwater"))
+                .and_then(|id| id.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            if std::path::Path::new(&format!("/proc/{id}")).exists() {
+                continue; // its test may still be running
+            }
+            eprintln!("netns test: removing {name}, left by an earlier run");
+            if let Ok(pids) = sh(&["ip", "netns", "pids", name]) {
+                for pid in pids.split_whitespace() {
+                    let _ = sh(&["kill", "-9", pid]);
+                }
+            }
+            let _ = sh(&["ip", "netns", "del", name]);
+        }
+    }
+
     fn new() -> Result<Namespaces, String> {
-        let id = std::process::id() % 100_000;
+        Self::remove_stale();
+        // The whole pid (interface names stay within 15 characters): whose it is can be told.
+        let id = std::process::id();
         let n = Namespaces {
             shore: format!("dfshore{id}"),
             water: format!("dfwater{id}"),
