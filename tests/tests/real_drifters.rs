@@ -180,7 +180,7 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
     let peer_stderr = read_to_end_async(peer.0.stderr.take().unwrap());
     put_bad_fixes(&endpoint, &run_name);
     let status = wait_for_exit(&mut run.0, Duration::from_secs(240), "the realtime run");
-    let peer_status = peer.0.wait().unwrap();
+    let peer_status = wait_for_exit(&mut peer.0, Duration::from_secs(60), "the Python peer");
     let stderr = run_stderr.join().unwrap();
     let peer_out = peer_stdout.join().unwrap() + &peer_stderr.join().unwrap();
     assert!(status.success(), "{stderr}");
@@ -195,9 +195,10 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
                 .or_default() += 1;
         }
         format!(
-            "\n--- the run's stderr:\n{stderr}\n--- the peer's output:\n{peer_out}\n--- drifters.csv:\n{}\n--- samples by source: {sources:?}\n--- links.csv:\n{}",
+            "\n--- the run's stderr:\n{stderr}\n--- the peer's output:\n{peer_out}\n--- drifters.csv:\n{}\n--- samples by source: {sources:?}\n--- links.csv:\n{}\n--- bus.json:\n{}",
             file("drifters.csv"),
-            file("links.csv")
+            file("links.csv"),
+            file("bus.json")
         )
     };
 

@@ -73,6 +73,8 @@ pub enum FixRejection {
     Duplicate { t_s: f64 },
     #[error("from the future: t = {t_s} s when the run is at {now_s} s")]
     Future { t_s: f64, now_s: f64 },
+    #[error("before the run started: t = {t_s} s (a fix on deck, before the clock's epoch)")]
+    BeforeStart { t_s: f64 },
 }
 
 impl FixRejection {
@@ -87,6 +89,7 @@ impl FixRejection {
             FixRejection::Backwards { .. } => "backwards",
             FixRejection::Duplicate { .. } => "duplicate",
             FixRejection::Future { .. } => "future",
+            FixRejection::BeforeStart { .. } => "before-start",
         }
     }
 }
@@ -160,6 +163,9 @@ impl FixGate {
         }
         if t_s > now_s + FUTURE_TOLERANCE_S {
             return Err(FixRejection::Future { t_s, now_s });
+        }
+        if t_s < 0.0 {
+            return Err(FixRejection::BeforeStart { t_s });
         }
         match self.last_s {
             Some(last_s) if t_s == last_s => return Err(FixRejection::Duplicate { t_s }),
@@ -355,6 +361,7 @@ mod tests {
             (good, 10.0, "duplicate", "t = 10"),
             (good, 5.0, "backwards", "after a fix at 10"),
             (good, 103.0, "future", "run is at 100"),
+            (good, -0.5, "before-start", "t = -0.5"),
         ] {
             let e = check(&mut gate, json, t_s).unwrap_err();
             assert_eq!(e.kind(), kind, "{json}: {e}");

@@ -236,14 +236,23 @@ impl Device {
                 self.early.push((unix_now_s(), m.payload.clone()));
                 None
             }
-            DeviceClock::NotYet | DeviceClock::Lockstep => {
+            DeviceClock::NotYet => {
+                bad.note_other(
+                    &self.peer,
+                    "not-started",
+                    &format!("more than {EARLY_FIXES} fixes before the run's start reached this agent"),
+                );
+                None
+            }
+            DeviceClock::Lockstep => {
                 bad.note_other(&self.peer, "not-realtime", "a fix outside a realtime run");
                 None
             }
         }
     }
 
-    /// The realtime start is here: the fixes held until now, placed when they came.
+    /// The realtime start is here: the fixes held until now, placed when they came (at
+    /// mission time 0 when that was before the epoch; a fix stamped before it is refused).
     fn started(&mut self, epoch: RunEpoch, bad: &mut BadMessages) -> Vec<Envelope> {
         std::mem::take(&mut self.early)
             .into_iter()
@@ -334,6 +343,8 @@ pub async fn run_agent_observed(
     let mut realtime: Option<RunEpoch> = None;
     // A lockstep order has come (then a device's fixes have no time to be placed in).
     let mut lockstep = false;
+    // The latest lockstep step ordered: an order for it or an earlier one is a repeat.
+    let mut highest_order: Option<u64> = None;
     let mut peers = Peers::default();
     let mut joined = Joined::Waiting(Vec::new());
     // When the clock's token went without its Finish: it counts as lost LOST_AFTER later.
@@ -433,6 +444,20 @@ pub async fn run_agent_observed(
                                 d.not_realtime(&mut bad);
                             }
                         }
+                        if highest_order.is_some_and(|h| n <= h) {
+                            // The clock orders a step again: it is stalled, maybe on something
+                            // we put while a router was coming back. Whoever acts in it gets
+                            // again what we sent since the outage (each envelope is taken once).
+                            let to: BTreeSet<AgentId> = step.agents.iter().map(|(a, _)| *a).filter(|a| *a != me).collect();
+                            let again = peers.since_outage(&to);
+                            if !again.is_empty() {
+                                eprintln!("driftfleet: {name} sends {} envelopes again for stalled step {n}", again.len());
+                            }
+                            for (to, batch) in by_addressee(again) {
+                                node.put(&keys.inbox(&to.key(), &name), encode_postcard(keys.run(), &batch)?, Format::Postcard).await?;
+                            }
+                        }
+                        highest_order = Some(highest_order.map_or(n, |h| h.max(n)));
                         let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == me) else { continue };
                         if last_done.is_none() && order.is_none() && !matches!(step.phase, Phase::Start | Phase::Rejoin) {
                             // A new process (started again), ordered as if it were the old one,
@@ -707,6 +732,10 @@ struct Peers {
     gone_since: BTreeMap<AgentId, Instant>,
     /// Peers back since the last look, and since when they had gone.
     back: Vec<(AgentId, Instant)>,
+    /// When the latest outage began (a token went while none was gone): what was sent
+    /// since may be lost even to peers whose token came back (a put in the moment a
+    /// router has a peer's token again but not yet its subscriber).
+    outage_began: Option<Instant>,
     /// What was put in the last RESEND_WINDOW, oldest first, with when.
     log: std::collections::VecDeque<(Instant, Envelope)>,
 }
@@ -725,10 +754,27 @@ impl Peers {
                 self.back.push((a, since));
             }
         } else {
+            if self.gone_since.is_empty() {
+                self.outage_began = Some(Instant::now());
+            }
             self.gone.insert(a);
             self.gone_since.entry(a).or_insert_with(Instant::now);
         }
         Some(a)
+    }
+
+    /// What was put to any of `to` since a moment before the latest outage began (nothing
+    /// when there was none).
+    fn since_outage(&self, to: &BTreeSet<AgentId>) -> Vec<Envelope> {
+        let Some(began) = self.outage_began else {
+            return Vec::new();
+        };
+        let from = began.checked_sub(Duration::from_secs(2)).unwrap_or(began);
+        self.log
+            .iter()
+            .filter(|(t, e)| to.contains(&e.to) && *t >= from)
+            .map(|(_, e)| e.clone())
+            .collect()
     }
 
     fn keep(&mut self, sent: &[Envelope]) {
