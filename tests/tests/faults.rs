@@ -96,8 +96,9 @@ fn killed_planner_takes_the_run_up(clock: &[&str]) {
 
 /// The router's process killed mid-run under `launch --processes --restart-router`: it is
 /// started again on the same port, every agent's session reconnects, what was put while it
-/// was away is put again when the tokens come back (and taken once), and the lockstep run
-/// finishes with exactly the results it has without the fault.
+/// was away is put again when the tokens come back and when a stalled step is ordered
+/// again (and taken once), and the lockstep run finishes with exactly the results it has
+/// without the fault.
 #[test]
 fn a_killed_router_is_started_again_and_the_lockstep_run_ends_as_without_the_fault() {
     let scenario = [

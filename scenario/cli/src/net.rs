@@ -601,7 +601,7 @@ struct Child {
 
 /// How many times `launch --restart-planner` (`--restart-router`) starts a dead planner
 /// (router) again.
-const PLANNER_RESTARTS: usize = 3;
+const RESTARTS: usize = 3;
 
 impl Drop for Child {
     fn drop(&mut self) {
@@ -697,10 +697,10 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             break;
         }
         if let Ok(Some(status)) = router.child.try_wait() {
-            if a.restart_router && router_restarts < PLANNER_RESTARTS {
+            if a.restart_router && router_restarts < RESTARTS {
                 router_restarts += 1;
                 eprintln!(
-                    "driftfleet launch: the router exited ({status}); starting it again ({router_restarts} of {PLANNER_RESTARTS})"
+                    "driftfleet launch: the router exited ({status}); starting it again ({router_restarts} of {RESTARTS})"
                 );
                 router = spawn("router", &router.args)?;
                 write_pids(&router, &children)?;
@@ -715,10 +715,10 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             match c.child.try_wait() {
                 Ok(None) => running += 1,
                 Ok(Some(status)) if !status.success() => {
-                    if c.role == "planner" && a.restart_planner && restarts < PLANNER_RESTARTS {
+                    if c.role == "planner" && a.restart_planner && restarts < RESTARTS {
                         restarts += 1;
                         eprintln!(
-                            "driftfleet launch: the planner exited ({status}); starting it again ({restarts} of {PLANNER_RESTARTS})"
+                            "driftfleet launch: the planner exited ({status}); starting it again ({restarts} of {RESTARTS})"
                         );
                         *c = spawn("planner", &c.args)?;
                         respawned = true;

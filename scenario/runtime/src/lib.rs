@@ -341,9 +341,8 @@ pub async fn run_agent_observed(
     let mut stats = BusStats::default();
     let mut order: Option<(u64, Step, u64)> = None;
     let mut realtime: Option<RunEpoch> = None;
-    // A lockstep order has come (then a device's fixes have no time to be placed in).
-    let mut lockstep = false;
-    // The latest lockstep step ordered: an order for it or an earlier one is a repeat.
+    // The latest lockstep step ordered (none: no lockstep order yet, so a device's fixes
+    // may still find a realtime start); an order for it or an earlier one is a repeat.
     let mut highest_order: Option<u64> = None;
     let mut peers = Peers::default();
     let mut joined = Joined::Waiting(Vec::new());
@@ -413,10 +412,10 @@ pub async fn run_agent_observed(
             }
             m = recv_or_never(&mut fixes) => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                let clock = match (realtime, lockstep) {
+                let clock = match (realtime, highest_order) {
                     (Some(epoch), _) => DeviceClock::Realtime(epoch),
-                    (None, true) => DeviceClock::Lockstep,
-                    (None, false) => DeviceClock::NotYet,
+                    (None, Some(_)) => DeviceClock::Lockstep,
+                    (None, None) => DeviceClock::NotYet,
                 };
                 if let Some(e) = device.as_mut().and_then(|d| d.take(&m, clock, &mut bad)) {
                     observe(&e);
@@ -438,11 +437,10 @@ pub async fn run_agent_observed(
                 };
                 match msg {
                     ClockMsg::Step { n, digest: theirs, step } => {
-                        if !lockstep {
-                            lockstep = true;
-                            if let Some(d) = device.as_mut() {
-                                d.not_realtime(&mut bad);
-                            }
+                        if highest_order.is_none()
+                            && let Some(d) = device.as_mut()
+                        {
+                            d.not_realtime(&mut bad);
                         }
                         if highest_order.is_some_and(|h| n <= h) {
                             // The clock orders a step again: it is stalled, maybe on something
@@ -453,9 +451,7 @@ pub async fn run_agent_observed(
                             if !again.is_empty() {
                                 eprintln!("driftfleet: {name} sends {} envelopes again for stalled step {n}", again.len());
                             }
-                            for (to, batch) in by_addressee(again) {
-                                node.put(&keys.inbox(&to.key(), &name), encode_postcard(keys.run(), &batch)?, Format::Postcard).await?;
-                            }
+                            put_again(node, keys, &name, again).await?;
                         }
                         highest_order = Some(highest_order.map_or(n, |h| h.max(n)));
                         let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == me) else { continue };
@@ -470,10 +466,8 @@ pub async fn run_agent_observed(
                             // An order again (the clock lost its way to us for a while):
                             // that step is done; say so again, with what it sent.
                             if n == d.n {
-                                let again = peers.log.iter().filter(|(_, e)| e.round == n).map(|(_, e)| e.clone());
-                                for (to, batch) in by_addressee(again) {
-                                    node.put(&keys.inbox(&to.key(), &name), encode_postcard(keys.run(), &batch)?, Format::Postcard).await?;
-                                }
+                                let again = peers.log.iter().filter(|(_, e)| e.round == n).map(|(_, e)| e.clone()).collect();
+                                put_again(node, keys, &name, again).await?;
                                 node.put(&keys.done(&name), encode_postcard(keys.run(), d)?, Format::Postcard).await?;
                             }
                             continue;
@@ -766,15 +760,8 @@ impl Peers {
     /// What was put to any of `to` since a moment before the latest outage began (nothing
     /// when there was none).
     fn since_outage(&self, to: &BTreeSet<AgentId>) -> Vec<Envelope> {
-        let Some(began) = self.outage_began else {
-            return Vec::new();
-        };
-        let from = began.checked_sub(Duration::from_secs(2)).unwrap_or(began);
-        self.log
-            .iter()
-            .filter(|(t, e)| to.contains(&e.to) && *t >= from)
-            .map(|(_, e)| e.clone())
-            .collect()
+        self.outage_began
+            .map_or_else(Vec::new, |began| self.since(began, |a| to.contains(&a)))
     }
 
     fn keep(&mut self, sent: &[Envelope]) {
@@ -789,12 +776,13 @@ impl Peers {
         }
     }
 
-    /// What was put to `to` since a moment before `since`.
-    fn since(&self, to: AgentId, since: Instant) -> Vec<Envelope> {
+    /// What was put to those `to` picks since a moment before `since` (a put in flight
+    /// as the way went down was lost too).
+    fn since(&self, since: Instant, to: impl Fn(AgentId) -> bool) -> Vec<Envelope> {
         let from = since.checked_sub(Duration::from_secs(2)).unwrap_or(since);
         self.log
             .iter()
-            .filter(|(t, e)| e.to == to && *t >= from)
+            .filter(|(t, e)| to(e.to) && *t >= from)
             .map(|(_, e)| e.clone())
             .collect()
     }
@@ -813,7 +801,7 @@ async fn resend_to_returned(
     realtime: bool,
 ) -> Result<(), RuntimeError> {
     for (a, since) in std::mem::take(&mut peers.back) {
-        let mut again = peers.since(a, since);
+        let mut again = peers.since(since, |to| to == a);
         if realtime {
             again.retain(|e| !matches!(e.body, Body::Estimate(_)));
         }
@@ -822,12 +810,7 @@ async fn resend_to_returned(
                 "driftfleet: {me} sends {} envelopes again to {a}, back after an outage",
                 again.len()
             );
-            node.put(
-                &keys.inbox(&a.key(), me),
-                encode_postcard(keys.run(), &again)?,
-                Format::Postcard,
-            )
-            .await?;
+            put_again(node, keys, me, again).await?;
         }
         if a == AgentId::Clock
             && let Some(d) = last_done
@@ -915,6 +898,20 @@ async fn publish(
         stats.puts += 1;
         stats.bytes += bytes.len() as u64;
         node.put(&keys.inbox(&to.key(), me), bytes, Format::Postcard).await?;
+    }
+    Ok(())
+}
+
+/// Puts envelopes sent before once more, one batch per addressee (receivers take each
+/// envelope once). Unlike [`publish`] it neither logs them nor waits for a peer's token.
+async fn put_again(node: &Node, keys: &KeySpace, me: &str, envelopes: Vec<Envelope>) -> Result<(), RuntimeError> {
+    for (to, batch) in by_addressee(envelopes) {
+        node.put(
+            &keys.inbox(&to.key(), me),
+            encode_postcard(keys.run(), &batch)?,
+            Format::Postcard,
+        )
+        .await?;
     }
     Ok(())
 }
