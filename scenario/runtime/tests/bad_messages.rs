@@ -25,7 +25,23 @@ fn batch() -> Vec<Envelope> {
 }
 
 async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
-    let node = Node::open(&NodeConfig::client(&endpoint)).await.unwrap();
+    // The run's router opens after this task starts, and a client left to wait for it
+    // retries with a growing backoff (1, 2, 4 s): a short run could end in between and
+    // leave the open waiting for ever. Try every 50 ms instead, for at most 60 s.
+    let config = NodeConfig {
+        wait_for_router: false,
+        ..NodeConfig::client(&endpoint)
+    };
+    let opened = tokio::time::timeout(Duration::from_secs(60), async {
+        loop {
+            match Node::open(&config).await {
+                Ok(node) => break node,
+                Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+            }
+        }
+    })
+    .await;
+    let Ok(node) = opened else { return 0 };
     let keys = KeySpace::new(&run).unwrap();
     let mut clock = node.presence(&keys.alive("clock")).await.unwrap();
     // Bounded, so that a run which ended before the injector saw it fails the test below
