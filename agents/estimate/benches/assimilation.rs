@@ -1,26 +1,32 @@
-//! Assimilation cost and the tiled mode's error, on real mission samples: the delivered
-//! log of a mission on NorKyst field 18 (adaptive ASV with 10 drifters living 8 h, seed 1,
-//! planned with a quick tiled GP so the log is made in about a minute), cut at its first
-//! N samples. For each N: exact and tiled from scratch, +100 samples (the next 100 of the
-//! log, added to the built state, posterior read), peak memory, and the tiled posterior's
-//! distance from the exact one at every water cell by the fast-mode criterion: max |Δmean|,
-//! RMS |Δmean| (m/s) and max |ΔU|/σ². Also the conditioning of the exact system and a
-//! maximum-likelihood fit.
+//! The spectral GP's cost and its distance from the exact posterior, on a mission-scale
+//! sample set (`mission_like::samples`: an ASV walk with repeats and 21+ drifter tracks from
+//! the true drifter model, each sample with its own noise) on NorKyst field 18, at the
+//! project's defaults (SE, σ² = 0.025, l = 20 m, the sample-mean prior).
 //!
-//! Run: `cargo bench -p driftfleet-estimate --bench assimilation [-- N ...]`
-//! (default N = 2000 8000 20000; exact at 20,000 needs ≈ 12 GiB and several minutes;
-//! `-- --no-exact-20000` skips it).
+//! Printed, in order:
+//! 1. Accuracy against exact at N = 2,000 and 8,000 for Ω l from 4 to 6 and paddings of
+//!    1.5 to 3 l, by the fast criterion (max |Δmean|, RMS |Δmean| in m/s, max |ΔU|/σ²).
+//! 2. Speed, median of 5 runs: from scratch (build and read the whole posterior), +100
+//!    mission-like samples (the set's next 100: many tracks and the ASV) and +100 of one
+//!    drifter track (a compact batch), each added to the built state and the posterior
+//!    read; peak resident memory of the from-scratch case; the exact engine beside it
+//!    once (at 20,000 only with `--exact-20000`: 14 GiB, several minutes).
+//! 3. The exact sums' share of a +100 update, and the statistics' size.
+//! 4. The path-row configuration (every drifter sample the mean along its path).
+//! 5. Matérn 3/2 and 5/2: accuracy against their exact posteriors at N = 2,000 for Ω l up
+//!    to 12, and their speed from scratch at 20,000.
+//!
+//! Run: `cargo bench -p driftfleet-estimate --bench assimilation [-- --exact-20000] [-- --quick]`
+//! (`--quick`: N = 2,000 and 8,000 only, 3 runs).
 
 use std::time::Instant;
 
-use driftfleet_estimate::{Gp, GpConfig, Mode, Posterior, PriorMean, Sample, fit_hyperparameters};
-use driftfleet_mission::{MissionConfig, Strategy, run_mission};
-use driftfleet_ocean::embedded;
-use faer::Side;
+use driftfleet_estimate::{Family, Gp, GpConfig, Kernel, Mode, Posterior, Resolution, Sample, mission_like};
+use driftfleet_ocean::{FlowField, embedded};
 
 /// The fast-mode criterion's three numbers: max |Δmean|, RMS |Δmean| (over u and v at
 /// every water cell) and max |ΔU| / σ².
-pub fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
+fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
     let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
     for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
         let (du, dv) = (fast.mean_u[k] - exact.mean_u[k], fast.mean_v[k] - exact.mean_v[k]);
@@ -30,6 +36,14 @@ pub fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f
         var = var.max((fast.variance[k] - exact.variance[k]).abs() / prior_var);
     }
     (max, (sq / n.max(1) as f64).sqrt(), var)
+}
+
+fn passes((max, rms, var): (f64, f64, f64)) -> &'static str {
+    if max <= 5e-3 && rms <= 1e-3 && var <= 1e-3 {
+        "pass"
+    } else {
+        "FAIL"
+    }
 }
 
 /// Resets the process's peak resident set (Linux), so the next reading is this phase's.
@@ -49,190 +63,269 @@ fn peak_mib() -> f64 {
         .map_or(f64::NAN, |kib| kib / 1024.0)
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+struct Bench {
+    field: FlowField,
+    runs: usize,
+}
+
+impl Bench {
+    fn gp(&self, cfg: GpConfig, samples: &[Sample]) -> Gp {
+        let mut gp = Gp::new(*self.field.grid(), self.field.water().to_vec(), cfg).expect("gp");
+        gp.add(samples).expect("add");
+        gp
+    }
+
+    fn posterior(&self, cfg: GpConfig, samples: &[Sample]) -> Posterior {
+        self.gp(cfg, samples).posterior()
+    }
+
+    /// Median wall time (s) of `f` over the runs, each on a fresh clone of `base`.
+    fn time_add(&self, base: &Gp, batch: &[Sample]) -> f64 {
+        median(
+            (0..self.runs)
+                .map(|_| {
+                    let mut gp = base.clone();
+                    let t = Instant::now();
+                    gp.add(batch).expect("add");
+                    drop(gp.posterior());
+                    t.elapsed().as_secs_f64()
+                })
+                .collect(),
+        )
+    }
+
+    fn time_scratch(&self, cfg: GpConfig, samples: &[Sample]) -> (f64, f64) {
+        reset_peak();
+        let mut times = Vec::new();
+        for _ in 0..self.runs {
+            let t = Instant::now();
+            drop(self.posterior(cfg, samples));
+            times.push(t.elapsed().as_secs_f64());
+        }
+        (median(times), peak_mib())
+    }
+}
+
+fn spectral(cfg: GpConfig, omega_l: f64, pad_l: f64) -> GpConfig {
+    GpConfig {
+        mode: Mode::Spectral(Resolution { omega_l, pad_l }),
+        ..cfg
+    }
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
-    let skip_exact_big = std::env::args().any(|a| a == "--no-exact-20000");
-    let sizes: Vec<usize> = if args.is_empty() {
-        vec![2000, 8000, 20000]
-    } else {
-        args.iter().filter_map(|a| a.parse().ok()).collect()
-    };
+    let args: Vec<String> = std::env::args().collect();
+    let exact_big = args.iter().any(|a| a == "--exact-20000");
+    let quick = args.iter().any(|a| a == "--quick");
     let field = embedded::norkyst(18).expect("embedded field");
     let g = *field.grid();
-    let t = Instant::now();
-    let mut mission = MissionConfig::paper(Strategy::AdaptiveDrifters, g.cell_size_m);
-    mission.drifters = 10;
-    mission.drifter_life_s = 8.0 * 3600.0;
-    mission.proposals.horizon_s = mission.drifter_life_s;
-    mission.gp.mode = Mode::Tiled {
-        tile_l: 5.0,
-        halo_l: 2.0,
+    let cfg = GpConfig::new(g.cell_size_m);
+    let b = Bench {
+        field: field.clone(),
+        runs: if quick { 3 } else { 5 },
     };
-    let log: Vec<Sample> = run_mission(&field, &mission, Box::new(|| 0.0), &mut |_| {})
-        .expect("mission")
-        .delivered
-        .into_iter()
-        .map(|d| d.sample)
-        .collect();
+    let sizes: Vec<usize> = if quick {
+        vec![2000, 8000]
+    } else {
+        vec![2000, 8000, 20_000]
+    };
+    let t = Instant::now();
+    let set = mission_like::samples(&field, 20_100, 7);
+    let track = mission_like::track(&field, g.cell_centre(40, 30), 99);
     println!(
-        "assimilation benchmark: norkyst:18, {} × {} grid, {} threads; mission log of {} samples made in {:.0} s",
+        "assimilation benchmark: norkyst:18, {} × {} grid ({} water cells), {} threads; mission-like set of {} samples, a compact track of {} ({:.1} s to make)",
         g.cols,
         g.rows,
+        field.water().iter().filter(|w| **w).count(),
         rayon::current_num_threads(),
-        log.len(),
+        set.len(),
+        track.len(),
         t.elapsed().as_secs_f64()
     );
-    let cfg = GpConfig::new(g.cell_size_m);
-    // How the data sit with the model, at N = 2,000: the condition number of the matrix
-    // the exact engine factors (K + D over its rows, repeats merged) and the
-    // maximum-likelihood hyper-parameters.
-    {
-        let samples = &log[..2000.min(log.len())];
-        let mut gp = Gp::new(g, field.water().to_vec(), cfg).unwrap();
-        gp.add(samples).unwrap();
-        let eig = gp
-            .observation_covariance()
-            .expect("exact mode")
-            .self_adjoint_eigenvalues(Side::Lower)
-            .expect("symmetric");
-        let (lo, hi) = eig
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
-        println!(
-            "N = {} ({} rows): condition number of K + D {:.2e} (eigenvalues {lo:.2e} … {hi:.2e})",
-            samples.len(),
-            gp.rows(),
-            hi / lo
-        );
-        let t = Instant::now();
-        let fit = fit_hyperparameters(samples, PriorMean::SampleMean, (cfg.kernel, 4e-3), 1000);
-        println!(
-            "N = {}: maximum-likelihood fit on {} samples (one σn² for all): σ² = {:.4}, l = {:.1} m, σn² = {:.2e} ({} evaluations, {:.1} s)",
-            samples.len(),
-            fit.samples_used,
-            fit.kernel.variance,
-            fit.kernel.length_scale_m,
-            fit.noise_var,
-            fit.evaluations,
-            t.elapsed().as_secs_f64()
-        );
-    }
-    // What locality and merging cost, at N = 2,000: the tiled posterior with halos of 2
-    // to 6 l, and the exact GP fed samples merged per 5 m cell at their inverse-variance
-    // centroid (the old fast mode), each against exact.
-    {
-        let samples = &log[..2000.min(log.len())];
-        let exact = {
-            let mut gp = Gp::new(g, field.water().to_vec(), cfg).unwrap();
-            gp.add(samples).unwrap();
-            gp.posterior()
-        };
-        for halo_l in [2.0, 3.0, 4.0, 5.0, 6.0] {
-            let c = GpConfig {
-                mode: Mode::Tiled { tile_l: 5.0, halo_l },
-                ..cfg
-            };
-            let t = Instant::now();
-            let mut gp = Gp::new(g, field.water().to_vec(), c).unwrap();
-            gp.add(samples).unwrap();
-            let (a, b, v) = criterion(&gp.posterior(), &exact, cfg.kernel.variance);
-            println!(
-                "N = {}: tiles of 5 l, halo {halo_l} l: {} rows, {:.0} ms; max|Δmean| {a:.2e}, rms {b:.2e}, max|ΔU|/σ² {v:.2e}",
-                samples.len(),
-                gp.rows(),
-                t.elapsed().as_secs_f64() * 1e3
-            );
-        }
-        let mut bins: std::collections::BTreeMap<(i64, i64), [f64; 5]> = Default::default();
-        for s in samples {
-            let key = (
-                (s.p.x_m / g.cell_size_m).floor() as i64,
-                (s.p.y_m / g.cell_size_m).floor() as i64,
-            );
-            let w = 1.0 / s.noise_var;
-            let b = bins.entry(key).or_default();
-            for (acc, x) in b.iter_mut().zip([1.0, s.p.x_m, s.p.y_m, s.u_mps, s.v_mps]) {
-                *acc += w * x;
-            }
-        }
-        let merged: Vec<Sample> = bins
-            .values()
-            .map(|b| Sample::flow(b[1] / b[0], b[2] / b[0], b[3] / b[0], b[4] / b[0], 1.0 / b[0]))
-            .collect();
-        // A zero prior for both, so that the merged rows' mean does not enter.
-        let zero = GpConfig {
-            prior_mean: PriorMean::Zero,
-            ..cfg
-        };
-        let post = |s: &[Sample]| {
-            let mut gp = Gp::new(g, field.water().to_vec(), zero).unwrap();
-            gp.add(s).unwrap();
-            gp.posterior()
-        };
-        let (a, b, v) = criterion(&post(&merged), &post(samples), cfg.kernel.variance);
-        println!(
-            "N = {}: merged per 5 m cell (exact GP on {} merged rows): max|Δmean| {a:.2e}, rms {b:.2e}, max|ΔU|/σ² {v:.2e}",
-            samples.len(),
-            merged.len()
-        );
-    }
+    let basis = Gp::new(g, field.water().to_vec(), cfg).expect("gp");
     println!(
-        "{:>7} {:<8} {:>8} {:>6} {:>13} {:>15} {:>10} {:>11} {:>11} {:>11}",
-        "N",
-        "mode",
-        "rows",
-        "tiles",
-        "scratch (ms)",
-        "+100 inc. (ms)",
-        "peak (MiB)",
-        "max|Δmean|",
-        "rms|Δmean|",
-        "max|ΔU|/σ²"
+        "defaults: SE, σ² = {}, l = {} m, Ω l = {}, padding {} l: m = {} basis functions",
+        cfg.kernel.variance,
+        cfg.kernel.length_scale_m,
+        Resolution::DEFAULT.omega_l,
+        Resolution::DEFAULT.pad_l,
+        basis.rows()
+    );
+    drop(basis);
+    let exact_cfg = GpConfig {
+        mode: Mode::Exact,
+        ..cfg
+    };
+    let s2 = cfg.kernel.variance;
+
+    println!("\n1. accuracy against exact (max |Δmean| m/s, RMS |Δmean| m/s, max |ΔU|/σ²)");
+    println!(
+        "{:>6} {:>6} {:>6} {:>6} {:>11} {:>11} {:>11}",
+        "N", "Ω l", "pad l", "m", "max", "rms", "var"
+    );
+    for &n in &[2000usize, 8000] {
+        let exact = b.posterior(exact_cfg, &set[..n]);
+        let mut cases: Vec<(f64, f64)> = [4.0, 4.5, 4.8, 5.0, 5.5, 6.0].iter().map(|&w| (w, 2.25)).collect();
+        cases.extend([(5.0, 1.5), (5.0, 3.0)]);
+        for (omega_l, pad_l) in cases {
+            let c = spectral(cfg, omega_l, pad_l);
+            let gp = b.gp(c, &set[..n]);
+            let crit = criterion(&gp.posterior(), &exact, s2);
+            println!(
+                "{n:>6} {omega_l:>6} {pad_l:>6} {:>6} {:>11.2e} {:>11.2e} {:>11.2e} {}",
+                gp.rows(),
+                crit.0,
+                crit.1,
+                crit.2,
+                passes(crit)
+            );
+        }
+    }
+
+    println!(
+        "\n2. speed (median of {} runs; +100 added to the built state, posterior read)",
+        b.runs
+    );
+    println!(
+        "{:>7} {:<9} {:>13} {:>17} {:>15} {:>11} {:>6}",
+        "N", "mode", "scratch (ms)", "+100 mixed (ms)", "+100 track (ms)", "peak (MiB)", "rank"
     );
     for &n in &sizes {
-        if log.len() < n + 100 {
-            println!("{n:>7} skipped: the log has {} samples", log.len());
-            continue;
-        }
-        let (base, extra) = (&log[..n], &log[n..n + 100]);
-        let mut exact: Option<Posterior> = None;
-        for mode in [Mode::Exact, Mode::TILED] {
-            let name = if mode == Mode::Exact { "exact" } else { "tiled" };
-            if mode == Mode::Exact && n > 10_000 && skip_exact_big {
-                println!("{n:>7} {name:<8} skipped (--no-exact-20000)");
-                continue;
-            }
-            let c = GpConfig { mode, ..cfg };
+        let (base, mixed) = (&set[..n], &set[n..n + 100]);
+        let compact = &track[..100];
+        let (scratch, peak) = b.time_scratch(cfg, base);
+        let built = b.gp(cfg, base);
+        let t_mixed = b.time_add(&built, mixed);
+        let mut probe = built.clone();
+        probe.add(mixed).expect("add");
+        let rank_mixed = probe.spectral_counters().map_or(0, |c| c.2);
+        let t_compact = b.time_add(&built, compact);
+        let mut probe = built.clone();
+        probe.add(compact).expect("add");
+        let rank_compact = probe.spectral_counters().map_or(0, |c| c.2);
+        println!(
+            "{n:>7} {:<9} {:>13.1} {:>17.1} {:>15.1} {:>11.0} {rank_mixed}/{rank_compact}",
+            "spectral",
+            scratch * 1e3,
+            t_mixed * 1e3,
+            t_compact * 1e3,
+            peak,
+        );
+        if n <= 8000 || exact_big {
             reset_peak();
-            let t0 = Instant::now();
-            let mut gp = Gp::new(g, field.water().to_vec(), c).unwrap();
-            gp.add(base).unwrap();
-            let post = gp.posterior();
-            let scratch = t0.elapsed().as_secs_f64();
-            let t1 = Instant::now();
-            gp.add(extra).unwrap();
-            drop(gp.posterior());
-            let inc = t1.elapsed().as_secs_f64();
-            let peak = peak_mib();
-            let crit = match (&exact, mode) {
-                (Some(e), Mode::Tiled { .. }) => {
-                    let (a, b, v) = criterion(&post, e, cfg.kernel.variance);
-                    format!("{a:>11.2e} {b:>11.2e} {v:>11.2e}")
-                }
-                (None, Mode::Tiled { .. }) => format!("{:>11} {:>11} {:>11}", "n/a", "n/a", "n/a"),
-                _ => format!("{:>11}", "(reference)"),
-            };
+            let t = Instant::now();
+            let mut e = Gp::new(g, field.water().to_vec(), exact_cfg).expect("gp");
+            e.add(base).expect("add");
+            drop(e.posterior());
+            let scratch = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            e.add(mixed).expect("add");
+            drop(e.posterior());
+            let inc = t.elapsed().as_secs_f64();
             println!(
-                "{n:>7} {name:<8} {:>8} {:>6} {:>13.1} {:>15.1} {:>10.0} {crit}",
-                gp.rows(),
-                gp.tiles(),
+                "{n:>7} {:<9} {:>13.1} {:>17.1} {:>15} {:>11.0}",
+                "exact",
                 scratch * 1e3,
                 inc * 1e3,
-                peak,
+                "",
+                peak_mib()
             );
-            if mode == Mode::Exact {
-                exact = Some(post);
-            }
         }
+    }
+
+    let n = *sizes.last().expect("a size");
+    println!("\n3. the exact sums, at N = {n}");
+    {
+        let built = b.gp(cfg, &set[..n]);
+        let info = built.information().expect("spectral").clone();
+        let mixed = &set[n..n + 100];
+        let sums = median(
+            (0..b.runs)
+                .map(|_| {
+                    let mut i = info.clone();
+                    let t = Instant::now();
+                    i.add(mixed).expect("add");
+                    t.elapsed().as_secs_f64()
+                })
+                .collect(),
+        );
+        let whole = b.time_add(&built, mixed);
+        println!(
+            "+100 mixed: the statistics' exact sums {:.2} ms of the update's {:.1} ms ({:.1} %); statistics {:.0} kB",
+            sums * 1e3,
+            whole * 1e3,
+            100.0 * sums / whole,
+            info.bytes() as f64 / 1e3
+        );
+        let (a, c) = set[..n].split_at(n / 2);
+        let t = Instant::now();
+        let mut first = b.gp(cfg, c);
+        first
+            .merge(b.gp(cfg, a).information().expect("spectral"))
+            .expect("merge");
+        let merged = t.elapsed().as_secs_f64();
+        println!(
+            "two halves, the second built first, merged and rebuilt: the same statistics as all at once: {} ({:.2} s for both halves and the merge)",
+            first.information() == built.information(),
+            merged
+        );
+    }
+
+    println!("\n4. path rows: every drifter sample the mean along its path (path_min_l = 0)");
+    {
+        let paths = GpConfig { path_min_l: 0.0, ..cfg };
+        for &n in &sizes {
+            let (scratch, peak) = b.time_scratch(paths, &set[..n]);
+            let built = b.gp(paths, &set[..n]);
+            let t_mixed = b.time_add(&built, &set[n..n + 100]);
+            println!(
+                "N = {n:>6}: from scratch {:.1} ms, +100 mixed {:.1} ms, peak {peak:.0} MiB ({} path rows)",
+                scratch * 1e3,
+                t_mixed * 1e3,
+                built.information().map_or(0, |i| i.paths())
+            );
+        }
+    }
+
+    println!("\n5. Matérn kernels against their exact posteriors at N = 2,000, and their speed");
+    for family in [Family::Matern32, Family::Matern52] {
+        let kernel = Kernel { family, ..cfg.kernel };
+        let k_cfg = GpConfig { kernel, ..cfg };
+        let exact = b.posterior(
+            GpConfig {
+                mode: Mode::Exact,
+                ..k_cfg
+            },
+            &set[..2000],
+        );
+        for omega_l in [5.0, 8.0, 10.0, 12.0] {
+            let c = spectral(k_cfg, omega_l, 2.25);
+            let t = Instant::now();
+            let gp = b.gp(c, &set[..2000]);
+            let post = gp.posterior();
+            let took = t.elapsed().as_secs_f64();
+            let crit = criterion(&post, &exact, s2);
+            println!(
+                "{:<9} Ω l = {omega_l:>4}: m = {:>6}, max {:.2e}, rms {:.2e}, var {:.2e} {} ({:.2} s at N = 2,000)",
+                family.name(),
+                gp.rows(),
+                crit.0,
+                crit.1,
+                crit.2,
+                passes(crit),
+                took
+            );
+        }
+        let (scratch, peak) = b.time_scratch(spectral(k_cfg, 5.0, 2.25), &set[..n]);
+        println!(
+            "{:<9} at Ω l = 5, N = {n}: from scratch {:.1} ms, peak {peak:.0} MiB",
+            family.name(),
+            scratch * 1e3
+        );
     }
 }

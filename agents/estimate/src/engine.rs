@@ -6,6 +6,12 @@
 //! C = K(X_old, X_new) and Z = L⁻¹ C gives L₂₁ = Zᵀ, L₂₂ = chol(K_new + D_new − ZᵀZ),
 //! z_new = L₂₂⁻¹(y_new − μ − Zᵀ z_old) and W_new = L₂₂⁻¹(K_new,* − Zᵀ W_old): O(k·n·cells)
 //! work, the same code path as a build from scratch (n = 0).
+//!
+//! A row is a point or, for a drifter sample whose path is long enough, the mean of the
+//! field along its path; a path row's covariances are integrals along it, by composite
+//! 4-point Gauss–Legendre on pieces of at most l/8 (exact to ≈1e-12 for the SE kernel, and
+//! to the kernel's smoothness for Matérn: the reference the spectral path rows are tested
+//! against).
 
 use std::collections::HashMap;
 
@@ -14,9 +20,12 @@ use faer::linalg::cholesky::llt::factor::LltError;
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, Mat, MatRef, Par, Side};
+use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::{Sample, SampleError, SquaredExponential};
+use crate::basis::Resolution;
+use crate::information::{Support, support};
+use crate::{Kernel, Sample, SampleError};
 
 /// The GP's prior mean.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,31 +56,32 @@ impl PriorMean {
 /// How the posterior is computed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mode {
-    /// One factor over every sample (bit-identical positions in a batch merged, which is
-    /// exact). The reference.
+    /// One factor over every sample (bit-identical point positions in a batch merged,
+    /// which is exact). The reference.
     Exact,
-    /// Square tiles of `tile_l` length scales, each an exact GP over the samples within
-    /// `halo_l` length scales of it (`crate::tiled`). Not exact: samples beyond the halo are
-    /// left out; its error is measured in `docs/assimilation.md`.
-    Tiled { tile_l: f64, halo_l: f64 },
+    /// The reduced-rank spectral GP (the default, `crate::spectral`): within a measured
+    /// bound of exact (`docs/assimilation.md`), its statistics additive.
+    Spectral(Resolution),
 }
 
 impl Mode {
-    /// The default fast mode: tiles of 5 l with halos of 6 l (100 m and 120 m at l = 20 m).
-    pub const TILED: Mode = Mode::Tiled {
-        tile_l: 5.0,
-        halo_l: 6.0,
-    };
+    /// The default: spectral at Ω l = 5, padding 2.25 l.
+    pub const SPECTRAL: Mode = Mode::Spectral(Resolution::DEFAULT);
 }
 
 /// Assimilation settings. Observation noise is not here: every sample carries its own.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GpConfig {
-    pub kernel: SquaredExponential,
+    pub kernel: Kernel,
     pub prior_mean: PriorMean,
     pub mode: Mode,
     /// Also assimilate the scalar I.
     pub with_scalar: bool,
+    /// A drifter sample whose path (its displacement over its window) is at least this
+    /// many length scales long is an observation of the mean along the path; a shorter
+    /// one is a point at its midpoint (the two differ by about (h/l)²/24 of the field's
+    /// curvature: 3e-3 of σ at h = l/4).
+    pub path_min_l: f64,
 }
 
 impl GpConfig {
@@ -92,29 +102,43 @@ impl GpConfig {
         };
         positive("kernel.variance", cfg.kernel.variance)?;
         positive("kernel.length_scale_m", cfg.kernel.length_scale_m)?;
-        if let Mode::Tiled { tile_l, halo_l } = cfg.mode {
-            positive("tile_l", tile_l)?;
-            if !(halo_l.is_finite() && halo_l >= 0.0) {
+        if cfg.path_min_l.is_nan() || cfg.path_min_l < 0.0 {
+            return Err(GpError::Config {
+                name: "path_min_l",
+                value: cfg.path_min_l,
+                expected: "a number of length scales ≥ 0 (infinity: never)",
+            });
+        }
+        if let Mode::Spectral(r) = cfg.mode {
+            positive("omega_l", r.omega_l)?;
+            if !(r.pad_l.is_finite() && r.pad_l >= 0.0) {
                 return Err(GpError::Config {
-                    name: "halo_l",
-                    value: halo_l,
-                    expected: "a finite number of length scales ≥ 0",
+                    name: "pad_l",
+                    value: r.pad_l,
+                    expected: "a finite number of length scales ≥ 0 (2.2 or more for the stated accuracy)",
                 });
             }
         }
         Ok(())
     }
 
-    /// The project's defaults (`docs/assimilation.md`): σ² = 0.025 (m/s)², l = 4 cells, the
-    /// sample-mean prior, exact mode. σ² is the embedded fields' component variance about
-    /// their mean (median 0.0225, range 0.011–0.050 (m/s)², `driftfleet field stats`).
+    /// The project's defaults (`docs/assimilation.md`): the SE kernel with σ² = 0.025
+    /// (m/s)², l = 4 cells, the sample-mean prior, the spectral mode, path observations
+    /// from l/4. σ² is the embedded fields' component variance about their mean (median
+    /// 0.0225, range 0.011–0.050 (m/s)², `driftfleet field stats`).
     pub fn new(cell_size_m: f64) -> Self {
         Self {
-            kernel: SquaredExponential::new(cell_size_m),
+            kernel: Kernel::new(cell_size_m),
             prior_mean: PriorMean::SampleMean,
-            mode: Mode::Exact,
+            mode: Mode::SPECTRAL,
             with_scalar: false,
+            path_min_l: 0.25,
         }
+    }
+
+    /// The shortest path observation (m).
+    pub fn path_min_m(&self) -> f64 {
+        self.path_min_l * self.kernel.length_scale_m
     }
 }
 
@@ -129,11 +153,32 @@ pub enum GpError {
         expected: &'static str,
     },
     #[error(
-        "{rows} observation rows would need {:.1} GiB for the factor and cell covariances, over the limit of {:.0} GiB; use the fast mode or fewer samples",
+        "{rows} observation rows would need {:.1} GiB for the factor and cell covariances, over the limit of {:.0} GiB; use the spectral mode or fewer samples",
         *bytes as f64 / (1u64 << 30) as f64,
         *limit as f64 / (1u64 << 30) as f64
     )]
     TooLarge { rows: usize, bytes: usize, limit: usize },
+    #[error(
+        "a spectral basis of {functions} functions (omega_l {omega_l}) would need {:.1} GiB, over the limit of {:.0} GiB; lower omega_l",
+        *bytes as f64 / (1u64 << 30) as f64,
+        *limit as f64 / (1u64 << 30) as f64
+    )]
+    BasisTooLarge {
+        functions: usize,
+        omega_l: f64,
+        bytes: usize,
+        limit: usize,
+    },
+    #[error(
+        "sample row {sample}: noise_var {noise_var:e} (m/s)² with its values is beyond the spectral statistics' exact sums (noise_var ≥ 1e-9 (m/s)² and |value|/noise_var, value²/noise_var below 2^30)"
+    )]
+    OutOfRange { sample: usize, noise_var: f64 },
+    #[error(
+        "the statistics are on another basis (grid, length scale, resolution or path rule) or have other components"
+    )]
+    BasisMismatch,
+    #[error("spectral GP: {why}")]
+    Spectral { why: &'static str },
     #[error("water mask has {got} cells, the grid {expected}")]
     Mask { got: usize, expected: usize },
     #[error(
@@ -177,10 +222,13 @@ impl Posterior {
     }
 }
 
-/// One observation row: a position, its noise and the mean of the samples merged into it.
-#[derive(Debug, Clone, Copy)]
+/// One observation row: a point or a path, its noise and the mean of the samples merged
+/// into it.
+#[derive(Debug, Clone)]
 struct Row {
     p: Point,
+    /// A path row's quadrature nodes and weights (None: a point).
+    nodes: Option<Vec<(Point, f64)>>,
     noise: f64,
     value: [f64; 3],
     /// Index in its batch of the first sample merged into it (for error messages).
@@ -189,8 +237,10 @@ struct Row {
 
 /// One exact GP over its observation rows, predicting at a set of cells (every water cell,
 /// or one tile's). [`crate::Gp`] owns one or many.
+#[derive(Clone)]
 pub(crate) struct Engine {
-    kernel: SquaredExponential,
+    kernel: Kernel,
+    path_min_m: f64,
     comps: usize,
     grid: Grid,
     par: Par,
@@ -211,7 +261,7 @@ pub(crate) struct Engine {
 impl Engine {
     /// An engine predicting at `cells` (grid indices), with `comps` components, running its
     /// linear algebra with `par`.
-    pub(crate) fn new(grid: Grid, cells: &[usize], kernel: SquaredExponential, comps: usize, par: Par) -> Self {
+    pub(crate) fn new(grid: Grid, cells: &[usize], kernel: Kernel, path_min_m: f64, comps: usize, par: Par) -> Self {
         let cells: Vec<(usize, Point)> = cells
             .iter()
             .map(|&k| {
@@ -221,6 +271,7 @@ impl Engine {
             .collect();
         Self {
             kernel,
+            path_min_m,
             comps,
             grid,
             par,
@@ -242,10 +293,9 @@ impl Engine {
     /// K + D over the engine's observation rows (after merging), the matrix it factors:
     /// for diagnostics such as its condition number.
     pub(crate) fn observation_covariance(&self) -> Mat<f64> {
-        let kern = self.kernel;
         Mat::from_fn(self.rows.len(), self.rows.len(), |a, b| {
             let (ra, rb) = (&self.rows[a], &self.rows[b]);
-            kern.of_distance2(d2(ra.p, rb.p)) + if a == b { ra.noise } else { 0.0 }
+            self.cov(ra, rb) + if a == b { ra.noise } else { 0.0 }
         })
     }
 
@@ -254,42 +304,70 @@ impl Engine {
         8 * (self.l.nrows() * self.l.ncols() + self.wt.nrows() * self.wt.ncols() + self.zy.nrows() * 4)
     }
 
-    /// Groups a batch into observation rows: samples at bit-identical positions become one
-    /// row by inverse-variance weights (w = 1/σ²): value Σwy/Σw, noise 1/Σw, exactly the
-    /// information they carry.
+    /// Groups a batch into observation rows: point samples at bit-identical positions
+    /// become one row by inverse-variance weights (w = 1/σ²): value Σwy/Σw, noise 1/Σw,
+    /// exactly the information they carry. Path samples are rows of their own.
     fn rows_of(&self, batch: &[Sample]) -> Vec<Row> {
         struct Acc {
             weight: f64,
             value: [f64; 3],
             first: usize,
+            nodes: Option<Vec<(Point, f64)>>,
         }
         let mut index: HashMap<(u64, u64), usize> = HashMap::new();
         let mut acc: Vec<Acc> = Vec::new();
         for (n, s) in batch.iter().enumerate() {
-            let key = (s.p.x_m.to_bits(), s.p.y_m.to_bits());
-            let k = *index.entry(key).or_insert_with(|| {
-                acc.push(Acc {
-                    weight: 0.0,
-                    value: [0.0; 3],
-                    first: n,
-                });
-                acc.len() - 1
-            });
             let w = 1.0 / s.noise_var;
+            let values = [s.u_mps, s.v_mps, s.scalar.unwrap_or(0.0)];
+            let k = match support(s, self.path_min_m) {
+                Support::Point(p) => *index.entry((p.x_m.to_bits(), p.y_m.to_bits())).or_insert_with(|| {
+                    acc.push(Acc {
+                        weight: 0.0,
+                        value: [0.0; 3],
+                        first: n,
+                        nodes: None,
+                    });
+                    acc.len() - 1
+                }),
+                Support::Path(a, b) => {
+                    acc.push(Acc {
+                        weight: 0.0,
+                        value: [0.0; 3],
+                        first: n,
+                        nodes: Some(path_nodes(a, b, self.kernel.length_scale_m)),
+                    });
+                    acc.len() - 1
+                }
+            };
             let a = &mut acc[k];
             a.weight += w;
-            for (sum, x) in a.value.iter_mut().zip([s.u_mps, s.v_mps, s.scalar.unwrap_or(0.0)]) {
+            for (sum, x) in a.value.iter_mut().zip(values) {
                 *sum += w * x;
             }
         }
         acc.into_iter()
             .map(|a| Row {
                 p: batch[a.first].p,
+                nodes: a.nodes,
                 noise: 1.0 / a.weight,
                 value: a.value.map(|v| v / a.weight),
                 first_sample: a.first,
             })
             .collect()
+    }
+
+    /// Cov of two rows: the kernel, or its mean along one or both paths.
+    fn cov(&self, a: &Row, b: &Row) -> f64 {
+        let k = &self.kernel;
+        match (&a.nodes, &b.nodes) {
+            (None, None) => k.of_distance2(d2(a.p, b.p)),
+            (Some(na), None) => na.iter().map(|&(p, w)| w * k.of_distance2(d2(p, b.p))).sum(),
+            (None, Some(nb)) => nb.iter().map(|&(p, w)| w * k.of_distance2(d2(a.p, p))).sum(),
+            (Some(na), Some(nb)) => na
+                .iter()
+                .map(|&(p, w)| w * nb.iter().map(|&(q, v)| v * k.of_distance2(d2(p, q))).sum::<f64>())
+                .sum(),
+        }
     }
 
     /// Adds a batch of samples (validated by the caller). A not-positive-definite failure
@@ -370,16 +448,15 @@ impl Engine {
         let n = self.rows.len();
         let k = new.len();
         self.reserve(n + k, k)?;
-        let kern = self.kernel;
         let cw = self.cells.len();
         // Z = L⁻¹ C, C = K(X_old, X_new).
-        let mut z = Mat::from_fn(n, k, |a, b| kern.of_distance2(d2(self.rows[a].p, new[b].p)));
+        let mut z = Mat::from_fn(n, k, |a, b| self.cov(&self.rows[a], &new[b]));
         if n > 0 {
             solve_lower_triangular_in_place(self.l.as_ref().submatrix(0, 0, n, n), z.as_mut(), self.par);
         }
         // S = K_new + D_new − ZᵀZ, then L₂₂ = chol(S).
         let mut s = Mat::from_fn(k, k, |a, b| {
-            kern.of_distance2(d2(new[a].p, new[b].p)) + if a == b { new[a].noise } else { 0.0 }
+            self.cov(&new[a], &new[b]) + if a == b { new[a].noise } else { 0.0 }
         });
         if n > 0 {
             matmul(s.as_mut(), Accum::Add, z.transpose(), z.as_ref(), -1.0, self.par);
@@ -421,8 +498,8 @@ impl Engine {
         solve_lower_triangular_in_place(l22, z1_new.as_mut(), self.par);
         self.zy.as_mut().submatrix_mut(n, 0, k, comps).copy_from(&zy_new);
         self.z1.as_mut().submatrix_mut(n, 0, k, 1).copy_from(&z1_new);
-        // W_newᵀ = (K_*,new − W_oldᵀ Z) L₂₂⁻ᵀ, built separably: K = σ² f(dx) f(dy).
-        let mut g = cross_covariance(&kern, &self.grid, &self.cells, new);
+        // W_newᵀ = (K_*,new − W_oldᵀ Z) L₂₂⁻ᵀ.
+        let mut g = self.cross_covariance(new);
         if n > 0 {
             matmul(
                 g.as_mut(),
@@ -437,7 +514,7 @@ impl Engine {
         solve_lower_triangular_in_place(l22, g.as_mut().transpose_mut(), self.par);
         add_column_squares(&mut self.reduction, g.as_ref());
         self.wt.as_mut().submatrix_mut(0, n, cw, k).copy_from(&g);
-        self.rows.extend_from_slice(new);
+        self.rows.extend(new.iter().cloned());
         Ok(())
     }
 
@@ -479,18 +556,66 @@ fn d2(a: Point, b: Point) -> f64 {
     (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)
 }
 
-/// K(cells, rows): σ² f(dx) f(dy), with f tabulated per grid column and row.
-fn cross_covariance(kern: &SquaredExponential, grid: &Grid, cells: &[(usize, Point)], rows: &[Row]) -> Mat<f64> {
-    let fx = Mat::from_fn(grid.cols, rows.len(), |i, r| {
-        kern.axis_factor(grid.cell_centre(i, 0).x_m - rows[r].p.x_m)
-    });
-    let fy = Mat::from_fn(grid.rows, rows.len(), |j, r| {
-        kern.axis_factor(grid.cell_centre(0, j).y_m - rows[r].p.y_m)
-    });
-    Mat::from_fn(cells.len(), rows.len(), |c, r| {
-        let (i, j) = grid.cell(cells[c].0);
-        kern.variance * fx[(i, r)] * fy[(j, r)]
-    })
+impl Engine {
+    /// K(cells, rows): for SE point rows separably, σ² f(dx) f(dy) with f tabulated per grid
+    /// column and row; otherwise cell by cell.
+    fn cross_covariance(&self, rows: &[Row]) -> Mat<f64> {
+        let (kern, grid, cells) = (&self.kernel, &self.grid, &self.cells);
+        if kern.axis_factor(0.0).is_some() && rows.iter().all(|r| r.nodes.is_none()) {
+            let f = |d: f64| kern.axis_factor(d).expect("SE");
+            let fx = Mat::from_fn(grid.cols, rows.len(), |i, r| {
+                f(grid.cell_centre(i, 0).x_m - rows[r].p.x_m)
+            });
+            let fy = Mat::from_fn(grid.rows, rows.len(), |j, r| {
+                f(grid.cell_centre(0, j).y_m - rows[r].p.y_m)
+            });
+            return Mat::from_fn(cells.len(), rows.len(), |c, r| {
+                let (i, j) = grid.cell(cells[c].0);
+                kern.variance * fx[(i, r)] * fy[(j, r)]
+            });
+        }
+        let mut out = Mat::<f64>::zeros(cells.len(), rows.len());
+        out.par_col_chunks_mut(1).enumerate().for_each(|(r, mut col)| {
+            let row = &rows[r];
+            for (c, &(_, centre)) in cells.iter().enumerate() {
+                col[(c, 0)] = match &row.nodes {
+                    None => kern.of_distance2(d2(row.p, centre)),
+                    Some(nodes) => nodes.iter().map(|&(p, w)| w * kern.of_distance2(d2(p, centre))).sum(),
+                };
+            }
+        });
+        out
+    }
+}
+
+/// Quadrature of the mean along a straight path: composite 4-point Gauss–Legendre on
+/// pieces of at most l/8, weights summing to 1.
+fn path_nodes(a: Point, b: Point, length_scale_m: f64) -> Vec<(Point, f64)> {
+    const X: [f64; 4] = [
+        -0.861_136_311_594_052_6,
+        -0.339_981_043_584_856_3,
+        0.339_981_043_584_856_3,
+        0.861_136_311_594_052_6,
+    ];
+    const W: [f64; 4] = [
+        0.347_854_845_137_453_9,
+        0.652_145_154_862_546_1,
+        0.652_145_154_862_546_1,
+        0.347_854_845_137_453_9,
+    ];
+    let len = ((b.x_m - a.x_m).powi(2) + (b.y_m - a.y_m).powi(2)).sqrt();
+    let pieces = ((8.0 * len / length_scale_m).ceil() as usize).max(1);
+    let mut out = Vec::with_capacity(4 * pieces);
+    for k in 0..pieces {
+        for (x, w) in X.iter().zip(W) {
+            let f = (k as f64 + 0.5 * (1.0 + x)) / pieces as f64;
+            out.push((
+                Point::new(a.x_m + f * (b.x_m - a.x_m), a.y_m + f * (b.y_m - a.y_m)),
+                0.5 * w / pieces as f64,
+            ));
+        }
+    }
+    out
 }
 
 fn add_column_squares(acc: &mut [f64], w: MatRef<'_, f64>) {

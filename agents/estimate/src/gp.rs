@@ -1,40 +1,23 @@
 //! [`Gp`]: the posterior on the grid from every sample received so far, exactly (one
-//! engine over all water cells) or tiled (one exact engine per tile over the samples near
-//! it).
-//!
-//! Tiling is the locality the squared-exponential kernel allows: the kernel is 1.5e-8 of σ²
-//! at 6 l, and the posterior at a cell depends on far samples only through the long-range
-//! weights that near-noiseless ASV samples create. With halos of 6 l the tiled posterior
-//! is within the fast mode's criterion of the exact one on mission samples
-//! (`docs/assimilation.md`, `tests/fast_vs_exact.rs` in `driftfleet-mission`); each new
-//! sample touches only the tiles whose halo holds it.
+//! engine over every water cell) or by the reduced-rank spectral GP (the default).
+
+use std::sync::Arc;
 
 use driftfleet_ocean::Grid;
-use faer::Par;
-use rayon::prelude::*;
+use faer::{MatRef, Par};
 
+use crate::basis::Basis;
 use crate::engine::Engine;
-use crate::{GpConfig, GpError, Mode, Posterior, PriorMean, Sample, SampleError};
+use crate::spectral::Spectral;
+use crate::{GpConfig, GpError, Information, Mode, Posterior, PriorMean, Sample, SampleError};
 
-/// One tile: its engine, the cells it predicts and the region whose samples it takes.
-struct Tile {
-    engine: Engine,
-    /// Sample region [x0, x1) × [y0, y1) (m): the tile and its halo.
-    region: [f64; 4],
-}
-
-impl Tile {
-    fn holds(&self, s: &Sample) -> bool {
-        let [x0, x1, y0, y1] = self.region;
-        s.p.x_m >= x0 && s.p.x_m < x1 && s.p.y_m >= y0 && s.p.y_m < y1
-    }
-}
-
+#[derive(Clone)]
 enum Engines {
     Exact(Box<Engine>),
-    Tiled(Vec<Tile>),
+    Spectral(Box<Spectral>),
 }
 
+#[derive(Clone)]
 /// The GP. Construct with [`Gp::new`], feed with [`Gp::add`], read with [`Gp::posterior`].
 pub struct Gp {
     cfg: GpConfig,
@@ -46,6 +29,10 @@ pub struct Gp {
 }
 
 impl Gp {
+    /// The most memory a spectral basis's matrices may take (Σ, and during a rebuild Λ and
+    /// L⁻¹: three m × m): the same limit as an exact engine's.
+    pub const MEMORY_LIMIT_BYTES: usize = Engine::MEMORY_LIMIT_BYTES;
+
     pub fn new(grid: Grid, water: Vec<bool>, cfg: GpConfig) -> Result<Self, GpError> {
         cfg.validate()?;
         if water.len() != grid.len() {
@@ -58,39 +45,33 @@ impl Gp {
         let engines = match cfg.mode {
             Mode::Exact => {
                 let cells: Vec<usize> = (0..grid.len()).filter(|&k| water[k]).collect();
-                Engines::Exact(Box::new(Engine::new(grid, &cells, cfg.kernel, comps, Par::rayon(0))))
+                Engines::Exact(Box::new(Engine::new(
+                    grid,
+                    &cells,
+                    cfg.kernel,
+                    cfg.path_min_m(),
+                    comps,
+                    Par::rayon(0),
+                )))
             }
-            Mode::Tiled { tile_l, halo_l } => {
+            Mode::Spectral(resolution) => {
+                // Bound the basis before building it: m ≈ (π/4)(A+1)(B+1).
                 let l = cfg.kernel.length_scale_m;
-                let side = ((tile_l * l / grid.cell_size_m).round() as usize).clamp(1, grid.cols.max(grid.rows));
-                let halo_m = halo_l * l;
-                let mut tiles = Vec::new();
-                for tj in (0..grid.rows).step_by(side) {
-                    for ti in (0..grid.cols).step_by(side) {
-                        let (i1, j1) = ((ti + side).min(grid.cols), (tj + side).min(grid.rows));
-                        let cells: Vec<usize> = (tj..j1)
-                            .flat_map(|j| (ti..i1).map(move |i| (i, j)))
-                            .map(|(i, j)| grid.index(i, j))
-                            .filter(|&k| water[k])
-                            .collect();
-                        if cells.is_empty() {
-                            continue;
-                        }
-                        let r = grid.cell_size_m;
-                        let (x0, y0) = (grid.origin.x_m, grid.origin.y_m);
-                        tiles.push(Tile {
-                            // Tiles run in parallel: each engine's algebra runs on one thread.
-                            engine: Engine::new(grid, &cells, cfg.kernel, comps, Par::Seq),
-                            region: [
-                                x0 + ti as f64 * r - halo_m,
-                                x0 + i1 as f64 * r + halo_m,
-                                y0 + tj as f64 * r - halo_m,
-                                y0 + j1 as f64 * r + halo_m,
-                            ],
-                        });
-                    }
+                let omega = resolution.omega_l / l;
+                let pad = resolution.pad_l * l;
+                let side = |len: f64| omega * (len + 2.0 * pad) / std::f64::consts::PI + 1.0;
+                let estimate = std::f64::consts::FRAC_PI_4 * side(grid.width_m()) * side(grid.height_m());
+                let bytes = 3.0 * 8.0 * estimate * estimate;
+                if bytes.is_nan() || bytes > Self::MEMORY_LIMIT_BYTES as f64 {
+                    return Err(GpError::BasisTooLarge {
+                        functions: estimate.min(usize::MAX as f64) as usize,
+                        omega_l: resolution.omega_l,
+                        bytes: bytes.min(usize::MAX as f64) as usize,
+                        limit: Self::MEMORY_LIMIT_BYTES,
+                    });
                 }
-                Engines::Tiled(tiles)
+                let basis = Arc::new(Basis::new(grid, l, resolution, cfg.path_min_m()));
+                Engines::Spectral(Box::new(Spectral::new(basis, cfg.kernel, comps, Par::rayon(0))))
             }
         };
         Ok(Self {
@@ -112,43 +93,83 @@ impl Gp {
         self.samples
     }
 
-    /// Observation rows in the factors (summed over tiles, so a sample in several halos
-    /// counts in each).
+    /// The size of the system behind the posterior: observation rows in the factor (exact,
+    /// after merging) or basis functions (spectral).
     pub fn rows(&self) -> usize {
         match &self.engines {
             Engines::Exact(e) => e.rows(),
-            Engines::Tiled(tiles) => tiles.iter().map(|t| t.engine.rows()).sum(),
+            Engines::Spectral(s) => s.basis().len(),
         }
     }
 
-    /// Tiles (1 in exact mode).
-    pub fn tiles(&self) -> usize {
-        match &self.engines {
-            Engines::Exact(_) => 1,
-            Engines::Tiled(tiles) => tiles.len(),
-        }
-    }
-
-    /// Bytes held by the factors and the cross-covariances.
+    /// Bytes held by the factors and covariances (exact) or by Σ and the statistics
+    /// (spectral).
     pub fn memory_bytes(&self) -> usize {
         match &self.engines {
             Engines::Exact(e) => e.memory_bytes(),
-            Engines::Tiled(tiles) => tiles.iter().map(|t| t.engine.memory_bytes()).sum(),
+            Engines::Spectral(s) => s.memory_bytes(),
         }
     }
 
     /// K + D over the exact engine's observation rows (after merging), the matrix it
-    /// factors: for diagnostics such as its condition number. None in tiled mode.
+    /// factors: for diagnostics such as its condition number. None in spectral mode.
     pub fn observation_covariance(&self) -> Option<faer::Mat<f64>> {
         match &self.engines {
             Engines::Exact(e) => Some(e.observation_covariance()),
-            Engines::Tiled(_) => None,
+            Engines::Spectral(_) => None,
+        }
+    }
+
+    /// The spectral mode's sufficient statistics of every sample so far (None in exact
+    /// mode): what another vehicle needs to fuse this one's samples into its model.
+    pub fn information(&self) -> Option<&Information> {
+        match &self.engines {
+            Engines::Exact(_) => None,
+            Engines::Spectral(s) => Some(s.information()),
+        }
+    }
+
+    /// The spectral basis (None in exact mode).
+    pub fn basis(&self) -> Option<&Arc<Basis>> {
+        match &self.engines {
+            Engines::Exact(_) => None,
+            Engines::Spectral(s) => Some(s.basis()),
+        }
+    }
+
+    /// Adds another set's statistics to this GP's (spectral mode; the union of the two
+    /// sets of samples, bit for bit in either order) and rebuilds the posterior.
+    pub fn merge(&mut self, other: &Information) -> Result<(), GpError> {
+        let Engines::Spectral(s) = &mut self.engines else {
+            return Err(GpError::BasisMismatch);
+        };
+        let mut info = s.information().clone();
+        info.merge(other)?;
+        s.set_information(info)?;
+        self.samples += other.samples() as usize;
+        Ok(())
+    }
+
+    /// Xᵀ Σ for X (m × r) given as Xᵀ (r × m), Σ the posterior covariance of the spectral
+    /// weights (spectral mode): what a planner needs for the exact variance drop of a
+    /// planned sample.
+    pub fn weight_covariance_times(&self, x: MatRef<'_, f64>) -> Option<faer::Mat<f64>> {
+        match &self.engines {
+            Engines::Exact(_) => None,
+            Engines::Spectral(s) => Some(s.sigma_times(x)),
+        }
+    }
+
+    /// (updates since the last rebuild, rebuilds, the last update's rank) in spectral mode.
+    pub fn spectral_counters(&self) -> Option<(usize, usize, usize)> {
+        match &self.engines {
+            Engines::Exact(_) => None,
+            Engines::Spectral(s) => Some((s.updates, s.rebuilds, s.last_rank)),
         }
     }
 
     /// Adds a batch of samples (already validated: see [`crate::validate_samples`]). On an
-    /// error nothing of the batch is kept in exact mode; in tiled mode the tiles that took
-    /// it before the failing one keep it, so a failed GP should be rebuilt.
+    /// error nothing of the batch is kept.
     pub fn add(&mut self, batch: &[Sample]) -> Result<(), GpError> {
         if batch.is_empty() {
             return Ok(());
@@ -160,29 +181,7 @@ impl Gp {
         }
         match &mut self.engines {
             Engines::Exact(e) => e.add(batch)?,
-            Engines::Tiled(tiles) => {
-                let results: Vec<Result<(), GpError>> = tiles
-                    .par_iter_mut()
-                    .map(|t| {
-                        let (index, mine): (Vec<usize>, Vec<Sample>) = batch
-                            .iter()
-                            .enumerate()
-                            .filter(|(_, s)| t.holds(s))
-                            .map(|(n, s)| (n, *s))
-                            .unzip();
-                        t.engine.add(&mine).map_err(|e| match e {
-                            // Back to the sample's index in the whole batch.
-                            GpError::NotPositiveDefinite { sample, row, noise_var } => GpError::NotPositiveDefinite {
-                                sample: index[sample],
-                                row,
-                                noise_var,
-                            },
-                            e => e,
-                        })
-                    })
-                    .collect();
-                results.into_iter().collect::<Result<(), GpError>>()?;
-            }
+            Engines::Spectral(s) => s.add(batch)?,
         }
         for s in batch {
             self.value_sum[0] += s.u_mps;
@@ -193,15 +192,17 @@ impl Gp {
         Ok(())
     }
 
-    /// The prior mean per component.
+    /// The prior mean per component (the spectral mode's sample mean from its exact sums,
+    /// so that it too does not depend on the order samples came in).
     fn prior_mean(&self) -> [f64; 3] {
-        match self.cfg.prior_mean {
-            PriorMean::Zero => [0.0; 3],
-            PriorMean::SampleMean if self.samples > 0 => {
+        match (self.cfg.prior_mean, &self.engines) {
+            (PriorMean::Zero, _) => [0.0; 3],
+            (PriorMean::SampleMean, Engines::Spectral(s)) => s.information().sample_mean(),
+            (PriorMean::SampleMean, Engines::Exact(_)) if self.samples > 0 => {
                 let n = self.samples as f64;
                 self.value_sum.map(|s| s / n)
             }
-            PriorMean::SampleMean => [0.0; 3],
+            (PriorMean::SampleMean, Engines::Exact(_)) => [0.0; 3],
         }
     }
 
@@ -219,22 +220,26 @@ impl Gp {
             rows: self.rows(),
         };
         let mu = self.prior_mean();
-        let mut write = |engine: &Engine, values: Vec<[f64; 4]>| {
-            for (k, [u, v, scalar, var]) in engine.cell_indices().zip(values) {
-                out.mean_u[k] = u;
-                out.mean_v[k] = v;
-                out.variance[k] = var;
-                if let Some(s) = out.mean_scalar.as_mut() {
-                    s[k] = scalar;
+        match &self.engines {
+            Engines::Exact(e) => {
+                for (k, [u, v, scalar, var]) in e.cell_indices().zip(e.values(mu)) {
+                    out.mean_u[k] = u;
+                    out.mean_v[k] = v;
+                    out.variance[k] = var;
+                    if let Some(s) = out.mean_scalar.as_mut() {
+                        s[k] = scalar;
+                    }
                 }
             }
-        };
-        match &self.engines {
-            Engines::Exact(e) => write(e, e.values(mu)),
-            Engines::Tiled(tiles) => {
-                let values: Vec<Vec<[f64; 4]>> = tiles.par_iter().map(|t| t.engine.values(mu)).collect();
-                for (t, v) in tiles.iter().zip(values) {
-                    write(&t.engine, v);
+            Engines::Spectral(s) => {
+                let (means, var) = s.grid_values(mu);
+                for k in (0..len).filter(|&k| self.water[k]) {
+                    out.mean_u[k] = means[0][k];
+                    out.mean_v[k] = means[1][k];
+                    out.variance[k] = var[k];
+                    if let Some(sc) = out.mean_scalar.as_mut() {
+                        sc[k] = means[2][k];
+                    }
                 }
             }
         }
@@ -245,7 +250,7 @@ impl Gp {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Sample, SquaredExponential};
+    use crate::{Family, Kernel, Resolution, Sample};
     use driftfleet_ocean::Point;
 
     /// Every test sample's noise variance.
@@ -254,12 +259,17 @@ mod tests {
     /// σ² = 1, l = 4 cells of 5 m, zero prior, exact: simple numbers to check against.
     fn unit() -> GpConfig {
         GpConfig {
-            kernel: SquaredExponential {
-                variance: 1.0,
-                length_scale_m: 20.0,
-            },
+            kernel: Kernel::se(1.0, 20.0),
             prior_mean: PriorMean::Zero,
+            mode: Mode::Exact,
             ..GpConfig::new(5.0)
+        }
+    }
+
+    fn spectral(omega_l: f64) -> GpConfig {
+        GpConfig {
+            mode: Mode::Spectral(Resolution { omega_l, pad_l: 3.0 }),
+            ..unit()
         }
     }
 
@@ -270,84 +280,37 @@ mod tests {
         (g, water)
     }
 
+    /// Largest differences of the means and of the variances over water cells.
+    fn distance(a: &Posterior, b: &Posterior) -> (f64, f64) {
+        let (mut dm, mut dv) = (0.0f64, 0.0f64);
+        for k in (0..a.grid.len()).filter(|&k| a.water[k]) {
+            dm = dm
+                .max((a.mean_u[k] - b.mean_u[k]).abs())
+                .max((a.mean_v[k] - b.mean_v[k]).abs());
+            dv = dv.max((a.variance[k] - b.variance[k]).abs());
+        }
+        (dm, dv)
+    }
+
+    /// The same bits everywhere (NaN on land included).
+    fn same_bits(a: &Posterior, b: &Posterior) -> bool {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        a.grid == b.grid
+            && a.water == b.water
+            && bits(&a.mean_u) == bits(&b.mean_u)
+            && bits(&a.mean_v) == bits(&b.mean_v)
+            && bits(&a.variance) == bits(&b.variance)
+            && a.samples == b.samples
+    }
+
     fn close(a: &Posterior, b: &Posterior, tol: f64) {
-        for k in 0..a.grid.len() {
-            if a.water[k] {
-                assert!(
-                    (a.mean_u[k] - b.mean_u[k]).abs() < tol,
-                    "mean_u at {k}: {} vs {}",
-                    a.mean_u[k],
-                    b.mean_u[k]
-                );
-                assert!((a.mean_v[k] - b.mean_v[k]).abs() < tol);
-                assert!((a.variance[k] - b.variance[k]).abs() < tol);
-            } else {
-                assert!(
-                    a.mean_u[k].is_nan() && a.variance[k].is_nan(),
-                    "land gets no prediction"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn no_samples_is_the_prior_and_land_has_no_prediction() {
-        let (g, water) = small();
-        let gp = Gp::new(g, water, unit()).unwrap();
-        let p = gp.posterior();
-        close(
-            &p,
-            &Posterior {
-                mean_u: vec![0.0; g.len()],
-                mean_v: vec![0.0; g.len()],
-                variance: vec![1.0; g.len()],
-                ..p.clone()
-            },
-            1e-15,
-        );
-        assert!(p.mean_u[g.index(11, 7)].is_nan());
-    }
-
-    #[test]
-    fn merging_repeats_equals_keeping_them_and_batches_equal_one_build() {
-        // Repeats of unequal noise merge by inverse-variance weights.
-        let (g, water) = small();
-        let s: Vec<Sample> = (0..30)
-            .map(|k| {
-                let x = 2.5 + 5.0 * (k % 7) as f64;
-                Sample::flow(
-                    x,
-                    2.5 + 5.0 * (k % 4) as f64,
-                    0.01 * k as f64,
-                    -0.02 * (k % 5) as f64,
-                    NOISE,
-                )
-            })
-            .collect();
-        let cfg = unit();
-        let s: Vec<Sample> = s
-            .into_iter()
-            .enumerate()
-            .map(|(k, x)| Sample {
-                noise_var: NOISE * (1.0 + (k % 4) as f64),
-                ..x
-            })
-            .collect();
-        let mut merged = Gp::new(g, water.clone(), cfg).unwrap();
-        merged.add(&s).unwrap();
-        assert!(merged.rows() < s.len(), "repeats at one position become one row");
-        let mut separate = Gp::new(g, water.clone(), cfg).unwrap();
-        for one in &s {
-            separate.add(std::slice::from_ref(one)).unwrap();
-        }
-        assert_eq!(separate.rows(), s.len());
-        close(&merged.posterior(), &separate.posterior(), 1e-9);
-    }
-
-    fn tiled(tile_l: f64, halo_l: f64) -> GpConfig {
-        GpConfig {
-            mode: Mode::Tiled { tile_l, halo_l },
-            ..unit()
+        let (dm, dv) = distance(a, b);
+        assert!(dm < tol && dv < tol, "mean {dm:e}, variance {dv:e}");
+        for k in (0..a.grid.len()).filter(|&k| !a.water[k]) {
+            assert!(
+                a.mean_u[k].is_nan() && a.variance[k].is_nan(),
+                "land gets no prediction"
+            );
         }
     }
 
@@ -368,64 +331,169 @@ mod tests {
     }
 
     #[test]
-    fn tiles_whose_halos_hold_every_sample_are_exact() {
+    fn no_samples_is_the_prior_and_land_has_no_prediction() {
+        let (g, water) = small();
+        for cfg in [unit(), spectral(5.0)] {
+            let gp = Gp::new(g, water.clone(), cfg).unwrap();
+            let p = gp.posterior();
+            close(
+                &p,
+                &Posterior {
+                    mean_u: vec![0.0; g.len()],
+                    mean_v: vec![0.0; g.len()],
+                    variance: vec![1.0; g.len()],
+                    ..p.clone()
+                },
+                1e-12,
+            );
+            assert!(p.mean_u[g.index(11, 7)].is_nan());
+        }
+    }
+
+    #[test]
+    fn merging_repeats_equals_keeping_them_and_batches_equal_one_build() {
+        // Repeats of unequal noise merge by inverse-variance weights.
+        let (g, water) = small();
+        let s: Vec<Sample> = (0..30)
+            .map(|k| {
+                let x = 2.5 + 5.0 * (k % 7) as f64;
+                Sample::flow(
+                    x,
+                    2.5 + 5.0 * (k % 4) as f64,
+                    0.01 * k as f64,
+                    -0.02 * (k % 5) as f64,
+                    NOISE * (1.0 + (k % 4) as f64),
+                )
+            })
+            .collect();
+        let cfg = unit();
+        let mut merged = Gp::new(g, water.clone(), cfg).unwrap();
+        merged.add(&s).unwrap();
+        assert!(merged.rows() < s.len(), "repeats at one position become one row");
+        let mut separate = Gp::new(g, water.clone(), cfg).unwrap();
+        for one in &s {
+            separate.add(std::slice::from_ref(one)).unwrap();
+        }
+        assert_eq!(separate.rows(), s.len());
+        close(&merged.posterior(), &separate.posterior(), 1e-9);
+    }
+
+    #[test]
+    fn the_spectral_posterior_converges_to_the_exact_one_as_the_basis_grows() {
+        let (g, water) = small();
+        let s = spread(60);
+        let mut exact = Gp::new(g, water.clone(), unit()).unwrap();
+        exact.add(&s).unwrap();
+        let e = exact.posterior();
+        let mut last = f64::INFINITY;
+        for omega_l in [4.0, 5.0, 6.0, 7.0] {
+            let mut sp = Gp::new(g, water.clone(), spectral(omega_l)).unwrap();
+            sp.add(&s).unwrap();
+            let (dm, dv) = distance(&sp.posterior(), &e);
+            assert!(dm.max(dv) < last, "Ω l = {omega_l}: {dm:e} / {dv:e} after {last:e}");
+            last = dm.max(dv);
+        }
+        assert!(last < 1e-5, "Ω l = 7: {last:e}");
+    }
+
+    #[test]
+    fn updates_agree_with_a_rebuild_and_statistics_add_in_any_order_bit_for_bit() {
+        let (g, water) = small();
+        let s = spread(120);
+        let cfg = spectral(5.0);
+        let mut all = Gp::new(g, water.clone(), cfg).unwrap();
+        all.add(&s).unwrap();
+        let m = all.rows();
+        assert!(s.len() > m / 4, "one batch this size is a rebuild");
+        assert_eq!(all.spectral_counters().unwrap().1, 1);
+        let mut steps = Gp::new(g, water.clone(), cfg).unwrap();
+        for chunk in s.chunks(7) {
+            steps.add(chunk).unwrap();
+        }
+        assert_eq!(steps.spectral_counters().unwrap().1, 0, "small batches are updates");
+        let (dm, dv) = distance(&steps.posterior(), &all.posterior());
+        assert!(dm < 1e-12 && dv < 1e-12, "updates against a rebuild: {dm:e} / {dv:e}");
+        // The statistics of the two are the same bits, and so are those of two halves,
+        // one shuffled, merged in either order.
+        assert_eq!(steps.information(), all.information());
+        let (a, b) = s.split_at(50);
+        let mut b: Vec<Sample> = b.to_vec();
+        b.reverse();
+        b.swap(3, 40);
+        let half = |part: &[Sample]| {
+            let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
+            gp.add(part).unwrap();
+            gp
+        };
+        for (first, second) in [(a, &b[..]), (&b[..], a)] {
+            let mut gp = half(first);
+            gp.merge(half(second).information().unwrap()).unwrap();
+            assert_eq!(gp.information(), all.information());
+            assert!(
+                same_bits(&gp.posterior(), &all.posterior()),
+                "the same bits as all at once"
+            );
+        }
+    }
+
+    #[test]
+    fn path_samples_are_the_mean_along_their_path_in_both_modes() {
+        let (g, water) = small();
+        // Displacements over 40 s at 0.3 m/s: 12 m paths, longer than l/4.
+        let s: Vec<Sample> = (0..25)
+            .map(|k| {
+                let (x, y) = (8.0 + 1.7 * k as f64, 6.0 + 1.1 * (k % 9) as f64);
+                Sample::displacement(x, y, 0.3 + 0.01 * k as f64, 0.05 * (k % 3) as f64, 4e-4, 40.0)
+            })
+            .collect();
+        assert!(s.iter().all(|x| x.path_length_m() >= 5.0));
+        let mut exact = Gp::new(g, water.clone(), unit()).unwrap();
+        exact.add(&s).unwrap();
+        let mut sp = Gp::new(g, water.clone(), spectral(7.0)).unwrap();
+        sp.add(&s[..10]).unwrap();
+        sp.add(&s[10..]).unwrap();
+        let (dm, dv) = distance(&sp.posterior(), &exact.posterior());
+        assert!(dm < 1e-5 && dv < 1e-5, "paths, spectral against exact: {dm:e} / {dv:e}");
+        assert_eq!(sp.information().unwrap().paths(), 25);
+        // The same samples taken as points at their midpoints are another posterior.
+        let points = GpConfig {
+            path_min_l: f64::INFINITY,
+            ..unit()
+        };
+        let mut at_points = Gp::new(g, water, points).unwrap();
+        at_points.add(&s).unwrap();
+        let (dm, _) = distance(&at_points.posterior(), &exact.posterior());
+        assert!(dm > 1e-3, "points differ from paths: {dm:e}");
+    }
+
+    #[test]
+    fn matern_kernels_converge_too_and_need_more_of_the_spectrum() {
         let (g, water) = small();
         let s = spread(40);
-        let mut e = Gp::new(g, water.clone(), unit()).unwrap();
-        e.add(&s[..25]).unwrap();
-        e.add(&s[25..]).unwrap();
-        // One tile over the whole grid, and 2-cell tiles (l = 4 cells) with halos wider
-        // than the grid: every tile sees every sample.
-        for cfg in [tiled(10.0, 0.0), tiled(0.5, 4.0)] {
-            let mut t = Gp::new(g, water.clone(), cfg).unwrap();
-            t.add(&s[..25]).unwrap();
-            t.add(&s[25..]).unwrap();
-            assert_eq!(t.samples(), 40);
-            close(&t.posterior(), &e.posterior(), 1e-12);
-        }
-        assert_eq!(
-            Gp::new(g, water, tiled(0.5, 4.0)).unwrap().tiles(),
-            24,
-            "6 × 4 tiles of 2 cells"
-        );
-    }
-
-    #[test]
-    fn a_tile_takes_only_the_samples_within_its_halo() {
-        let g = Grid::new(60, 8, 5.0, Point::default()).unwrap();
-        let water = vec![true; g.len()];
-        // Tiles of 5 l = 20 cells, halos of 1 l = 20 m.
-        let mut t = Gp::new(g, water.clone(), tiled(5.0, 1.0)).unwrap();
-        t.add(&[Sample::flow(10.0, 20.0, 0.3, 0.1, NOISE)]).unwrap();
-        let before = t.posterior();
-        // A sample 40 m beyond the first tile's halo changes the third tile, not the first.
-        t.add(&[Sample::flow(250.0, 20.0, -0.4, 0.2, NOISE)]).unwrap();
-        let after = t.posterior();
-        for k in 0..g.len() {
-            let (i, _) = g.cell(k);
-            let same = before.mean_u[k] == after.mean_u[k] && before.variance[k] == after.variance[k];
-            if i < 20 {
-                assert!(same, "cell {k} in the first tile changed");
-            } else if i >= 40 {
-                assert!(
-                    !same || after.variance[k] > 0.999,
-                    "cell {k} in the third tile should see it"
-                );
-            }
-        }
-        // Each sample lies in one tile's region (tile 1: [−20, 120) m, tile 3: [180, 320)).
-        assert_eq!(t.rows(), 2);
-    }
-
-    #[test]
-    fn a_tiled_failure_names_the_sample_in_the_whole_batch() {
-        let g = Grid::new(60, 8, 5.0, Point::default()).unwrap();
-        let mut t = Gp::new(g, vec![true; g.len()], tiled(5.0, 1.0)).unwrap();
-        let mut batch = vec![Sample::flow(10.0, 20.0, 0.1, 0.0, NOISE)];
-        batch.extend((0..4).map(|k| Sample::flow(250.0 + 1e-4 * k as f64, 20.0, 0.1, 0.0, 1e-30)));
-        match t.add(&batch) {
-            Err(GpError::NotPositiveDefinite { sample, .. }) => assert!((2..5).contains(&sample), "{sample}"),
-            other => panic!("expected a named failure, got {other:?}"),
+        for family in [Family::Matern32, Family::Matern52] {
+            let kernel = Kernel {
+                family,
+                ..unit().kernel
+            };
+            let mut exact = Gp::new(g, water.clone(), GpConfig { kernel, ..unit() }).unwrap();
+            exact.add(&s).unwrap();
+            let at = |omega_l| {
+                let mut sp = Gp::new(
+                    g,
+                    water.clone(),
+                    GpConfig {
+                        kernel,
+                        ..spectral(omega_l)
+                    },
+                )
+                .unwrap();
+                sp.add(&s).unwrap();
+                let (dm, dv) = distance(&sp.posterior(), &exact.posterior());
+                dm.max(dv)
+            };
+            let (coarse, fine) = (at(5.0), at(12.0));
+            println!("{family:?}: Ω l 5 {coarse:e}, 12 {fine:e}");
+            assert!(fine < coarse / 2.0, "{family:?}: Ω l 5 {coarse:e}, 12 {fine:e}");
         }
     }
 
@@ -433,57 +501,63 @@ mod tests {
     fn sample_mean_prior_shifts_far_cells_to_the_mean() {
         let g = Grid::new(40, 8, 5.0, Point::default()).unwrap();
         let water = vec![true; g.len()];
-        let cfg = GpConfig {
-            prior_mean: PriorMean::SampleMean,
-            ..unit()
-        };
-        let mut gp = Gp::new(g, water, cfg).unwrap();
-        gp.add(&[
-            Sample::flow(2.5, 2.5, 0.4, 0.2, NOISE),
-            Sample::flow(7.5, 2.5, 0.2, 0.0, NOISE),
-        ])
-        .unwrap();
-        let p = gp.posterior();
-        let far = g.index(39, 7);
-        assert!((p.mean_u[far] - 0.3).abs() < 1e-3 && (p.mean_v[far] - 0.1).abs() < 1e-3);
-        let near = g.index(0, 0);
-        assert!((p.mean_u[near] - 0.4).abs() < 1e-2 && p.variance[near] < 1e-3);
+        for mode in [Mode::Exact, Mode::SPECTRAL] {
+            let cfg = GpConfig {
+                prior_mean: PriorMean::SampleMean,
+                mode,
+                ..unit()
+            };
+            let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
+            gp.add(&[
+                Sample::flow(2.5, 2.5, 0.4, 0.2, NOISE),
+                Sample::flow(7.5, 2.5, 0.2, 0.0, NOISE),
+            ])
+            .unwrap();
+            let p = gp.posterior();
+            let far = g.index(39, 7);
+            assert!((p.mean_u[far] - 0.3).abs() < 1e-3 && (p.mean_v[far] - 0.1).abs() < 1e-3);
+            let near = g.index(0, 0);
+            assert!((p.mean_u[near] - 0.4).abs() < 1e-2 && p.variance[near] < 1e-3);
+        }
     }
 
     #[test]
     fn a_scalar_is_assimilated_like_a_flow_component() {
         let (g, water) = small();
-        let cfg = GpConfig {
-            with_scalar: true,
-            ..unit()
-        };
-        let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
-        let s: Vec<Sample> = (0..12)
-            .map(|k| Sample {
-                scalar: Some(10.0 + k as f64),
-                ..Sample::flow(3.0 + 4.0 * k as f64, 11.0, 0.1, 0.2, NOISE)
-            })
-            .collect();
-        gp.add(&s).unwrap();
-        let p = gp.posterior();
-        // The same positions with the scalar as u give the same mean.
-        let as_u: Vec<Sample> = s
-            .iter()
-            .map(|x| Sample::flow(x.p.x_m, x.p.y_m, x.scalar.unwrap(), 0.0, NOISE))
-            .collect();
-        let mut ref_gp = Gp::new(g, water, unit()).unwrap();
-        ref_gp.add(&as_u).unwrap();
-        let q = ref_gp.posterior();
-        let scalar = p.mean_scalar.as_ref().unwrap();
-        for k in (0..g.len()).filter(|&k| p.water[k]) {
-            assert!((scalar[k] - q.mean_u[k]).abs() < 1e-9 && (p.variance[k] - q.variance[k]).abs() < 1e-12);
+        for mode in [Mode::Exact, Mode::SPECTRAL] {
+            let cfg = GpConfig {
+                with_scalar: true,
+                mode,
+                ..unit()
+            };
+            let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
+            let s: Vec<Sample> = (0..12)
+                .map(|k| Sample {
+                    scalar: Some(10.0 + k as f64),
+                    ..Sample::flow(3.0 + 4.0 * k as f64, 11.0, 0.1, 0.2, NOISE)
+                })
+                .collect();
+            gp.add(&s).unwrap();
+            let p = gp.posterior();
+            // The same positions with the scalar as u give the same mean.
+            let as_u: Vec<Sample> = s
+                .iter()
+                .map(|x| Sample::flow(x.p.x_m, x.p.y_m, x.scalar.unwrap(), 0.0, NOISE))
+                .collect();
+            let mut ref_gp = Gp::new(g, water.clone(), GpConfig { mode, ..unit() }).unwrap();
+            ref_gp.add(&as_u).unwrap();
+            let q = ref_gp.posterior();
+            let scalar = p.mean_scalar.as_ref().unwrap();
+            for k in (0..g.len()).filter(|&k| p.water[k]) {
+                assert!((scalar[k] - q.mean_u[k]).abs() < 1e-9 && (p.variance[k] - q.variance[k]).abs() < 1e-12);
+            }
+            // A batch without the scalar is refused, naming the row.
+            let e = gp.add(&[Sample::flow(1.0, 1.0, 0.0, 0.0, NOISE)]).unwrap_err();
+            assert!(
+                e.to_string().contains("row 0") && e.to_string().contains("scalar"),
+                "{e}"
+            );
         }
-        // A batch without the scalar is refused, naming the row.
-        let e = gp.add(&[Sample::flow(1.0, 1.0, 0.0, 0.0, NOISE)]).unwrap_err();
-        assert!(
-            e.to_string().contains("row 0") && e.to_string().contains("scalar"),
-            "{e}"
-        );
     }
 
     #[test]
@@ -507,6 +581,26 @@ mod tests {
     }
 
     #[test]
+    fn a_sample_beyond_the_exact_sums_is_named_and_nothing_is_kept() {
+        let (g, water) = small();
+        let mut gp = Gp::new(g, water, spectral(5.0)).unwrap();
+        gp.add(&[Sample::flow(30.0, 20.0, 0.1, 0.0, NOISE)]).unwrap();
+        let before = gp.posterior();
+        let batch = [
+            Sample::flow(10.0, 20.0, 0.1, 0.0, NOISE),
+            Sample::flow(11.0, 20.0, 0.1, 0.0, 1e-12),
+        ];
+        let e = gp.add(&batch).unwrap_err();
+        assert!(matches!(e, GpError::OutOfRange { sample: 1, .. }), "{e}");
+        assert!(
+            e.to_string().contains("sample row 1") && e.to_string().contains("1e-12"),
+            "{e}"
+        );
+        assert_eq!(gp.samples(), 1);
+        assert!(same_bits(&gp.posterior(), &before), "nothing of the batch was kept");
+    }
+
+    #[test]
     fn a_batch_too_large_for_memory_is_refused_before_allocating() {
         let field = driftfleet_ocean::embedded::norkyst(0).unwrap();
         let g = *field.grid();
@@ -520,31 +614,24 @@ mod tests {
         assert!(gp.observation_covariance().is_some());
         assert!(e.to_string().contains("over the limit of 16 GiB"), "{e}");
         assert_eq!((gp.rows(), gp.samples()), (0, 0), "nothing was half-added");
+        // A spectral basis too fine for memory is refused before it is built.
+        let e = Gp::new(g, field.water().to_vec(), spectral(60.0)).err().unwrap();
+        assert!(matches!(e, GpError::BasisTooLarge { .. }), "{e}");
+        assert!(e.to_string().contains("omega_l 60"), "{e}");
     }
 
     #[test]
     fn bad_settings_are_named() {
         let (g, water) = small();
         let cfg = GpConfig {
-            kernel: SquaredExponential {
-                variance: 0.0,
-                length_scale_m: 20.0,
-            },
+            kernel: Kernel::se(0.0, 20.0),
             ..unit()
         };
-        assert!(
-            Gp::new(g, water.clone(), cfg)
-                .err()
-                .unwrap()
-                .to_string()
-                .contains("kernel.variance")
-        );
-        assert!(
-            Gp::new(g, vec![true; 3], unit())
-                .err()
-                .unwrap()
-                .to_string()
-                .contains("3 cells")
-        );
+        let e = Gp::new(g, water.clone(), cfg).err().unwrap();
+        assert!(e.to_string().contains("kernel.variance"), "{e}");
+        let e = Gp::new(g, vec![true; 3], unit()).err().unwrap();
+        assert!(e.to_string().contains("3 cells"), "{e}");
+        let e = Gp::new(g, water, spectral(-1.0)).err().unwrap();
+        assert!(e.to_string().contains("omega_l"), "{e}");
     }
 }

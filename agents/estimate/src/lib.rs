@@ -2,31 +2,42 @@
 //! (and a scalar I when configured) and the shared posterior variance at every water
 //! cell, from every sample received so far, each with its own noise variance.
 //!
-//! The engine holds the Cholesky factor of K + D over its observation rows and the
-//! whitened cross-covariance to the cells it predicts, so that adding a batch of k
-//! samples costs O(k·n·cells) instead of a refactorisation, and the posterior is a
-//! matrix–vector product. [`Gp`] runs it in one of two modes:
+//! [`Gp`] runs in one of two modes:
 //!
-//! * [`Mode::Exact`]: one engine over every water cell and every sample (bit-identical
-//!   positions within a batch merged by inverse-variance weights, which is exact). Correct
-//!   to rounding; the reference.
-//! * [`Mode::Tiled`]: one engine per tile over the samples within a halo of it. Not exact;
-//!   its error against exact is measured in `docs/assimilation.md`.
+//! * [`Mode::Spectral`] (the default): the reduced-rank Hilbert-space GP on a cosine basis
+//!   of the padded grid (`basis`), whose sufficient statistics ([`Information`]) are exact
+//!   sums that add across batches and vehicles, and whose posterior over the weights is
+//!   rebuilt from them or updated by Woodbury (`spectral`). Within a measured bound of
+//!   exact (`docs/assimilation.md`).
+//! * [`Mode::Exact`]: the Cholesky factor of K + D over every observation row, grown by
+//!   appending rows, and the whitened covariance to every water cell (`engine`). Correct to
+//!   rounding; the reference.
+//!
+//! A sample is a point reading or a drifter's displacement over a window, an observation of
+//! the mean flow along its path (both modes). Kernels: SE (the paper's) and Matérn 3/2 and
+//! 5/2, by value and by spectral density (`kernel`).
 //!
 //! Pure computation: no I/O, no clock.
 
+mod basis;
 mod engine;
 pub mod fit;
+mod fixed;
 mod gp;
+mod information;
 mod kernel;
 pub mod mission_like;
 mod sample;
+mod spectral;
+mod square;
 
+pub use basis::{Basis, BasisId, Resolution};
 pub use engine::{GpConfig, GpError, Mode, Posterior, PriorMean};
-pub use fit::{FitResult, fit_hyperparameters};
+pub use fit::{FitResult, SpectralFit, SpectralLikelihood, fit_hyperparameters};
 pub use gp::Gp;
-pub use kernel::SquaredExponential;
+pub use information::{Information, MAX_PRECISION};
+pub use kernel::{Family, Kernel};
 pub use sample::{
-    DrifterSample, Fix, FixSampler, NoiseModel, RejectPolicy, Sample, SampleError, SampleReport,
+    DrifterSample, Fix, FixSampler, NoiseModel, RejectPolicy, Sample, SampleError, SampleReport, SampleWindow,
     flow_samples_from_fixes, validate_samples,
 };

@@ -7,7 +7,7 @@ use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{Fix, NoiseModel, Sample, flow_samples_from_fixes};
+use crate::{Fix, NoiseModel, Sample, SampleWindow, flow_samples_from_fixes};
 
 /// `n` samples: about a quarter from the ASV (a persistent random walk over 8-neighbour
 /// moves, true field at each cell centre it enters, revisiting cells), the rest from
@@ -56,8 +56,6 @@ pub fn samples(field: &FlowField, n: usize, seed: u64) -> Vec<Sample> {
             releases.push(c);
         }
     }
-    let cfg = Advection::new(Scheme::Rk4, 5.0, 4.0 * 3600.0).expect("valid");
-    let physics = DrifterPhysics::default();
     let mut drifter_tracks: Vec<Vec<Sample>> = Vec::new();
     let mut have = 0;
     let mut d = 0;
@@ -66,17 +64,7 @@ pub fn samples(field: &FlowField, n: usize, seed: u64) -> Vec<Sample> {
             .get(d)
             .copied()
             .unwrap_or_else(|| Point::new(rng.random::<f64>() * g.width_m(), rng.random::<f64>() * g.height_m()));
-        let t = physics.drift(field, start, cfg, seed ^ (d as u64 + 1));
-        let fixes: Vec<Fix> = t
-            .points
-            .iter()
-            .filter(|p| p.inside)
-            .map(|p| Fix::new(p.t_s, p.p))
-            .collect();
-        let s: Vec<Sample> = flow_samples_from_fixes(&fixes, &noise, 5.0)
-            .into_iter()
-            .map(|d| d.sample)
-            .collect();
+        let s = track(field, start, seed ^ (d as u64 + 1));
         have += s.len();
         drifter_tracks.push(s);
         d += 1;
@@ -106,4 +94,21 @@ pub fn samples(field: &FlowField, n: usize, seed: u64) -> Vec<Sample> {
     }
     out.truncate(n);
     out
+}
+
+/// One drifter's samples from `start` (true drifter model, fixes every 5 s for up to 4 h,
+/// 5 s windows), in time order: a spatially compact batch when taken a hundred at a time.
+pub fn track(field: &FlowField, start: Point, seed: u64) -> Vec<Sample> {
+    let cfg = Advection::new(Scheme::Rk4, 5.0, 4.0 * 3600.0).expect("valid");
+    let t = DrifterPhysics::default().drift(field, start, cfg, seed);
+    let fixes: Vec<Fix> = t
+        .points
+        .iter()
+        .filter(|p| p.inside)
+        .map(|p| Fix::new(p.t_s, p.p))
+        .collect();
+    flow_samples_from_fixes(&fixes, &NoiseModel::default(), SampleWindow::Fixed(5.0))
+        .into_iter()
+        .map(|d| d.sample)
+        .collect()
 }

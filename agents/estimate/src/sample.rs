@@ -16,9 +16,14 @@ pub struct Sample {
     /// Observation noise variance of each component ((m/s)²), from how the sample was made
     /// (see [`NoiseModel`]).
     pub noise_var: f64,
+    /// For a drifter sample, the time between the two fixes it is the displacement of (s):
+    /// the sample observes the mean flow along the path from p − (u, v)·dt/2 to
+    /// p + (u, v)·dt/2. 0 for a reading at a point (the ASV's).
+    pub dt_s: f64,
 }
 
 impl Sample {
+    /// A reading of the flow at a point.
     pub fn flow(x_m: f64, y_m: f64, u_mps: f64, v_mps: f64, noise_var: f64) -> Self {
         Self {
             p: Point::new(x_m, y_m),
@@ -26,7 +31,32 @@ impl Sample {
             v_mps,
             scalar: None,
             noise_var,
+            dt_s: 0.0,
         }
+    }
+
+    /// A displacement over `dt_s`, (u, v) = Δp/Δt, at the path's midpoint (x_m, y_m).
+    pub fn displacement(x_m: f64, y_m: f64, u_mps: f64, v_mps: f64, noise_var: f64, dt_s: f64) -> Self {
+        Self {
+            dt_s,
+            ..Self::flow(x_m, y_m, u_mps, v_mps, noise_var)
+        }
+    }
+
+    /// The straight path a displacement sample was made along (None for a point reading).
+    pub fn path(&self) -> Option<(Point, Point)> {
+        (self.dt_s > 0.0).then(|| {
+            let (hx, hy) = (0.5 * self.u_mps * self.dt_s, 0.5 * self.v_mps * self.dt_s);
+            (
+                Point::new(self.p.x_m - hx, self.p.y_m - hy),
+                Point::new(self.p.x_m + hx, self.p.y_m + hy),
+            )
+        })
+    }
+
+    /// The length of that path (m; 0 for a point reading).
+    pub fn path_length_m(&self) -> f64 {
+        self.dt_s.max(0.0) * self.u_mps.hypot(self.v_mps)
     }
 }
 
@@ -120,18 +150,60 @@ pub struct DrifterSample {
     pub sample: Sample,
 }
 
+/// How long a drifter sample's window is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SampleWindow {
+    /// Fixes at least this far apart (s).
+    Fixed(f64),
+    /// Chosen per window from the fixes' accuracy and the diffusivity
+    /// ([`SampleWindow::auto_s`]), closed early once the path is `max_path_m` long.
+    Auto { max_path_m: f64 },
+}
+
+impl SampleWindow {
+    /// The window that gathers the most information per second of track: a sample over W
+    /// has variance 2K̂/W + (σa² + σb²)/W² + σ_floor², and a drifter makes one every W + gap
+    /// (gap: one fix period when the fixes carry GPS error and windows are disjoint, else
+    /// 0), so W minimises (W + gap)·var(W). Without GPS error that is the shortest window
+    /// (one fix period); with 2.5 m fixes every 5 s and the defaults it is about 6 min,
+    /// which [`SampleWindow::Auto`]'s path cap cuts to about l of track.
+    pub fn auto_s(model: &NoiseModel, sd_a_m: f64, sd_b_m: f64, period_s: f64) -> f64 {
+        let gps = sd_a_m.powi(2) + sd_b_m.powi(2);
+        if gps <= 0.0 {
+            return 0.0;
+        }
+        let gap = period_s.max(0.0);
+        let cost = |w: f64| (w + gap) * model.drifter_var(w, sd_a_m, sd_b_m);
+        // On a log grid from 0.1 s to 3 h, then golden-section in the best cell.
+        let (lo, hi) = (0.1f64.ln(), (3.0f64 * 3600.0).ln());
+        let n = 240;
+        let at = |k: usize| (lo + (hi - lo) * k as f64 / n as f64).exp();
+        let best = (0..=n)
+            .min_by(|&a, &b| cost(at(a)).total_cmp(&cost(at(b))))
+            .unwrap_or(0);
+        let (mut a, mut b) = (at(best.saturating_sub(1)), at((best + 1).min(n)));
+        let g = 0.5 * (5f64.sqrt() - 1.0);
+        for _ in 0..60 {
+            let (c, d) = (b - g * (b - a), a + g * (b - a));
+            if cost(c) < cost(d) { b = d } else { a = c }
+        }
+        0.5 * (a + b)
+    }
+}
+
 /// Flow samples from one drifter's GPS fixes, the one place fixes become samples, so a
 /// real GPS-only drifter feeds the same pipeline as a simulated one.
 ///
-/// Each sample is Δposition / Δt of two fixes at least `window_s` apart (the first later
-/// fix that far on), at their midpoint, with the noise variance [`NoiseModel::drifter_var`]
-/// of its Δt. Windows follow one another: the next starts at this one's later fix, except
-/// when the fixes carry GPS error (σ̂_gps > 0 or a fix reporting its own): then two samples
-/// sharing a fix would have correlated errors (−½ of the GPS part), which a diagonal noise
-/// model cannot express, so the next window starts at the fix after (disjoint windows, each
-/// fix used once). Fixes must come in time order; pairs with Δt ≤ 0 are skipped.
-pub fn flow_samples_from_fixes(fixes: &[Fix], model: &NoiseModel, window_s: f64) -> Vec<DrifterSample> {
-    let mut sampler = FixSampler::new(*model, window_s);
+/// Each sample is Δposition / Δt of two fixes at least a window apart (the first later fix
+/// that far on), at their midpoint, with the noise variance [`NoiseModel::drifter_var`] of
+/// its Δt, and its Δt (an observation of the mean flow along the path). Windows follow one
+/// another: the next starts at this one's later fix, except when the fixes carry GPS error
+/// (σ̂_gps > 0 or a fix reporting its own): then two samples sharing a fix would have
+/// correlated errors (−½ of the GPS part), which a diagonal noise model cannot express,
+/// so the next window starts at the fix after (disjoint windows, each fix used once).
+/// Fixes must come in time order; pairs with Δt ≤ 0 are skipped.
+pub fn flow_samples_from_fixes(fixes: &[Fix], model: &NoiseModel, window: SampleWindow) -> Vec<DrifterSample> {
+    let mut sampler = FixSampler::new(*model, window);
     fixes.iter().filter_map(|&f| sampler.push(f)).collect()
 }
 
@@ -140,28 +212,46 @@ pub fn flow_samples_from_fixes(fixes: &[Fix], model: &NoiseModel, window_s: f64)
 #[derive(Debug, Clone)]
 pub struct FixSampler {
     model: NoiseModel,
-    window_s: f64,
-    /// The window's first fix, once there is one.
-    start: Option<Fix>,
+    window: SampleWindow,
+    /// The window's first fix and its length (s), once there is one.
+    start: Option<(Fix, f64)>,
+    /// The fix before the latest (for the fix period an auto window needs).
+    last_t_s: Option<f64>,
 }
 
 impl FixSampler {
-    pub fn new(model: NoiseModel, window_s: f64) -> Self {
+    pub fn new(model: NoiseModel, window: SampleWindow) -> Self {
         Self {
             model,
-            window_s,
+            window,
             start: None,
+            last_t_s: None,
+        }
+    }
+
+    /// The window a sample starting at `fix` takes, `period_s` after the fix before.
+    fn window_for(&self, fix: &Fix, period_s: f64) -> f64 {
+        match self.window {
+            SampleWindow::Fixed(w) => w,
+            SampleWindow::Auto { .. } => {
+                let sd = fix.sd_m.unwrap_or(self.model.gps_sd_m);
+                SampleWindow::auto_s(&self.model, sd, sd, period_s)
+            }
         }
     }
 
     /// Takes the next fix (in time order); returns the sample it completes, if any.
     pub fn push(&mut self, fix: Fix) -> Option<DrifterSample> {
-        let Some(start) = self.start else {
-            self.start = Some(fix);
+        let period_s = self.last_t_s.map_or(0.0, |t| fix.t_s - t);
+        self.last_t_s = Some(fix.t_s);
+        let Some((start, window_s)) = self.start else {
+            self.start = Some((fix, self.window_for(&fix, period_s)));
             return None;
         };
+        let path_m = (fix.p.x_m - start.p.x_m).hypot(fix.p.y_m - start.p.y_m);
+        let long_enough = matches!(self.window, SampleWindow::Auto { max_path_m } if path_m >= max_path_m);
         // Fixes within a hair of the window count as there: fix times carry rounding.
-        if fix.t_s < start.t_s + self.window_s * (1.0 - 1e-9) {
+        if fix.t_s < start.t_s + window_s * (1.0 - 1e-9) && !long_enough {
             return None;
         }
         let dt = fix.t_s - start.t_s;
@@ -171,15 +261,20 @@ impl FixSampler {
         );
         let gps_error = sa > 0.0 || sb > 0.0;
         // With GPS error the next window starts at the fix after this one (disjoint).
-        self.start = if gps_error { None } else { Some(fix) };
+        self.start = if gps_error {
+            None
+        } else {
+            Some((fix, self.window_for(&fix, period_s)))
+        };
         (dt > 0.0).then(|| DrifterSample {
             known_s: fix.t_s,
-            sample: Sample::flow(
+            sample: Sample::displacement(
                 0.5 * (start.p.x_m + fix.p.x_m),
                 0.5 * (start.p.y_m + fix.p.y_m),
                 (fix.p.x_m - start.p.x_m) / dt,
                 (fix.p.y_m - start.p.y_m) / dt,
                 self.model.drifter_var(dt, sa, sb),
+                dt,
             ),
         })
     }
@@ -398,7 +493,7 @@ mod tests {
         let model = NoiseModel::default();
         let fixes = track(5.0, 11, 0.3);
         // One period: every consecutive pair, chained, at the midpoint.
-        let s = flow_samples_from_fixes(&fixes, &model, 5.0);
+        let s = flow_samples_from_fixes(&fixes, &model, SampleWindow::Fixed(5.0));
         assert_eq!(s.len(), 10);
         assert_eq!(s[0].known_s, 5.0);
         assert!((s[0].sample.u_mps - 0.3).abs() < 1e-12 && s[0].sample.v_mps == 0.0);
@@ -406,12 +501,12 @@ mod tests {
         // 2K/Δt + σ_floor² = 0.02/5 + 1e-4.
         assert!((s[0].sample.noise_var - (0.004 + 1e-4)).abs() < 1e-15);
         // A window of 4 periods: samples 20 s apart, a quarter of the random-walk noise.
-        let s = flow_samples_from_fixes(&fixes, &model, 20.0);
+        let s = flow_samples_from_fixes(&fixes, &model, SampleWindow::Fixed(20.0));
         assert_eq!(s.iter().map(|d| d.known_s).collect::<Vec<_>>(), vec![20.0, 40.0]);
         assert!((s[0].sample.noise_var - (0.001 + 1e-4)).abs() < 1e-15);
         // With GPS error the windows are disjoint: no fix serves two samples.
         let gps = NoiseModel { gps_sd_m: 0.5, ..model };
-        let s = flow_samples_from_fixes(&fixes, &gps, 5.0);
+        let s = flow_samples_from_fixes(&fixes, &gps, SampleWindow::Fixed(5.0));
         assert_eq!(
             s.iter().map(|d| d.known_s).collect::<Vec<_>>(),
             vec![5.0, 15.0, 25.0, 35.0, 45.0]
@@ -420,7 +515,7 @@ mod tests {
         // A fix reporting its own accuracy overrides σ̂_gps.
         let mut own = fixes.clone();
         own[0].sd_m = Some(2.0);
-        let s = flow_samples_from_fixes(&own, &model, 5.0);
+        let s = flow_samples_from_fixes(&own, &model, SampleWindow::Fixed(5.0));
         assert!((s[0].sample.noise_var - (0.004 + 4.0 / 25.0 + 1e-4)).abs() < 1e-15);
         assert_eq!(s[1].known_s, 15.0, "the fix with error is not shared");
         // Irregular fixes: the first later fix at least a window away; repeated times skipped.
@@ -430,7 +525,7 @@ mod tests {
             Fix::new(3.0, Point::new(1.0, 0.0)),
             Fix::new(7.0, Point::new(2.0, 0.0)),
         ];
-        let s = flow_samples_from_fixes(&odd, &model, 5.0);
+        let s = flow_samples_from_fixes(&odd, &model, SampleWindow::Fixed(5.0));
         assert_eq!(s.len(), 1);
         assert!((s[0].sample.u_mps - 2.0 / 7.0).abs() < 1e-12 && s[0].known_s == 7.0);
     }

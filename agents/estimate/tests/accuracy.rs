@@ -1,7 +1,8 @@
-//! The GP against an independent plain dense solve (exact mode) with per-sample noise, on
-//! mission-like samples on the 155 × 100 NorKyst grid.
+//! The GP against an independent plain dense solve (exact mode) with per-sample noise, and
+//! the spectral GP (the default) against exact by the fast criterion, on mission-like
+//! samples on the 155 × 100 NorKyst grid.
 
-use driftfleet_estimate::{Gp, GpConfig, Posterior, PriorMean, Sample, mission_like};
+use driftfleet_estimate::{Gp, GpConfig, Mode, Posterior, PriorMean, Sample, mission_like};
 use driftfleet_ocean::{FlowField, Point, embedded};
 use faer::Mat;
 use faer::linalg::solvers::Solve;
@@ -83,7 +84,10 @@ fn exact_vs_dense(n: usize) {
     let samples = mission_like::samples(&field, n, 11);
     assert_eq!(samples.len(), n);
     // The defaults: σ² = 0.025, l = 20 m, the sample-mean prior; every sample's own noise.
-    let cfg = GpConfig::new(5.0);
+    let cfg = GpConfig {
+        mode: Mode::Exact,
+        ..GpConfig::new(5.0)
+    };
     let mut gp = Gp::new(*field.grid(), field.water().to_vec(), cfg).unwrap();
     // Half at once, then the rest in batches of 100, as a mission feeds it.
     gp.add(&samples[..n / 2]).unwrap();
@@ -113,4 +117,57 @@ fn exact_matches_a_plain_dense_solve_n2000() {
 #[test]
 fn exact_matches_a_plain_dense_solve_n8000() {
     exact_vs_dense(8000);
+}
+
+/// max |Δmean|, RMS |Δmean| (u and v at every water cell) and max |ΔU| / σ².
+fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
+    let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
+    for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
+        let (du, dv) = (fast.mean_u[k] - exact.mean_u[k], fast.mean_v[k] - exact.mean_v[k]);
+        max = max.max(du.abs()).max(dv.abs());
+        sq += du * du + dv * dv;
+        n += 2;
+        var = var.max((fast.variance[k] - exact.variance[k]).abs() / prior_var);
+    }
+    (max, (sq / n as f64).sqrt(), var)
+}
+
+/// The spectral GP fed as a mission feeds it (half at once, then batches of 100: a rebuild
+/// and then updates) against the exact engine on the same samples.
+fn spectral_vs_exact(field: usize, n: usize) {
+    let field = embedded::norkyst(field).unwrap();
+    let samples = mission_like::samples(&field, n, 3);
+    let cfg = GpConfig::new(5.0);
+    assert_eq!(cfg.mode, Mode::SPECTRAL, "the default is the spectral GP");
+    let mut spectral = Gp::new(*field.grid(), field.water().to_vec(), cfg).unwrap();
+    spectral.add(&samples[..n / 2]).unwrap();
+    for chunk in samples[n / 2..].chunks(100) {
+        spectral.add(chunk).unwrap();
+    }
+    let mut exact = Gp::new(
+        *field.grid(),
+        field.water().to_vec(),
+        GpConfig {
+            mode: Mode::Exact,
+            ..cfg
+        },
+    )
+    .unwrap();
+    exact.add(&samples).unwrap();
+    let (max, rms, var) = criterion(&spectral.posterior(), &exact.posterior(), cfg.kernel.variance);
+    println!("N = {n}: max |Δmean| {max:.2e} m/s, RMS {rms:.2e}, max |ΔU|/σ² {var:.2e}");
+    assert!(
+        max <= 5e-3 && rms <= 1e-3 && var <= 1e-3,
+        "N = {n}: max {max:.2e}, RMS {rms:.2e}, var {var:.2e}"
+    );
+}
+
+#[test]
+fn spectral_is_within_the_criterion_of_exact_n2000() {
+    spectral_vs_exact(0, 2000);
+}
+
+#[test]
+fn spectral_is_within_the_criterion_of_exact_n8000() {
+    spectral_vs_exact(12, 8000);
 }

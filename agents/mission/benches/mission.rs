@@ -1,11 +1,11 @@
-//! Whole-mission cost on NorKyst field 0 (adaptive ASV + 5 drifters, 2 h ASV time, fast
-//! GP): the whole mission with F_n = 15 and F_n = 1, and each stage's mean cost per call
+//! Whole-mission cost on NorKyst field 0 (adaptive ASV + 5 drifters, 2 h ASV time, the
+//! default spectral GP): the whole mission with F_n = 15 and F_n = 1, and each stage's mean cost per call
 //! (over the updates where that stage ran).
 //!
 //! Run: `cargo bench -p driftfleet-mission --bench mission`
 //! With `-- --against-exact` it also runs the same mission with the exact GP (about a
-//! minute) and prints how far the tiled mission's RMSE curve is from the exact one, and
-//! how far the tiled GP's curve is on the exact mission's own samples.
+//! minute) and prints how far the spectral mission's RMSE curve is from the exact one, and
+//! how far the spectral GP's curve is on the exact mission's own samples.
 
 use std::time::Instant;
 
@@ -48,7 +48,7 @@ fn curve_difference(fast: &MissionResult, exact: &MissionResult) -> (f64, f64) {
     (d[d.len() / 2], d[d.len() - 1])
 }
 
-/// The exact mission's own sample stream fed to the tiled GP batch by batch at the
+/// The exact mission's own sample stream fed to the spectral GP batch by batch at the
 /// mission's update times: the GP's share of a curve difference, without the planner's
 /// (two missions part ways at their first differing decision).
 fn replay_difference(exact: &MissionResult) -> (f64, f64) {
@@ -67,8 +67,8 @@ fn replay_difference(exact: &MissionResult) -> (f64, f64) {
                 .collect();
             next += batch.len();
             gp.add(&batch).expect("add");
-            let tiled = rmse(&truth, &gp.posterior()).vector_mps;
-            (tiled - u.rmse.vector_mps).abs() / u.rmse.vector_mps
+            let spectral = rmse(&truth, &gp.posterior()).vector_mps;
+            (spectral - u.rmse.vector_mps).abs() / u.rmse.vector_mps
         })
         .collect();
     d.sort_by(f64::total_cmp);
@@ -77,7 +77,7 @@ fn replay_difference(exact: &MissionResult) -> (f64, f64) {
 
 fn main() {
     println!(
-        "mission benchmark: norkyst:0, adaptive-drifters, 5 drifters, B_n = 90, tiled GP, {} threads",
+        "mission benchmark: norkyst:0, adaptive-drifters, 5 drifters, B_n = 90, spectral GP, {} threads",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     let against_exact = std::env::args().any(|a| a == "--against-exact");
@@ -100,14 +100,14 @@ fn main() {
             let (e, ewall) = mission(f_n, Some(Mode::Exact));
             let (median, max) = curve_difference(&r, &e);
             println!(
-                "         exact GP: {ewall:.1} s wall, final RMSE {:.3} m/s; two missions, tiled vs exact RMSE curve: median {:.1} %, max {:.1} % relative difference",
+                "         exact GP: {ewall:.1} s wall, final RMSE {:.3} m/s; two missions, spectral vs exact RMSE curve: median {:.1} %, max {:.1} % relative difference",
                 e.updates.last().map_or(f64::NAN, |u| u.rmse.vector_mps),
                 median * 100.0,
                 max * 100.0
             );
             let (median, max) = replay_difference(&e);
             println!(
-                "         the exact mission's samples replayed into the tiled GP at its update times: median {:.2} %, max {:.2} % relative difference",
+                "         the exact mission's samples replayed into the spectral GP at its update times: median {:.2} %, max {:.2} % relative difference",
                 median * 100.0,
                 max * 100.0
             );

@@ -209,6 +209,7 @@ impl Agent for AsvAgent {
                     u_mps: u,
                     v_mps: v,
                     noise_var: self.noise_var,
+                    dt_s: 0.0,
                     t_s,
                 };
                 self.history.push(sample);

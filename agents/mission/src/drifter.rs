@@ -56,7 +56,7 @@ impl DrifterAgent {
             // The same stream the reference loop drew a drifter's GPS noise from.
             gps: ChaCha8Rng::seed_from_u64(driftfleet_ocean::drifter::particle_seed(cfg.seed, 2000 + id as u64)),
             gps_noise: normal(cfg.gps_noise_m),
-            sampler: FixSampler::new(cfg.noise, cfg.sample_window_s),
+            sampler: FixSampler::new(cfg.noise, cfg.sample_window()),
             store_and_forward: c.store_and_forward,
             capacity: c.store_capacity,
             max_batch: c.max_batch,
@@ -88,6 +88,7 @@ impl DrifterAgent {
                 u_mps: s.u_mps,
                 v_mps: s.v_mps,
                 noise_var: s.noise_var,
+                dt_s: s.dt_s,
                 t_s: d.known_s,
             });
         }

@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use driftfleet_estimate::{Posterior, Sample};
+use driftfleet_estimate::Posterior;
 use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState, drifter::particle_seed};
 use driftfleet_plan::proposals::Proposal;
 use driftfleet_plan::value_iteration::travel_time_s;
@@ -296,7 +296,7 @@ impl EnvAgent {
                     Source::Asv => SampleSource::Asv,
                     Source::Drifter(n) => SampleSource::Drifter(n as usize),
                 },
-                sample: Sample::flow(s.x_m, s.y_m, s.u_mps, s.v_mps, s.noise_var),
+                sample: s.sample(),
             })
             .collect();
         let decisions = decisions

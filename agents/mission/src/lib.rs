@@ -24,7 +24,7 @@ pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport
 pub use planner::Stopwatch;
 pub use sim::{build_agents, run_mission, run_mission_with};
 
-use driftfleet_estimate::{GpConfig, GpError, Mode, NoiseModel, Posterior, Sample, SampleError};
+use driftfleet_estimate::{GpConfig, GpError, NoiseModel, Posterior, Sample, SampleError, SampleWindow};
 use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track};
 use driftfleet_plan::Cell;
 use driftfleet_plan::ViParams;
@@ -136,9 +136,9 @@ pub struct MissionConfig {
     /// What the planner assumes about the sensors, from which each sample's noise variance
     /// follows; its defaults equal the truth's, and a study may set them apart.
     pub noise: NoiseModel,
-    /// Drifter flow samples come from fixes at least this far apart (s; one fix period by
-    /// default).
-    pub sample_window_s: f64,
+    /// Drifter flow samples come from fixes at least this far apart (s); None (the
+    /// default): chosen per window from the fixes' accuracy ([`MissionConfig::sample_window`]).
+    pub sample_window_s: Option<f64>,
     pub gp: GpConfig,
     pub vi: ViParams,
     pub proposals: ProposalParams,
@@ -158,6 +158,17 @@ pub struct MissionConfig {
 }
 
 impl MissionConfig {
+    /// The drifters' sample window: the fixed one, or the auto rule with paths of at most
+    /// one length scale (a sample then observes the flow at the kernel's scale).
+    pub fn sample_window(&self) -> SampleWindow {
+        match self.sample_window_s {
+            Some(w) => SampleWindow::Fixed(w),
+            None => SampleWindow::Auto {
+                max_path_m: self.gp.kernel.length_scale_m,
+            },
+        }
+    }
+
     pub fn paper(strategy: Strategy, cell_size_m: f64) -> Self {
         Self {
             strategy,
@@ -174,11 +185,8 @@ impl MissionConfig {
             asv_noise_mps: 0.0,
             gps_noise_m: 0.0,
             noise: NoiseModel::default(),
-            sample_window_s: 5.0,
-            gp: GpConfig {
-                mode: Mode::TILED,
-                ..GpConfig::new(cell_size_m)
-            },
+            sample_window_s: None,
+            gp: GpConfig::new(cell_size_m),
             vi: ViParams {
                 gamma: Planner::VarianceDrop.default_gamma(),
                 ..ViParams::default()
@@ -734,13 +742,9 @@ impl MissionConfig {
                 ));
             }
         }
-        finite_in(
-            "sample_window_s",
-            self.sample_window_s,
-            0.0,
-            MAX_DURATION_S,
-            "a window from 0 to 7 days",
-        )?;
+        if let Some(w) = self.sample_window_s {
+            finite_in("sample_window_s", w, 0.0, MAX_DURATION_S, "a window from 0 to 7 days")?;
+        }
         self.noise.validate()?;
         finite_in("vi.gamma", self.vi.gamma, 0.0, 0.999_999, "a discount in [0, 1)")?;
         finite_in("vi.tol", self.vi.tol, 1e-15, f64::MAX, "a positive tolerance")?;

@@ -75,7 +75,9 @@ pub struct Xy {
     pub y_m: f64,
 }
 
-/// A flow sample as it travels: position, components, noise variance ((m/s)²).
+/// A flow sample as it travels: position, components, noise variance ((m/s)²), and for a
+/// drifter's displacement the time between its two fixes (0 for the ASV's reading at a
+/// point).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SampleMsg {
     pub x_m: f64,
@@ -83,8 +85,16 @@ pub struct SampleMsg {
     pub u_mps: f64,
     pub v_mps: f64,
     pub noise_var: f64,
+    pub dt_s: f64,
     /// When it became complete (the later fix, or the ASV's reading).
     pub t_s: f64,
+}
+
+impl SampleMsg {
+    /// The sample the GP takes.
+    pub fn sample(&self) -> driftfleet_estimate::Sample {
+        driftfleet_estimate::Sample::displacement(self.x_m, self.y_m, self.u_mps, self.v_mps, self.noise_var, self.dt_s)
+    }
 }
 
 /// A real drifter's fix as its device gets it from the gate (`crate::external`): mission

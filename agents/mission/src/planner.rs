@@ -240,10 +240,7 @@ impl PlannerAgent {
             }
             d.received += 1;
             let m = s.sample;
-            self.drifter_pending.insert(
-                (*drifter, s.seq),
-                Sample::flow(m.x_m, m.y_m, m.u_mps, m.v_mps, m.noise_var),
-            );
+            self.drifter_pending.insert((*drifter, s.seq), m.sample());
             self.delivered.push((t_s, Source::Drifter(*drifter), m));
         }
         if self.cfg.comms.store_and_forward && !samples.is_empty() {
@@ -334,8 +331,7 @@ impl PlannerAgent {
         }
         self.asv_resynced = true;
         for m in samples {
-            self.asv_pending
-                .push(Sample::flow(m.x_m, m.y_m, m.u_mps, m.v_mps, m.noise_var));
+            self.asv_pending.push(m.sample());
             self.delivered.push((t_s, Source::Asv, *m));
         }
         self.plan = self.plan.max(*plan);
@@ -589,8 +585,7 @@ impl Agent for PlannerAgent {
         match &msg.body {
             Body::Received { from, msg: radio } => match (from, radio) {
                 (AgentId::Asv, Radio::AsvSample { sample: m }) => {
-                    self.asv_pending
-                        .push(Sample::flow(m.x_m, m.y_m, m.u_mps, m.v_mps, m.noise_var));
+                    self.asv_pending.push(m.sample());
                     self.delivered.push((t_s, Source::Asv, *m));
                 }
                 (AgentId::Asv, Radio::LegDone { .. }) => self.leg_done(radio, out),

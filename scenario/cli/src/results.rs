@@ -74,7 +74,8 @@ pub fn write_run(
         "b_n": cfg.b_n,
         "drifters_carried": cfg.drifters,
         "gp": {
-            "mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Tiled { tile_l, halo_l } => format!("tiled: tiles of {tile_l} l, halos of {halo_l} l") },
+            "mode": match cfg.gp.mode { Mode::Exact => "exact".to_string(), Mode::Spectral(r) => format!("spectral: omega_l {}, pad {} l", r.omega_l, r.pad_l) },
+            "kernel": cfg.gp.kernel.family.name(),
             "kernel_variance_m2ps2": cfg.gp.kernel.variance,
             "length_scale_m": cfg.gp.kernel.length_scale_m,
             "prior_mean": cfg.gp.prior_mean.name(),
@@ -83,6 +84,7 @@ pub fn write_run(
             "assumed_diffusivity_m2ps": cfg.noise.diffusivity_m2ps,
             "assumed_gps_noise_m": cfg.noise.gps_sd_m,
             "sample_window_s": cfg.sample_window_s,
+            "path_min_l": cfg.gp.path_min_l,
             "asv_sample_noise_var": cfg.noise.asv_var(),
         },
         "truth": {
@@ -239,7 +241,7 @@ fn create(path: &Path) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
 /// from whom it came.
 fn write_samples(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
     let mut w = create(path)?;
-    writeln!(w, "t_s,source,x_m,y_m,u_mps,v_mps,noise_var")?;
+    writeln!(w, "t_s,source,x_m,y_m,u_mps,v_mps,noise_var,dt_s")?;
     for d in &r.delivered {
         let source = match d.source {
             SampleSource::Asv => "asv".to_string(),
@@ -248,8 +250,8 @@ fn write_samples(path: &Path, r: &MissionResult) -> anyhow::Result<()> {
         let s = d.sample;
         writeln!(
             w,
-            "{:.3},{source},{},{},{},{},{:e}",
-            d.t_s, s.p.x_m, s.p.y_m, s.u_mps, s.v_mps, s.noise_var
+            "{:.3},{source},{},{},{},{},{:e},{}",
+            d.t_s, s.p.x_m, s.p.y_m, s.u_mps, s.v_mps, s.noise_var, s.dt_s
         )?;
     }
     w.flush()?;

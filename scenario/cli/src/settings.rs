@@ -68,8 +68,8 @@ pub struct SettingsArgs {
     /// σ_floor, added to every sample's noise (m/s) [estimate.noise_floor_mps; 0.01].
     #[arg(long)]
     noise_floor: Option<f64>,
-    /// Drifter flow samples from fixes at least this far apart, e.g. 5s, 30s
-    /// [estimate.sample_window; 5s].
+    /// Drifter flow samples from fixes at least this far apart, e.g. 5s, 30s, or auto: from
+    /// the fixes' accuracy and the diffusivity (docs/assimilation.md) [estimate.sample_window; auto].
     #[arg(long)]
     sample_window: Option<String>,
     /// GP kernel variance σ² ((m/s)²) [estimate.kernel_variance; 0.025].
@@ -81,14 +81,20 @@ pub struct SettingsArgs {
     /// GP prior mean: sample-mean or zero [estimate.prior_mean; sample-mean].
     #[arg(long)]
     prior_mean: Option<String>,
-    /// Tiled GP: tile side in kernel length scales [estimate.tile_l; 5].
+    /// GP kernel: se, matern32 or matern52 [estimate.kernel; se].
     #[arg(long)]
+    kernel: Option<String>,
+    /// Spectral GP: the highest frequency kept, times l (the accuracy against exact for
+    /// each is in docs/assimilation.md) [estimate.omega_l; 5].
+    #[arg(long)]
+    omega_l: Option<f64>,
+    /// Gone with the tiled mode (an error says what replaced it).
+    #[arg(long, hide = true)]
     tile_l: Option<f64>,
-    /// Tiled GP: halo around each tile in kernel length scales (the error of smaller halos
-    /// is in docs/assimilation.md) [estimate.halo_l; 6].
-    #[arg(long)]
+    /// Gone with the tiled mode (an error says what replaced it).
+    #[arg(long, hide = true)]
     halo_l: Option<f64>,
-    /// Exact GP (one factor over every sample) instead of the tiled default [estimate.mode].
+    /// Exact GP (one factor over every sample) instead of the spectral default [estimate.mode].
     #[arg(long)]
     exact: bool,
     /// The scenario's seed: every random choice derives from it [seed; 1].
@@ -167,8 +173,14 @@ impl SettingsArgs {
         set(&mut s.estimate.kernel_variance, &self.kernel_variance);
         set(&mut s.estimate.length_scale_cells, &self.length_scale_cells);
         set(&mut s.estimate.prior_mean, &self.prior_mean);
-        set(&mut s.estimate.tile_l, &self.tile_l);
-        set(&mut s.estimate.halo_l, &self.halo_l);
+        set(&mut s.estimate.kernel, &self.kernel);
+        set(&mut s.estimate.omega_l, &self.omega_l);
+        if self.tile_l.is_some() {
+            s.estimate.tile_l = self.tile_l;
+        }
+        if self.halo_l.is_some() {
+            s.estimate.halo_l = self.halo_l;
+        }
         if self.exact {
             s.estimate.mode = "exact".into();
         }
@@ -200,6 +212,11 @@ fn flag_of(key: &str) -> Option<&'static str> {
         "fleet.drifter_life" => "--drifter-life",
         "estimate.sample_window" => "--sample-window",
         "estimate.prior_mean" => "--prior-mean",
+        "estimate.kernel" => "--kernel",
+        "estimate.mode" => "--exact",
+        "estimate.omega_l" => "--omega-l",
+        "estimate.tile_l" => "--tile-l",
+        "estimate.halo_l" => "--halo-l",
         "comms.links" => "--links",
         "clock.mode" => "--clock",
         "clock.speed" => "--speed",

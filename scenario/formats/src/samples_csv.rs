@@ -1,5 +1,7 @@
-//! Flow samples as CSV: `x_m,y_m,u_mps,v_mps`, and optional `scalar` and `noise_var`
-//! ((m/s)², the sample's own noise variance) columns.
+//! Flow samples as CSV: `x_m,y_m,u_mps,v_mps`, and optional `scalar`, `noise_var` ((m/s)²,
+//! the sample's own noise variance) and `dt_s` (a drifter displacement's time between its
+//! fixes: the sample is the mean flow along its path; empty or 0 for a point reading)
+//! columns.
 
 use std::path::Path;
 
@@ -26,7 +28,7 @@ pub fn read(path: &Path, default_noise_var: f64) -> Result<SamplesFile, FormatEr
     let header = rdr.headers().map_err(|e| FormatError::csv(path, e))?.clone();
     let col = columns(path, &header, &["x_m", "y_m", "u_mps", "v_mps"])?;
     let optional = |name: &str| header.iter().position(|h| h.trim() == name);
-    let (scalar, noise) = (optional("scalar"), optional("noise_var"));
+    let (scalar, noise, dt) = (optional("scalar"), optional("noise_var"), optional("dt_s"));
     let mut samples = Vec::new();
     let mut lines = Vec::new();
     let mut own_noise = Vec::new();
@@ -48,6 +50,20 @@ pub fn read(path: &Path, default_noise_var: f64) -> Result<SamplesFile, FormatEr
             noise_var: match cell(noise) {
                 Some(t) => number(path, line, "noise_var", t)?,
                 None => default_noise_var,
+            },
+            dt_s: match cell(dt) {
+                Some(t) => {
+                    let v = number(path, line, "dt_s", t)?;
+                    if !(v.is_finite() && v >= 0.0) {
+                        return Err(FormatError::line(
+                            path,
+                            line,
+                            format!("`dt_s` = {t:?}: expected a time between fixes in seconds, ≥ 0"),
+                        ));
+                    }
+                    v
+                }
+                None => 0.0,
             },
         });
         lines.push(line);

@@ -9,7 +9,7 @@
 //! The command-line flags of `mission`, `run`, `agent` and `launch` override a scenario's
 //! keys one by one; `driftfleet scenario show` prints the result.
 
-use driftfleet_estimate::{Mode, NoiseModel, PriorMean, SquaredExponential};
+use driftfleet_estimate::{Family, Kernel, Mode, NoiseModel, PriorMean, Resolution};
 use driftfleet_mission::{LinkConfig, MissionConfig, Planner, PlannerSite, Strategy};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -165,15 +165,26 @@ pub struct EstimateSpec {
     pub length_scale_cells: f64,
     /// "sample-mean" or "zero".
     pub prior_mean: String,
-    /// "tiled" (one exact GP per tile over the samples within its halo) or "exact".
+    /// The kernel: "se" (squared exponential, the paper's), "matern32" or "matern52".
+    pub kernel: String,
+    /// "spectral" (the reduced-rank GP) or "exact".
     pub mode: String,
-    /// Tiled: tile side, in length scales.
-    pub tile_l: f64,
-    /// Tiled: halo around each tile, in length scales.
-    pub halo_l: f64,
+    /// Spectral: the highest frequency kept, times l.
+    pub omega_l: f64,
+    /// Spectral: the padding on every side of the grid, in length scales.
+    pub pad_l: f64,
+    /// A drifter sample whose path is at least this many length scales long is an
+    /// observation of the mean along its path (shorter: a point at its midpoint).
+    pub path_min_l: f64,
+    /// The tiled mode's keys, gone with it: an error that says what replaced them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tile_l: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub halo_l: Option<f64>,
     /// σ_floor added to every sample's noise (m/s).
     pub noise_floor_mps: f64,
-    /// Drifter samples from fixes at least this far apart, e.g. "5s".
+    /// Drifter samples from fixes at least this far apart, e.g. "30s", or "auto": chosen
+    /// per window from the fixes' accuracy and the diffusivity.
     pub sample_window: String,
     /// The diffusivity the planner assumes (m²/s); left out: the fleet's true one.
     pub assumed_diffusivity_m2ps: Option<f64>,
@@ -281,19 +292,22 @@ impl Default for StrategySpec {
 impl Default for EstimateSpec {
     fn default() -> Self {
         let p = paper();
-        let (tile_l, halo_l) = match p.gp.mode {
-            Mode::Tiled { tile_l, halo_l } => (tile_l, halo_l),
-            Mode::Exact => (5.0, 6.0),
+        let Mode::Spectral(resolution) = p.gp.mode else {
+            unreachable!("the default mode is spectral")
         };
         Self {
             kernel_variance: p.gp.kernel.variance,
             length_scale_cells: p.gp.kernel.length_scale_m / 5.0,
             prior_mean: p.gp.prior_mean.name().into(),
-            mode: "tiled".into(),
-            tile_l,
-            halo_l,
+            kernel: p.gp.kernel.family.name().into(),
+            mode: "spectral".into(),
+            omega_l: resolution.omega_l,
+            pad_l: resolution.pad_l,
+            path_min_l: p.gp.path_min_l,
+            tile_l: None,
+            halo_l: None,
             noise_floor_mps: p.noise.floor_mps,
-            sample_window: human(p.sample_window_s),
+            sample_window: p.sample_window_s.map_or("auto".into(), human),
             assumed_diffusivity_m2ps: None,
             assumed_gps_noise_m: None,
             assumed_asv_noise_mps: None,
@@ -529,20 +543,54 @@ impl Scenario {
             diffusivity_m2ps: e.assumed_diffusivity_m2ps.unwrap_or(f.diffusivity_m2ps),
             gps_sd_m: e.assumed_gps_noise_m.unwrap_or(f.gps_noise_m),
         };
-        cfg.sample_window_s = self.duration("estimate.sample_window", &e.sample_window)?;
+        cfg.sample_window_s = match e.sample_window.trim() {
+            "auto" => None,
+            w => Some(self.duration("estimate.sample_window", w).map_err(|_| {
+                self.bad(
+                    "estimate.sample_window",
+                    format!("{w:?}"),
+                    "\"auto\" or a duration such as \"30s\"",
+                )
+            })?),
+        };
         cfg.seed = self.seed;
-        cfg.gp.kernel = SquaredExponential {
+        let family = Family::parse(&e.kernel).ok_or_else(|| {
+            self.bad(
+                "estimate.kernel",
+                format!("{:?}", e.kernel),
+                "\"se\", \"matern32\" or \"matern52\"",
+            )
+        })?;
+        cfg.gp.kernel = Kernel {
+            family,
             variance: e.kernel_variance,
             length_scale_m: e.length_scale_cells * cell_size_m,
         };
+        for (key, set) in [("estimate.tile_l", e.tile_l), ("estimate.halo_l", e.halo_l)] {
+            if let Some(v) = set {
+                return Err(self.bad(
+                    key,
+                    v,
+                    "nothing: the tiled mode is gone, replaced by the spectral mode (estimate.mode = \"spectral\", its resolution estimate.omega_l and estimate.pad_l)",
+                ));
+            }
+        }
         cfg.gp.mode = match e.mode.as_str() {
             "exact" => Mode::Exact,
-            "tiled" => Mode::Tiled {
-                tile_l: e.tile_l,
-                halo_l: e.halo_l,
-            },
-            other => return Err(self.bad("estimate.mode", format!("{other:?}"), "\"tiled\" or \"exact\"")),
+            "spectral" => Mode::Spectral(Resolution {
+                omega_l: e.omega_l,
+                pad_l: e.pad_l,
+            }),
+            "tiled" => {
+                return Err(self.bad(
+                    "estimate.mode",
+                    "\"tiled\"",
+                    "\"spectral\" (which replaced the tiled mode: faster and within the same criterion of exact) or \"exact\"",
+                ));
+            }
+            other => return Err(self.bad("estimate.mode", format!("{other:?}"), "\"spectral\" or \"exact\"")),
         };
+        cfg.gp.path_min_l = e.path_min_l;
         cfg.gp.prior_mean = PriorMean::parse(&e.prior_mean).ok_or_else(|| {
             self.bad(
                 "estimate.prior_mean",

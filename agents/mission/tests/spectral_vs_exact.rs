@@ -1,4 +1,4 @@
-//! The tiled GP (the default) against the exact one on real mission samples, by the
+//! The spectral GP (the default) against the exact one on real mission samples, by the
 //! fast-mode criterion at every water cell: max |Δmean| ≤ 5e-3 m/s, RMS |Δmean| ≤ 1e-3 m/s,
 //! max |ΔU|/σ² ≤ 1e-3. Missions are an hour long to keep the exact reference affordable.
 
@@ -24,7 +24,7 @@ fn check_field(k: usize) {
     cfg.asv_time_s = 3600.0;
     cfg.drifter_life_s = 3600.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
-    assert_eq!(cfg.gp.mode, Mode::TILED, "the mission's default is the tiled GP");
+    assert_eq!(cfg.gp.mode, Mode::SPECTRAL, "the mission's default is the spectral GP");
     let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
     for t_s in [1800.0, r.end_s] {
         let samples: Vec<Sample> = r.delivered.iter().filter(|d| d.t_s <= t_s).map(|d| d.sample).collect();
@@ -38,7 +38,7 @@ fn check_field(k: usize) {
             gp.add(&samples).unwrap();
             gp.posterior()
         };
-        let (max, rms, var) = criterion(&post(Mode::TILED), &post(Mode::Exact), cfg.gp.kernel.variance);
+        let (max, rms, var) = criterion(&post(Mode::SPECTRAL), &post(Mode::Exact), cfg.gp.kernel.variance);
         println!(
             "field {k}, t = {t_s:.0} s, N = {}: max {max:.2e}, rms {rms:.2e}, var {var:.2e}",
             samples.len()
@@ -52,26 +52,26 @@ fn check_field(k: usize) {
 }
 
 #[test]
-fn tiled_is_within_the_criterion_on_field_0() {
+fn spectral_is_within_the_criterion_on_field_0() {
     check_field(0);
 }
 
 #[test]
-fn tiled_is_within_the_criterion_on_field_6() {
+fn spectral_is_within_the_criterion_on_field_6() {
     check_field(6);
 }
 
 #[test]
-fn tiled_is_within_the_criterion_on_field_12() {
+fn spectral_is_within_the_criterion_on_field_12() {
     check_field(12);
 }
 
 #[test]
-fn tiled_is_within_the_criterion_on_field_18() {
+fn spectral_is_within_the_criterion_on_field_18() {
     check_field(18);
 }
 
 #[test]
-fn tiled_is_within_the_criterion_on_field_24() {
+fn spectral_is_within_the_criterion_on_field_24() {
     check_field(24);
 }
