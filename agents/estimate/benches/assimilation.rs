@@ -321,9 +321,9 @@ fn main() {
                 took
             );
         }
-        let (scratch, peak) = b.time_scratch(spectral(k_cfg, 5.0, 2.25), &set[..n]);
+        let (scratch, peak) = b.time_scratch(spectral(k_cfg, Resolution::DEFAULT.omega_l, 2.25), &set[..n]);
         println!(
-            "{:<9} at Ω l = 5, N = {n}: from scratch {:.1} ms, peak {peak:.0} MiB",
+            "{:<9} at the default Ω l, N = {n}: from scratch {:.1} ms, peak {peak:.0} MiB",
             family.name(),
             scratch * 1e3
         );

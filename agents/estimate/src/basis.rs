@@ -31,10 +31,11 @@ pub struct Resolution {
 }
 
 impl Resolution {
-    /// Ω l = 5, padding 2.25 l: within the fast criterion of the exact posterior on
-    /// mission samples at the project's defaults (`docs/assimilation.md`).
+    /// Ω l = 4.8, padding 2.25 l: the smallest Ω l within the fast criterion of the exact
+    /// posterior on every test set at the project's defaults (worst max |Δmean| 3.7e-3 m/s
+    /// of 5e-3; 4.7 misses it: `docs/assimilation.md`).
     pub const DEFAULT: Resolution = Resolution {
-        omega_l: 5.0,
+        omega_l: 4.8,
         pad_l: 2.25,
     };
 }
@@ -263,6 +264,16 @@ impl Basis {
         for (a, s, n) in self.runs() {
             for b in 0..n {
                 out[s + b] = cx[a] * cy[b];
+            }
+        }
+    }
+
+    /// The normalised row φ of grid cell (i, j), from the grid's cosine tables.
+    pub(crate) fn cell_row(&self, i: usize, j: usize, out: &mut [f64]) {
+        for (a, s, n) in self.runs() {
+            let cx = self.grid_x[(i, a)];
+            for b in 0..n {
+                out[s + b] = self.norm[s + b] * cx * self.grid_y[(j, b)];
             }
         }
     }

@@ -65,7 +65,7 @@ pub enum Mode {
 }
 
 impl Mode {
-    /// The default: spectral at Ω l = 5, padding 2.25 l.
+    /// The default: spectral at Ω l = 4.8, padding 2.25 l.
     pub const SPECTRAL: Mode = Mode::Spectral(Resolution::DEFAULT);
 }
 
@@ -516,6 +516,25 @@ impl Engine {
         self.wt.as_mut().submatrix_mut(0, n, cw, k).copy_from(&g);
         self.rows.extend(new.iter().cloned());
         Ok(())
+    }
+
+    /// The posterior covariance K(c, x) − w_cᵀ w_x between cell x and each of `cells` (grid
+    /// indices of cells it predicts).
+    pub(crate) fn covariance(&self, x: usize, cells: &[usize]) -> Vec<f64> {
+        let n = self.rows.len();
+        let row = |k: usize| self.cells.binary_search_by_key(&k, |&(g, _)| g).ok();
+        let Some(rx) = row(x) else {
+            return vec![0.0; cells.len()];
+        };
+        let px = self.cells[rx].1;
+        cells
+            .iter()
+            .map(|&c| {
+                let Some(rc) = row(c) else { return 0.0 };
+                let reduction: f64 = (0..n).map(|r| self.wt[(rc, r)] * self.wt[(rx, r)]).sum();
+                self.kernel.of_distance2(d2(self.cells[rc].1, px)) - reduction
+            })
+            .collect()
     }
 
     /// Grid indices of the cells it predicts, in the order of [`Engine::values`].

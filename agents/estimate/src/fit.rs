@@ -28,7 +28,8 @@ pub struct FitResult {
     pub samples_used: usize,
 }
 
-/// −log p(y | θ) for θ = (σ², l, σn²); +∞ where K + σn² I is not positive definite.
+/// −log p(y | θ) for θ = (σ², l, σn²) of the SE kernel; +∞ where K + σn² I is not
+/// positive definite.
 pub fn negative_log_likelihood(
     samples: &[Sample],
     prior_mean: PriorMean,
@@ -36,11 +37,19 @@ pub fn negative_log_likelihood(
     length_m: f64,
     noise_var: f64,
 ) -> f64 {
+    dense_nll(samples, prior_mean, &Kernel::se(variance, length_m), |_| noise_var)
+}
+
+/// −log p(u, v) under `kernel` with each sample's own noise variance, by dense Cholesky.
+pub fn negative_log_likelihood_own_noise(samples: &[Sample], prior_mean: PriorMean, kernel: &Kernel) -> f64 {
+    dense_nll(samples, prior_mean, kernel, |r| samples[r].noise_var)
+}
+
+fn dense_nll(samples: &[Sample], prior_mean: PriorMean, kern: &Kernel, noise: impl Fn(usize) -> f64) -> f64 {
     let n = samples.len();
-    let kern = Kernel::se(variance, length_m);
     let d2 = |a: Point, b: Point| (a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2);
     let a = Mat::from_fn(n, n, |r, c| {
-        kern.of_distance2(d2(samples[r].p, samples[c].p)) + if r == c { noise_var } else { 0.0 }
+        kern.of_distance2(d2(samples[r].p, samples[c].p)) + if r == c { noise(r) } else { 0.0 }
     });
     let Ok(llt) = a.llt(Side::Lower) else {
         return f64::INFINITY;
@@ -62,6 +71,28 @@ pub fn negative_log_likelihood(
     let quad: f64 = (0..n).map(|r| y[(r, 0)].powi(2) + y[(r, 1)].powi(2)).sum();
     let log_det: f64 = (0..n).map(|r| 2.0 * l[(r, r)].ln()).sum();
     0.5 * quad + log_det + n as f64 * (2.0 * std::f64::consts::PI).ln()
+}
+
+/// σ² and l of `initial`'s family with each sample's own noise, by the dense likelihood on
+/// at most `max_samples` samples (evenly spaced): the exact counterpart of
+/// [`SpectralLikelihood::fit`], for kernels whose spectrum a basis cannot hold.
+pub fn fit_kernel(samples: &[Sample], prior_mean: PriorMean, initial: Kernel, max_samples: usize) -> KernelFit {
+    let step = samples.len().div_ceil(max_samples.max(1)).max(1);
+    let used: Vec<Sample> = samples.iter().step_by(step).copied().collect();
+    let kernel_of = |x: &[f64; 2]| Kernel {
+        variance: x[0].exp(),
+        length_scale_m: x[1].exp(),
+        ..initial
+    };
+    let f = |x: &[f64; 2]| negative_log_likelihood_own_noise(&used, prior_mean, &kernel_of(x));
+    let x0 = [initial.variance.ln(), initial.length_scale_m.ln()];
+    let (x, fx, evaluations) = nelder_mead(f, x0, 0.3, 1e-7, 150);
+    KernelFit {
+        kernel: kernel_of(&x),
+        log_likelihood: -fx,
+        evaluations,
+        at_bound: false,
+    }
 }
 
 /// Fits (σ², l, σn²) from `initial`, on at most `max_samples` samples (evenly spaced).
@@ -202,7 +233,7 @@ impl SpectralLikelihood {
 
     /// The kernel of `family` maximising the likelihood over σ² and l, from `initial`,
     /// with l kept within the basis's span (where it is accurate).
-    pub fn fit(&self, initial: Kernel) -> SpectralFit {
+    pub fn fit(&self, initial: Kernel) -> KernelFit {
         let id = self.info.basis().id();
         let (lo, hi) = (id.shortest_m.ln(), id.longest_m.ln());
         let kernel_of = |x: &[f64; 2]| Kernel {
@@ -218,7 +249,7 @@ impl SpectralLikelihood {
         let x0 = [initial.variance.ln(), initial.length_scale_m.ln().clamp(lo, hi)];
         let (x, fx, evaluations) = nelder_mead(f, x0, 0.3, 1e-7, 120);
         let kernel = kernel_of(&x);
-        SpectralFit {
+        KernelFit {
             kernel,
             log_likelihood: -fx,
             evaluations,
@@ -227,9 +258,9 @@ impl SpectralLikelihood {
     }
 }
 
-/// What a spectral fit found.
+/// What a fit of σ² and l found.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SpectralFit {
+pub struct KernelFit {
     pub kernel: Kernel,
     pub log_likelihood: f64,
     pub evaluations: usize,

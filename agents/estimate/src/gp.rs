@@ -160,6 +160,16 @@ impl Gp {
         }
     }
 
+    /// The posterior covariance between grid cell `x` and each of `cells` (grid indices;
+    /// 0 at land): the exact engine's, or the spectral weights' φ(c)ᵀ Σ φ(x) (without the
+    /// basis's remainder, below 1e-5 of σ² for the SE kernel at the default Ω l).
+    pub fn covariance(&self, x: usize, cells: &[usize]) -> Vec<f64> {
+        match &self.engines {
+            Engines::Exact(e) => e.covariance(x, cells),
+            Engines::Spectral(s) => s.covariance(x, cells),
+        }
+    }
+
     /// (updates since the last rebuild, rebuilds, the last update's rank) in spectral mode.
     pub fn spectral_counters(&self) -> Option<(usize, usize, usize)> {
         match &self.engines {

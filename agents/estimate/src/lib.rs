@@ -33,7 +33,9 @@ mod square;
 
 pub use basis::{Basis, BasisId, Resolution};
 pub use engine::{GpConfig, GpError, Mode, Posterior, PriorMean};
-pub use fit::{FitResult, SpectralFit, SpectralLikelihood, fit_hyperparameters};
+pub use fit::{
+    FitResult, KernelFit, SpectralLikelihood, fit_hyperparameters, fit_kernel, negative_log_likelihood_own_noise,
+};
 pub use gp::Gp;
 pub use information::{Information, MAX_PRECISION};
 pub use kernel::{Family, Kernel};

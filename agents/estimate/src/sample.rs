@@ -531,6 +531,47 @@ mod tests {
     }
 
     #[test]
+    fn the_auto_window_follows_the_fixes_accuracy_and_caps_the_path() {
+        let model = NoiseModel::default();
+        // Without GPS error the shortest window gathers the most: one fix period.
+        assert_eq!(SampleWindow::auto_s(&model, 0.0, 0.0, 5.0), 0.0);
+        let fixes = track(5.0, 41, 0.3);
+        let auto = SampleWindow::Auto { max_path_m: 20.0 };
+        let s = flow_samples_from_fixes(&fixes, &model, auto);
+        assert_eq!(s.len(), 40, "every consecutive pair");
+        assert!(s.iter().all(|d| d.sample.dt_s == 5.0));
+        // 2.5 m fixes every 5 s: the window minimising (W + 5)·var(W) is about 6 min, and
+        // the path cap (20 m at 0.3 m/s) closes it at 70 s, where the noise is well below
+        // σ² (a 5 s window's is twenty times σ²).
+        let gps = NoiseModel { gps_sd_m: 2.5, ..model };
+        let w = SampleWindow::auto_s(&gps, 2.5, 2.5, 5.0);
+        assert!((300.0..420.0).contains(&w), "{w}");
+        let cost = |w: f64| (w + 5.0) * gps.drifter_var(w, 2.5, 2.5);
+        assert!(cost(w) <= cost(0.9 * w) && cost(w) <= cost(1.1 * w), "a minimum");
+        let fixes = track(5.0, 400, 0.3);
+        let s = flow_samples_from_fixes(&fixes, &gps, auto);
+        assert!(
+            s.iter().all(|d| (d.sample.dt_s - 70.0).abs() < 1e-9),
+            "{:?}",
+            s[0].sample.dt_s
+        );
+        assert!(
+            s.iter().all(|d| d.sample.noise_var < 0.025),
+            "{}",
+            s[0].sample.noise_var
+        );
+        assert!(gps.drifter_var(5.0, 2.5, 2.5) > 20.0 * 0.025);
+        // Slow drift: the optimum, not the cap, closes the window.
+        let slow = track(5.0, 400, 0.02);
+        let s = flow_samples_from_fixes(&slow, &gps, auto);
+        assert!(
+            s.iter().all(|d| (d.sample.dt_s - w).abs() <= 5.0),
+            "{} vs {w}",
+            s[0].sample.dt_s
+        );
+    }
+
+    #[test]
     fn an_impossible_noise_model_is_named() {
         let e = NoiseModel {
             floor_mps: 0.0,

@@ -374,6 +374,24 @@ impl Spectral {
         Ok(())
     }
 
+    /// φ(c)ᵀ Σ φ(x) for every grid cell c of `cells`, x a grid cell.
+    pub(crate) fn covariance(&self, x: usize, cells: &[usize]) -> Vec<f64> {
+        let g = *self.basis.grid();
+        let m = self.basis.len();
+        let mut row = vec![0.0; m];
+        let (i, j) = g.cell(x);
+        self.basis.cell_row(i, j, &mut row);
+        let v = self.sigma_times(MatRef::from_row_major_slice(&row, 1, m));
+        cells
+            .iter()
+            .map(|&c| {
+                let (i, j) = g.cell(c);
+                self.basis.cell_row(i, j, &mut row);
+                (0..m).map(|k| row[k] * v[(0, k)]).sum()
+            })
+            .collect()
+    }
+
     /// Mean per component (for prior mean μ) and variance at every grid cell.
     pub(crate) fn grid_values(&self, mu: [f64; 3]) -> (Vec<Vec<f64>>, Vec<f64>) {
         let m = self.basis.len();

@@ -85,15 +85,21 @@ pub enum Planner {
     /// (`driftfleet_plan::visit`), and discount moves by the time they take (a diagonal by
     /// γ^√2).
     VarianceDrop,
+    /// The variance drop from the GP's own posterior covariance (`VisitModel::Exact`) on
+    /// the legs it drives; the deploy decision's candidate paths keep the stand-in (each
+    /// exact visit costs the GP a product with its covariance: docs/planning.md measures
+    /// both).
+    ExactDrop,
 }
 
 impl Planner {
-    pub const ALL: [Planner; 2] = [Planner::VarianceDrop, Planner::Paper];
+    pub const ALL: [Planner; 3] = [Planner::VarianceDrop, Planner::Paper, Planner::ExactDrop];
 
     pub fn name(self) -> &'static str {
         match self {
             Planner::Paper => "paper",
             Planner::VarianceDrop => "variance-drop",
+            Planner::ExactDrop => "exact-drop",
         }
     }
 
@@ -109,7 +115,7 @@ impl Planner {
     pub fn default_gamma(self) -> f64 {
         match self {
             Planner::Paper => 0.95,
-            Planner::VarianceDrop => 0.99,
+            Planner::VarianceDrop | Planner::ExactDrop => 0.99,
         }
     }
 }

@@ -13,7 +13,7 @@ use driftfleet_plan::decision::{Decision, decide};
 use driftfleet_plan::proposals::{propose, safety_buffer};
 use driftfleet_plan::reward::{KnownDrifter, reward_map};
 use driftfleet_plan::routes::{lawnmower, shortest_path, start_manoeuvre};
-use driftfleet_plan::{Cell, ValueIteration, VarianceDrop, ViParams, VisitModel};
+use driftfleet_plan::{Cell, ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -21,6 +21,15 @@ use crate::agent::{Agent, Outbox};
 use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
 use crate::report::{DecisionReport, DrifterTally, ProposalReport, Report, Source, cell, cell32, point, xy};
 use crate::{MissionConfig, MissionError, Planner, PlannerSite, Strategy, predicted_track};
+
+/// The GP's posterior covariance, for the exact-drop planner.
+struct GpCovariance<'a>(&'a Gp);
+
+impl PosteriorCovariance for GpCovariance<'_> {
+    fn covariance(&self, x: usize, cells: &[usize]) -> Vec<f64> {
+        self.0.covariance(x, cells)
+    }
+}
 
 /// Wall seconds from the driver's stopwatch (the planner reads no clock itself).
 pub type Stopwatch = Box<dyn Fn() -> f64 + Send>;
@@ -377,15 +386,28 @@ impl PlannerAgent {
                 ..cfg.vi
             };
             let mut vi = ValueIteration::new(g, &self.water, &reward, vi_params);
+            let stand_in = VisitModel::VarianceDrop(VarianceDrop::new(
+                g,
+                &post.variance,
+                prior_var,
+                cfg.gp.kernel.length_scale_m,
+                cfg.noise.asv_var(),
+                3.0,
+            ));
+            let source = GpCovariance(&self.gp);
             let visit = match cfg.planner {
                 Planner::Paper => VisitModel::Negate,
-                Planner::VarianceDrop => VisitModel::VarianceDrop(VarianceDrop::new(
+                Planner::VarianceDrop => stand_in.clone(),
+                // Over 5 l: next to ASV lanes the posterior covariance reaches past the
+                // stand-in's 3 l (tests/planner.rs measures what each disc misses).
+                Planner::ExactDrop => VisitModel::Exact(ExactDrop::new(
                     g,
                     &post.variance,
+                    &source,
                     prior_var,
                     cfg.gp.kernel.length_scale_m,
                     cfg.noise.asv_var(),
-                    3.0,
+                    5.0,
                 )),
             };
             let t2 = (self.stopwatch)();
@@ -438,7 +460,21 @@ impl PlannerAgent {
                         Vec::new()
                     };
                     let t3 = (self.stopwatch)();
-                    let d = decide(&vi, at, &proposals, cfg.b_n, cfg.f_n, self.on_board as usize, &visit);
+                    // The exact drop plans only the legs driven: the comparison and candidate
+                    // paths of a decision (B_n moves, a path per proposal) keep the stand-in.
+                    let decision_visit = match cfg.planner {
+                        Planner::ExactDrop if !proposals.is_empty() => &stand_in,
+                        _ => &visit,
+                    };
+                    let d = decide(
+                        &vi,
+                        at,
+                        &proposals,
+                        cfg.b_n,
+                        cfg.f_n,
+                        self.on_board as usize,
+                        decision_visit,
+                    );
                     wall[3] = Some((self.stopwatch)() - t3);
                     match d {
                         Decision::Deploy { path, comparison, .. } => {

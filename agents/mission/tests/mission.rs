@@ -320,6 +320,49 @@ fn gps_noise_enters_drifter_flow_samples_as_the_fix_difference() {
 }
 
 #[test]
+fn a_real_drifters_fixes_make_samples_worth_assimilating_with_the_auto_window() {
+    // 2.5 m GPS fixes (a real drifter's), assumed as such: a 5 s window's samples carry
+    // 2σ²/Δt² = 0.5 (m/s)², twenty times σ²; the auto window's are below σ², and long
+    // enough to be observations of the mean along their paths.
+    let truth = embedded::norkyst(0).unwrap();
+    let mut cfg = short(Strategy::DriftersAtStart, 1);
+    cfg.gps_noise_m = 2.5;
+    cfg.noise.gps_sd_m = 2.5;
+    let median = |cfg: &MissionConfig| {
+        let r = run_mission(&truth, cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
+        let drifter: Vec<Sample> = r
+            .delivered
+            .iter()
+            .filter(|d| matches!(d.source, SampleSource::Drifter(_)))
+            .map(|d| d.sample)
+            .collect();
+        let mut noise: Vec<f64> = drifter.iter().map(|s| s.noise_var).collect();
+        noise.sort_by(f64::total_cmp);
+        let paths = drifter
+            .iter()
+            .filter(|s| s.path_length_m() >= cfg.gp.path_min_m())
+            .count();
+        (
+            noise[noise.len() / 2],
+            paths as f64 / drifter.len() as f64,
+            drifter.len(),
+        )
+    };
+    assert!(cfg.sample_window_s.is_none(), "auto by default");
+    let (auto, paths, n) = median(&cfg);
+    println!(
+        "auto window: {n} drifter samples, median σn² {auto:.2e}, {:.0} % paths",
+        100.0 * paths
+    );
+    assert!(auto < cfg.gp.kernel.variance, "{auto}");
+    assert!(paths > 0.5, "{paths}");
+    cfg.sample_window_s = Some(5.0);
+    let (five, _, n5) = median(&cfg);
+    println!("5 s window: {n5} drifter samples, median σn² {five:.2e}");
+    assert!(five > 10.0 * cfg.gp.kernel.variance, "{five}");
+}
+
+#[test]
 fn impossible_settings_are_named_with_what_was_expected() {
     let truth = embedded::norkyst(0).unwrap();
     let base = MissionConfig::paper(Strategy::AdaptiveDrifters, 5.0);

@@ -1,10 +1,18 @@
-//! The variance-drop stand-in against a real GP update, and the planner's paths against
-//! the grid and land.
+//! The variance-drop stand-in and the exact drop against a real GP update, and the
+//! planner's paths against the grid and land.
 
 use driftfleet_estimate::{Gp, GpConfig, Mode, NoiseModel, Sample};
 use driftfleet_mission::{MissionConfig, Planner, Strategy, run_mission};
 use driftfleet_ocean::{Grid, Point, embedded};
-use driftfleet_plan::{ValueIteration, VarianceDrop, ViParams, VisitModel};
+use driftfleet_plan::{ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
+
+struct Covariance<'a>(&'a Gp);
+
+impl PosteriorCovariance for Covariance<'_> {
+    fn covariance(&self, x: usize, cells: &[usize]) -> Vec<f64> {
+        self.0.covariance(x, cells)
+    }
+}
 
 fn exact_gp(grid: Grid, water: Vec<bool>) -> Gp {
     Gp::new(
@@ -102,6 +110,65 @@ fn the_variance_drop_stays_close_to_a_real_gp_update_next_to_samples() {
     // Closer than negate-on-visit on the whole; negating wins only when the cell entered
     // was sampled already (there the stand-in still lowers its neighbours).
     assert!(sum < 0.5 * sum_paper, "{sum} against {sum_paper}");
+}
+
+#[test]
+fn the_exact_drop_of_planned_samples_is_the_gp_update_in_both_modes() {
+    // Two planned samples next to an ASV lane and a drifter track: the exact drop, the
+    // second corrected by the first, against adding both samples to the GP. Over a disc of
+    // 5 l it is exact to 4e-5 of σ² (exact mode; 7e-8 at 6 l) and to 1e-4 (spectral, what
+    // the basis leaves out). Next to near-noiseless ASV samples the posterior covariance
+    // reaches further than the prior's: a 3 l disc misses drops of 3.7e-2 σ² here, 4 l of
+    // 3e-3.
+    let field = embedded::norkyst(0).unwrap();
+    let g = *field.grid();
+    let lane: Vec<Sample> = (10..60)
+        .map(|i| {
+            let c = g.cell_centre(i, 40);
+            Sample::flow(c.x_m, c.y_m, 0.1, 0.0, 1e-4)
+        })
+        .collect();
+    let track: Vec<Sample> = (0..120)
+        .map(|k| Sample::flow(80.0 + 1.3 * k as f64, 150.0 + 0.4 * k as f64, 0.2, 0.1, 4.1e-3))
+        .collect();
+    for mode in [Mode::Exact, Mode::SPECTRAL] {
+        let cfg = GpConfig {
+            mode,
+            ..GpConfig::new(g.cell_size_m)
+        };
+        let mut gp = Gp::new(g, field.water().to_vec(), cfg).unwrap();
+        gp.add(&lane).unwrap();
+        gp.add(&track).unwrap();
+        let before = gp.posterior();
+        let noise = NoiseModel::default().asv_var();
+        let planned = [(35, 43), (36, 44)];
+        let source = Covariance(&gp);
+        let mut drop = ExactDrop::new(
+            g,
+            &before.variance,
+            &source,
+            cfg.kernel.variance,
+            cfg.kernel.length_scale_m,
+            noise,
+            5.0,
+        );
+        for &x in &planned {
+            drop.sample_at(x, |_| 0.0);
+        }
+        let predicted = drop.variance().to_vec();
+        let mut after = gp.clone();
+        for &(i, j) in &planned {
+            let c = g.cell_centre(i, j);
+            after.add(&[Sample::flow(c.x_m, c.y_m, 0.1, 0.0, noise)]).unwrap();
+        }
+        let after = after.posterior();
+        let worst = (0..g.len())
+            .filter(|&k| before.water[k])
+            .map(|k| (predicted[k] - after.variance[k]).abs() / cfg.kernel.variance)
+            .fold(0.0, f64::max);
+        println!("{mode:?}: exact drop of two planned samples, max |ΔU|/σ² = {worst:.2e}");
+        assert!(worst < 2e-4, "{mode:?}: {worst}");
+    }
 }
 
 #[test]

@@ -3,6 +3,8 @@
 
 use crate::proposals::Proposal;
 use crate::routes::shortest_path;
+use rayon::prelude::*;
+
 use crate::{Cell, ValueIteration, VisitModel};
 
 /// What the ASV does next.
@@ -35,7 +37,7 @@ pub fn path_through(
     at: Cell,
     proposal: &Proposal,
     b_n: usize,
-    visit: &VisitModel,
+    visit: &VisitModel<'_>,
 ) -> Option<(Vec<Cell>, usize, f64)> {
     let route = shortest_path(vi.grid(), water, at, proposal.cell)?;
     if route.len() > b_n {
@@ -65,7 +67,7 @@ pub fn decide(
     b_n: usize,
     f_n: usize,
     drifters_left: usize,
-    visit: &VisitModel,
+    visit: &VisitModel<'_>,
 ) -> Decision {
     // With nothing to compare against, only the F_n steps to be driven are needed (a path
     // is planned greedily, so they are the first F_n of the B_n-step comparison path).
@@ -77,17 +79,25 @@ pub fn decide(
             best_proposal_score: None,
         };
     }
-    let (comparison, comparison_score) = vi.clone().plan_path(at, b_n, &mut visit.clone());
+    // The comparison path and every candidate are planned independently: in parallel,
+    // the best taken in the proposals' order (the first of equal scores, as in sequence).
+    let grid = *vi.grid();
+    let water: Vec<bool> = (0..grid.len()).map(|k| vi.is_open(grid.cell(k))).collect();
+    let ((comparison, comparison_score), candidates) = rayon::join(
+        || vi.clone().plan_path(at, b_n, &mut visit.clone()),
+        || {
+            proposals
+                .par_iter()
+                .map(|p| path_through(vi, &water, at, p, b_n, visit))
+                .collect::<Vec<_>>()
+        },
+    );
     let mut best: Option<(usize, Vec<Cell>, f64)> = None;
-    if drifters_left > 0 {
-        let grid = *vi.grid();
-        let water: Vec<bool> = (0..grid.len()).map(|k| vi.is_open(grid.cell(k))).collect();
-        for (n, p) in proposals.iter().enumerate() {
-            if let Some((path, to_proposal, score)) = path_through(vi, &water, at, p, b_n, visit)
-                && best.as_ref().is_none_or(|b| score > b.2)
-            {
-                best = Some((n, path[..to_proposal].to_vec(), score));
-            }
+    for (n, candidate) in candidates.into_iter().enumerate() {
+        if let Some((path, to_proposal, score)) = candidate
+            && best.as_ref().is_none_or(|b| score > b.2)
+        {
+            best = Some((n, path[..to_proposal].to_vec(), score));
         }
     }
     match best {

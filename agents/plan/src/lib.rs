@@ -14,4 +14,4 @@ pub mod value_iteration;
 pub mod visit;
 
 pub use value_iteration::{Cell, ValueIteration, ViParams};
-pub use visit::{VarianceDrop, VisitModel};
+pub use visit::{ExactDrop, PosteriorCovariance, VarianceDrop, VisitModel};

@@ -387,7 +387,7 @@ impl ValueIteration {
     /// move, then `visit` changes R for the sample taken in the cell entered (the paper
     /// negates that cell; see [`VisitModel`]) and the values are re-solved warm. Returns the
     /// cells and the sum of R at each cell as it was entered (its score).
-    pub fn plan_path(&mut self, start: Cell, steps: usize, visit: &mut VisitModel) -> (Vec<Cell>, f64) {
+    pub fn plan_path(&mut self, start: Cell, steps: usize, visit: &mut VisitModel<'_>) -> (Vec<Cell>, f64) {
         // A caller may ask for more steps than it will get (the ASV's time runs out first);
         // reserve no more than the grid could hold.
         let mut path = Vec::with_capacity(steps.min(self.grid.len()));

@@ -10,19 +10,36 @@
 //!   where nothing has been sampled yet (U = σ², Σ = K) and keeps the drop between 0 and
 //!   U(c) elsewhere. Sampling next to a fresh sample is then worth little, as it is to the
 //!   GP, instead of worth full reward one cell away.
+//! * [`VisitModel::Exact`]: the same drop from the GP's own posterior covariance
+//!   ([`PosteriorCovariance`], which the planner's caller provides), each planned sample
+//!   updating it for the next (rank one, over the disc). Each visit costs the GP one
+//!   product with its covariance, so it suits short paths.
+
+use std::collections::HashMap;
 
 use driftfleet_ocean::Grid;
 
 use crate::{Cell, ValueIteration};
 
 /// How entering a cell changes R during path planning.
-#[derive(Debug, Clone)]
-pub enum VisitModel {
+#[derive(Clone)]
+pub enum VisitModel<'a> {
     Negate,
     VarianceDrop(VarianceDrop),
+    Exact(ExactDrop<'a>),
 }
 
-impl VisitModel {
+impl std::fmt::Debug for VisitModel<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            VisitModel::Negate => write!(f, "Negate"),
+            VisitModel::VarianceDrop(d) => d.fmt(f),
+            VisitModel::Exact(d) => write!(f, "Exact({} planned)", d.planned.len()),
+        }
+    }
+}
+
+impl VisitModel<'_> {
     /// Applies a sample taken at `c` to `vi`'s rewards (re-solving warm).
     pub fn visit(&mut self, vi: &mut ValueIteration, c: Cell) {
         match self {
@@ -34,7 +51,121 @@ impl VisitModel {
                 let changes = d.sample_at(c, |cell| vi.reward(cell));
                 vi.set_rewards(changes);
             }
+            VisitModel::Exact(d) => {
+                let changes = d.sample_at(c, |cell| vi.reward(cell));
+                vi.set_rewards(changes);
+            }
         }
+    }
+}
+
+/// The posterior covariance between grid cells, from the GP (this crate knows none).
+pub trait PosteriorCovariance: Sync {
+    /// Σ(c, x) for every c of `cells` (grid indices; x a grid index too).
+    fn covariance(&self, x: usize, cells: &[usize]) -> Vec<f64>;
+}
+
+/// A planned sample: the covariance it had with its disc's cells when it was
+/// taken (after the samples planned before it), and U(x) + σn² then.
+#[derive(Clone)]
+struct Planned {
+    cov: HashMap<usize, f64>,
+    s: f64,
+}
+
+/// The exact variance drop's state: the variance as the planned samples lower it, and the
+/// planned samples (their covariance corrections).
+#[derive(Clone)]
+pub struct ExactDrop<'a> {
+    grid: Grid,
+    source: &'a dyn PosteriorCovariance,
+    variance: Vec<f64>,
+    prior_var: f64,
+    noise_var: f64,
+    disc: Vec<(isize, isize)>,
+    planned: Vec<Planned>,
+}
+
+impl<'a> ExactDrop<'a> {
+    /// From the posterior variance (row-major, non-finite on land), the GP's covariance,
+    /// σ², the planned samples' noise variance and the disc (in length scales) over which
+    /// a sample's drop is applied (next to near-noiseless samples the posterior covariance
+    /// reaches further than the prior's: 5 l holds all but 4e-5 of σ² there).
+    pub fn new(
+        grid: Grid,
+        variance: &[f64],
+        source: &'a dyn PosteriorCovariance,
+        prior_var: f64,
+        length_scale_m: f64,
+        noise_var: f64,
+        radius_l: f64,
+    ) -> Self {
+        let l_cells = length_scale_m / grid.cell_size_m;
+        let reach = (radius_l * l_cells).ceil() as isize;
+        let disc = (-reach..=reach)
+            .flat_map(|dj| (-reach..=reach).map(move |di| (di, dj)))
+            .filter(|&(di, dj)| ((di * di + dj * dj) as f64) <= (radius_l * l_cells).powi(2))
+            .collect();
+        Self {
+            grid,
+            source,
+            variance: variance.to_vec(),
+            prior_var,
+            noise_var,
+            disc,
+            planned: Vec::new(),
+        }
+    }
+
+    /// The variance now, as lowered by the samples planned so far.
+    pub fn variance(&self) -> &[f64] {
+        &self.variance
+    }
+
+    /// Takes a sample at `x`: Σ(c, x) over the disc from the GP, less what the samples
+    /// planned before took (Σ_j(c, x) = Σ(c, x) − Σ_{i<j} w_i(c) w_i(x) / s_i), lowers U by
+    /// Σ_j(c, x)² / (U(x) + σn²) and returns each cell's new reward.
+    pub fn sample_at(&mut self, x: Cell, reward: impl Fn(Cell) -> f64) -> Vec<(Cell, f64)> {
+        let g = self.grid;
+        let xk = g.index(x.0, x.1);
+        let ux = self.variance[xk];
+        if !(ux.is_finite() && ux > 0.0) {
+            return Vec::new();
+        }
+        let cells: Vec<usize> = self
+            .disc
+            .iter()
+            .filter_map(|&(di, dj)| {
+                let (i, j) = (x.0 as isize + di, x.1 as isize + dj);
+                (i >= 0 && j >= 0 && i < g.cols as isize && j < g.rows as isize)
+                    .then(|| g.index(i as usize, j as usize))
+                    .filter(|&k| self.variance[k].is_finite())
+            })
+            .collect();
+        let mut cov = self.source.covariance(xk, &cells);
+        for p in &self.planned {
+            let Some(&wx) = p.cov.get(&xk) else { continue };
+            for (c, v) in cells.iter().zip(cov.iter_mut()) {
+                if let Some(&wc) = p.cov.get(c) {
+                    *v -= wc * wx / p.s;
+                }
+            }
+        }
+        let s = ux + self.noise_var;
+        let mut changes = Vec::with_capacity(cells.len());
+        let mut kept = HashMap::with_capacity(cells.len());
+        for (&k, &v) in cells.iter().zip(&cov) {
+            // U(x) is the posterior's own (with what the basis leaves out); off x, the
+            // covariance's square over U(x) + σn², at most the cell's variance.
+            let v = if k == xk { ux } else { v };
+            let drop = (v * v / s).min(self.variance[k]);
+            self.variance[k] -= drop;
+            kept.insert(k, v);
+            let c = g.cell(k);
+            changes.push((c, reward(c) - drop / self.prior_var));
+        }
+        self.planned.push(Planned { cov: kept, s });
+        changes
     }
 }
 

@@ -139,6 +139,16 @@ fn bad_input_is_a_clear_error() {
     );
     fails_with(&driftfleet(&["advect", "--dt=0"], dir.path()), "--dt 0 s: expected");
     fails_with(&driftfleet(&["field", "info", "x.nc"], dir.path()), "field import");
+    // The tiled mode's flags are gone and say what replaced them.
+    fails_with(
+        &driftfleet(&["mission", "--halo-l", "4"], dir.path()),
+        "the tiled mode is gone",
+    );
+    fails_with(
+        &driftfleet(&["assimilate", "--samples", "s.csv", "--tile-l", "5"], dir.path()),
+        "--tile-l: the tiled mode is gone, replaced by the spectral mode",
+    );
+    fails_with(&driftfleet(&["mission", "--kernel", "rbf"], dir.path()), "matern32");
 }
 
 #[test]

@@ -106,6 +106,27 @@ fn bad_scenarios_are_named_by_file_line_and_key() {
             "bad.toml:2",
             &["`comms.links`", "expected"],
         ),
+        // The tiled mode's keys are gone, and say what replaced them.
+        (
+            "[estimate]\nmode = \"tiled\"\n",
+            "bad.toml:2",
+            &["`estimate.mode`", "\"spectral\" (which replaced the tiled mode"],
+        ),
+        (
+            "[estimate]\ntile_l = 5.0\n",
+            "bad.toml:2",
+            &["`estimate.tile_l`", "the tiled mode is gone", "estimate.omega_l"],
+        ),
+        (
+            "[estimate]\nkernel = \"rbf\"\n",
+            "bad.toml:2",
+            &["`estimate.kernel`", "\"se\", \"matern32\" or \"matern52\""],
+        ),
+        (
+            "[estimate]\nsample_window = \"often\"\n",
+            "bad.toml:2",
+            &["`estimate.sample_window`", "\"auto\" or a duration"],
+        ),
         (
             "[clock]\nmode = \"fast\"\n",
             "bad.toml:2",
