@@ -25,6 +25,10 @@ asv_time = "10min"
 external_drifters = [7]
 [strategy]
 name = "lawnmower"
+# Short windows, so that the live run and the in-memory one are compared sample for
+# sample on many samples (the auto window would make one of this 5 min track).
+[estimate]
+sample_window = "5s"
 [clock]
 mode = "realtime"
 speed = 20.0

@@ -9,7 +9,7 @@
 //! 2. Speed, median of 5 runs: from scratch (build and read the whole posterior), +100
 //!    mission-like samples (the set's next 100: many tracks and the ASV) and +100 of one
 //!    drifter track (a compact batch), each added to the built state and the posterior
-//!    read; peak resident memory of the from-scratch case; the exact engine beside it
+//!    read; the peak memory a build from scratch takes above what the process held; the exact engine beside it
 //!    once (at 20,000 only with `--exact-20000`: 14 GiB, several minutes).
 //! 3. The exact sums' share of a +100 update, and the statistics' size.
 //! 4. The path-row configuration (every drifter sample the mean along its path).
@@ -51,16 +51,26 @@ fn reset_peak() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
-/// Peak resident set since the last reset (MiB), from /proc/self/status.
-fn peak_mib() -> f64 {
+/// A line of /proc/self/status in MiB.
+fn status_mib(key: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
+                .find(|l| l.starts_with(key))
                 .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+/// Peak resident set since the last reset (MiB).
+fn peak_mib() -> f64 {
+    status_mib("VmHWM:")
+}
+
+/// Resident set now (MiB).
+fn rss_mib() -> f64 {
+    status_mib("VmRSS:")
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -99,15 +109,18 @@ impl Bench {
         )
     }
 
+    /// Median time from scratch, and the peak memory a build takes above what the process
+    /// held before it (the GP's own: the process keeps earlier phases' freed memory).
     fn time_scratch(&self, cfg: GpConfig, samples: &[Sample]) -> (f64, f64) {
         reset_peak();
+        let before = rss_mib();
         let mut times = Vec::new();
         for _ in 0..self.runs {
             let t = Instant::now();
             drop(self.posterior(cfg, samples));
             times.push(t.elapsed().as_secs_f64());
         }
-        (median(times), peak_mib())
+        (median(times), peak_mib() - before)
     }
 }
 
@@ -170,7 +183,10 @@ fn main() {
     );
     for &n in &[2000usize, 8000] {
         let exact = b.posterior(exact_cfg, &set[..n]);
-        let mut cases: Vec<(f64, f64)> = [4.0, 4.5, 4.8, 5.0, 5.5, 6.0].iter().map(|&w| (w, 2.25)).collect();
+        let mut cases: Vec<(f64, f64)> = [4.0, 4.5, 4.6, 4.7, 4.8, 5.0, 5.5, 6.0]
+            .iter()
+            .map(|&w| (w, 2.25))
+            .collect();
         cases.extend([(5.0, 1.5), (5.0, 3.0)]);
         for (omega_l, pad_l) in cases {
             let c = spectral(cfg, omega_l, pad_l);
@@ -192,8 +208,8 @@ fn main() {
         b.runs
     );
     println!(
-        "{:>7} {:<9} {:>13} {:>17} {:>15} {:>11} {:>6}",
-        "N", "mode", "scratch (ms)", "+100 mixed (ms)", "+100 track (ms)", "peak (MiB)", "rank"
+        "{:>7} {:<9} {:>13} {:>17} {:>15} {:>16} {:>6}",
+        "N", "mode", "scratch (ms)", "+100 mixed (ms)", "+100 track (ms)", "GP's peak (MiB)", "rank"
     );
     for &n in &sizes {
         let (base, mixed) = (&set[..n], &set[n..n + 100]);
@@ -209,7 +225,7 @@ fn main() {
         probe.add(compact).expect("add");
         let rank_compact = probe.spectral_counters().map_or(0, |c| c.2);
         println!(
-            "{n:>7} {:<9} {:>13.1} {:>17.1} {:>15.1} {:>11.0} {rank_mixed}/{rank_compact}",
+            "{n:>7} {:<9} {:>13.1} {:>17.1} {:>15.1} {:>16.0} {rank_mixed}/{rank_compact}",
             "spectral",
             scratch * 1e3,
             t_mixed * 1e3,
@@ -218,6 +234,7 @@ fn main() {
         );
         if n <= 8000 || exact_big {
             reset_peak();
+            let before = rss_mib();
             let t = Instant::now();
             let mut e = Gp::new(g, field.water().to_vec(), exact_cfg).expect("gp");
             e.add(base).expect("add");
@@ -228,12 +245,12 @@ fn main() {
             drop(e.posterior());
             let inc = t.elapsed().as_secs_f64();
             println!(
-                "{n:>7} {:<9} {:>13.1} {:>17.1} {:>15} {:>11.0}",
+                "{n:>7} {:<9} {:>13.1} {:>17.1} {:>15} {:>16.0}",
                 "exact",
                 scratch * 1e3,
                 inc * 1e3,
                 "",
-                peak_mib()
+                peak_mib() - before
             );
         }
     }

@@ -553,7 +553,7 @@ mod tests {
     #[test]
     fn the_basis_is_the_quarter_disk_of_orthonormal_cosines() {
         let b = small();
-        let omega = 5.0 / 20.0;
+        let omega = Resolution::DEFAULT.omega_l / 20.0;
         assert_eq!(b.lx_m, 24.0 * 5.0 + 90.0);
         for &w2 in b.omega2() {
             assert!(w2 <= omega * omega + 1e-12);

@@ -48,7 +48,7 @@ pub(crate) fn to_f64(v: i128) -> f64 {
 }
 
 /// One f64 as a fixed-point value.
-#[cfg(test)]
+#[inline]
 pub(crate) fn from_f64(t: f64) -> i128 {
     let (hi, lo) = split(t);
     ((hi as i128) << 40) + lo as i128

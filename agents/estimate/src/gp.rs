@@ -465,6 +465,31 @@ mod tests {
         let (dm, dv) = distance(&sp.posterior(), &exact.posterior());
         assert!(dm < 1e-5 && dv < 1e-5, "paths, spectral against exact: {dm:e} / {dv:e}");
         assert_eq!(sp.information().unwrap().paths(), 25);
+        // A batch's path Gram is summed in a canonical order: the same set in another
+        // order is the same bits; batched otherwise it differs by rounding only.
+        let mut shuffled = s.clone();
+        shuffled.reverse();
+        shuffled.swap(2, 17);
+        let (mut one, mut other) = (
+            Gp::new(g, water.clone(), spectral(7.0)).unwrap(),
+            Gp::new(g, water.clone(), spectral(7.0)).unwrap(),
+        );
+        one.add(&s).unwrap();
+        other.add(&shuffled).unwrap();
+        assert_eq!(one.information(), other.information());
+        // (A batch this small is a Woodbury update, whose rounding follows the batch's
+        // order: what is rebuilt from the statistics is the same bits.)
+        let rebuilt = |info: &Information| {
+            let mut gp = Gp::new(g, water.clone(), spectral(7.0)).unwrap();
+            gp.merge(info).unwrap();
+            gp.posterior()
+        };
+        let (a, b) = (one.information().unwrap(), other.information().unwrap());
+        assert!(same_bits(&rebuilt(a), &rebuilt(b)));
+        let (dm, dv) = distance(&one.posterior(), &other.posterior());
+        assert!(dm < 1e-12 && dv < 1e-12, "one order against another: {dm:e} / {dv:e}");
+        let (dm, dv) = distance(&one.posterior(), &sp.posterior());
+        assert!(dm < 1e-12 && dv < 1e-12, "one batch against two: {dm:e} / {dv:e}");
         // The same samples taken as points at their midpoints are another posterior.
         let points = GpConfig {
             path_min_l: f64::INFINITY,

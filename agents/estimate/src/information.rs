@@ -15,8 +15,9 @@
 
 use std::sync::Arc;
 
+use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
 use faer::reborrow::ReborrowMut;
-use faer::{Mat, MatMut};
+use faer::{Accum, Mat, MatMut, Par};
 use rayon::prelude::*;
 
 use crate::basis::{Basis, cos_sin_series};
@@ -272,8 +273,13 @@ impl Information {
         fixed::add_into(&mut self.moments, &moments);
     }
 
-    /// Path samples: their rows, into the moments, the ones and the packed Gram (columns
-    /// in parallel, each summing every path sample of the block).
+    /// Path samples: their rows, into the moments and the ones (exact sums, sample by
+    /// sample) and the packed Gram. Summing the Gram exactly would cost m(m+1)/2 terms a
+    /// sample (70 % of an update in which every drifter sample is a path, the assimilation
+    /// benchmark measured), so each batch's Gram is one f64 product over its rows in a
+    /// canonical order (sorted by their bits), added to the exact total: the same bits for
+    /// the same batches in any order; batched otherwise, the Gram differs by rounding
+    /// (1e-16 of an entry, ≤ 1e-12 in the posterior).
     fn add_paths(&mut self, paths: &[(driftfleet_ocean::Point, driftfleet_ocean::Point, Sample)]) {
         if paths.is_empty() {
             return;
@@ -282,7 +288,25 @@ impl Information {
         if self.path_gram.is_empty() {
             self.path_gram = vec![0; m * (m + 1) / 2];
         }
-        for block in paths.chunks(PATH_BLOCK) {
+        let key = |(a, b, s): &&(driftfleet_ocean::Point, driftfleet_ocean::Point, Sample)| {
+            [a.x_m, a.y_m, b.x_m, b.y_m, s.u_mps, s.v_mps, s.noise_var].map(f64::to_bits)
+        };
+        let mut sorted: Vec<&(driftfleet_ocean::Point, driftfleet_ocean::Point, Sample)> = paths.iter().collect();
+        sorted.sort_by_key(key);
+        // Blocks of at most PATH_BLOCK rows whose Σ d keeps every Gram entry (|ψ| ≤ 1)
+        // inside the exact sums' range.
+        let mut blocks: Vec<&[&(driftfleet_ocean::Point, driftfleet_ocean::Point, Sample)]> = Vec::new();
+        let (mut start, mut sum_d) = (0, 0.0);
+        for (i, (_, _, s)) in sorted.iter().enumerate() {
+            let d = 1.0 / s.noise_var;
+            if i > start && (i - start == PATH_BLOCK || sum_d + d >= fixed::MAX_TERM / 2.0) {
+                blocks.push(&sorted[start..i]);
+                (start, sum_d) = (i, 0.0);
+            }
+            sum_d += d;
+        }
+        blocks.push(&sorted[start..]);
+        for block in blocks {
             let rows: Vec<(Vec<f64>, f64, [f64; 3])> = block
                 .par_iter()
                 .map(|(a, b, s)| {
@@ -302,34 +326,34 @@ impl Information {
             let small = small.finish();
             fixed::add_into(&mut self.path_ones, &small[..m]);
             fixed::add_into(&mut self.moments, &small[m..]);
-            // Columns in blocks of about equal entries, each its own accumulator.
-            let offset = |k: usize| k * m - k * k.saturating_sub(1) / 2;
-            let total = m * (m + 1) / 2;
-            let per = total.div_ceil(4 * rayon::current_num_threads().max(1)).max(1);
-            let mut bounds = vec![0];
-            for k in 1..m {
-                if offset(k) - offset(*bounds.last().unwrap()) >= per {
-                    bounds.push(k);
-                }
-            }
-            bounds.push(m);
-            let mut slices: Vec<&mut [i128]> = Vec::new();
+            // Σ d ψ ψᵀ = Ψᵀ (D Ψ), the lower triangle, then into the packed exact total.
+            let k = rows.len();
+            let psi = Mat::from_fn(k, m, |i, c| rows[i].0[c]);
+            let dpsi = Mat::from_fn(k, m, |i, c| rows[i].1 * rows[i].0[c]);
+            let mut gram = Mat::<f64>::zeros(m, m);
+            tri_matmul(
+                gram.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Replace,
+                psi.transpose(),
+                BlockStructure::Rectangular,
+                dpsi.as_ref(),
+                BlockStructure::Rectangular,
+                1.0,
+                Par::rayon(0),
+            );
+            // Column by column (the packed layout), in parallel over columns.
+            let mut cols: Vec<&mut [i128]> = Vec::with_capacity(m);
             let mut rest = &mut self.path_gram[..];
-            for w in bounds.windows(2) {
-                let (head, tail) = rest.split_at_mut(offset(w[1]) - offset(w[0]));
-                slices.push(head);
+            for k2 in 0..m {
+                let (head, tail) = rest.split_at_mut(m - k2);
+                cols.push(head);
                 rest = tail;
             }
-            slices.into_par_iter().zip(bounds.par_windows(2)).for_each(|(out, w)| {
-                let (k0, k1) = (w[0], w[1]);
-                let mut acc = Accumulator::new(out.len());
-                for (r, d, _) in &rows {
-                    for k2 in k0..k1 {
-                        acc.add_scaled(offset(k2) - offset(k0), d * r[k2], &r[k2..]);
-                    }
-                    acc.step();
+            cols.into_par_iter().enumerate().for_each(|(k2, col)| {
+                for (k1, x) in (k2..m).zip(col.iter_mut()) {
+                    *x += fixed::from_f64(gram[(k1, k2)]);
                 }
-                fixed::add_into(out, &acc.finish());
             });
         }
     }

@@ -1,11 +1,14 @@
 //! Which kernel describes the embedded fields best: the default mission (adaptive ASV with
 //! 5 drifters, the spectral SE GP planning) on each of the 25 NorKyst fields, and at 30 min
-//! and 1 h the exact posterior of its delivered samples under SE, Matérn 3/2 and Matérn 5/2,
-//! each at the project's σ² and l and at σ², l fitted by maximum likelihood (every sample
-//! its own noise, on at most 1,500 of the hour's samples). Per kernel: the RMSE against the
-//! truth, the mean z² = e²/U over every water cell and over the observed cells (those holding
-//! a sample), and the fraction of errors within 2σ (per component). A calibrated variance
-//! has mean z² 1 and 95 % within 2σ.
+//! and 1 h the posterior of its delivered samples under SE, Matérn 3/2 and Matérn 5/2:
+//! exact at the project's σ² and l ("default"), exact at σ², l fitted by maximum likelihood
+//! on that field (every sample its own noise, on at most 1,500 of the hour's samples;
+//! "fitted"), and the spectral GP at the default Ω l with the project's σ² and l
+//! ("spectral": what the system runs; for the Matérn kernels a truncated model, their
+//! spectra needing far more of the basis). Per kernel: the RMSE against the truth, the mean
+//! z² = e²/U over every water cell and over the observed cells (those holding a sample),
+//! and the fraction of errors within 2σ (per component). A calibrated variance has mean z²
+//! 1 and 95 % within 2σ.
 //!
 //! Run: `cargo bench -p driftfleet-mission --bench kernels [-- --quick]` (`--quick`: fields
 //! 0, 6, 12, 18, 24).
@@ -54,10 +57,10 @@ fn score(truth: &FlowField, post: &Posterior, samples: &[Sample]) -> Score {
     }
 }
 
-fn exact(truth: &FlowField, kernel: Kernel, samples: &[Sample]) -> Posterior {
+fn posterior(truth: &FlowField, kernel: Kernel, mode: Mode, samples: &[Sample]) -> Posterior {
     let cfg = GpConfig {
         kernel,
-        mode: Mode::Exact,
+        mode,
         ..GpConfig::new(truth.grid().cell_size_m)
     };
     let mut gp = Gp::new(*truth.grid(), truth.water().to_vec(), cfg).expect("gp");
@@ -77,11 +80,11 @@ fn main() {
         fields.len()
     );
     println!(
-        "{:>5} {:>6} {:<9} {:<7} {:>8} {:>9} {:>9} {:>7} {:>8} {:>7}",
+        "{:>5} {:>6} {:<9} {:<8} {:>8} {:>9} {:>9} {:>7} {:>8} {:>7}",
         "field", "t (s)", "kernel", "params", "RMSE", "z² all", "z² obs", "≤ 2σ", "σ²", "l (m)"
     );
-    // [time][family][defaults, fitted]
-    let mut sums = vec![vec![[Score::default(); 2]; 3]; 2];
+    // [time][family][default, fitted, spectral]
+    let mut sums = vec![vec![[Score::default(); 3]; 3]; 2];
     let mut fitted_params: Vec<Vec<(f64, f64)>> = vec![Vec::new(); 3];
     for &k in &fields {
         let truth = embedded::norkyst(k).expect("embedded");
@@ -102,17 +105,22 @@ fn main() {
             fitted_params[fi].push((fit.kernel.variance, fit.kernel.length_scale_m));
             for (ti, t_s) in [1800.0, 3600.0].into_iter().enumerate() {
                 let samples: Vec<Sample> = r.delivered.iter().filter(|d| d.t_s <= t_s).map(|d| d.sample).collect();
-                for (pi, kern) in [kernel, fit.kernel].into_iter().enumerate() {
-                    let s = score(&truth, &exact(&truth, kern, &samples), &samples);
+                let cases = [
+                    (kernel, Mode::Exact),
+                    (fit.kernel, Mode::Exact),
+                    (kernel, Mode::SPECTRAL),
+                ];
+                for (pi, (kern, mode)) in cases.into_iter().enumerate() {
+                    let s = score(&truth, &posterior(&truth, kern, mode, &samples), &samples);
                     let acc = &mut sums[ti][fi][pi];
                     acc.rmse += s.rmse;
                     acc.z2_all += s.z2_all;
                     acc.z2_observed += s.z2_observed;
                     acc.within_2sd += s.within_2sd;
                     println!(
-                        "{k:>5} {t_s:>6.0} {:<9} {:<7} {:>8.4} {:>9.2} {:>9.2} {:>6.1}% {:>8.4} {:>7.1}",
+                        "{k:>5} {t_s:>6.0} {:<9} {:<8} {:>8.4} {:>9.2} {:>9.2} {:>6.1}% {:>8.4} {:>7.1}",
                         family.name(),
-                        if pi == 0 { "default" } else { "fitted" },
+                        ["default", "fitted", "spectral"][pi],
                         s.rmse,
                         s.z2_all,
                         s.z2_observed,
@@ -127,15 +135,15 @@ fn main() {
     let n = fields.len() as f64;
     println!("\nmeans over {} fields", fields.len());
     println!(
-        "{:>6} {:<9} {:<7} {:>8} {:>9} {:>9} {:>7}",
-        "t (s)", "kernel", "params", "RMSE", "z² all", "z² obs", "≤ 2σ"
+        "{:>6} {:<9} {:<8} {:>8} {:>9} {:>9} {:>7}",
+        "t (s)", "kernel", "posterior", "RMSE", "z² all", "z² obs", "≤ 2σ"
     );
     for (ti, t_s) in [1800.0, 3600.0].into_iter().enumerate() {
         for (fi, family) in Family::ALL.into_iter().enumerate() {
-            for (pi, name) in ["default", "fitted"].into_iter().enumerate() {
+            for (pi, name) in ["default", "fitted", "spectral"].into_iter().enumerate() {
                 let s = sums[ti][fi][pi];
                 println!(
-                    "{t_s:>6.0} {:<9} {name:<7} {:>8.4} {:>9.2} {:>9.2} {:>6.1}%",
+                    "{t_s:>6.0} {:<9} {name:<8} {:>8.4} {:>9.2} {:>9.2} {:>6.1}%",
                     family.name(),
                     s.rmse / n,
                     s.z2_all / n,
