@@ -1290,6 +1290,9 @@ async fn remove_lost(
     put_notice(node, keys, *clock_seq, n, t_s, Body::AgentLost { agent: a }).await
 }
 
+/// How many free ports an in-process mesh tries for one session before giving up.
+const PORT_ATTEMPTS: usize = 10;
+
 /// A free TCP port on 127.0.0.1 (for an in-process router).
 pub fn free_port() -> std::io::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
@@ -1346,8 +1349,21 @@ pub async fn run_in_process(
         Topology::Mesh => {
             let mut endpoints: Vec<String> = Vec::new();
             for _ in 0..=agents.len() + extra {
-                let endpoint = free_endpoint()?;
-                nodes.push(Node::open(&NodeConfig::peer(&endpoint, &endpoints)).await?);
+                // A port found free can be taken before Zenoh binds it (by an outgoing
+                // connection of this mesh or of another run on the machine, which get
+                // their ports from the same range): then another port is tried.
+                let mut attempt = 0;
+                let (node, endpoint) = loop {
+                    let endpoint = free_endpoint()?;
+                    match Node::open(&NodeConfig::peer(&endpoint, &endpoints)).await {
+                        Ok(node) => break (node, endpoint),
+                        Err(e) if attempt + 1 < PORT_ATTEMPTS && e.to_string().contains("Address already in use") => {
+                            attempt += 1;
+                        }
+                        Err(e) => return Err(e.into()),
+                    }
+                };
+                nodes.push(node);
                 endpoints.push(endpoint);
             }
         }
