@@ -24,20 +24,6 @@ use std::time::Instant;
 use driftfleet_estimate::{Family, Gp, GpConfig, Kernel, Mode, Posterior, Resolution, Sample, mission_like};
 use driftfleet_ocean::{FlowField, embedded};
 
-/// The fast-mode criterion's three numbers: max |Δmean|, RMS |Δmean| (over u and v at
-/// every water cell) and max |ΔU| / σ².
-fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
-    let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
-    for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
-        let (du, dv) = (fast.mean_u[k] - exact.mean_u[k], fast.mean_v[k] - exact.mean_v[k]);
-        max = max.max(du.abs()).max(dv.abs());
-        sq += du * du + dv * dv;
-        n += 2;
-        var = var.max((fast.variance[k] - exact.variance[k]).abs() / prior_var);
-    }
-    (max, (sq / n.max(1) as f64).sqrt(), var)
-}
-
 fn passes((max, rms, var): (f64, f64, f64)) -> &'static str {
     if max <= 5e-3 && rms <= 1e-3 && var <= 1e-3 {
         "pass"
@@ -191,7 +177,7 @@ fn main() {
         for (omega_l, pad_l) in cases {
             let c = spectral(cfg, omega_l, pad_l);
             let gp = b.gp(c, &set[..n]);
-            let crit = criterion(&gp.posterior(), &exact, s2);
+            let crit = gp.posterior().criterion_against(&exact, s2);
             println!(
                 "{n:>6} {omega_l:>6} {pad_l:>6} {:>6} {:>11.2e} {:>11.2e} {:>11.2e} {}",
                 gp.rows(),
@@ -326,7 +312,7 @@ fn main() {
             let gp = b.gp(c, &set[..2000]);
             let post = gp.posterior();
             let took = t.elapsed().as_secs_f64();
-            let crit = criterion(&post, &exact, s2);
+            let crit = post.criterion_against(&exact, s2);
             println!(
                 "{:<9} Ω l = {omega_l:>4}: m = {:>6}, max {:.2e}, rms {:.2e}, var {:.2e} {} ({:.2} s at N = 2,000)",
                 family.name(),

@@ -208,6 +208,21 @@ pub struct Posterior {
 }
 
 impl Posterior {
+    /// The fast criterion's three numbers against a reference posterior on the same grid
+    /// (issue 18: max ≤ 5e-3 m/s, RMS ≤ 1e-3 m/s, variance ≤ 1e-3 σ²): max |Δmean| and
+    /// RMS |Δmean| over u and v at every water cell, and max |ΔU| / `prior_var`.
+    pub fn criterion_against(&self, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
+        let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
+        for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
+            let (du, dv) = (self.mean_u[k] - exact.mean_u[k], self.mean_v[k] - exact.mean_v[k]);
+            max = max.max(du.abs()).max(dv.abs());
+            sq += du * du + dv * dv;
+            n += 2;
+            var = var.max((self.variance[k] - exact.variance[k]).abs() / prior_var);
+        }
+        (max, (sq / n.max(1) as f64).sqrt(), var)
+    }
+
     /// The posterior mean as a flow field (0 at land), e.g. for the planner to advect
     /// predicted drifters through.
     pub fn mean_field(&self) -> FlowField {

@@ -119,19 +119,6 @@ fn exact_matches_a_plain_dense_solve_n8000() {
     exact_vs_dense(8000);
 }
 
-/// max |Δmean|, RMS |Δmean| (u and v at every water cell) and max |ΔU| / σ².
-fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
-    let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
-    for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
-        let (du, dv) = (fast.mean_u[k] - exact.mean_u[k], fast.mean_v[k] - exact.mean_v[k]);
-        max = max.max(du.abs()).max(dv.abs());
-        sq += du * du + dv * dv;
-        n += 2;
-        var = var.max((fast.variance[k] - exact.variance[k]).abs() / prior_var);
-    }
-    (max, (sq / n as f64).sqrt(), var)
-}
-
 /// The spectral GP fed as a mission feeds it (half at once, then batches of 100: a rebuild
 /// and then updates) against the exact engine on the same samples.
 fn spectral_vs_exact(field: usize, n: usize) {
@@ -154,7 +141,9 @@ fn spectral_vs_exact(field: usize, n: usize) {
     )
     .unwrap();
     exact.add(&samples).unwrap();
-    let (max, rms, var) = criterion(&spectral.posterior(), &exact.posterior(), cfg.kernel.variance);
+    let (max, rms, var) = spectral
+        .posterior()
+        .criterion_against(&exact.posterior(), cfg.kernel.variance);
     println!("N = {n}: max |Δmean| {max:.2e} m/s, RMS {rms:.2e}, max |ΔU|/σ² {var:.2e}");
     assert!(
         max <= 5e-3 && rms <= 1e-3 && var <= 1e-3,

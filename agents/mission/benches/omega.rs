@@ -8,20 +8,9 @@
 //!
 //! Run: `cargo bench -p driftfleet-mission --bench omega [-- --big]` (`--only-big`: the
 //! 20,000-sample set alone, at Ω l 4.8 to 5).
-use driftfleet_estimate::{Gp, GpConfig, Mode, Posterior, Resolution, Sample, mission_like};
+use driftfleet_estimate::{Gp, GpConfig, Mode, Resolution, Sample, mission_like};
 use driftfleet_mission::{MissionConfig, Strategy, run_mission};
 use driftfleet_ocean::embedded;
-fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
-    let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
-    for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
-        let (du, dv) = (fast.mean_u[k] - exact.mean_u[k], fast.mean_v[k] - exact.mean_v[k]);
-        max = max.max(du.abs()).max(dv.abs());
-        sq += du * du + dv * dv;
-        n += 2;
-        var = var.max((fast.variance[k] - exact.variance[k]).abs() / prior_var);
-    }
-    (max, (sq / n as f64).sqrt(), var)
-}
 fn main() {
     let only_big = std::env::args().any(|a| a == "--only-big");
     let omegas: Vec<f64> = if only_big {
@@ -93,7 +82,7 @@ fn main() {
             for ch in s[s.len() / 2..].chunks(100) {
                 g.add(ch).unwrap();
             }
-            let (a, b, v) = criterion(&g.posterior(), &ep, cfg.kernel.variance);
+            let (a, b, v) = g.posterior().criterion_against(&ep, cfg.kernel.variance);
             println!(
                 "{name} N={} Ω l {w}: m {} max {a:.2e} rms {b:.2e} var {v:.2e}",
                 s.len(),

@@ -2,21 +2,9 @@
 //! fast-mode criterion at every water cell: max |Δmean| ≤ 5e-3 m/s, RMS |Δmean| ≤ 1e-3 m/s,
 //! max |ΔU|/σ² ≤ 1e-3. Missions are an hour long to keep the exact reference affordable.
 
-use driftfleet_estimate::{Gp, Mode, Posterior, Sample};
+use driftfleet_estimate::{Gp, Mode, Sample};
 use driftfleet_mission::{MissionConfig, Strategy, run_mission};
 use driftfleet_ocean::embedded;
-
-fn criterion(fast: &Posterior, exact: &Posterior, prior_var: f64) -> (f64, f64, f64) {
-    let (mut max, mut sq, mut n, mut var) = (0.0f64, 0.0, 0usize, 0.0f64);
-    for k in (0..exact.grid.len()).filter(|&k| exact.water[k]) {
-        let (du, dv) = (fast.mean_u[k] - exact.mean_u[k], fast.mean_v[k] - exact.mean_v[k]);
-        max = max.max(du.abs()).max(dv.abs());
-        sq += du * du + dv * dv;
-        n += 2;
-        var = var.max((fast.variance[k] - exact.variance[k]).abs() / prior_var);
-    }
-    (max, (sq / n as f64).sqrt(), var)
-}
 
 fn check_field(k: usize) {
     let truth = embedded::norkyst(k).unwrap();
@@ -38,7 +26,7 @@ fn check_field(k: usize) {
             gp.add(&samples).unwrap();
             gp.posterior()
         };
-        let (max, rms, var) = criterion(&post(Mode::SPECTRAL), &post(Mode::Exact), cfg.gp.kernel.variance);
+        let (max, rms, var) = post(Mode::SPECTRAL).criterion_against(&post(Mode::Exact), cfg.gp.kernel.variance);
         println!(
             "field {k}, t = {t_s:.0} s, N = {}: max {max:.2e}, rms {rms:.2e}, var {var:.2e}",
             samples.len()
