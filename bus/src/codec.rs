@@ -82,6 +82,66 @@ pub fn encode_json<T: Serialize>(run: &str, body: &T) -> Result<Vec<u8>, CodecEr
     .map_err(|e| CodecError::Encode(e.to_string()))
 }
 
+/// A message nested in another as opaque bytes (postcard), so that a layer that keeps,
+/// logs or sends it again handles it without decoding: the reliability layer's payloads.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Blob(pub std::sync::Arc<[u8]>);
+
+impl Blob {
+    pub fn encode<T: Serialize>(body: &T) -> Result<Self, CodecError> {
+        postcard::to_stdvec(body)
+            .map(|v| Blob(v.into()))
+            .map_err(|e| CodecError::Encode(e.to_string()))
+    }
+
+    pub fn decode<T: DeserializeOwned>(&self) -> Result<T, CodecError> {
+        postcard::from_bytes(&self.0).map_err(|e| CodecError::Garbage {
+            format: Format::Postcard,
+            reason: e.to_string(),
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl Serialize for Blob {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(&self.0)
+    }
+}
+
+impl<'de> Deserialize<'de> for Blob {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Blob;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("bytes")
+            }
+            fn visit_bytes<E: serde::de::Error>(self, v: &[u8]) -> Result<Blob, E> {
+                Ok(Blob(v.into()))
+            }
+            fn visit_byte_buf<E: serde::de::Error>(self, v: Vec<u8>) -> Result<Blob, E> {
+                Ok(Blob(v.into()))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Blob, A::Error> {
+                let mut v = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+                while let Some(b) = seq.next_element::<u8>()? {
+                    v.push(b);
+                }
+                Ok(Blob(v.into()))
+            }
+        }
+        d.deserialize_byte_buf(V)
+    }
+}
+
 /// Decodes a frame of run `run`.
 pub fn decode<T: DeserializeOwned>(run: &str, format: Format, bytes: &[u8]) -> Result<T, CodecError> {
     let garbage = |e: &dyn std::fmt::Display| CodecError::Garbage {
@@ -164,6 +224,14 @@ mod tests {
             decode::<Msg>("r1", Format::Json, json).unwrap(),
             Msg::Ack { through: 3 }
         );
+        let blob = Blob::encode(&m).unwrap();
+        for (format, bytes) in [
+            (Format::Postcard, encode_postcard("r1", &blob).unwrap()),
+            (Format::Json, encode_json("r1", &blob).unwrap()),
+        ] {
+            let back: Blob = decode("r1", format, &bytes).unwrap();
+            assert_eq!(back.decode::<Msg>().unwrap(), m);
+        }
         for junk in [&b""[..], b"\xff\xff\xff", b"hello"] {
             let e = decode::<Msg>("r1", Format::Postcard, junk).unwrap_err();
             assert_eq!(e.kind(), "garbage", "{junk:?}: {e}");

@@ -61,20 +61,6 @@ impl KeySpace {
         key.strip_prefix(head.as_str())
     }
 
-    /// The clock's orders to every agent.
-    pub fn clock_step(&self) -> String {
-        format!("{}/clock/step", self.prefix())
-    }
-
-    /// Where an agent reports a finished step to the clock.
-    pub fn done(&self, entity: &str) -> String {
-        format!("{}/{entity}/done", self.prefix())
-    }
-
-    pub fn done_all(&self) -> String {
-        format!("{}/**/done", self.prefix())
-    }
-
     /// An agent's liveliness token: present while its process is up.
     pub fn alive(&self, entity: &str) -> String {
         format!("{}/{entity}/alive", self.prefix())
@@ -127,7 +113,7 @@ mod tests {
             Some("planner")
         );
         assert_eq!(k.inbox_sender("asv", &k.inbox("drifter/2", "planner")), None);
-        assert_eq!(k.entity_of(&k.done("drifter/7"), "done"), Some("drifter/7"));
+        assert_eq!(k.entity_of(&k.alive("drifter/7"), "alive"), Some("drifter/7"));
         assert_eq!(k.entity_of(&k.alive("env"), "alive"), Some("env"));
         assert_eq!(k.entity_of("driftfleet/v1/other/env/alive", "alive"), None);
     }

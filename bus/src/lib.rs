@@ -8,7 +8,7 @@ pub mod codec;
 pub mod keys;
 pub mod node;
 
-pub use codec::{CodecError, Format, SCHEMA_VERSION, decode, encode_json, encode_postcard};
+pub use codec::{Blob, CodecError, Format, SCHEMA_VERSION, decode, encode_json, encode_postcard};
 pub use keys::{KeyError, KeySpace};
 pub use node::{BusError, Incoming, Mode, Node, NodeConfig, Presence};
 

@@ -199,6 +199,15 @@ impl Launch {
         pids[role].as_i64().unwrap_or_else(|| panic!("no {role} in {pids}"))
     }
 
+    /// SIGKILLs a role's process if launch still runs it; returns its pid then.
+    pub fn try_kill(&self, role: &str) -> Option<i64> {
+        let path = self.out.join("processes.json");
+        let pids: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+        let pid = pids[role].as_i64()?;
+        // SAFETY: kill(2) on a pid launch started and wrote down; no memory is involved.
+        (unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) } == 0).then_some(pid)
+    }
+
     /// SIGKILLs a role's process (as a crash would); returns its pid.
     pub fn kill(&self, role: &str) -> i64 {
         let pid = self.pid(role);

@@ -186,14 +186,14 @@ impl Host {
         self.agent.next_wake()
     }
 
-    /// The step number the realtime driver, which has no steps, passes to [`Host::step`]:
-    /// every due message is handled, and what is sent is stamped step 0.
-    pub const REALTIME: u64 = u64::MAX;
-
-    /// Runs one step at `t_s`, the scheduler's step number `round` (or
-    /// [`Host::REALTIME`]): only messages sent in earlier steps are handled.
-    pub fn step(&mut self, t_s: f64, phase: Phase, round: u64) -> StepReport {
-        let stamp = if round == Self::REALTIME { 0 } else { round };
+    /// Runs one step at `t_s`: under lockstep the scheduler's step `n`, which handles only
+    /// messages sent in earlier steps; under realtime every due message.
+    pub fn step(&mut self, t_s: f64, phase: Phase, round: Round) -> StepReport {
+        let (stamp, before) = match round {
+            Round::Lockstep(n) => (n, n),
+            // What a realtime agent sends is stamped step 0, and it takes everything due.
+            Round::Realtime => (0, u64::MAX),
+        };
         let mut out = Outbox::default();
         match phase {
             Phase::Start => self.agent.start(&mut out),
@@ -203,7 +203,7 @@ impl Host {
                     .inbox
                     .iter()
                     .take_while(|(k, _)| k.0.0 <= t_s)
-                    .filter(|(_, e)| e.round < round)
+                    .filter(|(_, e)| e.round < before)
                     .map(|(k, _)| *k)
                     .collect();
                 for k in due {
@@ -242,6 +242,15 @@ impl Host {
             settle: out.settle,
         }
     }
+}
+
+/// Which kind of step a host takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Round {
+    /// The lockstep scheduler's step number.
+    Lockstep(u64),
+    /// The realtime driver's, which has no step numbers.
+    Realtime,
 }
 
 /// One step the scheduler orders: at `t_s`, this phase, for these agents, each after it
@@ -511,10 +520,10 @@ mod tests {
                 host.deliver(mail[k].clone());
             }
             assert_eq!(host.received(), 6);
-            host.step(2.0, Phase::Round, 5);
+            host.step(2.0, Phase::Round, Round::Lockstep(5));
             orders.push(handled(&mut host));
-            host.step(2.0, Phase::Round, 6);
-            host.step(3.0, Phase::Round, 7);
+            host.step(2.0, Phase::Round, Round::Lockstep(6));
+            host.step(3.0, Phase::Round, Round::Lockstep(7));
             orders.push(handled(&mut host));
         }
         let first_step = vec![
@@ -536,7 +545,7 @@ mod tests {
     fn a_host_numbers_what_it_sends_and_never_delivers_in_the_past() {
         let mut host = Host::new(Recorder::boxed(AgentId::Asv, Some(1.0), Some(AgentId::Env)));
         host.deliver(envelope(AgentId::Planner, 1, 0, 1.0));
-        let r = host.step(1.0, Phase::Round, 3);
+        let r = host.step(1.0, Phase::Round, Round::Lockstep(3));
         // The reply to the message, then the wake-up's delayed send.
         let seqs: Vec<(u64, u64, f64, f64)> = r.sent.iter().map(|e| (e.seq, e.round, e.sent_s, e.deliver_s)).collect();
         assert_eq!(seqs, vec![(1, 3, 1.0, 1.0), (2, 3, 1.0, 6.0)]);

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use driftfleet_ocean::FlowField;
 
-use crate::agent::{Agent, Host, Scheduler};
+use crate::agent::{Agent, Host, Round, Scheduler};
 use crate::asv::AsvAgent;
 use crate::drifter::DrifterAgent;
 use crate::env::EnvAgent;
@@ -154,7 +154,7 @@ pub fn run_agents(
         for &(id, expected) in &step.agents {
             let Some(host) = hosts.get_mut(&id) else { continue };
             debug_assert_eq!(host.received(), expected, "{id} has not received every message");
-            let r = host.step(step.t_s, step.phase, n);
+            let r = host.step(step.t_s, step.phase, Round::Lockstep(n));
             sched.report(id, &r.deliveries(), r.next_wake, r.settle);
             sent.extend(r.sent);
         }

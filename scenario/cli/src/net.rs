@@ -35,6 +35,10 @@ pub struct NetArgs {
     /// share a router without seeing each other [clock.run; default].
     #[arg(long)]
     run: Option<String>,
+    /// How long an agent's token may be gone before it counts as lost (a link's outage or
+    /// a process started again within it is ridden out) [clock.lost_after; 30s].
+    #[arg(long)]
+    lost_after: Option<String>,
 }
 
 /// A mission over Zenoh, resolved: the scenario, the truth, the mission, the clock.
@@ -44,6 +48,7 @@ struct Net {
     cfg: MissionConfig,
     clock: Clock,
     keys: KeySpace,
+    lost_after: Duration,
 }
 
 impl Net {
@@ -72,7 +77,11 @@ impl NetArgs {
         if let Some(r) = &self.run {
             scenario.clock.run = r.clone();
         }
+        if let Some(l) = &self.lost_after {
+            scenario.clock.lost_after = l.clone();
+        }
         scenario.check().map_err(crate::settings::by_flag_if_set)?;
+        let lost_after = Duration::from_secs_f64(scenario.lost_after_s().map_err(crate::settings::by_flag_if_set)?);
         let clock = match scenario.clock.mode.as_str() {
             "realtime" => Clock::Realtime {
                 speed: scenario.clock.speed,
@@ -88,6 +97,7 @@ impl NetArgs {
             cfg,
             clock,
             keys,
+            lost_after,
         })
     }
 }
@@ -127,6 +137,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         progress: Some(Arc::new(move |t: f64| {
             bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
         })),
+        lost_after: net.lost_after,
         record: a.record.as_ref().map(|path| driftfleet_runtime::record::RecordTo {
             path: path.clone(),
             scenario_toml: net.scenario.to_toml(),
@@ -384,6 +395,12 @@ pub struct AgentArgs {
     /// (bus-ROLE.json).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Keep the agent's journal in this folder (ROLE.journal): a process started again
+    /// with the same folder takes the run up where the old one was, invisibly in the
+    /// results. Without it, a process started again mid-run starts from nothing. `launch`
+    /// passes OUT/state, emptied at the start of each launch.
+    #[arg(long)]
+    state: Option<PathBuf>,
 }
 
 /// `driftfleet agent replay-drifter TRACK --id N`: a recorded track published as a real
@@ -484,6 +501,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                 let bar = pb.clone();
                 let opts = ClockOptions {
                     clock,
+                    lost_after: net.lost_after,
                     progress: Some(Arc::new(move |t: f64| {
                         bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
                     })),
@@ -524,15 +542,12 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                         println!("{who}: in the water at t = {:.1} s", e.deliver_s);
                     }
                 };
-                let mut out = run_agent_observed(
-                    &node,
-                    &keys,
-                    agent,
-                    digest,
-                    driftfleet_runtime::real_drifter_frame(&cfg, id),
-                    &mut observe,
-                )
-                .await?;
+                let opts = driftfleet_runtime::AgentOptions {
+                    real: driftfleet_runtime::real_drifter_frame(&cfg, id),
+                    state_dir: a.state.clone(),
+                    lost_after: net.lost_after,
+                };
+                let mut out = run_agent_observed(&node, &keys, agent, digest, &opts, &mut observe).await?;
                 if let Some(dir) = &a.out {
                     let file = format!("bus-{}.json", name.replace('/', "-"));
                     write_bus(
@@ -579,17 +594,25 @@ pub struct LaunchArgs {
     /// [outputs.dir].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Start the planner's process again when it dies (up to 3 times), as a supervisor
-    /// (systemd's Restart=on-failure) would: the new planner takes the run up from what the
-    /// ASV and the drifters hold (lockstep), and the results' `outages` say how long it
-    /// was gone. Without it a dead planner stops the run.
+    /// Start the planner's process again when it dies (up to RESTARTS times), as a
+    /// supervisor (systemd's Restart=on-failure) would: every agent keeps a journal of what
+    /// it took (OUT/state), and the new process reads it back and takes the run up where
+    /// the old one was: under lockstep the results are those of the run without the fault,
+    /// bit for bit. Without it a dead planner stops the run.
     #[arg(long)]
     restart_planner: bool,
-    /// Start the router again when it dies (up to 3 times), on the same port: the agents'
-    /// sessions reconnect, and what was put while it was away is put again when each
-    /// sees the others' tokens come back. Without it a dead router stops the run.
+    /// Start the router again when it dies (up to RESTARTS times), on the same port: the
+    /// agents' sessions reconnect, and each link sends again what its peer says it lacks.
+    /// Without it a dead router stops the run.
     #[arg(long)]
     restart_router: bool,
+    /// Start the ASV's process again when it dies (up to RESTARTS times): it reads back its
+    /// journal and takes the run up where the old one was.
+    #[arg(long)]
+    restart_asv: bool,
+    /// Start a drifter's process again when it dies (up to RESTARTS times each).
+    #[arg(long)]
+    restart_drifters: bool,
 }
 
 /// A child process, killed when dropped.
@@ -599,9 +622,8 @@ struct Child {
     child: std::process::Child,
 }
 
-/// How many times `launch --restart-planner` (`--restart-router`) starts a dead planner
-/// (router) again.
-const RESTARTS: usize = 3;
+/// How many times `launch --restart-…` starts each dead process again.
+const RESTARTS: usize = 10;
 
 impl Drop for Child {
     fn drop(&mut self) {
@@ -645,6 +667,12 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     wait_for_port(port, Duration::from_secs(20))
         .with_context(|| format!("the router on {endpoint} did not come up"))?;
     let out = out_dir.display().to_string();
+    // Each launch is a new run: journals of an earlier one would be refused.
+    let state = out_dir.join("state");
+    if state.exists() {
+        std::fs::remove_dir_all(&state).with_context(|| format!("emptying {}", state.display()))?;
+    }
+    let state = state.display().to_string();
     let mut roles: Vec<(String, Vec<String>)> = vec![("clock".into(), vec!["clock".into()])];
     let ids: Vec<AgentId> = sim::build_agents(truth, &cfg, Box::new(|| 0.0))
         .map_err(by_flag)?
@@ -663,6 +691,9 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
         let mut args = vec!["agent".to_string()];
         args.extend(head.iter().cloned());
         args.extend(["--connect".into(), endpoint.clone(), "--out".into(), out.clone()]);
+        if role != "clock" {
+            args.extend(["--state".into(), state.clone()]);
+        }
         args.extend(passthrough.iter().cloned());
         children.push(spawn(role, &args)?);
     }
@@ -689,8 +720,14 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let essential = |role: &str| matches!(role, "clock" | "env" | "planner");
     let mut failure: Option<String> = None;
     let mut lost = Vec::new();
-    let mut restarts = 0;
+    let mut restarts: std::collections::BTreeMap<String, usize> = Default::default();
     let mut router_restarts = 0;
+    let restartable = |role: &str| match role {
+        "planner" => a.restart_planner,
+        "asv" => a.restart_asv,
+        r if r.starts_with("drifter/") => a.restart_drifters,
+        _ => false,
+    };
     loop {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             failure = Some("stopped by Ctrl-C".into());
@@ -715,12 +752,15 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             match c.child.try_wait() {
                 Ok(None) => running += 1,
                 Ok(Some(status)) if !status.success() => {
-                    if c.role == "planner" && a.restart_planner && restarts < RESTARTS {
-                        restarts += 1;
+                    let done = restarts.get(&c.role).copied().unwrap_or(0);
+                    if restartable(&c.role) && done < RESTARTS {
+                        restarts.insert(c.role.clone(), done + 1);
                         eprintln!(
-                            "driftfleet launch: the planner exited ({status}); starting it again ({restarts} of {RESTARTS})"
+                            "driftfleet launch: {} exited ({status}); starting it again ({} of {RESTARTS})",
+                            c.role,
+                            done + 1
                         );
-                        *c = spawn("planner", &c.args)?;
+                        *c = spawn(&c.role.clone(), &c.args)?;
                         respawned = true;
                         running += 1;
                     } else if essential(&c.role) {
@@ -758,7 +798,7 @@ fn passthrough_args(raw: &[String]) -> Vec<String> {
     let mut it = raw.iter().skip_while(|a| a.as_str() != "launch").skip(1);
     while let Some(arg) = it.next() {
         match arg.as_str() {
-            "--processes" | "--restart-planner" | "--restart-router" => {}
+            "--processes" | "--restart-planner" | "--restart-router" | "--restart-asv" | "--restart-drifters" => {}
             "--out" => {
                 it.next();
             }

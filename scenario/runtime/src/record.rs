@@ -10,10 +10,11 @@ use std::path::{Path, PathBuf};
 
 use driftfleet_bus::{Incoming, KeySpace, Node, decode};
 use driftfleet_mission::external::{DeployOrder, ExternalFix, FixGate, RunEpoch, gate_published};
-use driftfleet_mission::msg::Envelope;
+use driftfleet_mission::msg::{AgentId, Envelope};
 use serde::Serialize;
 
-use crate::{ClockMsg, Done, RuntimeError};
+use crate::RuntimeError;
+use crate::protocol::{ClockMsg, Frame, Payload};
 
 /// Where to record, and the scenario (TOML) the run resolved.
 #[derive(Debug, Clone)]
@@ -41,6 +42,8 @@ pub const ENVELOPE_SCHEMA: &str = "driftfleet.Envelope";
 pub const FIX_SCHEMA: &str = "driftfleet.ExternalFix";
 pub const RAW_FIX_SCHEMA: &str = "driftfleet.RawFix";
 pub const SCENARIO_SCHEMA: &str = "driftfleet.Scenario";
+pub const CLOCK_SCHEMA: &str = "driftfleet.ClockMsg";
+pub const REPORT_SCHEMA: &str = "driftfleet.Report";
 
 /// A recording under way.
 pub struct Recording {
@@ -65,6 +68,8 @@ struct Channels {
     sequence: u32,
     messages: u64,
     path: PathBuf,
+    /// Frames recorded, by (from, to, number).
+    frames: std::collections::BTreeSet<(AgentId, AgentId, u64)>,
 }
 
 impl Channels {
@@ -121,18 +126,22 @@ impl Channels {
         let now = now_ns();
         let run = keys.run();
         if m.key.contains("/inbox/") {
-            if let Ok(batch) = decode::<Vec<Envelope>>(run, m.format, &m.payload) {
-                for e in batch {
-                    self.write(ENVELOPE_SCHEMA, &m.key, &e, (e.sent_s * 1e9) as u64)?;
+            // Each frame once (a frame put again is the same frame), its payload by kind.
+            let Ok(f) = decode::<Frame>(run, m.format, &m.payload) else {
+                return Ok(());
+            };
+            if f.seq == 0 || !self.frames.insert((f.from, f.to, f.seq)) {
+                return Ok(());
+            }
+            match f.payload.decode::<Payload>() {
+                Ok(Payload::Envelopes(batch)) => {
+                    for e in batch {
+                        self.write(ENVELOPE_SCHEMA, &m.key, &e, (e.sent_s * 1e9) as u64)?;
+                    }
                 }
-            }
-        } else if m.key == keys.clock_step() {
-            if let Ok(c) = decode::<ClockMsg>(run, m.format, &m.payload) {
-                self.write("driftfleet.ClockMsg", &m.key, &c, now)?;
-            }
-        } else if m.key.ends_with("/done") {
-            if let Ok(d) = decode::<Done>(run, m.format, &m.payload) {
-                self.write("driftfleet.Done", &m.key, &d, now)?;
+                Ok(Payload::Clock(c)) => self.write(CLOCK_SCHEMA, &m.key, &c, now)?,
+                Ok(Payload::Report(r)) => self.write(REPORT_SCHEMA, &m.key, &r, now)?,
+                Err(_) => {}
             }
         } else if m.key.ends_with("/fix") {
             // As published, good or bad: a replay passes them through the gate again.
@@ -173,6 +182,7 @@ impl Recording {
             sequence: 0,
             messages: 0,
             path: path.clone(),
+            frames: Default::default(),
         };
         ch.write(
             SCENARIO_SCHEMA,
@@ -261,7 +271,7 @@ pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
         match schema {
             SCENARIO_SCHEMA => scenario = serde_json::from_slice(&m.data).ok(),
-            "driftfleet.ClockMsg" => {
+            CLOCK_SCHEMA => {
                 if let Ok(ClockMsg::Start {
                     epoch_unix_s, speed, ..
                 }) = serde_json::from_slice(&m.data)

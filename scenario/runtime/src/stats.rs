@@ -9,8 +9,16 @@ use driftfleet_bus::CodecError;
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct BusStats {
     pub envelopes: u64,
+    /// Every put, and its bytes: frames, probes and acknowledgements, first and again.
     pub puts: u64,
     pub bytes: u64,
+    /// Frames the reliability layer put again (a probe's answer showed them missing), and
+    /// their payloads' bytes.
+    pub frames_again: u64,
+    pub bytes_again: u64,
+    /// Probes and acknowledgement-only frames among the puts.
+    pub probes: u64,
+    pub acks: u64,
 }
 
 impl BusStats {
@@ -18,6 +26,10 @@ impl BusStats {
         self.envelopes += o.envelopes;
         self.puts += o.puts;
         self.bytes += o.bytes;
+        self.frames_again += o.frames_again;
+        self.bytes_again += o.bytes_again;
+        self.probes += o.probes;
+        self.acks += o.acks;
     }
 }
 

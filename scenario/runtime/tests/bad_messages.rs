@@ -70,8 +70,8 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
             (keys.inbox("planner", "drifter/0"), b"{not json".to_vec(), Format::Json),
             (keys.inbox("env", "intruder"), wrong_version.clone(), Format::Json),
             (keys.inbox("planner", "drifter/0"), foreign.clone(), Format::Postcard),
-            (keys.clock_step(), vec![1, 2, 3], Format::Postcard),
-            (keys.done("drifter/1"), foreign.clone(), Format::Postcard),
+            (keys.inbox("asv", "clock"), vec![1, 2, 3], Format::Postcard),
+            (keys.inbox("clock", "drifter/1"), foreign.clone(), Format::Postcard),
         ];
         for (key, bytes, format) in puts {
             node.put(&key, bytes, format).await.unwrap();

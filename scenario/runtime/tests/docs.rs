@@ -1,54 +1,36 @@
-//! Every JSON example in docs/bus.md decodes as the message it shows, and every message
-//! kind has one.
+//! Every JSON example in docs/bus.md decodes as the payload it shows, and every message
+//! kind has one: the kinds are read from the messages' own JSON Schemas, so a new variant
+//! without an example fails this test.
 
 use std::collections::BTreeSet;
 
 use driftfleet_bus::{Format, decode};
-use driftfleet_mission::msg::{Body, Envelope, Radio};
-use driftfleet_runtime::{ClockMsg, Done};
+use driftfleet_mission::msg::{Body, Radio};
+use driftfleet_runtime::{ClockMsg, Payload, Report};
 
-fn body_name(b: &Body) -> &'static str {
-    // Exhaustive on purpose: a new message does not compile until it is named here (and
-    // this test fails until docs/bus.md shows it).
-    match b {
-        Body::Arrived { .. } => "Arrived",
-        Body::Reading { .. } => "Reading",
-        Body::Release { .. } => "Release",
-        Body::Stopped => "Stopped",
-        Body::Position { .. } => "Position",
-        Body::Fix(_) => "Fix",
-        Body::FixRejected { .. } => "FixRejected",
-        Body::Deploy { .. } => "Deploy",
-        Body::Transmit { .. } => "Transmit",
-        Body::Received { .. } => "Received",
-        Body::Estimate(_) => "Estimate",
-        Body::EndRun => "EndRun",
-        Body::Report(_) => "Report",
-        Body::Failed { .. } => "Failed",
-        Body::AgentLost { .. } => "AgentLost",
-        Body::AgentBack { .. } => "AgentBack",
+/// The variant names of an externally tagged enum, from its JSON Schema.
+fn variants<T: schemars::JsonSchema>() -> BTreeSet<String> {
+    let schema = serde_json::to_value(schemars::schema_for!(T)).unwrap();
+    let mut names = BTreeSet::new();
+    for alt in schema["oneOf"].as_array().into_iter().flatten() {
+        if let Some(unit) = alt["enum"].as_array() {
+            names.extend(unit.iter().filter_map(|v| v.as_str().map(String::from)));
+        } else if let Some(c) = alt["const"].as_str() {
+            names.insert(c.to_string());
+        } else if let Some(r) = alt["required"].as_array() {
+            names.extend(r.iter().filter_map(|v| v.as_str().map(String::from)));
+        }
     }
+    assert!(!names.is_empty(), "no variants in {schema}");
+    names
 }
 
-fn radio_name(r: &Radio) -> &'static str {
-    match r {
-        Radio::DrifterSamples { .. } => "DrifterSamples",
-        Radio::DrifterEnded { .. } => "DrifterEnded",
-        Radio::Ack { .. } => "Ack",
-        Radio::AsvSample { .. } => "AsvSample",
-        Radio::LegDone { .. } => "LegDone",
-        Radio::Plan { .. } => "Plan",
-        Radio::Resync { .. } => "Resync",
-        Radio::AsvHistory { .. } => "AsvHistory",
-    }
-}
-
-fn clock_name(m: &ClockMsg) -> &'static str {
-    match m {
-        ClockMsg::Step { .. } => "Step",
-        ClockMsg::Start { .. } => "Start",
-        ClockMsg::Rejoin { .. } => "Rejoin",
-        ClockMsg::Finish => "Finish",
+/// A value's variant name, as serde writes it.
+fn name_of<T: serde::Serialize>(v: &T) -> String {
+    match serde_json::to_value(v).unwrap() {
+        serde_json::Value::String(s) => s,
+        serde_json::Value::Object(m) => m.keys().next().unwrap().clone(),
+        other => panic!("not an enum: {other}"),
     }
 }
 
@@ -72,50 +54,43 @@ fn every_example_in_the_bus_docs_decodes_and_every_message_has_one() {
             (None, _) => {}
         }
     }
-    assert!(blocks.len() >= 8, "{} JSON blocks", blocks.len());
-    let mut seen = BTreeSet::new();
+    let mut seen: BTreeSet<(&str, String)> = BTreeSet::new();
     for b in &blocks {
-        let bytes = b.as_bytes();
-        if let Ok(batch) = decode::<Vec<Envelope>>("default", Format::Json, bytes) {
-            for e in &batch {
-                seen.insert(body_name(&e.body));
-                if let Body::Transmit { msg, .. } | Body::Received { msg, .. } = &e.body {
-                    seen.insert(radio_name(msg));
+        let p = match decode::<Payload>("default", Format::Json, b.as_bytes()) {
+            Ok(p) => p,
+            Err(e) => panic!("this example decodes as no payload ({e}):\n{b}"),
+        };
+        seen.insert(("Payload", name_of(&p)));
+        match &p {
+            Payload::Envelopes(batch) => {
+                for e in batch {
+                    seen.insert(("Body", name_of(&e.body)));
+                    if let Body::Transmit { msg, .. } | Body::Received { msg, .. } = &e.body {
+                        seen.insert(("Radio", name_of(msg)));
+                    }
                 }
             }
-        } else if let Ok(m) = decode::<ClockMsg>("default", Format::Json, bytes) {
-            seen.insert(clock_name(&m));
-        } else if decode::<Done>("default", Format::Json, bytes).is_ok() {
-            seen.insert("Done");
-        } else {
-            let e = decode::<Vec<Envelope>>("default", Format::Json, bytes).unwrap_err();
-            panic!("this example decodes as no message ({e}):\n{b}");
+            Payload::Clock(m) => {
+                seen.insert(("ClockMsg", name_of(m)));
+            }
+            Payload::Report(r) => {
+                seen.insert(("Report", name_of(r)));
+            }
         }
     }
-    let all = [
-        "Arrived",
-        "Reading",
-        "Release",
-        "Stopped",
-        "Position",
-        "Transmit",
-        "Received",
-        "Estimate",
-        "EndRun",
-        "Report",
-        "Failed",
-        "AgentLost",
-        "DrifterSamples",
-        "DrifterEnded",
-        "Ack",
-        "AsvSample",
-        "LegDone",
-        "Plan",
-        "Step",
-        "Start",
-        "Finish",
-        "Done",
-    ];
-    let missing: Vec<_> = all.iter().filter(|n| !seen.contains(*n)).collect();
+    let mut missing = Vec::new();
+    for (kind, all) in [
+        ("Payload", variants::<Payload>()),
+        ("Body", variants::<Body>()),
+        ("Radio", variants::<Radio>()),
+        ("ClockMsg", variants::<ClockMsg>()),
+        ("Report", variants::<Report>()),
+    ] {
+        for v in all {
+            if !seen.contains(&(kind, v.clone())) {
+                missing.push(format!("{kind}::{v}"));
+            }
+        }
+    }
     assert!(missing.is_empty(), "docs/bus.md has no example of {missing:?}");
 }

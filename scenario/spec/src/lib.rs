@@ -217,6 +217,10 @@ pub struct ClockSpec {
     pub speed: f64,
     /// The run's name in the bus's keys (driftfleet/v1/NAME/…).
     pub run: String,
+    /// How long an agent's liveliness token may be gone before the agent counts as lost
+    /// (and, for every agent, the clock's): longer than a link's outage or a process being
+    /// started again, which the run rides out.
+    pub lost_after: String,
 }
 
 /// Where results go.
@@ -331,6 +335,7 @@ impl Default for ClockSpec {
             mode: "lockstep".into(),
             speed: 1.0,
             run: "default".into(),
+            lost_after: "30s".into(),
         }
     }
 }
@@ -453,6 +458,19 @@ impl Scenario {
         }
     }
 
+    /// `clock.lost_after`, in seconds (at least a second, at most a day).
+    pub fn lost_after_s(&self) -> Result<f64, ScenarioError> {
+        let s = self.duration("clock.lost_after", &self.clock.lost_after)?;
+        if !(1.0..=86_400.0).contains(&s) {
+            return Err(self.bad(
+                "clock.lost_after",
+                format!("{:?}", self.clock.lost_after),
+                "a duration from 1 s to 1 day",
+            ));
+        }
+        Ok(s)
+    }
+
     fn duration(&self, key: &str, text: &str) -> Result<f64, ScenarioError> {
         duration_s(text).ok_or_else(|| {
             self.bad(
@@ -474,6 +492,7 @@ impl Scenario {
         if !(self.clock.speed.is_finite() && self.clock.speed > 0.0 && self.clock.speed <= 1e6) {
             return Err(self.bad("clock.speed", self.clock.speed, "a factor above 0 and at most 1e6"));
         }
+        self.lost_after_s()?;
         if let Some(i) = &self.import {
             if i.file.trim().is_empty() {
                 return Err(self.bad("import.file", "\"\"", "the netCDF file to import"));

@@ -1,0 +1,455 @@
+//! One agent on one session: what it takes from its [`Endpoint`] (the clock's orders,
+//! other agents' envelopes, in order), when it steps its [`Host`], and what it sends.
+//! Under the lockstep clock it steps when ordered, once it has the messages the order
+//! counts; under the realtime clock when what it holds falls due.
+//!
+//! Its state is a function of what it took: with a journal ([`crate::journal`]) a process
+//! started again reads back what the old one took, hands it to the same [`Core`] in the
+//! same order, and so stands where the old one stood, having regenerated (and queued
+//! again, for peers that take each frame once) everything it had sent.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use driftfleet_bus::{KeySpace, Node};
+use driftfleet_mission::agent::{Agent, Host, Phase, Round, Step};
+use driftfleet_mission::external::{FixGate, RunEpoch};
+use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_ocean::GeoFrame;
+
+use crate::device::{Device, DeviceClock};
+use crate::endpoint::{Endpoint, Event};
+use crate::journal::{Journal, Record};
+use crate::protocol::{ClockMsg, Payload, Report};
+use crate::timers::{LOST_AFTER, REALTIME_QUIET};
+use crate::{BadMessages, BusStats, RuntimeError, unix_now_s};
+
+/// What an agent task ends with.
+pub struct AgentOutcome {
+    pub host: Host,
+    pub bad: BadMessages,
+    pub stats: BusStats,
+}
+
+/// How one agent is run, beyond the agent itself.
+#[derive(Debug, Clone)]
+pub struct AgentOptions {
+    /// A real drifter's frame ([`crate::real_drifter_frame`]): its agent then also takes
+    /// its device's fixes from `…/drifter/{id}/fix` and publishes its deploy order on
+    /// `…/drifter/{id}/deploy`.
+    pub real: Option<GeoFrame>,
+    /// Where the agent keeps its journal; a process started again with the same folder
+    /// takes the run up where the old one was. None: no journal (a process that starts
+    /// again starts from nothing).
+    pub state_dir: Option<PathBuf>,
+    /// How long the clock's token may be gone before the agent gives the run up.
+    pub lost_after: Duration,
+}
+
+impl Default for AgentOptions {
+    fn default() -> Self {
+        Self {
+            real: None,
+            state_dir: None,
+            lost_after: LOST_AFTER,
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Clocked {
+    NotYet,
+    Lockstep,
+    Realtime(RunEpoch),
+}
+
+/// The agent's side of the protocol, free of I/O but for what it queues on the endpoint:
+/// the same calls drive it live and from a journal.
+struct Core {
+    host: Host,
+    me: AgentId,
+    digest: u64,
+    instance: Option<u64>,
+    clocked: Clocked,
+    /// A lockstep order that waits for its messages: (step number, step, count).
+    order: Option<(u64, Step, u64)>,
+    /// The highest lockstep step ordered.
+    highest: Option<u64>,
+    /// A realtime step asked to settle (the settle is taken [`REALTIME_QUIET`] later).
+    settle_wanted: bool,
+    finished: bool,
+    device: Option<Device>,
+    /// Deploy orders to publish (a real drifter's agent), with when they fall.
+    deploys: Vec<(f64, driftfleet_mission::msg::Xy)>,
+    envelopes: u64,
+}
+
+impl Core {
+    fn send_all(&mut self, ep: &mut Endpoint<'_>, sent: Vec<Envelope>) -> Result<(), RuntimeError> {
+        self.envelopes += sent.len() as u64;
+        for (to, batch) in by_addressee(sent) {
+            ep.send(to, &Payload::Envelopes(batch))?;
+        }
+        Ok(())
+    }
+
+    fn take(
+        &mut self,
+        ep: &mut Endpoint<'_>,
+        from: AgentId,
+        payload: Payload,
+        observe: &mut (dyn FnMut(&Envelope) + Send),
+    ) -> Result<(), RuntimeError> {
+        match payload {
+            Payload::Envelopes(batch) => {
+                for e in batch {
+                    if e.to != self.me || e.from != from {
+                        ep.bad.note_other(
+                            &from.key(),
+                            "misaddressed",
+                            &format!("an envelope from {} to {}", e.from, e.to),
+                        );
+                        continue;
+                    }
+                    if !(e.deliver_s.is_finite() && e.sent_s.is_finite()) {
+                        ep.bad.note_other(
+                            &from.key(),
+                            "bad-time",
+                            &format!("sent {} deliver {}", e.sent_s, e.deliver_s),
+                        );
+                        continue;
+                    }
+                    observe(&e);
+                    if let (Body::Deploy { at }, Some(_)) = (&e.body, &self.device) {
+                        self.deploys.push((e.deliver_s, *at));
+                    }
+                    self.host.deliver(e);
+                }
+            }
+            Payload::Clock(msg) if from == AgentId::Clock => self.order(ep, msg)?,
+            Payload::Clock(_) | Payload::Report(_) => {
+                ep.bad
+                    .note_other(&from.key(), "misaddressed", "a clock message from an agent");
+            }
+        }
+        Ok(())
+    }
+
+    fn check(&mut self, ep: &mut Endpoint<'_>, digest: u64, instance: u64) -> Result<(), RuntimeError> {
+        if digest != self.digest {
+            let reason = format!("settings digest {:016x}, the clock's {digest:016x}", self.digest);
+            ep.send(AgentId::Clock, &Payload::Report(Report::Refused { reason }))?;
+            return Err(RuntimeError::Settings {
+                agent: self.me.key(),
+                theirs: self.digest,
+                ours: digest,
+            });
+        }
+        match self.instance {
+            None => self.instance = Some(instance),
+            Some(i) if i != instance => {
+                return Err(RuntimeError::Task(format!(
+                    "{}: the clock is another than the one this agent's journal was written under (instance {i:016x}, now {instance:016x}); the clock's process cannot be started again mid-run",
+                    self.me
+                )));
+            }
+            Some(_) => {}
+        }
+        Ok(())
+    }
+
+    fn order(&mut self, ep: &mut Endpoint<'_>, msg: ClockMsg) -> Result<(), RuntimeError> {
+        match msg {
+            ClockMsg::Step {
+                n,
+                digest,
+                instance,
+                step,
+            } => {
+                self.check(ep, digest, instance)?;
+                if matches!(self.clocked, Clocked::NotYet)
+                    && let Some(d) = self.device.as_mut()
+                {
+                    d.not_realtime(&mut ep.bad);
+                }
+                self.clocked = Clocked::Lockstep;
+                if self.highest.is_some_and(|h| n <= h) {
+                    return Ok(());
+                }
+                self.highest = Some(n);
+                if let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == self.me) {
+                    self.order = Some((n, step, expected));
+                }
+            }
+            ClockMsg::Start {
+                digest,
+                instance,
+                epoch_unix_s,
+                speed,
+            } => {
+                self.check(ep, digest, instance)?;
+                let epoch = RunEpoch { epoch_unix_s, speed };
+                self.clocked = Clocked::Realtime(epoch);
+                // Fixes held until now are placed (and written down) as they are taken.
+                let held = match self.device.as_mut() {
+                    Some(d) => d.started(epoch, &mut ep.bad),
+                    None => Vec::new(),
+                };
+                for e in held {
+                    ep.note(&Record::External(e.clone()))?;
+                    self.host.deliver(e);
+                }
+                let r = self.host.step(0.0, Phase::Start, Round::Realtime);
+                self.settle_wanted |= r.settle;
+                self.send_all(ep, r.sent)?;
+            }
+            ClockMsg::Finish => self.finished = true,
+        }
+        Ok(())
+    }
+
+    /// Takes the lockstep step ordered, once its messages are in.
+    fn try_step(&mut self, ep: &mut Endpoint<'_>) -> Result<bool, RuntimeError> {
+        let Some((n, step, expected)) = &self.order else {
+            return Ok(false);
+        };
+        if self.host.received() < *expected {
+            return Ok(false);
+        }
+        let (n, t_s, phase) = (*n, step.t_s, step.phase);
+        self.order = None;
+        let r = self.host.step(t_s, phase, Round::Lockstep(n));
+        let report = Report::Stepped {
+            n,
+            deliveries: r.deliveries(),
+            next_wake: r.next_wake,
+            settle: r.settle,
+        };
+        self.send_all(ep, r.sent)?;
+        ep.send(AgentId::Clock, &Payload::Report(report))?;
+        Ok(true)
+    }
+
+    /// A realtime step on the agent's own deadline (written down before it is taken).
+    fn local_step(&mut self, ep: &mut Endpoint<'_>, t_s: f64, phase: Phase) -> Result<(), RuntimeError> {
+        ep.note(&Record::Local { t_s, phase })?;
+        let r = self.host.step(t_s, phase, Round::Realtime);
+        if phase == Phase::Settle {
+            self.settle_wanted = false;
+        }
+        self.settle_wanted |= r.settle;
+        self.send_all(ep, r.sent)
+    }
+
+    fn replay(
+        &mut self,
+        ep: &mut Endpoint<'_>,
+        records: Vec<Record>,
+        observe: &mut (dyn FnMut(&Envelope) + Send),
+    ) -> Result<(), RuntimeError> {
+        ep.set_replaying(true);
+        let n = records.len();
+        for r in records {
+            match r {
+                Record::Taken { from, seq, payload } => {
+                    let p = ep.replay_taken(from, seq, &payload)?;
+                    self.take(ep, from, p, observe)?;
+                    while self.try_step(ep)? {}
+                }
+                Record::External(e) => self.host.deliver(e),
+                Record::Local { t_s, phase } => self.local_step(ep, t_s, phase)?,
+                Record::Instance(_) | Record::Opened { .. } => {}
+            }
+        }
+        self.deploys.clear();
+        ep.set_replaying(false);
+        if n > 0 {
+            eprintln!(
+                "driftfleet: {} read back {n} records of its journal; it takes the run up at step {:?}",
+                self.me, self.highest
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Runs one agent on `node` until the clock says the run is over (lockstep) or the agent
+/// has done its part (realtime).
+pub async fn run_agent(
+    node: &Node,
+    keys: &KeySpace,
+    agent: Box<dyn Agent>,
+    digest: u64,
+    opts: &AgentOptions,
+) -> Result<AgentOutcome, RuntimeError> {
+    run_agent_observed(node, keys, agent, digest, opts, &mut |_| {}).await
+}
+
+/// Waits on a channel that may not exist (then never).
+async fn recv_or_never<T>(rx: &mut Option<tokio::sync::mpsc::UnboundedReceiver<T>>) -> Option<T> {
+    match rx {
+        Some(rx) => rx.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// [`run_agent`], showing `observe` every envelope the agent accepts (a process's log).
+pub async fn run_agent_observed(
+    node: &Node,
+    keys: &KeySpace,
+    agent: Box<dyn Agent>,
+    digest: u64,
+    opts: &AgentOptions,
+    observe: &mut (dyn FnMut(&Envelope) + Send),
+) -> Result<AgentOutcome, RuntimeError> {
+    let me = agent.id();
+    let name = me.key();
+    let (journal, records) = match &opts.state_dir {
+        Some(dir) => {
+            let (j, r) = Journal::open(dir, me, keys.run(), digest)?;
+            (Some(j), r)
+        }
+        None => (None, Vec::new()),
+    };
+    let (device, mut fixes, mut device_presence) = match (me, opts.real) {
+        (AgentId::Drifter(id), Some(frame)) => (
+            Some(Device::new(id, frame, FixGate::new(frame), format!("{name}'s device"))),
+            Some(node.subscribe(&keys.fix(id)).await?),
+            Some(node.presence(&keys.peer(id)).await?),
+        ),
+        _ => (None, None, None),
+    };
+    let mut ep = Endpoint::open(node, keys, me, journal).await?;
+    let mut core = Core {
+        host: Host::new(agent),
+        me,
+        digest,
+        instance: None,
+        clocked: Clocked::NotYet,
+        order: None,
+        highest: None,
+        settle_wanted: false,
+        finished: false,
+        device,
+        deploys: Vec::new(),
+        envelopes: 0,
+    };
+    core.replay(&mut ep, records, observe)?;
+    // When the clock's token went: it counts as lost LOST_AFTER later.
+    let mut clock_gone: Option<tokio::time::Instant> = None;
+    let mut settle_at: Option<tokio::time::Instant> =
+        core.settle_wanted.then(|| tokio::time::Instant::now() + REALTIME_QUIET);
+    // Realtime: it has done its part; it leaves once the clock has its report.
+    let mut leaving = false;
+    loop {
+        while core.try_step(&mut ep)? {}
+        for (t_s, at) in std::mem::take(&mut core.deploys) {
+            if let (Some(d), Clocked::Realtime(epoch)) = (&core.device, core.clocked) {
+                d.publish_order(node, keys, t_s, at, Some(epoch)).await?;
+            } else if let Some(d) = &core.device {
+                d.publish_order(node, keys, t_s, at, None).await?;
+            }
+        }
+        if core.finished {
+            // The clock waits for this acknowledgement (or for the token to go).
+            ep.ack_now(AgentId::Clock);
+            ep.pump().await?;
+            break;
+        }
+        if let Clocked::Realtime(_) = core.clocked
+            && !leaving
+            && core.host.agent_mut().finished()
+        {
+            leaving = true;
+            ep.send(AgentId::Clock, &Payload::Report(Report::Finished))?;
+        }
+        if leaving && ep.unacked(AgentId::Clock) == 0 {
+            break;
+        }
+        ep.pump().await?;
+        if core.settle_wanted && settle_at.is_none() {
+            settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
+        }
+        // Realtime: the next thing due, as a wall-clock deadline.
+        let deadline = match core.clocked {
+            Clocked::Realtime(epoch) if !leaving => {
+                let next = [core.host.next_delivery(), core.host.next_wake()]
+                    .into_iter()
+                    .flatten()
+                    .reduce(f64::min);
+                next.map(|next| {
+                    let wall = epoch.unix_s(next);
+                    tokio::time::Instant::now() + Duration::from_secs_f64((wall - unix_now_s()).max(0.0))
+                })
+            }
+            _ => None,
+        };
+        let deadline = match (deadline, settle_at) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        tokio::select! {
+            raw = ep.wait() => {
+                for ev in ep.handle(raw?)? {
+                    match ev {
+                        Event::Payload { from, payload } => core.take(&mut ep, from, payload, observe)?,
+                        Event::Up(AgentId::Clock) => clock_gone = None,
+                        Event::Gone(AgentId::Clock) => {
+                            clock_gone.get_or_insert_with(|| tokio::time::Instant::now() + opts.lost_after);
+                        }
+                        Event::Up(_) | Event::Gone(_) => {}
+                    }
+                }
+            }
+            m = recv_or_never(&mut fixes) => {
+                let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                let clock = match (core.clocked, core.highest) {
+                    (Clocked::Realtime(epoch), _) => DeviceClock::Realtime(epoch),
+                    (_, Some(_)) | (Clocked::Lockstep, _) => DeviceClock::Lockstep,
+                    (Clocked::NotYet, None) => DeviceClock::NotYet,
+                };
+                if let Some(e) = core.device.as_mut().and_then(|d| d.take(&m, clock, &mut ep.bad)) {
+                    ep.note(&Record::External(e.clone()))?;
+                    observe(&e);
+                    core.host.deliver(e);
+                }
+            }
+            p = recv_or_never(&mut device_presence) => {
+                let p = p.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
+                eprintln!("driftfleet: {name}'s device {}", if p.alive { "is up" } else { "has gone" });
+            }
+            _ = async { tokio::time::sleep_until(clock_gone.unwrap_or_else(tokio::time::Instant::now)).await }, if clock_gone.is_some() => {
+                return Err(RuntimeError::ClockLost);
+            }
+            _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
+                let Clocked::Realtime(epoch) = core.clocked else { continue };
+                let t_s = epoch.elapsed_s(unix_now_s());
+                core.local_step(&mut ep, t_s, Phase::Round)?;
+                if settle_at.is_some_and(|at| at <= tokio::time::Instant::now()) {
+                    settle_at = None;
+                    core.local_step(&mut ep, t_s, Phase::Settle)?;
+                }
+            }
+        }
+    }
+    let stats = {
+        let mut s = ep.totals();
+        s.envelopes = core.envelopes;
+        s
+    };
+    let (bad, _) = ep.into_parts();
+    Ok(AgentOutcome {
+        host: core.host,
+        bad,
+        stats,
+    })
+}
+
+/// Envelopes grouped by addressee, in order: one frame each.
+fn by_addressee(envelopes: impl IntoIterator<Item = Envelope>) -> std::collections::BTreeMap<AgentId, Vec<Envelope>> {
+    let mut by_to: std::collections::BTreeMap<AgentId, Vec<Envelope>> = std::collections::BTreeMap::new();
+    for e in envelopes {
+        by_to.entry(e.to).or_default().push(e);
+    }
+    by_to
+}
