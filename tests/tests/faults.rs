@@ -97,10 +97,19 @@ fn lockstep_outputs_equal_the_in_memory_run_under_kills_of_every_process() {
 fn a_realtime_run_completes_and_loses_nothing_under_kills_of_every_process() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("faulted");
+    // Links that lose a fifth of the messages but whose store and forward gets every
+    // sample through before the survey ends (the "lossy" preset does not, fault or none).
     let args: Vec<&str> = SCENARIO
         .iter()
-        .chain(RESTARTS)
         .copied()
+        .map(|a| {
+            if a == "lossy" {
+                "latency=0.5,jitter=1,loss=0.2"
+            } else {
+                a
+            }
+        })
+        .chain(RESTARTS.iter().copied())
         .chain(["--clock", "realtime", "--speed", "60"])
         .collect();
     let mut launch = Launch::start(&args, &out);

@@ -264,9 +264,13 @@ impl Core {
         self.deploys.clear();
         ep.set_replaying(false);
         if n > 0 {
+            let at = match self.highest {
+                Some(step) => format!("lockstep step {step}"),
+                None => "where it was".to_string(),
+            };
             eprintln!(
-                "driftfleet: {} read back {n} records of its journal; it takes the run up at step {:?}",
-                self.me, self.highest
+                "driftfleet: {} read back {n} records of its journal; it takes the run up at {at}",
+                self.me
             );
         }
         Ok(())
