@@ -9,6 +9,13 @@ unset RUST_LOG
 bash scripts/install-test-deps.sh
 if cargo nextest --version >/dev/null 2>&1; then
   cargo nextest run --workspace --all-features --no-fail-fast
+  # The network-namespace test (ignored by default: it needs root) where it can run.
+  if [ "$(id -u)" = 0 ]; then
+    cargo nextest run --workspace --all-features --run-ignored only --no-fail-fast
+  fi
 else
   cargo test --workspace --all-features
+  if [ "$(id -u)" = 0 ]; then
+    cargo test --workspace --all-features -- --ignored
+  fi
 fi

@@ -43,7 +43,9 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
     let dir = tempfile::tempdir().unwrap();
     let whole = mission(&dir.path().join("whole"));
     let out = dir.path().join("killed");
-    let mut launch = Launch::start(SCENARIO, &out);
+    // Not started again: lost once its token has been gone 3 s.
+    let args: Vec<&str> = SCENARIO.iter().copied().chain(["--lost-after", "3s"]).collect();
+    let mut launch = Launch::start(&args, &out);
     // Kill drifter 0's process once drifter 1 is in the water: drifter 0 has been sampling
     // and sending for a while by then.
     launch.wait_for_line("drifter/1: in the water");

@@ -4,12 +4,16 @@
 //! to the shore's, the environment, the ASV, the drifters) in two Linux network namespaces
 //! joined by a veth pair, under the realtime clock. Mid-run the link goes down for longer
 //! than Zenoh's session lease (the routers' session drops; what crosses it is lost), comes
-//! back (the ASV's router reconnects), and is then throttled with a 1 Mbit/s `tbf` rate limit (and
+//! back (the ASV's router reconnects), and is then throttled to 64 kbit/s with `tbf` (and
 //! netem delay and loss where the kernel has netem). The drifters keep sampling through the
 //! outage; the run completes; store and forward delivers every sample the drifters kept;
-//! the links' counters saw the outage as the planner's silence.
+//! the links' counters saw the outage as the planner's silence; the reliability layer's
+//! resend after the outage is paced to the throttled link (the bytes it sent again are
+//! printed) and no session times out under it.
 //!
-//! Needs root and iproute2 (`ip`, `tc`), as CI has; elsewhere it says why and passes.
+//! Needs root and iproute2 (`ip`, `tc`): it is `#[ignore]`d, so that a machine without them
+//! reports it skipped; CI runs it as root with `--run-ignored only`, and there a machine
+//! that cannot run it fails it.
 //! The namespaces' addresses (10.199.x.0/24) exist only inside them.
 
 use std::io::{BufRead, BufReader};
@@ -19,17 +23,17 @@ use std::time::{Duration, Instant};
 
 use driftfleet_system_tests::{Killed, driftfleet_exe, read_drifters_csv, wait_for_exit};
 
-/// Realtime at 40×, the planner at a shore station (so the ASV talks to it by radio, with
-/// retries): the 30-minute mission takes about 50 s of wall time.
+/// Realtime at 20×, the planner at a shore station (so the ASV talks to it by radio, with
+/// retries): the 40-minute mission takes about two minutes of wall time.
 const SCENARIO: &[&str] = &[
     "--shore",
     "10,10",
     "--field",
     "norkyst:0",
     "--asv-time",
-    "30min",
+    "40min",
     "--drifter-life",
-    "15min",
+    "30min",
     "--drifters",
     "3",
     "--strategy",
@@ -37,14 +41,15 @@ const SCENARIO: &[&str] = &[
     "--clock",
     "realtime",
     "--speed",
-    "40",
+    "20",
     "--seed",
     "2",
 ];
 
-/// Wall seconds the drifters' link is down: longer than Zenoh's 10 s lease.
-const OUTAGE_S: u64 = 15;
-const SPEED: f64 = 40.0;
+/// Wall seconds the drifters' link is down: longer than Zenoh's 10 s lease and the
+/// default `lost_after` (30 s), which the test sets longer: no agent is lost.
+const OUTAGE_S: u64 = 60;
+const SPEED: f64 = 20.0;
 
 fn sh(args: &[&str]) -> Result<String, String> {
     let out = Command::new(args[0])
@@ -176,10 +181,10 @@ fn unable() -> Option<String> {
 }
 
 #[test]
+#[ignore = "needs root and iproute2; CI runs it with --run-ignored only"]
 fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     if let Some(why) = unable() {
-        eprintln!("netns test skipped: {why}");
-        return;
+        panic!("this machine cannot run the netns test: {why}");
     }
     let ns = Namespaces::new().unwrap_or_else(|e| panic!("setting up the namespaces: {e}"));
     let dir = tempfile::tempdir().unwrap();
@@ -187,7 +192,8 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     let local = "tcp/127.0.0.1:7447".to_string();
     let args = |head: &[&str]| -> Vec<String> {
         let mut a: Vec<String> = head.iter().map(|s| s.to_string()).collect();
-        a.extend(["--connect", &local, "--run", "netns"].map(String::from));
+        a.extend(["--connect", &local, "--run", "netns", "--lost-after", "120s"].map(String::from));
+        a.extend(["--out".to_string(), out.display().to_string()]);
         a.extend(SCENARIO.iter().map(|s| s.to_string()));
         a
     };
@@ -221,9 +227,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         spawn_in(&ns.shore, &shore_router, Stdio::null()),
         spawn_in(&ns.water, &water_router, Stdio::null()),
     ];
-    let mut env_args = args(&["agent", "environment"]);
-    env_args.extend(["--out".to_string(), out.display().to_string()]);
-    let mut env = spawn_in(&ns.water, &env_args, Stdio::null());
+    let mut env = spawn_in(&ns.water, &args(&["agent", "environment"]), Stdio::null());
     let mut others = vec![
         spawn_in(&ns.shore, &args(&["agent", "planner"]), Stdio::null()),
         spawn_in(&ns.shore, &args(&["agent", "clock"]), Stdio::null()),
@@ -258,7 +262,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     let cut_at = Instant::now();
     std::thread::sleep(Duration::from_secs(OUTAGE_S));
     ns.water(&["ip", "link", "set", &ns.veth_water, "up"]).unwrap();
-    // Then throttle it: 1 Mbit/s (a poor WiFi link) with a 400 ms queue.
+    // Then throttle it: 64 kbit/s (a poor radio link) with a 400 ms queue.
     ns.water(&[
         "tc",
         "qdisc",
@@ -268,16 +272,16 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         "root",
         "tbf",
         "rate",
-        "1mbit",
+        "64kbit",
         "burst",
-        "32kb",
+        "16kb",
         "latency",
         "400ms",
     ])
     .unwrap();
     let qdisc = ns.water(&["tc", "qdisc", "show", "dev", &ns.veth_water]).unwrap();
     assert!(qdisc.contains("tbf"), "{qdisc}");
-    std::thread::sleep(Duration::from_secs(5));
+    std::thread::sleep(Duration::from_secs(20));
     // netem's delay and loss where the kernel has it.
     match ns.water(&[
         "tc",
@@ -297,7 +301,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         Err(e) => eprintln!("netem cases skipped: this kernel has no netem qdisc ({e})"),
     }
     // The run ends by itself.
-    let status = wait_for_exit(&mut env.0, Duration::from_secs(300), "the run");
+    let status = wait_for_exit(&mut env.0, Duration::from_secs(600), "the run");
     assert!(status.success(), "the environment failed: {status}");
     for p in others.iter_mut() {
         let s = wait_for_exit(&mut p.0, Duration::from_secs(60), "an agent");
@@ -357,4 +361,19 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         longest > 0.5 * outage_mission_s,
         "longest silence {longest} s, outage {outage_mission_s} s: {links}"
     );
+    // What the reliability layer sent again, over every process.
+    let (mut again, mut bytes, mut probes) = (0u64, 0u64, 0u64);
+    for e in std::fs::read_dir(&out).unwrap().map_while(Result::ok) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("bus-") {
+            let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(e.path()).unwrap()).unwrap();
+            again += v["bytes_again"].as_u64().unwrap();
+            bytes += v["bytes"].as_u64().unwrap();
+            probes += v["probes"].as_u64().unwrap();
+        }
+    }
+    eprintln!("the reliability layer sent {again} bytes again ({probes} probes) of {bytes} bytes put in all");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["comms"]["lost_agents"], serde_json::json!([]), "{summary}");
 }

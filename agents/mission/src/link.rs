@@ -45,7 +45,8 @@ pub struct LinkConfig {
     pub latency_s: f64,
     /// Added delay, uniform in [0, jitter_s].
     pub jitter_s: f64,
-    /// Independent loss probability per message.
+    /// Independent loss probability per message; with `burst`, on top of it (a message
+    /// the burst state lets through is lost with this probability).
     pub loss: f64,
     pub burst: Option<GilbertElliott>,
     pub range: Option<RangeModel>,
@@ -284,6 +285,11 @@ impl Link {
                 if lose < p {
                     return Err(DropCause::Burst);
                 }
+                // Independent loss on top of the burst state: of what the chain lets
+                // through, `loss` is lost (one draw: lost by either with p + (1 − p)·loss).
+                if lose < p + (1.0 - p) * c.loss {
+                    return Err(DropCause::Loss);
+                }
                 return Ok(());
             }
             if lose < c.loss {
@@ -501,6 +507,30 @@ mod tests {
         }
         let mean_run = total as f64 / runs as f64;
         assert!((mean_run - 5.0).abs() < 0.3, "{mean_run}");
+    }
+
+    #[test]
+    fn loss_with_bursts_is_independent_loss_on_top_of_the_chain() {
+        let b = GilbertElliott {
+            p_good_to_bad: 0.05,
+            p_bad_to_good: 0.2,
+            loss_good: 0.0,
+            loss_bad: 1.0,
+        };
+        let cfg = LinkConfig::parse("burst=0.05/0.2/0/1,loss=0.3").unwrap();
+        assert_eq!((cfg.burst, cfg.loss), (Some(b), 0.3));
+        let mut l = Link::new(cfg, 11);
+        let n = 100_000;
+        for _ in 0..n {
+            let _ = l.transmit(0.0, 0.0);
+        }
+        let c = l.counters;
+        let (burst, loss) = (c.dropped_burst as f64 / n as f64, c.dropped_loss as f64 / n as f64);
+        // The chain loses 20 %; of the 80 % it lets through, 30 % are lost: 24 %.
+        assert!((burst - b.mean_loss()).abs() < 0.01, "{burst}");
+        assert!((loss - (1.0 - b.mean_loss()) * 0.3).abs() < 0.01, "{loss}");
+        // And `lossy,loss=0.3` (the documented form) does the same from the preset.
+        assert_eq!(LinkConfig::parse("lossy,loss=0.3").unwrap().loss, 0.3);
     }
 
     #[test]

@@ -109,22 +109,24 @@ fn main() {
         "default mission (norkyst:0, adaptive-drifters, F_n = 15, 2 h), links {links}, {reps} rep(s), median wall of the whole command:"
     );
     println!(
-        "{:<22} {:>8} {:>8} {:>10} {:>12} {:>12}",
-        "driver", "wall_s", "ratio", "envelopes", "envelopes/s", "steps/s"
+        "{:<22} {:>8} {:>8} {:>10} {:>12} {:>10} {:>16}",
+        "driver", "wall_s", "ratio", "envelopes", "envelopes/s", "steps", "overhead_us/step"
     );
     for (k, (name, _)) in drivers.iter().enumerate() {
         let wall = median(&mut walls[k]);
         let (env, steps) = traffic[k];
-        let (eps, sps) = if k == 0 {
-            ("-".to_string(), "-".to_string())
+        // What the driver adds to the science, per lockstep step.
+        let (eps, steps_text, over) = if k == 0 {
+            ("-".to_string(), "-".to_string(), "-".to_string())
         } else {
             (
                 format!("{:.0}", env as f64 / wall),
-                format!("{:.0}", steps as f64 / wall),
+                steps.to_string(),
+                format!("{:.0}", (wall - base) / steps.max(1) as f64 * 1e6),
             )
         };
         println!(
-            "{name:<22} {wall:>8.1} {:>7.2}× {:>10} {eps:>12} {sps:>12}",
+            "{name:<22} {wall:>8.1} {:>7.2}× {:>10} {eps:>12} {steps_text:>10} {over:>16}",
             wall / base,
             if k == 0 { "-".to_string() } else { env.to_string() }
         );

@@ -229,6 +229,10 @@ fn write_bus(
         "envelopes": stats.envelopes,
         "puts": stats.puts,
         "bytes": stats.bytes,
+        "frames_again": stats.frames_again,
+        "bytes_again": stats.bytes_again,
+        "probes": stats.probes,
+        "acks": stats.acks,
         "wall_s": wall_s,
         "envelopes_per_s": stats.envelopes as f64 / wall_s.max(1e-9),
         "lockstep_steps": steps,
@@ -513,7 +517,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                 if let Some(dir) = &a.out {
                     write_bus(
                         &dir.join("bus-clock.json"),
-                        &BusStats::default(),
+                        &out.stats,
                         &[out.bad],
                         started.elapsed().as_secs_f64(),
                         Some(out.steps),

@@ -418,6 +418,7 @@ fn a_gp_failure_names_the_samples_file_and_row() {
 /// OpenDrift's output as a real drifter's track: trajectory 1 of a CF trajectory netCDF
 /// (tests/data/opendrift-track.nc, written by make_opendrift_track.py in OpenDrift's
 /// layout) gives the same samples as the same fixes in a track CSV.
+#[cfg(feature = "netcdf")]
 #[test]
 fn an_opendrift_trajectory_file_feeds_a_real_drifter_like_its_csv() {
     let dir = tempfile::tempdir().unwrap();
@@ -435,10 +436,6 @@ fn an_opendrift_trajectory_file_feeds_a_real_drifter_like_its_csv() {
             dir.path(),
         )
     };
-    if !cfg!(feature = "netcdf") {
-        fails_with(&run(&nc, "nc"), "built without netCDF support");
-        return;
-    }
     ok(&run(&nc, "nc"));
     ok(&run(&csv, "csv"));
     let drifter_rows = |out: &str| -> Vec<String> {
@@ -454,4 +451,25 @@ fn an_opendrift_trajectory_file_feeds_a_real_drifter_like_its_csv() {
     assert_eq!(from_nc, from_csv);
     let both = format!("7={}", data.join("opendrift-track.nc").display());
     fails_with(&run(&both, "x"), "holds 2 trajectories; choose one as FILE#K");
+}
+
+/// Built without the netcdf feature, a netCDF track is refused, saying so.
+#[cfg(not(feature = "netcdf"))]
+#[test]
+fn a_netcdf_track_is_refused_by_a_build_without_netcdf() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    std::fs::write(
+        dir.path().join("s.toml"),
+        "seed = 5\n[frame]\norigin_lat_deg = 60.4\norigin_lon_deg = 5.3\n[fleet]\nasv_time = \"10min\"\nexternal_drifters = [7]\n[strategy]\nname = \"lawnmower\"\n",
+    )
+    .unwrap();
+    let nc = format!("7={}#1@30", data.join("opendrift-track.nc").display());
+    let run = |track: &str, out: &str| {
+        driftfleet(
+            &["mission", "--scenario", "s.toml", "--track", track, "--out", out],
+            dir.path(),
+        )
+    };
+    fails_with(&run(&nc, "nc"), "built without netCDF support");
 }

@@ -196,11 +196,9 @@ fn a_scenario_may_import_its_field_from_netcdf() {
 /// With a `[frame]`, an imported field's components are turned from NorKyst's grid axes
 /// (θ = 70° − lon from east) to the frame's: the ASV's first sample has the same speed,
 /// turned by about 66° at the window's west edge.
+#[cfg(feature = "netcdf")]
 #[test]
 fn an_imported_field_is_turned_to_the_scenarios_frame() {
-    if !cfg!(feature = "netcdf") {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let nc = repo().join("data/roms/norkyst800_subset_16Nov2015.nc");
     let import = format!(

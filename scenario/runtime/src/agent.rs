@@ -21,7 +21,7 @@ use crate::device::{Device, DeviceClock};
 use crate::endpoint::{Endpoint, Event};
 use crate::journal::{Journal, Record};
 use crate::protocol::{ClockMsg, Payload, Report};
-use crate::timers::{LOST_AFTER, REALTIME_QUIET};
+use crate::timers::{LOST_AFTER, REALTIME_QUIET, instant_at_unix_s};
 use crate::{BadMessages, BusStats, RuntimeError, unix_now_s};
 
 /// What an agent task ends with.
@@ -343,7 +343,7 @@ pub async fn run_agent_observed(
     let mut clock_gone: Option<tokio::time::Instant> = None;
     let mut settle_at: Option<tokio::time::Instant> =
         core.settle_wanted.then(|| tokio::time::Instant::now() + REALTIME_QUIET);
-    // Realtime: it has done its part; it leaves once the clock has its report.
+    // Realtime: it has done its part; it leaves once everything it sent has arrived.
     let mut leaving = false;
     loop {
         while core.try_step(&mut ep)? {}
@@ -367,7 +367,9 @@ pub async fn run_agent_observed(
             leaving = true;
             ep.send(AgentId::Clock, &Payload::Report(Report::Finished))?;
         }
-        if leaving && ep.unacked(AgentId::Clock) == 0 {
+        // It leaves once every peer has what it sent (its last report to the environment
+        // may still be crossing a slow link) and the clock its Finished.
+        if leaving && ep.all_acked() {
             break;
         }
         ep.pump().await?;
@@ -381,10 +383,7 @@ pub async fn run_agent_observed(
                     .into_iter()
                     .flatten()
                     .reduce(f64::min);
-                next.map(|next| {
-                    let wall = epoch.unix_s(next);
-                    tokio::time::Instant::now() + Duration::from_secs_f64((wall - unix_now_s()).max(0.0))
-                })
+                next.map(|next| instant_at_unix_s(epoch.unix_s(next)))
             }
             _ => None,
         };

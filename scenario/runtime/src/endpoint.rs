@@ -120,6 +120,7 @@ impl<'n> Endpoint<'n> {
                         seq: 0,
                         ack,
                         ask: true,
+                        base: link.base(),
                         payload: Blob::default(),
                     },
                 ));
@@ -134,6 +135,7 @@ impl<'n> Endpoint<'n> {
                         seq,
                         ack,
                         ask: false,
+                        base: link.base(),
                         payload,
                     },
                 ));
@@ -149,6 +151,7 @@ impl<'n> Endpoint<'n> {
                         seq: 0,
                         ack,
                         ask: false,
+                        base: link.base(),
                         payload: Blob::default(),
                     },
                 ));
@@ -221,9 +224,16 @@ impl<'n> Endpoint<'n> {
             seq: f.seq,
             ack: f.ack,
             ask: f.ask,
+            base: f.base,
         };
         let link = self.links.entry(f.from).or_default();
         let taken = link.take(h, (f.seq > 0).then_some(f.payload), Instant::now());
+        if let Some((first, last)) = taken.lost {
+            return Err(RuntimeError::Task(format!(
+                "{}: {} no longer keeps its frames {first}..={last}, which an earlier process of {} took: this process started again without that one's journal (start it with the same --state folder)",
+                self.me, f.from, self.me
+            )));
+        }
         let mut events = Vec::with_capacity(taken.deliver.len());
         for (seq, blob) in taken.deliver {
             if let Some(j) = self.journal.as_mut().filter(|_| !self.replaying) {
@@ -268,6 +278,11 @@ impl<'n> Endpoint<'n> {
     /// Frames queued for `to` that it has not acknowledged.
     pub fn unacked(&self, to: AgentId) -> usize {
         self.links.get(&to).map_or(0, |l| l.unacked())
+    }
+
+    /// Every peer that is up has every frame sent to it.
+    pub fn all_acked(&self) -> bool {
+        self.links.values().all(|l| l.unacked() == 0 || !l.is_peer_up())
     }
 
     pub fn is_up(&self, a: AgentId) -> bool {

@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 /// One frame of the stream from `from` to `to`: its number on that stream (0: it carries
 /// no payload, only the acknowledgement), the sender's cumulative acknowledgement of the
 /// stream the other way (every frame up to `ack` has been taken), whether it asks for an
-/// acknowledgement at once (a probe), and the payload (a [`Payload`], postcard).
+/// acknowledgement at once (a probe), how far the sender no longer keeps its own frames,
+/// and the payload (a [`Payload`], postcard).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Frame {
     pub from: AgentId,
@@ -18,6 +19,8 @@ pub struct Frame {
     pub seq: u64,
     pub ack: u64,
     pub ask: bool,
+    /// Every frame up to this one was acknowledged and is no longer kept by the sender.
+    pub base: u64,
     pub payload: Blob,
 }
 

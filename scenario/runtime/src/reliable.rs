@@ -23,6 +23,13 @@ use crate::timers::{ACK_DELAY, RTO_MAX, RTO_MIN};
 pub const INITIAL_WINDOW: usize = 32 * 1024;
 /// The largest window (bytes in flight, unacknowledged).
 pub const MAX_WINDOW: usize = 64 * 1024 * 1024;
+/// The window grows by what is acknowledged, but never past this much of the link's
+/// measured delivery rate: on a slow link what waits is kept here, not queued in front of
+/// Zenoh's own keep-alives (a session whose lease ran out under a backlog is what a flood
+/// looks like).
+pub const QUEUE_TARGET: Duration = Duration::from_secs(2);
+/// The shortest span a delivery rate is measured over.
+const RATE_SPAN: Duration = Duration::from_millis(500);
 /// Frames taken before an acknowledgement goes without waiting for [`ACK_DELAY`].
 pub const ACK_EVERY: u64 = 64;
 /// Frames held ahead of a gap (a retransmission brings the gap); more are dropped and
@@ -37,6 +44,9 @@ pub struct Header {
     pub seq: u64,
     pub ack: u64,
     pub ask: bool,
+    /// Every frame up to this one has been acknowledged and is no longer kept: a receiver
+    /// that has not taken them (a process started again without its journal) never will.
+    pub base: u64,
 }
 
 /// Counters of one link's outgoing stream.
@@ -85,6 +95,10 @@ pub struct Link<P> {
     peer_up: bool,
     /// The highest frame ever put (what is put again at or below it counts as again).
     max_put: u64,
+    /// Bytes acknowledged since `rate_since`, and the delivery rate last measured (B/s).
+    rate_bytes: usize,
+    rate_since: Option<Instant>,
+    rate_bps: Option<f64>,
     stats: LinkStats,
     // Incoming.
     delivered: u64,
@@ -109,6 +123,9 @@ impl<P> Default for Link<P> {
             rto: RTO_MIN,
             peer_up: false,
             max_put: 0,
+            rate_bytes: 0,
+            rate_since: None,
+            rate_bps: None,
             stats: LinkStats::default(),
             delivered: 0,
             held: BTreeMap::new(),
@@ -126,6 +143,9 @@ pub struct Taken<P> {
     pub deliver: Vec<(u64, P)>,
     /// It was one already taken (a retransmission): dropped.
     pub duplicate: bool,
+    /// Frames this side never took and the peer no longer keeps: `(first, last)`. Only a
+    /// process that lost what it had taken (started again without its journal) sees it.
+    pub lost: Option<(u64, u64)>,
 }
 
 impl<P: Clone> Link<P> {
@@ -246,7 +266,11 @@ impl<P: Clone> Link<P> {
         let mut taken = Taken {
             deliver: Vec::new(),
             duplicate: false,
+            lost: (h.base > self.delivered).then_some((self.delivered + 1, h.base)),
         };
+        if taken.lost.is_some() {
+            return taken;
+        }
         let Some(payload) = payload.filter(|_| h.seq > 0) else {
             return taken;
         };
@@ -298,9 +322,31 @@ impl<P: Clone> Link<P> {
         self.acked = ack;
         self.sent_upto = self.sent_upto.max(ack);
         self.in_flight = self.in_flight.saturating_sub(freed);
-        self.window = (self.window + freed).min(MAX_WINDOW);
+        self.measure(freed, now);
+        self.window = (self.window + freed).min(self.window_cap());
         self.rto = RTO_MIN;
         self.progress_at = if self.sent_upto > self.acked { Some(now) } else { None };
+    }
+
+    /// Takes `freed` acknowledged bytes into the delivery rate.
+    fn measure(&mut self, freed: usize, now: Instant) {
+        let since = *self.rate_since.get_or_insert(now);
+        self.rate_bytes += freed;
+        let span = now.duration_since(since);
+        if span >= RATE_SPAN {
+            self.rate_bps = Some(self.rate_bytes as f64 / span.as_secs_f64());
+            self.rate_bytes = 0;
+            self.rate_since = Some(now);
+        }
+    }
+
+    /// The most the window may grow to: [`QUEUE_TARGET`] of the measured rate (never
+    /// below the initial window).
+    fn window_cap(&self) -> usize {
+        match self.rate_bps {
+            Some(r) => ((r * QUEUE_TARGET.as_secs_f64()) as usize).clamp(INITIAL_WINDOW, MAX_WINDOW),
+            None => MAX_WINDOW,
+        }
     }
 
     /// Nothing was acknowledged for a retransmission timeout while frames were in flight:
@@ -373,6 +419,11 @@ impl<P: Clone> Link<P> {
         self.delivered
     }
 
+    /// Every frame up to this one is acknowledged (and no longer kept).
+    pub fn base(&self) -> u64 {
+        self.acked
+    }
+
     /// The last frame number assigned on the stream to the peer.
     pub fn sent_seq(&self) -> u64 {
         self.next_seq
@@ -388,7 +439,12 @@ mod tests {
     use super::*;
 
     fn h(seq: u64, ack: u64) -> Header {
-        Header { seq, ack, ask: false }
+        Header {
+            seq,
+            ack,
+            ask: false,
+            base: 0,
+        }
     }
 
     /// A link whose peer is up and has answered the first probe.
@@ -465,6 +521,28 @@ mod tests {
     }
 
     #[test]
+    fn the_window_stays_near_what_the_link_delivers_in_the_queue_target() {
+        // A link that delivers 8 kB/s (64 kbit/s): 4 kB acknowledged every half second.
+        let t0 = Instant::now();
+        let mut l = streaming(t0);
+        let frame = 4 * 1024;
+        for i in 0..400 {
+            l.queue(i, frame);
+        }
+        let mut acked = 0;
+        l.to_put(t0);
+        for k in 1..=100u32 {
+            let now = t0 + RATE_SPAN * k;
+            acked += 1;
+            l.take(h(0, acked), None, now);
+            l.to_put(now);
+        }
+        // 2 s of 8 kB/s is 16 kB, below the initial window: the window is the initial one.
+        assert_eq!(l.window, INITIAL_WINDOW);
+        assert!(l.in_flight <= INITIAL_WINDOW, "{}", l.in_flight);
+    }
+
+    #[test]
     fn a_silent_peer_is_probed_after_the_timeout_and_less_often_after() {
         let t0 = Instant::now();
         let mut l = streaming(t0);
@@ -511,5 +589,20 @@ mod tests {
         // And what it had taken from the peer is not taken again.
         assert!(l.take(h(9, 3), Some(0), now).duplicate);
         assert_eq!(l.take(h(10, 3), Some(1), now).deliver, vec![(10, 1)]);
+    }
+
+    #[test]
+    fn a_receiver_that_lost_what_it_had_taken_is_told_so_not_left_waiting() {
+        let now = Instant::now();
+        let mut fresh: Link<u32> = Link::default();
+        let from_old_peer = Header {
+            seq: 8,
+            ack: 0,
+            ask: false,
+            base: 7,
+        };
+        let t = fresh.take(from_old_peer, Some(8), now);
+        assert_eq!(t.lost, Some((1, 7)));
+        assert!(t.deliver.is_empty());
     }
 }

@@ -41,3 +41,9 @@ pub const START_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// How often a lockstep step that waits says for whom (a log line, nothing more).
 pub const WARN_EVERY: Duration = Duration::from_secs(10);
+
+/// Not a timer but the realtime clock itself: the instant simulated time reaches the wall
+/// time `unix_s` (now, when that has passed).
+pub fn instant_at_unix_s(unix_s: f64) -> tokio::time::Instant {
+    tokio::time::Instant::now() + Duration::from_secs_f64((unix_s - crate::unix_now_s()).max(0.0))
+}
