@@ -243,12 +243,15 @@ impl Node {
         info.routers_zid().await.next().is_some() || info.peers_zid().await.next().is_some()
     }
 
-    /// Puts `payload` on `key`, blocking under congestion rather than dropping.
+    /// Puts `payload` on `key`, blocking under congestion rather than dropping, and at once
+    /// (express: not held back to be batched with what follows; a lockstep step is one
+    /// round trip of small messages, whose latency is the runtime's cost).
     pub async fn put(&self, key: &str, payload: Vec<u8>, format: Format) -> Result<(), BusError> {
         self.session
             .put(key, payload)
             .encoding(encoding(format))
             .congestion_control(CongestionControl::Block)
+            .express(true)
             .await
             .map_err(|e| BusError::Zenoh {
                 op: "put",
@@ -280,8 +283,7 @@ impl Node {
         Ok(rx)
     }
 
-    /// Declares a liveliness token on `key` for as long as the node lives (or until
-    /// [`Node::withdraw`]).
+    /// Declares a liveliness token on `key` for as long as the node lives.
     pub async fn announce(&self, key: &str) -> Result<(), BusError> {
         let token = self
             .session
@@ -295,13 +297,6 @@ impl Node {
             })?;
         self.tokens.lock().map(|mut v| v.push((key.to_string(), token))).ok();
         Ok(())
-    }
-
-    /// Withdraws the token on `key`.
-    pub fn withdraw(&self, key: &str) {
-        if let Ok(mut v) = self.tokens.lock() {
-            v.retain(|(k, _)| k != key);
-        }
     }
 
     /// Tokens on `key_expr` appearing and going, those already present first.
@@ -385,11 +380,6 @@ impl Node {
             v.clear();
         }
         let _ = self.session.close().await;
-    }
-
-    /// Closes without waiting (for drop paths that cannot await).
-    pub fn close_now(self) {
-        let _ = self.session.close().wait();
     }
 }
 

@@ -298,10 +298,6 @@ impl Scheduler {
         self.t_s
     }
 
-    pub fn agents(&self) -> impl Iterator<Item = AgentId> + '_ {
-        self.agents.iter().copied()
-    }
-
     fn expect(&self, a: AgentId) -> (AgentId, u64) {
         (a, self.sent_to.get(&a).copied().unwrap_or(0))
     }

@@ -103,11 +103,6 @@ impl EnvAgent {
         self.result.take()
     }
 
-    /// The simulated time the survey ended, once it has.
-    pub fn ended_s(&self) -> Option<f64> {
-        self.ended_s
-    }
-
     fn asv_position(&self) -> Point {
         self.truth.grid().cell_centre(self.asv_cell.0, self.asv_cell.1)
     }

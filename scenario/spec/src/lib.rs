@@ -379,11 +379,6 @@ pub enum ScenarioError {
     },
 }
 
-/// The strategy named `name`, or what was expected.
-pub fn strategy(name: &str) -> Option<Strategy> {
-    Strategy::parse(name)
-}
-
 /// The line (1-based) of byte `offset` in `text`.
 fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
