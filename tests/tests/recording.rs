@@ -28,6 +28,7 @@ fn a_recorded_run_replays_to_the_same_results() {
     let bytes = std::fs::read(&rec).unwrap();
     let mut envelopes = 0u64;
     let mut topics = std::collections::BTreeSet::new();
+    let mut schemas = std::collections::BTreeSet::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let schema = m.channel.schema.as_ref().expect("every channel has a schema");
@@ -39,6 +40,7 @@ fn a_recorded_run_replays_to_the_same_results() {
             envelopes += 1;
         }
         topics.insert(m.channel.topic.clone());
+        schemas.insert(schema.name.clone());
     }
     let bus: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(live.join("bus.json")).unwrap()).unwrap();
@@ -47,11 +49,16 @@ fn a_recorded_run_replays_to_the_same_results() {
         bus["envelopes"].as_u64().unwrap(),
         "the recording missed envelopes"
     );
+    // The clock's orders to an agent, its report back, and envelopes between agents.
     for t in [
         "driftfleet/v1/default/scenario",
-        "driftfleet/v1/default/clock/step",
+        "driftfleet/v1/default/asv/inbox/clock",
+        "driftfleet/v1/default/clock/inbox/asv",
         "driftfleet/v1/default/planner/inbox/env",
     ] {
         assert!(topics.contains(t), "{t} not in {topics:?}");
+    }
+    for s in ["driftfleet.ClockMsg", "driftfleet.Report", "driftfleet.Envelope"] {
+        assert!(schemas.contains(s), "{s} not in {schemas:?}");
     }
 }

@@ -64,7 +64,9 @@ fn now_ns() -> u64 {
 struct Channels {
     w: mcap::Writer<BufWriter<std::fs::File>>,
     schemas: BTreeMap<&'static str, u16>,
-    channels: BTreeMap<String, u16>,
+    /// By topic and schema: the clock's inbox key to the environment carries both its
+    /// orders and its notices.
+    channels: BTreeMap<(String, &'static str), u16>,
     sequence: u32,
     messages: u64,
     path: PathBuf,
@@ -93,14 +95,14 @@ impl Channels {
                 id
             }
         };
-        let channel_id = match self.channels.get(topic) {
+        let channel_id = match self.channels.get(&(topic.to_string(), schema)) {
             Some(&id) => id,
             None => {
                 let id = self
                     .w
                     .add_channel(schema_id, topic, "json", &BTreeMap::new())
                     .map_err(|e| mcap_err(&path, e))?;
-                self.channels.insert(topic.to_string(), id);
+                self.channels.insert((topic.to_string(), schema), id);
                 id
             }
         };

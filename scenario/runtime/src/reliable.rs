@@ -16,20 +16,14 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 
-use crate::timers::{ACK_DELAY, RTO_MAX, RTO_MIN};
+use crate::timers::{ACK_DELAY, QUEUE_TARGET, RATE_SPAN, RTO_MAX, RTO_MIN};
 
 /// Bytes a link may have in flight after a (re)start; the window grows from here by what
 /// the peer acknowledges. A frame larger than the window still goes alone.
 pub const INITIAL_WINDOW: usize = 32 * 1024;
 /// The largest window (bytes in flight, unacknowledged).
 pub const MAX_WINDOW: usize = 64 * 1024 * 1024;
-/// The window grows by what is acknowledged, but never past this much of the link's
-/// measured delivery rate: on a slow link what waits is kept here, not queued in front of
-/// Zenoh's own keep-alives (a session whose lease ran out under a backlog is what a flood
-/// looks like).
-pub const QUEUE_TARGET: Duration = Duration::from_secs(2);
-/// The shortest span a delivery rate is measured over.
-const RATE_SPAN: Duration = Duration::from_millis(500);
+
 /// Frames taken before an acknowledgement goes without waiting for [`ACK_DELAY`].
 pub const ACK_EVERY: u64 = 64;
 /// Frames held ahead of a gap (a retransmission brings the gap); more are dropped and

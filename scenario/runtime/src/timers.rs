@@ -19,6 +19,15 @@ pub const RTO_MIN: Duration = Duration::from_secs(1);
 /// is probed.
 pub const RTO_MAX: Duration = Duration::from_secs(8);
 
+/// Not a wait but a bound on a queue: a link's window grows by what is acknowledged, but
+/// never past this much of its measured delivery rate, so on a slow link what waits is
+/// kept in the sender, not queued in front of Zenoh's own keep-alives (a session whose
+/// lease ran out under a backlog is what a flood looks like).
+pub const QUEUE_TARGET: Duration = Duration::from_secs(2);
+
+/// The shortest span a link's delivery rate is measured over.
+pub const RATE_SPAN: Duration = Duration::from_millis(500);
+
 /// How long a token may be gone before its agent counts as lost, under either clock, and
 /// for every agent's view of the clock. Longer than Zenoh's session lease (10 s) and a
 /// client's reconnection, so that a link down for a while or a process being started
