@@ -15,7 +15,7 @@ const SCENARIO: &[&str] = &[
     "--field",
     "norkyst:5",
     "--asv-time",
-    "30min",
+    "45min",
     "--drifter-life",
     "40min",
     "--drifters",
@@ -38,10 +38,9 @@ const RESTARTS: &[&str] = &[
 /// The killer's plan: who, after how long since the previous kill.
 const KILLS: &[(&str, u64)] = &[
     ("planner", 300),
-    ("router", 1500),
-    ("asv", 1500),
-    ("router", 1500),
-    ("drifter/1", 1500),
+    ("asv", 800),
+    ("drifter/1", 800),
+    ("router", 800),
     ("router", 1500),
 ];
 

@@ -22,7 +22,7 @@ use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 
 /// How fine the basis is and how far it reaches past the grid, in length scales.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Resolution {
     /// Ω l: the highest frequency kept, times the length scale.
     pub omega_l: f64,

@@ -28,7 +28,7 @@ use crate::information::{Support, support};
 use crate::{Kernel, Sample, SampleError};
 
 /// The GP's prior mean.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum PriorMean {
     /// Zero (the paper's GPy default).
     Zero,
@@ -54,7 +54,7 @@ impl PriorMean {
 }
 
 /// How the posterior is computed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Mode {
     /// One factor over every sample (bit-identical point positions in a batch merged,
     /// which is exact). The reference.
@@ -70,7 +70,7 @@ impl Mode {
 }
 
 /// Assimilation settings. Observation noise is not here: every sample carries its own.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GpConfig {
     pub kernel: Kernel,
     pub prior_mean: PriorMean,

@@ -9,7 +9,7 @@
 //! Each density integrates to σ² over the plane (∫ S d²ω / (2π)² = K(0)), tested below.
 
 /// Which kernel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Family {
     SquaredExponential,
     Matern32,
@@ -34,7 +34,7 @@ impl Family {
 }
 
 /// A stationary isotropic covariance with variance σ² ((m/s)²) and length scale l (m).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Kernel {
     pub family: Family,
     pub variance: f64,

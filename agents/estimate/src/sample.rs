@@ -63,7 +63,7 @@ impl Sample {
 /// What the planner assumes about its sensors, from which every sample's noise variance
 /// follows (SPEC §4, §5). The drifter terms are the planner's *assumed* diffusivity and
 /// GPS noise, which a study may set apart from the truth's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NoiseModel {
     /// σ_floor (m/s): what the GP cannot resolve (structure below the kernel's length
     /// scale, model error), added to every sample. Must be positive.

@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use driftfleet_mission::{MissionConfig, Planner, Strategy, run_mission};
+use driftfleet_mission::{LookAhead, MissionConfig, Strategy, run_mission};
 use driftfleet_ocean::embedded;
 
 /// One mission: RMSE at 30 min, 1 h and 2 h, and its wall time.
@@ -22,7 +22,7 @@ fn main() {
     } else {
         (0..25).collect()
     };
-    let planners = [Planner::Paper, Planner::VarianceDrop, Planner::ExactDrop];
+    let planners = [LookAhead::Paper, LookAhead::VarianceDrop, LookAhead::ExactDrop];
     println!("planners: the adaptive ASV alone on {} fields", fields.len());
     // [planner][field] = (RMSE at 30 min, 1 h, 2 h), wall
     let mut rows: Vec<Vec<Row>> = vec![Vec::new(); planners.len()];

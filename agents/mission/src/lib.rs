@@ -2,7 +2,7 @@
 //! only by messages: the environment (truth, drifter bodies, the radio medium, scoring),
 //! the planner (GP, value iteration, proposals, decision), the ASV and one agent per
 //! drifter. `agent` is their contract and the part of driving them every driver shares;
-//! `sim` is the in-memory discrete-event driver, the fast reference; the Zenoh runtime
+//! `in_memory` is the in-memory discrete-event driver, the fast reference; the Zenoh runtime
 //! (`driftfleet-runtime`) drives the same agents over the bus and gives the same results.
 //!
 //! Every random choice comes from the config's seed, each agent and link with its own
@@ -14,15 +14,15 @@ pub mod asv;
 pub mod drifter;
 pub mod env;
 pub mod external;
+pub mod in_memory;
 pub mod link;
 pub mod msg;
 pub mod planner;
 pub mod report;
-pub mod sim;
 
+pub use in_memory::{build_agents, run_mission, run_mission_with};
 pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
 pub use planner::Stopwatch;
-pub use sim::{build_agents, run_mission, run_mission_with};
 
 use driftfleet_estimate::{GpConfig, GpError, NoiseModel, Posterior, Sample, SampleError, SampleWindow};
 use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track};
@@ -34,7 +34,7 @@ use rand_distr::Normal;
 use thiserror::Error;
 
 /// Which survey to fly.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Strategy {
     /// Boustrophedon lanes `lane_spacing_cells` apart, ASV only.
     Lawnmower { lane_spacing_cells: usize },
@@ -77,8 +77,8 @@ impl Strategy {
 }
 
 /// How the planner looks ahead along a path between assimilations (SPEC §6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Planner {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum LookAhead {
     /// The paper's: negate R at each cell the path enters; every move discounted by γ.
     Paper,
     /// Lower R over the kernel's disc by the GP's variance drop from each planned sample
@@ -92,14 +92,14 @@ pub enum Planner {
     ExactDrop,
 }
 
-impl Planner {
-    pub const ALL: [Planner; 3] = [Planner::VarianceDrop, Planner::Paper, Planner::ExactDrop];
+impl LookAhead {
+    pub const ALL: [LookAhead; 3] = [LookAhead::VarianceDrop, LookAhead::Paper, LookAhead::ExactDrop];
 
     pub fn name(self) -> &'static str {
         match self {
-            Planner::Paper => "paper",
-            Planner::VarianceDrop => "variance-drop",
-            Planner::ExactDrop => "exact-drop",
+            LookAhead::Paper => "paper",
+            LookAhead::VarianceDrop => "variance-drop",
+            LookAhead::ExactDrop => "exact-drop",
         }
     }
 
@@ -114,17 +114,17 @@ impl Planner {
     /// view (docs/mission.md measures both).
     pub fn default_gamma(self) -> f64 {
         match self {
-            Planner::Paper => 0.95,
-            Planner::VarianceDrop | Planner::ExactDrop => 0.99,
+            LookAhead::Paper => 0.95,
+            LookAhead::VarianceDrop | LookAhead::ExactDrop => 0.99,
         }
     }
 }
 
 /// Every parameter of SPEC §2, with the paper's defaults from [`MissionConfig::paper`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MissionConfig {
     pub strategy: Strategy,
-    pub planner: Planner,
+    pub planner: LookAhead,
     pub f_n: usize,
     pub b_n: usize,
     pub drifters: usize,
@@ -178,7 +178,7 @@ impl MissionConfig {
     pub fn paper(strategy: Strategy, cell_size_m: f64) -> Self {
         Self {
             strategy,
-            planner: Planner::VarianceDrop,
+            planner: LookAhead::VarianceDrop,
             f_n: 15,
             b_n: 90,
             drifters: 5,
@@ -194,7 +194,7 @@ impl MissionConfig {
             sample_window_s: None,
             gp: GpConfig::new(cell_size_m),
             vi: ViParams {
-                gamma: Planner::VarianceDrop.default_gamma(),
+                gamma: LookAhead::VarianceDrop.default_gamma(),
                 ..ViParams::default()
             },
             proposals: ProposalParams::default(),

@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::agent::{Agent, Outbox};
 use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
 use crate::report::{DecisionReport, DrifterTally, ProposalReport, Report, Source, cell, cell32, point, xy};
-use crate::{MissionConfig, MissionError, Planner, PlannerSite, Strategy, predicted_track};
+use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, Strategy, predicted_track};
 
 /// The GP's posterior covariance, for the exact-drop planner.
 struct GpCovariance<'a>(&'a Gp);
@@ -382,7 +382,7 @@ impl PlannerAgent {
             let known = self.known_drifters(t_s);
             let reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
             let vi_params = ViParams {
-                discount_by_time: cfg.planner != Planner::Paper,
+                discount_by_time: cfg.planner != LookAhead::Paper,
                 ..cfg.vi
             };
             let mut vi = ValueIteration::new(g, &self.water, &reward, vi_params);
@@ -396,11 +396,11 @@ impl PlannerAgent {
             ));
             let source = GpCovariance(&self.gp);
             let visit = match cfg.planner {
-                Planner::Paper => VisitModel::Negate,
-                Planner::VarianceDrop => stand_in.clone(),
+                LookAhead::Paper => VisitModel::Negate,
+                LookAhead::VarianceDrop => stand_in.clone(),
                 // Over 5 l: next to ASV lanes the posterior covariance reaches past the
                 // stand-in's 3 l (tests/planner.rs measures what each disc misses).
-                Planner::ExactDrop => VisitModel::Exact(ExactDrop::new(
+                LookAhead::ExactDrop => VisitModel::Exact(ExactDrop::new(
                     g,
                     &post.variance,
                     &source,
@@ -463,7 +463,7 @@ impl PlannerAgent {
                     // The exact drop plans only the legs driven: the comparison and candidate
                     // paths of a decision (B_n moves, a path per proposal) keep the stand-in.
                     let decision_visit = match cfg.planner {
-                        Planner::ExactDrop if !proposals.is_empty() => &stand_in,
+                        LookAhead::ExactDrop if !proposals.is_empty() => &stand_in,
                         _ => &visit,
                     };
                     let d = decide(

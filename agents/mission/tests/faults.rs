@@ -5,8 +5,8 @@
 
 use std::sync::Arc;
 
+use driftfleet_mission::in_memory::{Kill, Restart, build_agent, run_agents};
 use driftfleet_mission::msg::AgentId;
-use driftfleet_mission::sim::{Kill, Restart, build_agent, run_agents};
 use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, build_agents};
 use driftfleet_ocean::{FlowField, embedded};
 

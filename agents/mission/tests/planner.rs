@@ -2,7 +2,7 @@
 //! planner's paths against the grid and land.
 
 use driftfleet_estimate::{Gp, GpConfig, Mode, NoiseModel, Sample};
-use driftfleet_mission::{MissionConfig, Planner, Strategy, run_mission};
+use driftfleet_mission::{LookAhead, MissionConfig, Strategy, run_mission};
 use driftfleet_ocean::{Grid, Point, embedded};
 use driftfleet_plan::{ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
 
@@ -184,7 +184,7 @@ fn both_planners_keep_their_paths_on_the_grid_and_off_land() {
         })
         .collect();
     let truth = base.with_land(&land).unwrap();
-    for planner in Planner::ALL {
+    for planner in LookAhead::ALL {
         let mut cfg = MissionConfig::paper(Strategy::Adaptive, g.cell_size_m);
         cfg.planner = planner;
         cfg.vi.gamma = planner.default_gamma();

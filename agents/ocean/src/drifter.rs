@@ -18,7 +18,7 @@ pub fn particle_seed(seed: u64, n: u64) -> u64 {
 }
 
 /// Physics of a real drifter beyond pure advection.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DrifterPhysics {
     /// Drifter velocity = (1 + slip_factor) · water velocity + slip_velocity_mps.
     /// A drogued drifter lags the water slightly (a small negative factor).

@@ -30,7 +30,7 @@ pub enum GeoError {
 
 /// The local frame on the Earth: its (0, 0) at `origin`, its x axis `rotation_deg`
 /// anticlockwise from east (so y is `rotation_deg` anticlockwise from north).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GeoFrame {
     pub origin_lat_deg: f64,
     pub origin_lon_deg: f64,

@@ -10,7 +10,7 @@ use crate::Cell;
 use crate::reward::predicted_cells;
 
 /// Proposal settings; defaults are the paper's counts with our stated margins.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ProposalParams {
     /// Unique cells drawn by rejection sampling.
     pub draws: usize,

@@ -7,7 +7,7 @@ use driftfleet_ocean::advect::advect_batch_into;
 use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackEnd, TrackPoint, TrackSink};
 
 /// How deployed drifters' futures are predicted.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CoverageParams {
     /// Seeds per drifter (n_f).
     pub seeds: usize,

@@ -25,7 +25,7 @@ fn fmax(a: f64, b: f64) -> f64 {
 pub type Cell = (usize, usize);
 
 /// Discount and stopping tolerance.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ViParams {
     /// Discount per straight move.
     pub gamma: f64,

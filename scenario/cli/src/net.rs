@@ -11,7 +11,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use driftfleet_bus::{KeySpace, Node, NodeConfig};
 use driftfleet_mission::msg::{AgentId, Body};
-use driftfleet_mission::{MissionConfig, sim};
+use driftfleet_mission::{MissionConfig, in_memory};
 use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, Topology, digest, run_agent_observed, run_clock};
 
 use crate::flags::by_flag;
@@ -496,7 +496,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
         let node = Node::open(&NodeConfig::client(&a.connect)).await?;
         match id {
             None => {
-                let ids: Vec<AgentId> = sim::build_agents(truth.clone(), &cfg, Box::new(|| 0.0))
+                let ids: Vec<AgentId> = in_memory::build_agents(truth.clone(), &cfg, Box::new(|| 0.0))
                     .map_err(by_flag)?
                     .iter()
                     .map(|x| x.id())
@@ -530,7 +530,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                 );
             }
             Some(id) => {
-                let agent = sim::build_agent(truth.clone(), &cfg, id, {
+                let agent = in_memory::build_agent(truth.clone(), &cfg, id, {
                     let t0 = Instant::now();
                     Box::new(move || t0.elapsed().as_secs_f64())
                 })
@@ -563,7 +563,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     )?;
                 }
                 if id == AgentId::Env {
-                    let result = sim::take_result(out.host.agent_mut())
+                    let result = in_memory::take_result(out.host.agent_mut())
                         .context("the environment ended without results")?
                         .map_err(by_flag)?;
                     let dir = net.out(&a.out);
@@ -678,7 +678,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     }
     let state = state.display().to_string();
     let mut roles: Vec<(String, Vec<String>)> = vec![("clock".into(), vec!["clock".into()])];
-    let ids: Vec<AgentId> = sim::build_agents(truth, &cfg, Box::new(|| 0.0))
+    let ids: Vec<AgentId> = in_memory::build_agents(truth, &cfg, Box::new(|| 0.0))
         .map_err(by_flag)?
         .iter()
         .map(|x| x.id())

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use driftfleet_bus::{KeySpace, Node, NodeConfig};
 use driftfleet_mission::msg::AgentId;
-use driftfleet_mission::{MissionConfig, MissionResult, Stopwatch, build_agents, sim};
+use driftfleet_mission::{MissionConfig, MissionResult, Stopwatch, build_agents, in_memory};
 use driftfleet_ocean::FlowField;
 
 use crate::agent::{AgentOptions, run_agent};
@@ -151,7 +151,7 @@ pub async fn run_in_process(
         stats.add(&o.stats);
         bad.push(o.bad);
         if o.host.id() == AgentId::Env {
-            result = sim::take_result(o.host.agent_mut());
+            result = in_memory::take_result(o.host.agent_mut());
         }
     }
     let result = result.ok_or_else(|| RuntimeError::Task("the environment ended without results".into()))??;

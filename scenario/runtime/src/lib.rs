@@ -21,12 +21,13 @@ use driftfleet_bus::{CodecError, KeySpace, Node};
 use driftfleet_mission::external::RunEpoch;
 use driftfleet_mission::msg::AgentId;
 use driftfleet_mission::{MissionConfig, MissionError};
-use driftfleet_ocean::{FlowField, GeoFrame};
+use driftfleet_ocean::GeoFrame;
 use thiserror::Error;
 
 pub mod agent;
 pub mod clock;
 mod device;
+pub mod digest;
 pub mod endpoint;
 pub mod in_process;
 pub mod journal;
@@ -38,6 +39,7 @@ pub mod timers;
 
 pub use agent::{AgentOptions, AgentOutcome, run_agent, run_agent_observed};
 pub use clock::{Clock, ClockOptions, ClockOutcome, run_clock};
+pub use digest::digest;
 pub use in_process::{InProcessOutcome, Topology, free_port, run_in_process};
 pub use protocol::{ClockMsg, EpochInfo, Frame, Payload, Report};
 pub use stats::{BadMessages, BusStats};
@@ -101,26 +103,6 @@ pub enum RuntimeError {
     Record(String),
     #[error("agent task failed: {0}")]
     Task(String),
-}
-
-/// A fingerprint of everything that must agree across processes: the settings and the
-/// truth's grid and field.
-pub fn digest(cfg: &MissionConfig, truth: &FlowField) -> u64 {
-    // FNV-1a: stable across processes and builds, unlike std's hasher.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    eat(format!("{cfg:?}").as_bytes());
-    eat(format!("{:?}", truth.grid()).as_bytes());
-    for (u, v) in truth.u_mps().iter().zip(truth.v_mps()) {
-        eat(&u.to_le_bytes());
-        eat(&v.to_le_bytes());
-    }
-    h
 }
 
 /// The wall clock, in seconds since the Unix epoch (UTC).

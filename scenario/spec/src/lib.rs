@@ -10,7 +10,7 @@
 //! keys one by one; `driftfleet scenario show` prints the result.
 
 use driftfleet_estimate::{Family, Kernel, Mode, NoiseModel, PriorMean, Resolution};
-use driftfleet_mission::{LinkConfig, MissionConfig, Planner, PlannerSite, Strategy};
+use driftfleet_mission::{LinkConfig, LookAhead, MissionConfig, PlannerSite, Strategy};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -524,7 +524,7 @@ impl Scenario {
         let st = &self.strategy;
         let e = &self.estimate;
         let c = &self.comms;
-        cfg.planner = Planner::parse(&st.planner).ok_or_else(|| {
+        cfg.planner = LookAhead::parse(&st.planner).ok_or_else(|| {
             self.bad(
                 "strategy.planner",
                 format!("{:?}", st.planner),
