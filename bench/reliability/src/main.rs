@@ -8,8 +8,20 @@
 //!    later, the sender going on throughout;
 //! 3. the receiver's session closed after N/3 messages and a new receiver started 1 s later.
 //!
-//! Run: `cargo run --release --manifest-path bench/reliability/Cargo.toml`. Every figure
-//! printed is measured in that run (a few marked "est." are derived from counted queries).
+//! Run: `cargo run --release --manifest-path bench/reliability/Cargo.toml` (about 5 min;
+//! `BENCH_ONLY=1|2|3` runs one scenario, `BENCH_DEBUG=1` prints zenoh-ext's queries,
+//! `RUST_LOG=zenoh_ext=trace` its own log). Every figure printed is measured in that run;
+//! zenoh-ext's replies are counted from the queries its subscriber sends (see `replies_for`).
+//!
+//! The columns: *wall* first send → B has every message; *lat* one-way, send stamp in
+//! the message to delivery to the application, over each message's first delivery;
+//! *exact once* every message delivered, none twice, in order, across receiver
+//! incarnations; *A puts / A kB* what the sender handed zenoh (ours: every frame, probe
+//! and acknowledgement, encoded; zenoh-ext: samples × 200 B plus cache replies, without
+//! heartbeats or zenoh's own per-sample headers); *B kB* our receiver's acknowledgements;
+//! *1st back* the new router (or receiver) up → B's first message; *all back* → the
+//! receivers have every message sent before that instant; *again* frames (samples) put a
+//! second time; *kept* what the sender holds to send again.
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -34,9 +46,10 @@ use zenoh_ext::{
 const N: u64 = 20_000;
 /// Bytes of application payload per message.
 const SIZE: usize = 200;
-/// The paced runs' rate: N messages take 4 s, so a fault after N/3 lands mid-stream with
-/// the stream still going when the router or the receiver is back.
-const RATE: f64 = 5_000.0;
+/// The paced runs' rate: N messages take 8 s, so a fault after N/3 (2.7 s) lands
+/// mid-stream and the clients are back (zenoh's reconnection backoff puts that ~3 s after
+/// the router went) with the stream still going.
+const RATE: f64 = 2_500.0;
 /// Flooding, our sender keeps at most this many frames unacknowledged (it is how a caller
 /// of `Endpoint` applies back-pressure; zenoh-ext's put blocks in zenoh's queue instead).
 const FLOOD_QUEUE: usize = 1_000;
@@ -44,10 +57,13 @@ const ROUTER_OUTAGE: Duration = Duration::from_millis(1_500);
 const RECEIVER_DOWN: Duration = Duration::from_millis(1_000);
 /// zenoh-ext's heartbeat period (its example uses 500 ms; shorter favours its recovery).
 const HEARTBEAT: Duration = Duration::from_millis(100);
-/// How long after the stream's last message a run waits for the receiver to have it all.
-const SETTLE: Duration = Duration::from_secs(15);
+/// How long after the stream's last message a run waits for the receiver to have it all
+/// (zenoh-ext's queries time out after 10 s by default).
+const SETTLE: Duration = Duration::from_secs(10);
 /// zenoh-ext's bounded cache.
 const SMALL_CACHE: usize = 1_000;
+/// How many times zenoh-ext's fault runs are repeated.
+const REPEAT: usize = 3;
 /// How often the loops look at their quit flags.
 const TICK: Duration = Duration::from_millis(20);
 
@@ -69,8 +85,10 @@ fn z<T, E: std::fmt::Display>(r: std::result::Result<T, E>) -> Result<T> {
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Side {
     Ours,
-    /// zenoh-ext with a publisher cache of this many samples.
-    Ext(usize),
+    /// zenoh-ext with a publisher cache of this many samples; whether the subscriber's
+    /// history also detects late publishers (`HistoryConfig::detect_late_publishers`, as
+    /// zenoh-ext's example does).
+    Ext(usize, bool),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -327,6 +345,13 @@ async fn sender_ext(ep: String, cap: usize, rate: Option<f64>, p: Arc<Progress>)
                 let params = q.parameters();
                 let n = replies_for(params.get("_sn"), params.get("_max"), p.sent.load(Relaxed), cap as u64);
                 replies.fetch_add(n, Relaxed);
+                if std::env::var_os("BENCH_DEBUG").is_some() {
+                    eprintln!(
+                        "[{:.3} s] query {} -> ~{n} replies",
+                        now_ns() as f64 * 1e-9,
+                        q.selector()
+                    );
+                }
             })
             .await)?
     };
@@ -378,13 +403,17 @@ async fn sender_ext(ep: String, cap: usize, rate: Option<f64>, p: Arc<Progress>)
     Ok(out)
 }
 
-async fn receiver_ext(ep: String, log: Log, quit: Arc<AtomicBool>) -> ReceiverOut {
+async fn receiver_ext(ep: String, late: bool, log: Log, quit: Arc<AtomicBool>) -> ReceiverOut {
     let mut out = ReceiverOut::default();
     let r: Result<()> = async {
         let session = z(zenoh::open(ext_client(&ep)?).await)?;
         let sub = z(session
             .declare_subscriber(EXT_KEY)
-            .history(HistoryConfig::default().detect_late_publishers())
+            .history(if late {
+                HistoryConfig::default().detect_late_publishers()
+            } else {
+                HistoryConfig::default()
+            })
             .recovery(RecoveryConfig::<false>::default().heartbeat())
             .subscriber_detection()
             .callback(move |s| {
@@ -432,17 +461,18 @@ fn spawn_receiver(
     let ep = ep.to_string();
     match side {
         Side::Ours => tokio::spawn(receiver_ours(ep, log, journal, quit)),
-        Side::Ext(_) => tokio::spawn(receiver_ext(ep, log, quit)),
+        Side::Ext(_, late) => tokio::spawn(receiver_ext(ep, late, log, quit)),
     }
 }
 
 struct Outcome {
+    /// Which repetition, when a run is repeated (" #2").
+    tag: String,
     side: Side,
     fault: Fault,
     /// One log per receiver incarnation.
     logs: Vec<Vec<Got>>,
     start_ns: u64,
-    last_send_ns: u64,
     /// When the router or the receiver came back, and how many messages had gone by then.
     back_ns: Option<u64>,
     sent_at_back: u64,
@@ -469,7 +499,7 @@ async fn run(side: Side, fault: Fault, rate: Option<f64>) -> Result<Outcome> {
         let (ep, p) = (ep.clone(), p.clone());
         match side {
             Side::Ours => tokio::spawn(sender_ours(ep, rate, p)),
-            Side::Ext(cap) => tokio::spawn(sender_ext(ep, cap, rate, p)),
+            Side::Ext(cap, _) => tokio::spawn(sender_ext(ep, cap, rate, p)),
         }
     };
     let mut receivers = Vec::new();
@@ -541,11 +571,11 @@ async fn run(side: Side, fault: Fault, rate: Option<f64>) -> Result<Outcome> {
         let _ = std::fs::remove_dir_all(dir);
     }
     Ok(Outcome {
+        tag: String::new(),
         side,
         fault,
         logs: logs.iter().map(|l| l.lock().unwrap().clone()).collect(),
         start_ns: p.start_ns.load(Relaxed),
-        last_send_ns: p.last_send_ns.load(Relaxed),
         back_ns,
         sent_at_back,
         sender,
@@ -556,7 +586,6 @@ async fn run(side: Side, fault: Fault, rate: Option<f64>) -> Result<Outcome> {
 // ---------------------------------------------------------------- figures
 
 struct Figures {
-    distinct: u64,
     dups: u64,
     missing: u64,
     in_order: bool,
@@ -593,7 +622,6 @@ fn figures(o: &Outcome) -> Figures {
         .copied()
         .unwrap_or(0);
     Figures {
-        distinct,
         dups: total - distinct,
         missing: N - distinct,
         in_order,
@@ -627,12 +655,14 @@ fn recovery(o: &Outcome) -> (Option<f64>, Option<f64>) {
 }
 
 fn name(o: &Outcome) -> String {
-    match (o.side, o.fault) {
+    let base: String = match (o.side, o.fault) {
         (Side::Ours, Fault::Receiver { journal: false }) => "ours, no journal".into(),
         (Side::Ours, Fault::Receiver { journal: true }) => "ours, journal".into(),
         (Side::Ours, _) => "ours (Endpoint)".into(),
-        (Side::Ext(c), _) => format!("zenoh-ext cache {c}"),
-    }
+        (Side::Ext(c, true), _) => format!("zenoh-ext cache {c}"),
+        (Side::Ext(c, false), _) => format!("zenoh-ext {c} no late-pub"),
+    };
+    base + &o.tag
 }
 
 fn secs(v: Option<f64>) -> String {
@@ -646,18 +676,18 @@ fn kb(b: u64) -> String {
 fn print_stream(title: &str, outs: &[Outcome]) {
     println!("\n{title}");
     println!(
-        "{:<22} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>9} {:>7}",
+        "{:<26} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>9} {:>7}",
         "layer", "wall s", "msg/s", "lat mean", "lat p99", "exact", "A puts", "A kB", "B kB", "kept"
     );
     println!(
-        "{:<22} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>9} {:>7}",
+        "{:<26} {:>8} {:>8} {:>9} {:>9} {:>6} {:>7} {:>9} {:>9} {:>7}",
         "", "", "", "ms", "ms", "once", "", "", "(acks)", "at end"
     );
     for o in outs {
         let f = figures(o);
         let exact = f.missing == 0 && f.dups == 0 && f.in_order;
         println!(
-            "{:<22} {:>8} {:>8} {:>9.3} {:>9.3} {:>6} {:>7} {:>9} {:>9} {:>7}",
+            "{:<26} {:>8} {:>8} {:>9.3} {:>9.3} {:>6} {:>7} {:>9} {:>9} {:>7}",
             name(o),
             secs(f.wall_s),
             f.wall_s.map_or("-".into(), |w| format!("{:.0}", N as f64 / w)),
@@ -685,7 +715,7 @@ fn print_router(outs: &[Outcome]) {
         RATE
     );
     println!(
-        "{:<22} {:>7} {:>5} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>9} {:>7} {:>7}",
+        "{:<26} {:>7} {:>5} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>9} {:>7} {:>7}",
         "layer",
         "missing",
         "dups",
@@ -700,14 +730,14 @@ fn print_router(outs: &[Outcome]) {
         "kept"
     );
     println!(
-        "{:<22} {:>7} {:>5} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>9} {:>7} {:>7}",
+        "{:<26} {:>7} {:>5} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>9} {:>7} {:>7}",
         "", "", "", "", "once", "s", "s", "", "frames", "", "peak", "at end"
     );
     for o in outs {
         let f = figures(o);
         let (first, all) = recovery(o);
         println!(
-            "{:<22} {:>7} {:>5} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>9} {:>7} {:>7}",
+            "{:<26} {:>7} {:>5} {:>6} {:>6} {:>9} {:>9} {:>9} {:>8} {:>9} {:>7} {:>7}",
             name(o),
             f.missing,
             f.dups,
@@ -737,7 +767,7 @@ fn print_receiver(outs: &[Outcome]) {
         RATE
     );
     println!(
-        "{:<22} {:>7} {:>8} {:>9} {:>9} {:>7} {:>6} {:>9} {:>9} {:>7} {:>7}",
+        "{:<26} {:>7} {:>8} {:>9} {:>9} {:>7} {:>6} {:>9} {:>9} {:>7} {:>7}",
         "layer",
         "old B",
         "sent b4",
@@ -751,7 +781,7 @@ fn print_receiver(outs: &[Outcome]) {
         "kept"
     );
     println!(
-        "{:<22} {:>7} {:>8} {:>9} {:>9} {:>7} {:>6} {:>9} {:>9} {:>7} {:>7}",
+        "{:<26} {:>7} {:>8} {:>9} {:>9} {:>7} {:>6} {:>9} {:>9} {:>7} {:>7}",
         "", "had", "new B", "of those", "old had", "(union)", "once", "s", "", "peak", "at end"
     );
     for o in outs {
@@ -763,7 +793,7 @@ fn print_receiver(outs: &[Outcome]) {
         });
         let refused = o.receivers.get(1).and_then(|r| r.error.as_ref());
         println!(
-            "{:<22} {:>7} {:>8} {:>9} {:>9} {:>7} {:>6} {:>9} {:>9} {:>7} {:>7}",
+            "{:<26} {:>7} {:>8} {:>9} {:>9} {:>7} {:>6} {:>9} {:>9} {:>7} {:>7}",
             name(o),
             old.len(),
             o.sent_at_back,
@@ -794,7 +824,7 @@ fn notes(outs: &[Outcome]) {
     for o in outs {
         let mut n = vec![o.sender.note.clone()];
         let misses: u64 = o.receivers.iter().map(|r| r.misses).sum();
-        if matches!(o.side, Side::Ext(_)) {
+        if matches!(o.side, Side::Ext(..)) {
             n.push(format!("miss listener reported {misses} missed"));
         }
         for r in &o.receivers {
@@ -813,7 +843,9 @@ fn notes(outs: &[Outcome]) {
 #[tokio::main(flavor = "multi_thread")]
 async fn main() -> Result<()> {
     now_ns();
-    let sides = [Side::Ours, Side::Ext(N as usize), Side::Ext(SMALL_CACHE)];
+    // RUST_LOG=zenoh_ext=trace shows zenoh-ext's queries and replies (on stderr).
+    driftfleet_bus::log_from_env();
+    let sides = [Side::Ours, Side::Ext(N as usize, true), Side::Ext(SMALL_CACHE, true)];
     println!(
         "Reliability bench: {N} messages of {SIZE} B payload, A -> router -> B on 127.0.0.1 (zenoh 1.10 clients, multicast scouting off)"
     );
@@ -821,39 +853,57 @@ async fn main() -> Result<()> {
         "ours: driftfleet-runtime Endpoint (acks, probes, window); zenoh-ext: AdvancedPublisher(cache, miss detection, heartbeat {} ms, publisher detection) + AdvancedSubscriber(history + late publishers, recovery by heartbeat)",
         HEARTBEAT.as_millis()
     );
-    let mut outs = Vec::new();
-    for s in sides {
-        outs.push(run(s, Fault::None, None).await?);
+    // BENCH_ONLY=2 (say) runs one scenario, for debugging.
+    let only = std::env::var("BENCH_ONLY").ok();
+    let wanted = |n: &str| only.as_deref().is_none_or(|o| o == n);
+    // zenoh-ext's history after a fault varies from run to run (it races live samples
+    // against its own queries), so its fault rows are repeated.
+    let reps = |s: Side| if matches!(s, Side::Ext(..)) { REPEAT } else { 1 };
+    let runs = |fault: Fault, rate: Option<f64>, again: bool| {
+        sides
+            .map(|s| (s, fault, rate, if again { reps(s) } else { 1 }))
+            .to_vec()
+    };
+    let mut r3 = runs(Fault::Receiver { journal: false }, Some(RATE), true);
+    r3.insert(1, (Side::Ours, Fault::Receiver { journal: true }, Some(RATE), 1));
+    // The same subscriber without late-publisher detection: history from its first query only.
+    let no_late = [Side::Ext(N as usize, false), Side::Ext(SMALL_CACHE, false)];
+    r3.extend(no_late.map(|s| (s, Fault::Receiver { journal: false }, Some(RATE), REPEAT)));
+    let scenarios = [
+        ("1", runs(Fault::None, None, false)),
+        ("1", runs(Fault::None, Some(RATE), false)),
+        ("2", runs(Fault::Router, Some(RATE), true)),
+        ("3", r3),
+    ];
+    for (k, (n, list)) in scenarios.into_iter().enumerate() {
+        if !wanted(n) {
+            continue;
+        }
+        let mut outs = Vec::new();
+        for (s, fault, rate, times) in list {
+            for t in 1..=times {
+                let mut o = run(s, fault, rate).await?;
+                if times > 1 {
+                    o.tag = format!(" #{t}");
+                }
+                outs.push(o);
+            }
+        }
+        match k {
+            0 => print_stream(
+                &format!(
+                    "1a. Steady stream, flooded (ours: at most {FLOOD_QUEUE} unacknowledged; zenoh-ext: put blocks in zenoh's queue)"
+                ),
+                &outs,
+            ),
+            1 => print_stream(
+                &format!("1b. Steady stream, paced {RATE:.0} msg/s (latency unloaded)"),
+                &outs,
+            ),
+            2 => print_router(&outs),
+            _ => print_receiver(&outs),
+        }
     }
-    print_stream(
-        &format!(
-            "1a. Steady stream, flooded (ours: at most {FLOOD_QUEUE} unacknowledged; zenoh-ext: put blocks in zenoh's queue)"
-        ),
-        &outs,
-    );
-    let mut outs = Vec::new();
-    for s in sides {
-        outs.push(run(s, Fault::None, Some(RATE)).await?);
-    }
-    print_stream(
-        &format!("1b. Steady stream, paced {RATE:.0} msg/s (latency unloaded)"),
-        &outs,
-    );
-    let mut outs = Vec::new();
-    for s in sides {
-        outs.push(run(s, Fault::Router, Some(RATE)).await?);
-    }
-    print_router(&outs);
-    let mut outs = Vec::new();
-    for (s, journal) in [
-        (Side::Ours, false),
-        (Side::Ours, true),
-        (sides[1], false),
-        (sides[2], false),
-    ] {
-        outs.push(run(s, Fault::Receiver { journal }, Some(RATE)).await?);
-    }
-    print_receiver(&outs);
     println!(
         "\nkept: ours = frames A still holds unacknowledged (Endpoint::unacked); zenoh-ext = samples in the publisher cache (min(sent, cache)), held as long as the publisher lives"
     );
