@@ -146,6 +146,16 @@ impl Namespaces {
     }
 
     /// Runs `tc`/`ip` on the drifters' end of the veth.
+    /// A `tbf` rate limit with a 400 ms queue on the water's end of the link (`add` the
+    /// first, `replace` after).
+    fn throttle(&self, how: &str, rate: &str, burst: &str) {
+        let veth = self.veth_water.clone();
+        let args = [
+            "tc", "qdisc", how, "dev", &veth, "root", "tbf", "rate", rate, "burst", burst, "latency", "400ms",
+        ];
+        self.water(&args).unwrap_or_else(|e| panic!("{}: {e}", args.join(" ")));
+    }
+
     fn water(&self, args: &[&str]) -> Result<String, String> {
         let mut all = vec!["ip", "netns", "exec", &self.water];
         all.extend_from_slice(args);
@@ -266,44 +276,14 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     std::thread::sleep(Duration::from_secs(OUTAGE_S));
     ns.water(&["ip", "link", "set", &ns.veth_water, "up"]).unwrap();
     // Then throttle it: 64 kbit/s (a poor radio link) with a 400 ms queue.
-    ns.water(&[
-        "tc",
-        "qdisc",
-        "add",
-        "dev",
-        &ns.veth_water,
-        "root",
-        "tbf",
-        "rate",
-        "64kbit",
-        "burst",
-        "16kb",
-        "latency",
-        "400ms",
-    ])
-    .unwrap();
+    ns.throttle("add", "64kbit", "16kb");
     let qdisc = ns.water(&["tc", "qdisc", "show", "dev", &ns.veth_water]).unwrap();
     assert!(qdisc.contains("tbf"), "{qdisc}");
     // A minute at 64 kbit/s, what the backlog after the outage is resent over; then
     // 1 Mbit/s, so that the planner's estimates for the metrics (250 kB each, which a
     // deployment would log where they are made) drain within the test's time.
     std::thread::sleep(Duration::from_secs(THROTTLED_S));
-    ns.water(&[
-        "tc",
-        "qdisc",
-        "replace",
-        "dev",
-        &ns.veth_water,
-        "root",
-        "tbf",
-        "rate",
-        "1mbit",
-        "burst",
-        "32kb",
-        "latency",
-        "400ms",
-    ])
-    .unwrap();
+    ns.throttle("replace", "1mbit", "32kb");
     // netem's delay and loss where the kernel has it.
     match ns.water(&[
         "tc",

@@ -415,27 +415,35 @@ fn a_gp_failure_names_the_samples_file_and_row() {
     );
 }
 
+/// A folder with a scenario whose drifter 7 is real (its track from `--track`), and the
+/// test data folder the tracks are in.
+fn real_drifter_scenario() -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("s.toml"),
+        "seed = 5\n[frame]\norigin_lat_deg = 60.4\norigin_lon_deg = 5.3\n[fleet]\nasv_time = \"10min\"\nexternal_drifters = [7]\n[strategy]\nname = \"lawnmower\"\n",
+    )
+    .unwrap();
+    (dir, Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data"))
+}
+
+fn mission_with_track(dir: &tempfile::TempDir, track: &str, out: &str) -> std::process::Output {
+    driftfleet(
+        &["mission", "--scenario", "s.toml", "--track", track, "--out", out],
+        dir.path(),
+    )
+}
+
 /// OpenDrift's output as a real drifter's track: trajectory 1 of a CF trajectory netCDF
 /// (tests/data/opendrift-track.nc, written by make_opendrift_track.py in OpenDrift's
 /// layout) gives the same samples as the same fixes in a track CSV.
 #[cfg(feature = "netcdf")]
 #[test]
 fn an_opendrift_trajectory_file_feeds_a_real_drifter_like_its_csv() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    std::fs::write(
-        dir.path().join("s.toml"),
-        "seed = 5\n[frame]\norigin_lat_deg = 60.4\norigin_lon_deg = 5.3\n[fleet]\nasv_time = \"10min\"\nexternal_drifters = [7]\n[strategy]\nname = \"lawnmower\"\n",
-    )
-    .unwrap();
+    let (dir, data) = real_drifter_scenario();
     let nc = format!("7={}#1@30", data.join("opendrift-track.nc").display());
     let csv = format!("7={}@30", data.join("opendrift-track.csv").display());
-    let run = |track: &str, out: &str| {
-        driftfleet(
-            &["mission", "--scenario", "s.toml", "--track", track, "--out", out],
-            dir.path(),
-        )
-    };
+    let run = |track: &str, out: &str| mission_with_track(&dir, track, out);
     ok(&run(&nc, "nc"));
     ok(&run(&csv, "csv"));
     let drifter_rows = |out: &str| -> Vec<String> {
@@ -457,19 +465,8 @@ fn an_opendrift_trajectory_file_feeds_a_real_drifter_like_its_csv() {
 #[cfg(not(feature = "netcdf"))]
 #[test]
 fn a_netcdf_track_is_refused_by_a_build_without_netcdf() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    std::fs::write(
-        dir.path().join("s.toml"),
-        "seed = 5\n[frame]\norigin_lat_deg = 60.4\norigin_lon_deg = 5.3\n[fleet]\nasv_time = \"10min\"\nexternal_drifters = [7]\n[strategy]\nname = \"lawnmower\"\n",
-    )
-    .unwrap();
+    let (dir, data) = real_drifter_scenario();
     let nc = format!("7={}#1@30", data.join("opendrift-track.nc").display());
-    let run = |track: &str, out: &str| {
-        driftfleet(
-            &["mission", "--scenario", "s.toml", "--track", track, "--out", out],
-            dir.path(),
-        )
-    };
+    let run = |track: &str, out: &str| mission_with_track(&dir, track, out);
     fails_with(&run(&nc, "nc"), "built without netCDF support");
 }

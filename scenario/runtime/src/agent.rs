@@ -258,7 +258,7 @@ impl Core {
                 }
                 Record::External(e) => self.host.deliver(e),
                 Record::Local { t_s, phase } => self.local_step(ep, t_s, phase)?,
-                Record::Instance(_) | Record::Opened { .. } => {}
+                Record::Opened { .. } => {}
             }
         }
         self.deploys.clear();
@@ -347,11 +347,13 @@ pub async fn run_agent_observed(
     let mut leaving = false;
     loop {
         while core.try_step(&mut ep)? {}
-        for (t_s, at) in std::mem::take(&mut core.deploys) {
-            if let (Some(d), Clocked::Realtime(epoch)) = (&core.device, core.clocked) {
-                d.publish_order(node, keys, t_s, at, Some(epoch)).await?;
-            } else if let Some(d) = &core.device {
-                d.publish_order(node, keys, t_s, at, None).await?;
+        if let Some(d) = &core.device {
+            let epoch = match core.clocked {
+                Clocked::Realtime(epoch) => Some(epoch),
+                _ => None,
+            };
+            for (t_s, at) in std::mem::take(&mut core.deploys) {
+                d.publish_order(node, keys, t_s, at, epoch).await?;
             }
         }
         if core.finished {
@@ -435,12 +437,8 @@ pub async fn run_agent_observed(
             }
         }
     }
-    let stats = {
-        let mut s = ep.totals();
-        s.envelopes = core.envelopes;
-        s
-    };
-    let (bad, _) = ep.into_parts();
+    let (bad, mut stats) = ep.into_parts();
+    stats.envelopes = core.envelopes;
     Ok(AgentOutcome {
         host: core.host,
         bad,

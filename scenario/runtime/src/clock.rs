@@ -88,6 +88,51 @@ impl Notices {
     }
 }
 
+/// Tokens gone, since when: an agent whose token stays gone `lost_after` is lost. The one
+/// loss rule of both clocks.
+struct Absences {
+    gone: BTreeMap<AgentId, Instant>,
+    lost_after: Duration,
+}
+
+impl Absences {
+    fn new(lost_after: Duration) -> Self {
+        Self {
+            gone: BTreeMap::new(),
+            lost_after,
+        }
+    }
+
+    fn went(&mut self, a: AgentId) {
+        self.gone.entry(a).or_insert_with(Instant::now);
+    }
+
+    /// `a`'s token is back: since when it had gone, if it had.
+    fn back(&mut self, a: AgentId) -> Option<Instant> {
+        self.gone.remove(&a)
+    }
+
+    /// When the next absence runs out.
+    fn deadline(&self) -> Option<Instant> {
+        self.gone.values().min().map(|&t| t + self.lost_after)
+    }
+
+    /// The agents whose absence has run out, taken out of the watch.
+    fn take_expired(&mut self) -> Vec<AgentId> {
+        let lost_after = self.lost_after;
+        let expired: Vec<AgentId> = self
+            .gone
+            .iter()
+            .filter(|(_, t)| t.elapsed() >= lost_after)
+            .map(|(a, _)| *a)
+            .collect();
+        for a in &expired {
+            self.gone.remove(a);
+        }
+        expired
+    }
+}
+
 /// Sleeps until `at`, or forever when there is none.
 async fn until(at: Option<Instant>) {
     match at {
@@ -152,9 +197,7 @@ pub async fn run_clock(
         let raw = ep.wait().await?;
         ep.handle(raw)?;
     }
-    out.stats = ep.totals();
-    let (bad, _) = ep.into_parts();
-    out.bad = bad;
+    (out.bad, out.stats) = ep.into_parts();
     Ok(out)
 }
 
@@ -170,8 +213,7 @@ async fn lockstep(
     let mut notices = Notices { seq: 0 };
     let mut n = 0u64;
     let mut last_progress = f64::NEG_INFINITY;
-    // Tokens gone, since when: the agent is lost if it is not back within lost_after.
-    let mut gone: BTreeMap<AgentId, Instant> = BTreeMap::new();
+    let mut gone = Absences::new(opts.lost_after);
     while let Some(step) = sched.next_step() {
         let t_s = step.t_s;
         if let Some(p) = &opts.progress
@@ -193,7 +235,7 @@ async fn lockstep(
         let mut next_warn = Instant::now() + opts.warn_every;
         while !pending.is_empty() {
             ep.pump().await?;
-            let lost_at = gone.values().min().map(|&t| t + opts.lost_after);
+            let lost_at = gone.deadline();
             tokio::select! {
                 raw = ep.wait() => {
                     for ev in ep.handle(raw?)? {
@@ -210,22 +252,20 @@ async fn lockstep(
                                 ep.bad.note_other(&from.key(), "misaddressed", "not a report");
                             }
                             Event::Up(a) => {
-                                if let Some(since) = gone.remove(&a) {
+                                if let Some(since) = gone.back(a) {
                                     eprintln!("driftfleet: {a} is back after {:.1} s", since.elapsed().as_secs_f64());
                                 }
                             }
                             Event::Gone(a) if sched.contains(a) => {
                                 eprintln!("driftfleet: {a}'s token has gone at t = {t_s:.1} s; it is lost unless it is back within {} s", opts.lost_after.as_secs());
-                                gone.entry(a).or_insert_with(Instant::now);
+                                gone.went(a);
                             }
                             Event::Gone(_) => {}
                         }
                     }
                 }
                 _ = until(lost_at) => {
-                    let expired: Vec<AgentId> = gone.iter().filter(|(_, t)| t.elapsed() >= opts.lost_after).map(|(a, _)| *a).collect();
-                    for a in expired {
-                        gone.remove(&a);
+                    for a in gone.take_expired() {
                         if a == AgentId::Env {
                             return Err(RuntimeError::EnvLost { t_s });
                         }
@@ -280,11 +320,11 @@ async fn realtime(
     let run_epoch = RunEpoch { epoch_unix_s, speed };
     let mut notices = Notices { seq: 0 };
     let mut finished: BTreeSet<AgentId> = BTreeSet::new();
-    let mut gone: BTreeMap<AgentId, Instant> = BTreeMap::new();
+    let mut gone = Absences::new(opts.lost_after);
     // The run is over when every agent has done its part or is lost.
     while !wanted.iter().all(|a| finished.contains(a) || out.lost.contains(a)) {
         ep.pump().await?;
-        let lost_at = gone.values().min().map(|&t| t + opts.lost_after);
+        let lost_at = gone.deadline();
         tokio::select! {
             raw = ep.wait() => {
                 for ev in ep.handle(raw?)? {
@@ -297,7 +337,7 @@ async fn realtime(
                         }
                         Event::Payload { from, .. } => ep.bad.note_other(&from.key(), "misaddressed", "not a report"),
                         Event::Up(a) if wanted.contains(&a) => {
-                            if let Some(since) = gone.remove(&a) {
+                            if let Some(since) = gone.back(a) {
                                 eprintln!("driftfleet: {a} is back after {:.1} s", since.elapsed().as_secs_f64());
                             }
                             if out.lost.contains(&a) {
@@ -309,16 +349,14 @@ async fn realtime(
                         }
                         Event::Gone(a) if wanted.contains(&a) && !finished.contains(&a) => {
                             eprintln!("driftfleet: {a}'s token has gone; it is lost unless it is back within {} s", opts.lost_after.as_secs());
-                            gone.entry(a).or_insert_with(Instant::now);
+                            gone.went(a);
                         }
                         Event::Up(_) | Event::Gone(_) => {}
                     }
                 }
             }
             _ = until(lost_at) => {
-                let expired: Vec<AgentId> = gone.iter().filter(|(_, t)| t.elapsed() >= opts.lost_after).map(|(a, _)| *a).collect();
-                for a in expired {
-                    gone.remove(&a);
+                for a in gone.take_expired() {
                     eprintln!("driftfleet: {a} has been gone {} s; it is lost", opts.lost_after.as_secs());
                     if a == AgentId::Env {
                         // Whether it had finished is for its own process to say (only it

@@ -108,53 +108,35 @@ impl<'n> Endpoint<'n> {
         }
         let now = Instant::now();
         let mut puts: Vec<(AgentId, Frame)> = Vec::new();
+        let me = self.me;
+        // Every frame carries the link's acknowledgement and how far it still keeps frames.
+        let frame = |link: &mut Link<Blob>, peer: AgentId, seq: u64, ask: bool, payload: Blob| {
+            let ack = link.ack_to_carry();
+            let base = link.base();
+            (
+                peer,
+                Frame {
+                    from: me,
+                    to: peer,
+                    seq,
+                    ack,
+                    ask,
+                    base,
+                    payload,
+                },
+            )
+        };
         for (&peer, link) in &mut self.links {
             link.check_timeout(now);
             if link.probe_due(now) {
-                let ack = link.ack_to_carry();
-                puts.push((
-                    peer,
-                    Frame {
-                        from: self.me,
-                        to: peer,
-                        seq: 0,
-                        ack,
-                        ask: true,
-                        base: link.base(),
-                        payload: Blob::default(),
-                    },
-                ));
+                puts.push(frame(link, peer, 0, true, Blob::default()));
             }
             for (seq, payload) in link.to_put(now) {
-                let ack = link.ack_to_carry();
-                puts.push((
-                    peer,
-                    Frame {
-                        from: self.me,
-                        to: peer,
-                        seq,
-                        ack,
-                        ask: false,
-                        base: link.base(),
-                        payload,
-                    },
-                ));
+                puts.push(frame(link, peer, seq, false, payload));
             }
             if link.ack_due(now) {
-                let ack = link.ack_to_carry();
                 link.note_ack_only_sent();
-                puts.push((
-                    peer,
-                    Frame {
-                        from: self.me,
-                        to: peer,
-                        seq: 0,
-                        ack,
-                        ask: false,
-                        base: link.base(),
-                        payload: Blob::default(),
-                    },
-                ));
+                puts.push(frame(link, peer, 0, false, Blob::default()));
             }
         }
         for (peer, frame) in puts {
@@ -257,8 +239,8 @@ impl<'n> Endpoint<'n> {
         Ok(payload.decode::<Payload>()?)
     }
 
-    /// Writes a record that is not a frame (a realtime step, an outside fix, the clock's
-    /// instance) into the journal, if there is one.
+    /// Writes a record that is not a frame (a realtime step, an outside fix) into the
+    /// journal, if there is one.
     pub fn note(&mut self, r: &Record) -> Result<(), RuntimeError> {
         match self.journal.as_mut() {
             Some(j) if !self.replaying => j.append(r),

@@ -21,8 +21,6 @@ use crate::RuntimeError;
 pub enum Record {
     /// The first record: whose journal, for which run and settings.
     Opened { agent: AgentId, run: String, digest: u64 },
-    /// The clock's instance, from its first order.
-    Instance(u64),
     /// Frame `seq` from `from`, taken in order.
     Taken { from: AgentId, seq: u64, payload: Blob },
     /// A real drifter's fix (or its refusal), placed by the device gate.
@@ -122,10 +120,6 @@ impl Journal {
     pub fn flush(&mut self) -> Result<(), RuntimeError> {
         self.file.flush().map_err(|e| err(&self.path, e))
     }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
 }
 
 #[cfg(test)]
@@ -138,7 +132,10 @@ mod tests {
         let me = AgentId::Drifter(3);
         let (mut j, old) = Journal::open(dir.path(), me, "r", 7).unwrap();
         assert!(old.is_empty());
-        let a = Record::Instance(42);
+        let a = Record::Local {
+            t_s: 0.0,
+            phase: Phase::Start,
+        };
         let b = Record::Local {
             t_s: 1.5,
             phase: Phase::Settle,
