@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Python package the example real-drifter peer (deploy/drifter-peer) needs:
 # eclipse-zenoh at the version of the zenoh crate driftfleet is built with. The system
-# test tests/tests/real_drifters.rs runs that peer.
+# test scenario/cli/tests/real_drifters.rs runs that peer.
 set -euo pipefail
 want=1.10.2
 if ! python3 -c "import zenoh, importlib.metadata as m; assert m.version('eclipse-zenoh') == '$want'" 2>/dev/null; then

@@ -1,5 +1,6 @@
-//! Shared helpers of the system tests: where the reference data lives, and how to compare
-//! a trajectory file with OpenDrift's.
+//! What the CLI package's system tests and benches share: the binary under test, where
+//! the OpenDrift reference data lives and how to compare a trajectory file with it, a
+//! run folder read through the output schema, a `launch` under watch.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -54,75 +55,57 @@ pub fn max_trajectory_difference_m(ours: &[TrajectoryRow], reference: &[Trajecto
     Ok(worst)
 }
 
-/// The `driftfleet` executable the workspace's tests were built with (`target/<profile>/`
-/// beside the test binary's `deps/`). Cargo builds it for the CLI's own tests, so
-/// `cargo test --workspace` (the README's test command) always has a fresh one.
-pub fn driftfleet_exe() -> PathBuf {
-    let me = std::env::current_exe().expect("the test binary's path");
-    let profile_dir = me
-        .parent()
-        .and_then(|deps| deps.parent())
-        .expect("the test binary lives in target/<profile>/deps");
-    let exe = profile_dir.join(format!("driftfleet{}", std::env::consts::EXE_SUFFIX));
-    assert!(
-        exe.exists(),
-        "{} is missing: run the workspace's tests (`cargo test --workspace`) or `cargo build -p driftfleet` first",
-        exe.display()
-    );
-    exe
+/// The `driftfleet` executable under test. Each test file names it
+/// `const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));`: Cargo sets that variable
+/// only for the CLI package's tests and benches, and builds the binary for them first, so
+/// a test never runs a stale one.
+#[derive(Debug, Clone, Copy)]
+pub struct Exe(pub &'static str);
+
+impl Exe {
+    pub fn path(&self) -> &std::path::Path {
+        std::path::Path::new(self.0)
+    }
+
+    /// `driftfleet` as a command, arguments to follow.
+    pub fn command(&self) -> std::process::Command {
+        std::process::Command::new(self.0)
+    }
+
+    /// Runs `driftfleet ARGS…` to its end and fails the test with its stderr, naming
+    /// `what`, unless it succeeded; returns its output.
+    pub fn ok<I, S>(&self, what: &str, args: I) -> std::process::Output
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<std::ffi::OsStr>,
+    {
+        let out = self
+            .command()
+            .args(args)
+            .output()
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
+        out
+    }
+
+    /// Starts `driftfleet launch --processes ARGS… --out OUT` under watch.
+    pub fn launch(&self, args: &[&str], out: &std::path::Path) -> Launch {
+        Launch::start(self, args, out)
+    }
 }
 
-/// Runs `driftfleet ARGS…` to its end and fails the test with its stderr, naming `what`,
-/// unless it succeeded; returns its output.
-pub fn driftfleet_ok<I, S>(what: &str, args: I) -> std::process::Output
-where
-    I: IntoIterator<Item = S>,
-    S: AsRef<std::ffi::OsStr>,
-{
-    let out = std::process::Command::new(driftfleet_exe())
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("{what}: {e}"));
-    assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
-    out
+pub use driftfleet_formats::run::{DrifterRow, Summary};
+
+/// A run folder's summary.json, through the schema the CLI writes it with.
+pub fn summary(dir: &std::path::Path) -> Summary {
+    use driftfleet_formats::run;
+    run::read_summary(&dir.join(run::SUMMARY)).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// One drifter's row of a run's drifters.csv.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DrifterRow {
-    pub drifter: u32,
-    pub made: u64,
-    pub received: u64,
-    pub unsent: u64,
-    pub lost: bool,
-    /// A real drifter's refused fixes: "class:count;…".
-    pub fixes_rejected: String,
-}
-
-/// Reads a run's drifters.csv (drifter,released_s,made,received,unsent,overflowed,lost,
-/// fixes_rejected).
-pub fn read_drifters_csv(path: &std::path::Path) -> Vec<DrifterRow> {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next(),
-        Some("drifter,released_s,made,received,unsent,overflowed,lost,fixes_rejected"),
-        "{}",
-        path.display()
-    );
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            DrifterRow {
-                drifter: f[0].parse().unwrap(),
-                made: f[2].parse().unwrap(),
-                received: f[3].parse().unwrap(),
-                unsent: f[4].parse().unwrap(),
-                lost: f[6] == "true",
-                fixes_rejected: f[7].to_string(),
-            }
-        })
-        .collect()
+/// A run folder's drifters.csv, through the schema the CLI writes it with.
+pub fn drifters(dir: &std::path::Path) -> Vec<DrifterRow> {
+    use driftfleet_formats::run;
+    run::read_drifters(&dir.join(run::DRIFTERS)).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// What must agree between drivers in a run folder: metrics.csv without its wall-time
@@ -157,10 +140,10 @@ pub struct Launch {
 }
 
 impl Launch {
-    /// Starts `driftfleet launch --processes ARGS… --out OUT`.
-    pub fn start(args: &[&str], out: &std::path::Path) -> Launch {
+    fn start(exe: &Exe, args: &[&str], out: &std::path::Path) -> Launch {
         use std::io::BufRead;
-        let mut child = std::process::Command::new(driftfleet_exe())
+        let mut child = exe
+            .command()
             .args(["launch", "--processes"])
             .args(args)
             .arg("--out")

@@ -1,5 +1,5 @@
 //! Process faults in the in-memory driver (the Zenoh runtime's clock does the same when a
-//! liveliness token goes and comes back: tests/tests/faults.rs): the planner's process
+//! liveliness token goes and comes back: scenario/cli/tests/faults.rs): the planner's process
 //! killed mid-run and a new one started takes the run up again from what the ASV and the
 //! drifters still hold, while the ASV finishes the leg it was driving.
 

@@ -43,8 +43,8 @@ fn run(head: &[&str], links: &str, out: &Path) -> f64 {
     started.elapsed().as_secs_f64()
 }
 
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).expect("reading a bus report")).expect("a JSON bus report")
+fn bus(path: &Path) -> driftfleet_formats::run::BusReport {
+    driftfleet_formats::run::read_bus(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Envelopes put on the bus, summed over the run's bus reports.
@@ -56,7 +56,7 @@ fn envelopes(out: &Path) -> u64 {
             let n = e.file_name().to_string_lossy().to_string();
             n.starts_with("bus") && n.ends_with(".json")
         })
-        .map(|e| json(&e.path())["envelopes"].as_u64().unwrap_or(0))
+        .map(|e| bus(&e.path()).envelopes)
         .sum()
 }
 
@@ -88,12 +88,12 @@ fn main() {
             let wall = run(head, &links, &out);
             walls[k].push(wall);
             if k > 0 {
-                let steps = json(&out.join(if k == 1 { "bus.json" } else { "bus-clock.json" }))["lockstep_steps"]
-                    .as_u64()
-                    .unwrap_or(0);
+                let steps = bus(&out.join(if k == 1 { "bus.json" } else { "bus-clock.json" }))
+                    .lockstep_steps
+                    .expect("a lockstep run counts its steps");
                 traffic[k] = (envelopes(&out), steps);
             }
-            let r = driftfleet_system_tests::deterministic_outputs(&out);
+            let r = driftfleet_test_support::deterministic_outputs(&out);
             match &reference {
                 None => reference = Some(r),
                 Some(reference) => assert!(

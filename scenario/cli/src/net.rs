@@ -217,30 +217,33 @@ fn write_bus(
     wall_s: f64,
     steps: Option<u64>,
 ) -> anyhow::Result<()> {
-    let refused: Vec<serde_json::Value> = bad
+    use driftfleet_formats::run;
+    let refused = bad
         .iter()
         .flat_map(|b| {
-            b.counts.iter().map(move |((sender, kind), n)| {
-                serde_json::json!({ "receiver": b.receiver, "sender": sender, "kind": kind, "count": n })
+            b.counts.iter().map(move |((sender, kind), n)| run::RefusedRow {
+                receiver: b.receiver.to_string(),
+                sender: sender.to_string(),
+                kind: kind.to_string(),
+                count: *n,
             })
         })
         .collect();
-    let v = serde_json::json!({
-        "envelopes": stats.envelopes,
-        "puts": stats.puts,
-        "bytes": stats.bytes,
-        "frames_again": stats.frames_again,
-        "bytes_again": stats.bytes_again,
-        "probes": stats.probes,
-        "acks": stats.acks,
-        "wall_s": wall_s,
-        "envelopes_per_s": stats.envelopes as f64 / wall_s.max(1e-9),
-        "lockstep_steps": steps,
-        "refused": refused,
-    });
+    let report = run::BusReport {
+        envelopes: stats.envelopes,
+        puts: stats.puts,
+        bytes: stats.bytes,
+        frames_again: stats.frames_again,
+        bytes_again: stats.bytes_again,
+        probes: stats.probes,
+        acks: stats.acks,
+        wall_s,
+        envelopes_per_s: stats.envelopes as f64 / wall_s.max(1e-9),
+        lockstep_steps: steps,
+        refused,
+    };
     crate::ensure_parent(path)?;
-    std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))
+    Ok(run::write_bus(path, &report)?)
 }
 
 #[derive(Args)]

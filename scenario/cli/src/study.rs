@@ -17,7 +17,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::flags::by_flag;
 use crate::load_scenario_field;
-use crate::results::{Figures, write_run};
+use crate::results::{Figures, RunTag, write_run};
 use crate::settings::{SettingsArgs, mission_config};
 
 #[derive(Subcommand)]
@@ -428,7 +428,11 @@ fn run_one(out: &Path, r: &StudyRun, base: &Scenario, driver: &str, figures: boo
     let wall = clock.elapsed().as_secs_f64();
     std::fs::write(dir.join("scenario.toml"), s.to_toml()).with_context(|| format!("writing {}", dir.display()))?;
     let how = if figures { Figures::All } else { Figures::None };
-    write_run(&dir, &truth, &cfg, &s.field, &result, wall, driver, how)?;
+    let tag = RunTag {
+        label: r.label.clone(),
+        link_sweep: r.link,
+    };
+    write_run(&dir, &truth, &cfg, &s.field, &result, wall, driver, &tag, how)?;
     driftfleet_study::commit(out, &id)?;
     Ok(result.updates.last().map_or(f64::NAN, |u| u.rmse.vector_mps))
 }

@@ -8,7 +8,7 @@ use std::process::Output;
 use common::{driftfleet, figure};
 
 use driftfleet_formats::trajectory_csv;
-use driftfleet_system_tests::{max_trajectory_difference_m, opendrift_file};
+use driftfleet_test_support::{max_trajectory_difference_m, opendrift_file};
 
 fn ok(out: &Output) -> String {
     assert!(
@@ -213,10 +213,10 @@ fn mission_writes_metrics_summary_and_figures() {
         dir.path(),
     ));
     let run = dir.path().join("run");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["strategy"], "adaptive-drifters");
-    let deployed = summary["drifters_deployed"].as_u64().unwrap();
+    use driftfleet_formats::run as files;
+    let summary = files::read_summary(&run.join(files::SUMMARY)).unwrap();
+    assert_eq!(summary.strategy, "adaptive-drifters");
+    let deployed = summary.drifters_deployed;
     assert!((1..=5).contains(&deployed), "{deployed} drifters deployed");
     assert!(
         text.contains("adaptive-drifters: ") && text.contains(&format!(", {deployed} drifters deployed")),
@@ -224,20 +224,19 @@ fn mission_writes_metrics_summary_and_figures() {
     );
     // The mission ends when its last drifter does (about 45 min): no RMSE at 60 min.
     assert!(
-        summary["rmse_at_30_min_mps"].is_f64() && summary["rmse_at_60_min_mps"].is_null(),
-        "{summary}"
+        summary.rmse_at_30_min_mps.is_some() && summary.rmse_at_60_min_mps.is_none(),
+        "{summary:?}"
     );
-    let final_rmse = summary["final_rmse_mps"].as_f64().unwrap();
-    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
-    let mut lines = metrics.lines();
-    assert!(lines.next().unwrap().starts_with("t_s,rmse_mps,"));
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let rows = files::read_metrics(&run.join(files::METRICS)).unwrap();
     assert!(rows.len() > 3);
-    let last: f64 = rows.last().unwrap()[1].parse().unwrap();
-    assert!((last - final_rmse).abs() < 1e-6, "the last row is the final state");
+    let last = rows.last().unwrap().rmse_mps;
+    assert!(
+        (last - summary.final_rmse_mps).abs() < 1e-6,
+        "the last row is the final state"
+    );
     // Each deploy decision left a decision-state figure (a detour cut short by the end of
     // the ASV's time keeps its drifter); the final state and the RMSE curve too.
-    let deploys = rows.iter().filter(|r| r[10] == "deploy").count();
+    let deploys = rows.iter().filter(|r| r.decision == "deploy").count();
     assert!(deploys as u64 >= deployed, "{deploys} deploy decisions");
     assert!(!run.join(format!("decision_{deploys:02}.png")).exists());
     for n in 0..deploys {

@@ -112,6 +112,33 @@ fn shards_merged_equal_the_whole_study_and_the_report_rebuilds_from_files() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(tables(&whole), (metrics, summary));
     assert!(whole.join("fig5_rmse_fn15.png").is_file());
+
+    // A run's label comes from its summary, not its folder's name.
+    let runs = whole.join("runs");
+    std::fs::rename(
+        runs.join("f01-adaptive-drifters-b30-fn15"),
+        runs.join("f01-renamed-by-hand"),
+    )
+    .unwrap();
+    let o = Command::new(EXE).arg("report").arg(&whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, renamed) = tables(&whole);
+    assert!(
+        renamed.contains("f01-renamed-by-hand,norkyst:1,adaptive-drifters-b30,15,30,"),
+        "{renamed}"
+    );
+    // A key renamed in one run stops the report with the file and the key, never a zero in
+    // the tables.
+    let path = runs.join("f00-lawnmower-fn15/summary.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, text.replace("\"rmse_at_30_min_mps\"", "\"rmse_30\"")).unwrap();
+    let o = Command::new(EXE).arg("report").arg(&whole).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("f00-lawnmower-fn15/summary.json") && err.contains("rmse_30"),
+        "{err}"
+    );
 }
 
 /// Runs whose folder has been renamed into place: a `.partial` folder may already hold

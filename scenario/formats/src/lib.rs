@@ -5,7 +5,9 @@
 //! `netcdf` feature, CF/ROMS netCDF surface currents and CF trajectory files (OpenDrift's
 //! output) as tracks. Every error names the file and the
 //! line, field or variable. Samples (`x_m,y_m,u_mps,v_mps[,scalar]`) and posteriors
-//! (`i,j,x_m,y_m,u_mean,v_mean,variance`) too.
+//! (`i,j,x_m,y_m,u_mean,v_mean,variance`) too, and a finished run's folder (`run`: summary,
+//! metrics, delivered samples, drifters, links, bus report), written and read through
+//! one set of types.
 
 #[cfg(feature = "netcdf")]
 mod cf;
@@ -14,6 +16,7 @@ pub mod field_csv;
 pub mod posterior_csv;
 #[cfg(feature = "netcdf")]
 pub mod roms;
+pub mod run;
 pub mod samples_csv;
 pub mod seeds_csv;
 pub mod track_csv;

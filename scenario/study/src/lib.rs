@@ -13,6 +13,8 @@
 
 use std::path::{Path, PathBuf};
 
+/// A comms study's point is part of each run's record (its summary.json).
+pub use driftfleet_formats::run::{BURST_LONG_RUN_LOSS, CRITICAL_OF_RANGE, LinkPoint, Swept};
 use driftfleet_scenario::Scenario;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -47,6 +49,8 @@ pub enum StudyError {
     File { path: String, reason: String },
     #[error("{0}: no finished runs")]
     Empty(String),
+    #[error(transparent)]
+    Run(#[from] driftfleet_formats::FormatError),
 }
 
 fn file_err(path: &Path, e: impl std::fmt::Display) -> StudyError {
@@ -92,125 +96,6 @@ impl StudyRun {
             s.comms.store_and_forward = l.store_and_forward;
         }
         s
-    }
-}
-
-/// A link parameter a comms study sweeps, each from the ideal link (lossless, instant)
-/// one at a time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Swept {
-    /// No impairment: every curve's reference.
-    Ideal,
-    /// Independent loss probability per message.
-    Loss,
-    /// Mean burst length (messages) of Gilbert–Elliott loss at [`BURST_LONG_RUN_LOSS`].
-    Burst,
-    /// Fixed latency (s).
-    Latency,
-    /// Comms range (m), the critical range [`CRITICAL_OF_RANGE`] of it.
-    Range,
-}
-
-/// The long-run loss of the burst sweep: only the burst length changes along it.
-pub const BURST_LONG_RUN_LOSS: f64 = 0.3;
-
-/// The critical range as a share of the comms range in the range sweep (uFldNodeComms's
-/// defaults, 30 m of 100 m).
-pub const CRITICAL_OF_RANGE: f64 = 0.3;
-
-impl Swept {
-    pub const ALL: [Swept; 4] = [Swept::Loss, Swept::Burst, Swept::Latency, Swept::Range];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Swept::Ideal => "ideal",
-            Swept::Loss => "loss",
-            Swept::Burst => "burst",
-            Swept::Latency => "latency",
-            Swept::Range => "range",
-        }
-    }
-
-    /// What the swept value is, for axes and tables.
-    pub fn describe(self) -> &'static str {
-        match self {
-            Swept::Ideal => "ideal link",
-            Swept::Loss => "independent loss probability",
-            Swept::Burst => "mean burst length (messages), 30 % long-run loss",
-            Swept::Latency => "latency (s)",
-            Swept::Range => "comms range (m), critical range 0.3 of it",
-        }
-    }
-
-    fn parse(name: &str) -> Option<Swept> {
-        [Swept::Ideal, Swept::Loss, Swept::Burst, Swept::Latency, Swept::Range]
-            .into_iter()
-            .find(|s| s.name() == name)
-    }
-}
-
-/// One point of a comms sweep: a parameter's value, with or without store and forward.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LinkPoint {
-    pub swept: Swept,
-    pub value: f64,
-    pub store_and_forward: bool,
-}
-
-impl LinkPoint {
-    pub const IDEAL: LinkPoint = LinkPoint {
-        swept: Swept::Ideal,
-        value: 0.0,
-        store_and_forward: true,
-    };
-
-    /// The scenario's `comms.links` for this point (docs/actors.md's key=value form).
-    pub fn links(&self) -> String {
-        match self.swept {
-            Swept::Ideal => "ideal".into(),
-            Swept::Loss => format!("loss={}", self.value),
-            Swept::Burst => {
-                // Mean burst length L = 1 / p(bad → good); long-run loss π = p_gb / (p_gb + p_bg).
-                let p_bg = 1.0 / self.value;
-                let p_gb = BURST_LONG_RUN_LOSS * p_bg / (1.0 - BURST_LONG_RUN_LOSS);
-                format!("burst={p_gb}/{p_bg}/0/1")
-            }
-            Swept::Latency => format!("latency={}", self.value),
-            Swept::Range => format!("range={}/{}", self.value, self.value * CRITICAL_OF_RANGE),
-        }
-    }
-
-    /// How the point is written in a run's id: `loss-0.400-saf`, `range-200.000-nosaf`, `ideal`.
-    pub fn suffix(&self) -> String {
-        match self.swept {
-            Swept::Ideal => "ideal".into(),
-            s => format!(
-                "{}-{:.3}-{}",
-                s.name(),
-                self.value,
-                if self.store_and_forward { "saf" } else { "nosaf" }
-            ),
-        }
-    }
-
-    /// The point of a run id's suffix (what follows `-fnNN-`).
-    pub fn parse(suffix: &str) -> Option<LinkPoint> {
-        if suffix == "ideal" {
-            return Some(LinkPoint::IDEAL);
-        }
-        let mut parts = suffix.split('-');
-        let swept = Swept::parse(parts.next()?)?;
-        let value: f64 = parts.next()?.parse().ok()?;
-        let store_and_forward = match parts.next()? {
-            "saf" => true,
-            "nosaf" => false,
-            _ => return None,
-        };
-        parts.next().is_none().then_some(LinkPoint {
-            swept,
-            value,
-            store_and_forward,
-        })
     }
 }
 
@@ -386,7 +271,7 @@ pub struct RunRecord {
     pub final_rmse: f64,
     pub samples: u64,
     pub drifters_deployed: u64,
-    /// A comms study's link point (from the run's id).
+    /// A comms study's link point (from the run's summary).
     pub link: Option<LinkPoint>,
     /// Drifter samples made and received by the planner (summary.json's `comms`).
     pub drifter_samples_made: u64,
@@ -400,78 +285,31 @@ impl RunRecord {
     }
 }
 
-/// The label of a run folder (`f07-adaptive-drifters-b90-fn05` → `adaptive-drifters-b90`).
-fn label_of(id: &str) -> String {
-    let rest = id.split_once('-').map_or(id, |x| x.1);
-    rest.rsplit_once("-fn").map_or(rest, |x| x.0).to_string()
-}
-
-/// The link point of a run folder (`…-fn15-loss-0.400-saf`), if it has one.
-fn link_of(id: &str) -> Option<LinkPoint> {
-    let (_, tail) = id.rsplit_once("-fn")?;
-    let (_, suffix) = tail.split_once('-')?;
-    LinkPoint::parse(suffix)
-}
-
 fn read_run(dir: &Path) -> Result<RunRecord, StudyError> {
+    use driftfleet_formats::run;
     let id = dir
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let summary_path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&summary_path).map_err(|e| file_err(&summary_path, e))?;
-    let s: serde_json::Value = serde_json::from_str(&text).map_err(|e| file_err(&summary_path, e))?;
-    let num = |k: &str| s[k].as_f64();
-    let metrics_path = dir.join("metrics.csv");
-    let text = std::fs::read_to_string(&metrics_path).map_err(|e| file_err(&metrics_path, e))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|c| *c == name)
-            .ok_or_else(|| file_err(&metrics_path, format!("no `{name}` column")))
-    };
-    let (ct, cr, cs, cd) = (
-        col("t_s")?,
-        col("rmse_mps")?,
-        col("samples")?,
-        col("drifters_deployed")?,
-    );
-    let mut updates = Vec::new();
-    for (k, l) in lines.enumerate() {
-        let f: Vec<&str> = l.split(',').collect();
-        let bad = || {
-            file_err(
-                &metrics_path,
-                format!(
-                    "line {}: expected numbers in t_s, rmse_mps, samples, drifters_deployed",
-                    k + 2
-                ),
-            )
-        };
-        let get = |c: usize| f.get(c).and_then(|x| x.parse::<f64>().ok()).ok_or_else(bad);
-        updates.push((get(ct)?, get(cr)?, get(cs)? as u64, get(cd)? as u64));
-    }
+    let s = run::read_summary(&dir.join(run::SUMMARY))?;
+    let updates = run::read_metrics(&dir.join(run::METRICS))?
+        .into_iter()
+        .map(|m| (m.t_s, m.rmse_mps, m.samples, m.drifters_deployed))
+        .collect();
     Ok(RunRecord {
-        label: label_of(&id),
-        link: link_of(&id),
-        field: s["field"].as_str().unwrap_or_default().to_string(),
-        f_n: s["f_n"].as_u64().unwrap_or(0),
-        b_n: s["b_n"].as_u64().unwrap_or(0),
-        seed: s["seed"].as_u64().unwrap_or(0),
-        rmse_at: [
-            num("rmse_at_15_min_mps"),
-            num("rmse_at_30_min_mps"),
-            num("rmse_at_60_min_mps"),
-            num("rmse_at_120_min_mps"),
-        ],
-        final_rmse: num("final_rmse_mps").unwrap_or(f64::NAN),
-        samples: s["samples"].as_u64().unwrap_or(0),
-        drifters_deployed: s["drifters_deployed"].as_u64().unwrap_or(0),
         id,
-        drifter_samples_made: s["comms"]["drifter_samples_made"].as_u64().unwrap_or(0),
-        drifter_samples_received: s["comms"]["drifter_samples_received"].as_u64().unwrap_or(0),
+        label: s.label.clone(),
+        link: s.link_sweep,
+        rmse_at: s.rmse_at(),
+        field: s.field,
+        f_n: s.f_n,
+        b_n: s.b_n,
+        seed: s.seed,
+        final_rmse: s.final_rmse_mps,
+        samples: s.samples,
+        drifters_deployed: s.drifters_deployed,
+        drifter_samples_made: s.comms.drifter_samples_made,
+        drifter_samples_received: s.comms.drifter_samples_received,
         updates,
     })
 }
@@ -686,7 +524,6 @@ mod tests {
         let mut sorted = ids.clone();
         sorted.sort();
         assert_eq!(ids, sorted);
-        assert_eq!(label_of("f07-adaptive-drifters-b90-fn05"), "adaptive-drifters-b90");
         assert!(paper_runs(&[25], &[], &[5]).is_err());
         assert!(
             paper_runs(&[0], &["zigzag".into()], &[5])
@@ -710,11 +547,6 @@ mod tests {
         );
         assert!(ids.contains(&"f00-adaptive-fn15-ideal".to_string()));
         assert!(!ids.iter().any(|i| i.contains("latency") && i.ends_with("nosaf")));
-        for r in &runs {
-            let id = r.id();
-            assert_eq!(link_of(&id), r.link, "{id}");
-            assert_eq!(label_of(&id), r.label, "{id}");
-        }
         let s = runs[1].scenario(&Scenario::default());
         assert!(!s.comms.links.is_empty());
         // The burst point's chain: mean burst L = 1 / p_bg and long-run loss 0.3.
@@ -724,16 +556,6 @@ mod tests {
             store_and_forward: true,
         };
         assert_eq!(b.links(), format!("burst={}/0.1/0/1", 0.3 * 0.1 / 0.7));
-        assert_eq!(LinkPoint::parse("range-200.000-nosaf").unwrap().value, 200.0);
-        for bad in [
-            "range-x-saf",
-            "loss-0.2",
-            "loss-0.2-maybe",
-            "warp-1-saf",
-            "loss-0.2-saf-x",
-        ] {
-            assert_eq!(LinkPoint::parse(bad), None, "{bad}");
-        }
     }
 
     #[test]

@@ -2,7 +2,9 @@
 //! the run put on the bus, each channel with its JSON Schema and each message JSON (what
 //! Foxglove needs), and the replay gives the run's results exactly.
 
-use driftfleet_system_tests::{deterministic_outputs, driftfleet_ok};
+use driftfleet_test_support::{Exe, deterministic_outputs};
+
+const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
 #[test]
 fn a_recorded_run_replays_to_the_same_results() {
@@ -18,8 +20,8 @@ fn a_recorded_run_replays_to_the_same_results() {
         .map(|a| a.as_ref())
         .chain(["--record".as_ref(), rec.as_os_str(), "--out".as_ref(), live.as_os_str()])
         .collect();
-    driftfleet_ok("run --record", run);
-    driftfleet_ok(
+    EXE.ok("run --record", run);
+    EXE.ok(
         "replay",
         ["replay".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
     );
@@ -42,13 +44,8 @@ fn a_recorded_run_replays_to_the_same_results() {
         topics.insert(m.channel.topic.clone());
         schemas.insert(schema.name.clone());
     }
-    let bus: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(live.join("bus.json")).unwrap()).unwrap();
-    assert_eq!(
-        envelopes,
-        bus["envelopes"].as_u64().unwrap(),
-        "the recording missed envelopes"
-    );
+    let bus = driftfleet_formats::run::read_bus(&live.join("bus.json")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(envelopes, bus.envelopes, "the recording missed envelopes");
     // The clock's orders to an agent, its report back, and envelopes between agents.
     for t in [
         "driftfleet/v1/default/scenario",

@@ -10,9 +10,9 @@ use std::time::Duration;
 
 use driftfleet_mission::external::{ExternalFix, FixTime};
 use driftfleet_ocean::{GeoFrame, Point};
-use driftfleet_system_tests::{
-    Killed, driftfleet_exe, driftfleet_ok, read_drifters_csv, read_to_end_async, wait_for_exit,
-};
+use driftfleet_test_support::{Exe, Killed, drifters, read_to_end_async, wait_for_exit};
+
+const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
 const SCENARIO: &str = r#"
 seed = 3
@@ -55,11 +55,17 @@ fn write_track(path: &Path) {
 
 /// The drifter's samples (position, components, noise; not when they arrived), sorted.
 fn drifter_samples(dir: &Path, source: &str) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
-    let mut rows: Vec<String> = text
-        .lines()
-        .filter(|l| l.split(',').nth(1) == Some(source))
-        .map(|l| l.splitn(3, ',').nth(2).unwrap().to_string())
+    use driftfleet_formats::run;
+    let mut rows: Vec<String> = run::read_samples(&dir.join(run::SAMPLES))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .iter()
+        .filter(|s| s.source.to_string() == source)
+        .map(|s| {
+            format!(
+                "{},{},{},{},{:e},{}",
+                s.x_m, s.y_m, s.u_mps, s.v_mps, s.noise_var, s.dt_s
+            )
+        })
         .collect();
     rows.sort();
     rows
@@ -74,7 +80,7 @@ fn free_port() -> u16 {
 }
 
 fn peer_script() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/drifter-peer/drifter_peer.py")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/drifter-peer/drifter_peer.py")
 }
 
 /// Puts bad fixes on the drifter's key once the run is up: three malformed, one with
@@ -133,7 +139,7 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
     // The reference: the same track fed to drifter 7 by the in-memory driver.
     let memory = dir.path().join("memory");
     let track_flag = format!("7={}", track.display());
-    driftfleet_ok(
+    EXE.ok(
         "mission --track",
         [
             "mission".as_ref(),
@@ -152,7 +158,7 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
     let live = dir.path().join("live");
     let rec = dir.path().join("live.mcap");
     let mut run = Killed(
-        Command::new(driftfleet_exe())
+        EXE.command()
             .arg("run")
             .arg("--scenario")
             .arg(&scenario)
@@ -212,12 +218,17 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
         ours, reference,
         "the live drifter's samples differ from the same track in memory{context}"
     );
-    let row = read_drifters_csv(&live.join("drifters.csv"))
-        .into_iter()
-        .find(|r| r.drifter == 7)
-        .unwrap();
+    let row = drifters(&live).into_iter().find(|r| r.drifter == 7).unwrap();
     assert_eq!((row.made, row.received, row.unsent), (30, 30, 0), "{context}");
-    assert_eq!(row.fixes_rejected, "coordinates:1;future:1;malformed:3", "{context}");
+    assert_eq!(
+        row.fixes_rejected,
+        [
+            ("coordinates".to_string(), 1),
+            ("future".to_string(), 1),
+            ("malformed".to_string(), 3)
+        ],
+        "{context}"
+    );
     // Five refusals, one line in the log for the peer.
     assert_eq!(
         stderr.matches("refused a message from `drifter/7's device`").count(),
@@ -228,14 +239,19 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
 
     // The recording replays the drifter's fixes, good and bad, through the gate again.
     let again = dir.path().join("again");
-    driftfleet_ok(
+    EXE.ok(
         "replay",
         ["replay".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
     );
     assert_eq!(drifter_samples(&again, "drifter7"), reference);
-    let row = read_drifters_csv(&again.join("drifters.csv"))
-        .into_iter()
-        .find(|r| r.drifter == 7)
-        .unwrap();
-    assert_eq!(row.fixes_rejected, "coordinates:1;future:1;malformed:3", "{row:?}");
+    let row = drifters(&again).into_iter().find(|r| r.drifter == 7).unwrap();
+    assert_eq!(
+        row.fixes_rejected,
+        [
+            ("coordinates".to_string(), 1),
+            ("future".to_string(), 1),
+            ("malformed".to_string(), 3)
+        ],
+        "{row:?}"
+    );
 }

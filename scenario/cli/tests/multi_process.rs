@@ -1,12 +1,12 @@
 //! The multi-process run: `driftfleet launch --processes` (a router and one process per
 //! agent), with one drifter's process killed mid-run.
 
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
-use driftfleet_system_tests::{
-    DrifterRow, Launch, deterministic_outputs, driftfleet_exe, driftfleet_ok, read_drifters_csv,
-};
+use driftfleet_test_support::{DrifterRow, Exe, deterministic_outputs, drifters, summary};
+
+const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
 /// A short mission with latency, jitter and 20 % loss (no range limit, so that every
 /// surviving drifter can deliver everything before the run ends).
@@ -26,7 +26,8 @@ const SCENARIO: &[&str] = &[
 ];
 
 fn mission(out: &std::path::Path) -> Vec<DrifterRow> {
-    let status = Command::new(driftfleet_exe())
+    let status = EXE
+        .command()
         .arg("mission")
         .args(SCENARIO)
         .arg("--out")
@@ -35,7 +36,7 @@ fn mission(out: &std::path::Path) -> Vec<DrifterRow> {
         .status()
         .unwrap();
     assert!(status.success());
-    read_drifters_csv(&out.join("drifters.csv"))
+    drifters(out)
 }
 
 #[test]
@@ -45,7 +46,7 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
     let out = dir.path().join("killed");
     // Not started again: lost once its token has been gone 3 s.
     let args: Vec<&str> = SCENARIO.iter().copied().chain(["--lost-after", "3s"]).collect();
-    let mut launch = Launch::start(&args, &out);
+    let mut launch = EXE.launch(&args, &out);
     // Kill drifter 0's process once drifter 1 is in the water: drifter 0 has been sampling
     // and sending for a while by then.
     launch.wait_for_line("drifter/1: in the water");
@@ -66,7 +67,7 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
         assert_ne!(unsafe { libc::kill(pid, 0) }, 0, "{role} ({pid}) is still running");
     }
 
-    let drifters = read_drifters_csv(&out.join("drifters.csv"));
+    let drifters = drifters(&out);
     assert_eq!(drifters.len(), 3, "{drifters:?}");
     let lost = &drifters[0];
     assert!(lost.lost, "{lost:?}");
@@ -80,13 +81,8 @@ fn a_killed_drifter_process_is_reported_lost_and_the_run_finishes_without_it() {
         assert!(d.made > 100, "{d:?}");
         assert_eq!((d.received, d.unsent), (d.made, 0), "{d:?}");
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(
-        summary["comms"]["lost_agents"],
-        serde_json::json!(["drifter/0"]),
-        "{summary}"
-    );
+    let comms = summary(&out).comms;
+    assert_eq!(comms.lost_agents, ["drifter/0"], "{comms:?}");
 }
 
 #[test]
@@ -113,7 +109,7 @@ fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
         ] {
             let out = dir.path().join(format!("{name}-{}", links.len()));
             let args = head.iter().chain(scenario.iter()).map(|a| a.as_ref());
-            driftfleet_ok(
+            EXE.ok(
                 &format!("{name} with {links}"),
                 args.chain(["--out".as_ref(), out.as_os_str()]),
             );
@@ -161,11 +157,9 @@ fn a_scenario_file_gives_identical_results_from_mission_run_and_launch() {
             "--out".as_ref(),
             out.as_os_str(),
         ];
-        driftfleet_ok(name, head.iter().map(|a| a.as_ref()).chain(tail));
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-        assert_eq!(summary["field"], "norkyst:5", "{name}");
-        assert_eq!(summary["seed"], 3, "{name}");
+        EXE.ok(name, head.iter().map(|a| a.as_ref()).chain(tail));
+        let s = summary(&out);
+        assert_eq!((s.field.as_str(), s.seed), ("norkyst:5", 3), "{name}");
         results.push(deterministic_outputs(&out));
     }
     assert!(results[0][0].lines().count() > 3, "{}", results[0][0]);

@@ -5,7 +5,7 @@
 use driftfleet_formats::{field_csv, seeds_csv, trajectory_csv};
 use driftfleet_ocean::advect::advect_batch;
 use driftfleet_ocean::{Advection, Scheme, TrackPoint, catalog};
-use driftfleet_system_tests::{max_trajectory_difference_m, opendrift_file};
+use driftfleet_test_support::{max_trajectory_difference_m, opendrift_file};
 
 fn rows(scheme: Scheme) -> Vec<trajectory_csv::TrajectoryRow> {
     let field = field_csv::read(&opendrift_file("flow_field.csv")).unwrap();

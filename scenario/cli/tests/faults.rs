@@ -9,7 +9,9 @@
 
 use std::time::Duration;
 
-use driftfleet_system_tests::{Launch, deterministic_outputs, driftfleet_ok, read_drifters_csv};
+use driftfleet_test_support::{Exe, Launch, deterministic_outputs, drifters, summary};
+
+const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
 const SCENARIO: &[&str] = &[
     "--field",
@@ -62,10 +64,10 @@ fn lockstep_outputs_equal_the_in_memory_run_under_kills_of_every_process() {
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole");
     let args = ["mission"].iter().chain(SCENARIO).map(|a| a.as_ref());
-    driftfleet_ok("mission", args.chain(["--out".as_ref(), whole.as_os_str()]));
+    EXE.ok("mission", args.chain(["--out".as_ref(), whole.as_os_str()]));
     let out = dir.path().join("faulted");
     let args: Vec<&str> = SCENARIO.iter().chain(RESTARTS).copied().collect();
-    let mut launch = Launch::start(&args, &out);
+    let mut launch = EXE.launch(&args, &out);
     launch.wait_for_line("drifter/3: in the water");
     let killed = kill_by_plan(&launch);
     let (status, log) = launch.finish(Duration::from_secs(600));
@@ -86,10 +88,8 @@ fn lockstep_outputs_equal_the_in_memory_run_under_kills_of_every_process() {
             "{file} differs from the run without the faults ({killed:?})"
         );
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["comms"]["lost_agents"], serde_json::json!([]), "{summary}");
-    assert_eq!(summary["comms"]["outages"], serde_json::json!([]), "{summary}");
+    let comms = summary(&out).comms;
+    assert!(comms.lost_agents.is_empty() && comms.outages.is_empty(), "{comms:?}");
 }
 
 #[test]
@@ -111,16 +111,15 @@ fn a_realtime_run_completes_and_loses_nothing_under_kills_of_every_process() {
         .chain(RESTARTS.iter().copied())
         .chain(["--clock", "realtime", "--speed", "60"])
         .collect();
-    let mut launch = Launch::start(&args, &out);
+    let mut launch = EXE.launch(&args, &out);
     launch.wait_for_line("drifter/3: in the water");
     let killed = kill_by_plan(&launch);
     let (status, log) = launch.finish(Duration::from_secs(600));
     assert!(status.success(), "launch failed: {status}; {log:#?}");
     assert_eq!(killed.len(), KILLS.len(), "the run ended before every kill: {killed:?}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["comms"]["lost_agents"], serde_json::json!([]), "{summary}");
-    for d in read_drifters_csv(&out.join("drifters.csv")) {
+    let comms = summary(&out).comms;
+    assert!(comms.lost_agents.is_empty(), "{comms:?}");
+    for d in drifters(&out) {
         assert!(!d.lost && d.made > 50, "{d:?}");
         assert_eq!((d.received, d.unsent), (d.made, 0), "{d:?}");
     }

@@ -22,7 +22,9 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use driftfleet_system_tests::{Killed, driftfleet_exe, read_drifters_csv, wait_for_exit};
+use driftfleet_test_support::{Exe, Killed, drifters, summary, wait_for_exit};
+
+const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
 /// Realtime at 20×, the planner at a shore station (so the ASV talks to it by radio, with
 /// retries): the hour's mission takes about three minutes of wall time.
@@ -175,7 +177,7 @@ fn spawn_in(ns: &str, args: &[String], stdout: Stdio) -> Killed {
     Killed(
         Command::new("ip")
             .args(["netns", "exec", ns])
-            .arg(driftfleet_exe())
+            .arg(EXE.path())
             .args(args)
             .stdin(Stdio::null())
             .stdout(stdout)
@@ -212,7 +214,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     };
     let config = |name: &str| {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../deploy/zenoh")
+            .join("../../deploy/zenoh")
             .join(name)
             .display()
             .to_string()
@@ -312,7 +314,7 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
     let cut_wall_s = cut_at.duration_since(started).as_secs_f64();
     // Store and forward delivered what the drifters kept: every sample each made reached
     // the planner, none was lost with its drifter.
-    let rows = read_drifters_csv(&out.join("drifters.csv"));
+    let rows = drifters(&out);
     assert_eq!(rows.len(), 3, "{rows:?}");
     // No sample lost: each one a drifter made reached the planner or was still in the
     // drifter's store when the survey ended (what the outage delayed past its end).
@@ -377,7 +379,6 @@ fn a_run_across_namespaces_survives_a_cut_link_and_a_throttled_one() {
         }
     }
     eprintln!("the reliability layer sent {again} bytes again ({probes} probes) of {bytes} bytes put in all");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["comms"]["lost_agents"], serde_json::json!([]), "{summary}");
+    let comms = summary(&out).comms;
+    assert!(comms.lost_agents.is_empty(), "{comms:?}");
 }
