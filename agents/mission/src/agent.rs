@@ -21,7 +21,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::{Deserialize, Serialize};
 
-use crate::msg::{AgentId, Body, Envelope};
+use crate::msg::{Body, Envelope};
+use driftfleet_wire::AgentId;
 
 /// What an agent sends at one step.
 #[derive(Debug, Default)]

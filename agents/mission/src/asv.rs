@@ -14,8 +14,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::agent::{Agent, Outbox};
-use crate::msg::{AgentId, Body, Envelope, Leg, Radio, Released, SampleMsg, Xy};
+use crate::msg::{Body, Envelope, Leg, Radio, Released, SampleMsg, Xy};
 use crate::{MissionConfig, PlannerSite, normal};
+use driftfleet_wire::AgentId;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum State {

@@ -17,9 +17,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::agent::{Agent, Outbox};
-use crate::msg::{AgentId, Body, Envelope, Radio, SampleMsg, Stored, Xy};
+use crate::msg::{Body, Envelope, Radio, SampleMsg, Stored, Xy};
 use crate::report::Report;
 use crate::{CommsConfig, MissionConfig, normal};
+use driftfleet_wire::AgentId;
 
 pub struct DrifterAgent {
     id: u32,

@@ -16,12 +16,13 @@ use driftfleet_plan::value_iteration::travel_time_s;
 
 use crate::agent::{Agent, Outbox};
 use crate::link::{Link, LinkReport, link_seed};
-use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Radio, Xy};
+use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{Report, Source, cell, point, xy};
 use crate::{
     DecisionState, DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage,
     PlannerSite, SampleSource, StageTimes, UpdateMetrics, rmse_of,
 };
+use driftfleet_wire::AgentId;
 
 /// A drifter's body in the water.
 struct DrifterBody {

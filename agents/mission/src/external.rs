@@ -7,52 +7,12 @@
 //! as [`Body::Fix`](crate::msg::Body::Fix) and a notice for each rejected one, so both
 //! drivers count the same rejections.
 
-use std::collections::BTreeMap;
-
 use driftfleet_ocean::{GeoError, GeoFrame};
+use driftfleet_wire::{AgentId, ExternalFix};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::msg::{AgentId, Body, Envelope, FixMsg, Xy};
-
-/// A fix as a peer publishes it on `driftfleet/v1/{run}/drifter/{id}/fix` (JSON, not
-/// framed: the key names the version and the run).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-pub struct ExternalFix {
-    /// UTC: an RFC 3339 string (`"2026-12-15T10:00:05Z"`, `"…+01:00"`) or seconds since
-    /// 1970-01-01T00:00:00Z.
-    pub time: FixTime,
-    /// WGS84 degrees.
-    pub lat: f64,
-    pub lon: f64,
-    /// Horizontal accuracy (m): the 1-σ radial error (DRMS) the receiver reports; each
-    /// axis then has σ = accuracy / √2. Left out: the noise model's σ̂_gps.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub accuracy_m: Option<f64>,
-    /// Other measurements at the fix (e.g. `"temperature_c": 7.9`).
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub scalars: BTreeMap<String, f64>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(untagged)]
-pub enum FixTime {
-    UnixS(f64),
-    Rfc3339(String),
-}
-
-impl FixTime {
-    /// Seconds since the Unix epoch.
-    pub fn unix_s(&self) -> Result<f64, FixRejection> {
-        match self {
-            FixTime::UnixS(s) if s.is_finite() => Ok(*s),
-            FixTime::UnixS(s) => Err(FixRejection::Time(s.to_string())),
-            FixTime::Rfc3339(text) => chrono::DateTime::parse_from_rfc3339(text)
-                .map(|t| t.timestamp() as f64 + t.timestamp_subsec_nanos() as f64 * 1e-9)
-                .map_err(|e| FixRejection::Time(format!("`{text}`: {e}"))),
-        }
-    }
-}
+use crate::msg::{Body, Envelope, FixMsg, Xy};
 
 /// Why a fix was refused. Every class is counted per drifter.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -215,7 +175,7 @@ pub fn gate_published(
     now_s: f64,
 ) -> (Envelope, Option<FixRejection>) {
     let checked = parse_fix(payload).and_then(|f| {
-        let t_s = epoch.mission_s(f.time.unix_s()?);
+        let t_s = epoch.mission_s(f.time.unix_s().map_err(FixRejection::Time)?);
         gate.check(&f, t_s, now_s)
     });
     let refused = checked.as_ref().err().cloned();
@@ -233,7 +193,7 @@ pub fn track_feed(drifter: u32, track: &[ExternalFix], frame: GeoFrame, start_s:
         .iter()
         .enumerate()
         .map(|(k, f)| {
-            let checked = f.time.unix_s().and_then(|unix_s| {
+            let checked = f.time.unix_s().map_err(FixRejection::Time).and_then(|unix_s| {
                 let t_s = quantize_s(start_s + (unix_s - first.unwrap_or(unix_s)));
                 last_s = last_s.max(t_s);
                 gate.check(f, t_s, t_s)
@@ -243,30 +203,6 @@ pub fn track_feed(drifter: u32, track: &[ExternalFix], frame: GeoFrame, start_s:
             to_device(drifter, k as u64, deliver_s, checked)
         })
         .collect()
-}
-
-/// The order to put a real drifter in the water, for the crew or a release mechanism:
-/// JSON on `driftfleet/v1/{run}/drifter/{id}/deploy`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-pub struct DeployOrder {
-    pub drifter: u32,
-    /// When the ASV reached the spot (mission seconds, and UTC when the run has an epoch).
-    pub t_s: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub time: Option<String>,
-    pub lat: f64,
-    pub lon: f64,
-    /// The spot in the run's local frame (m).
-    pub x_m: f64,
-    pub y_m: f64,
-}
-
-/// RFC 3339 UTC with milliseconds.
-pub fn rfc3339(unix_s: f64) -> String {
-    let ms = (unix_s * 1000.0).round() as i64;
-    chrono::DateTime::from_timestamp_millis(ms)
-        .map(|t| t.to_rfc3339_opts(chrono::SecondsFormat::Millis, true))
-        .unwrap_or_else(|| format!("{unix_s}"))
 }
 
 #[cfg(test)]
@@ -307,7 +243,7 @@ mod tests {
         let mut gate = FixGate::new(frame());
         let check = |gate: &mut FixGate, json: &str, t_s: f64| -> Result<FixMsg, FixRejection> {
             let f = fix(json)?;
-            f.time.unix_s()?;
+            f.time.unix_s().map_err(FixRejection::Time)?;
             gate.check(&f, t_s, 100.0)
         };
         let good = r#"{"time": 0, "lat": 60.401, "lon": 5.301, "accuracy_m": 3.0}"#;

@@ -11,9 +11,10 @@ use crate::agent::{Agent, Host, Round, Scheduler};
 use crate::asv::AsvAgent;
 use crate::drifter::DrifterAgent;
 use crate::env::EnvAgent;
-use crate::msg::{AgentId, Body, Envelope};
+use crate::msg::{Body, Envelope};
 use crate::planner::{PlannerAgent, Stopwatch};
 use crate::{MissionConfig, MissionError, MissionResult};
+use driftfleet_wire::AgentId;
 
 /// Every agent of a mission on `truth`, after checking the config: the environment, the
 /// planner, the ASV and one per drifter the strategy carries.

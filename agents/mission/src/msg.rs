@@ -10,48 +10,8 @@
 //! * **instrumentation** (estimates for the metrics, end-of-run reports) arrives at once,
 //!   never lost, and is not part of the survey: a real deployment would log it.
 
+use driftfleet_wire::AgentId;
 use serde::{Deserialize, Serialize};
-
-/// Who sends and receives. The order is the canonical order of senders at one instant.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema)]
-pub enum AgentId {
-    /// The driver itself, for the notices it injects (an agent's process has died).
-    Clock,
-    Env,
-    Planner,
-    Asv,
-    Drifter(u32),
-}
-
-impl AgentId {
-    /// The name used in keys and logs: `env`, `planner`, `asv`, `drifter/3`.
-    pub fn key(&self) -> String {
-        match self {
-            AgentId::Clock => "clock".into(),
-            AgentId::Env => "env".into(),
-            AgentId::Planner => "planner".into(),
-            AgentId::Asv => "asv".into(),
-            AgentId::Drifter(n) => format!("drifter/{n}"),
-        }
-    }
-
-    /// The inverse of [`AgentId::key`].
-    pub fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "clock" => AgentId::Clock,
-            "env" => AgentId::Env,
-            "planner" => AgentId::Planner,
-            "asv" => AgentId::Asv,
-            _ => AgentId::Drifter(s.strip_prefix("drifter/")?.parse().ok()?),
-        })
-    }
-}
-
-impl std::fmt::Display for AgentId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.key())
-    }
-}
 
 /// A message in flight: who to whom, the sender's sequence number (canonical order at one
 /// instant), the scheduler step it was sent in (a lockstep agent handles only messages

@@ -18,9 +18,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::agent::{Agent, Outbox};
-use crate::msg::{AgentId, Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
+use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
 use crate::report::{DecisionReport, DrifterTally, ProposalReport, Report, Source, cell, cell32, point, xy};
 use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, Strategy, predicted_track};
+use driftfleet_wire::AgentId;
 
 /// The GP's posterior covariance, for the exact-drop planner.
 struct GpCovariance<'a>(&'a Gp);

@@ -7,9 +7,9 @@
 //! it what was sent out of range or into a burst is lost and counted.
 
 use driftfleet_mission::link::{GilbertElliott, LinkConfig, PlannerSite, RangeModel};
-use driftfleet_mission::msg::AgentId;
 use driftfleet_mission::{MissionConfig, MissionResult, Strategy, run_mission};
 use driftfleet_ocean::{FlowField, catalog};
+use driftfleet_wire::AgentId;
 
 fn truth() -> FlowField {
     // Towards the start corner, along the start line (from (0, 0) to 3/4 of the grid).

@@ -6,9 +6,9 @@
 use std::sync::Arc;
 
 use driftfleet_mission::in_memory::{Kill, Restart, build_agent, run_agents};
-use driftfleet_mission::msg::AgentId;
 use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, build_agents};
 use driftfleet_ocean::{FlowField, embedded};
+use driftfleet_wire::AgentId;
 
 fn truth() -> Arc<FlowField> {
     Arc::new(embedded::norkyst(0).unwrap())

@@ -32,14 +32,14 @@ pub struct MissionArgs {
 /// A `--track ID=FILE[@START_S]` flag, read.
 pub struct TrackFlag {
     pub drifter: u32,
-    pub fixes: Vec<driftfleet_mission::external::ExternalFix>,
+    pub fixes: Vec<driftfleet_wire::ExternalFix>,
     pub start_s: f64,
 }
 
 /// A recorded track: a CSV (`t,lat,lon[,accuracy_m]…`), or trajectory K of a CF trajectory
 /// netCDF file as OpenDrift writes it, named `FILE.nc#K` (`#K` may be left out when the
 /// file holds one trajectory).
-pub fn read_track(spec: &Path) -> anyhow::Result<Vec<driftfleet_mission::external::ExternalFix>> {
+pub fn read_track(spec: &Path) -> anyhow::Result<Vec<driftfleet_wire::ExternalFix>> {
     let text = spec.to_string_lossy();
     let (file, trajectory) = match text.rsplit_once('#') {
         Some((f, k)) if f.to_ascii_lowercase().ends_with(".nc") => {
@@ -57,18 +57,12 @@ pub fn read_track(spec: &Path) -> anyhow::Result<Vec<driftfleet_mission::externa
 }
 
 #[cfg(feature = "netcdf")]
-fn read_trajectory_nc(
-    file: &Path,
-    trajectory: Option<usize>,
-) -> anyhow::Result<Vec<driftfleet_mission::external::ExternalFix>> {
+fn read_trajectory_nc(file: &Path, trajectory: Option<usize>) -> anyhow::Result<Vec<driftfleet_wire::ExternalFix>> {
     Ok(driftfleet_formats::trajectory_nc::read(file, trajectory)?)
 }
 
 #[cfg(not(feature = "netcdf"))]
-fn read_trajectory_nc(
-    file: &Path,
-    _trajectory: Option<usize>,
-) -> anyhow::Result<Vec<driftfleet_mission::external::ExternalFix>> {
+fn read_trajectory_nc(file: &Path, _trajectory: Option<usize>) -> anyhow::Result<Vec<driftfleet_wire::ExternalFix>> {
     anyhow::bail!(
         "{}: this driftfleet was built without netCDF support; install libnetcdf-dev and rebuild with `cargo build --release --features netcdf`, or write the track as CSV (t,lat,lon)",
         file.display()

@@ -9,10 +9,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use driftfleet_bus::{KeySpace, Node, NodeConfig};
-use driftfleet_mission::msg::{AgentId, Body};
+use driftfleet_bus::{Node, NodeConfig};
+use driftfleet_mission::msg::Body;
 use driftfleet_mission::{MissionConfig, in_memory};
 use driftfleet_runtime::{BadMessages, BusStats, Clock, ClockOptions, Topology, digest, run_agent_observed, run_clock};
+use driftfleet_wire::AgentId;
+use driftfleet_wire::KeySpace;
 
 use crate::flags::by_flag;
 use crate::load_scenario_field;
@@ -326,10 +328,11 @@ pub fn status(a: StatusArgs) -> anyhow::Result<()> {
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(a.wait);
         let mut up: std::collections::BTreeSet<String> = std::collections::BTreeSet::new();
         while let Ok(Some(p)) = tokio::time::timeout_at(deadline, tokens.recv()).await {
-            let entity = keys
-                .entity_of(&p.key, "alive")
-                .map(str::to_string)
-                .or_else(|| keys.entity_of(&p.key, "peer").map(|d| format!("{d} (device)")));
+            let entity = match keys.parse(&p.key) {
+                Some(driftfleet_wire::Key::Alive(a)) => Some(a.to_string()),
+                Some(driftfleet_wire::Key::Peer(id)) => Some(format!("drifter/{id} (device)")),
+                _ => None,
+            };
             if let Some(e) = entity {
                 if p.alive {
                     up.insert(e);
@@ -345,7 +348,7 @@ pub fn status(a: StatusArgs) -> anyhow::Result<()> {
         }
         match epoch
             .first()
-            .and_then(|r| serde_json::from_slice::<driftfleet_runtime::EpochInfo>(&r.payload).ok())
+            .and_then(|r| serde_json::from_slice::<driftfleet_wire::EpochInfo>(&r.payload).ok())
         {
             Some(e) => println!("realtime clock started at {} (×{})", e.epoch, e.speed),
             None => println!("no realtime clock has started (lockstep, or not yet)"),
@@ -414,7 +417,7 @@ pub struct AgentArgs {
 /// drifter's live fixes into a realtime run, as a GPS peer would, stamped by the run's
 /// epoch so that each fix lands at mission time (first fix) + its offset in the track.
 fn replay_drifter(a: &AgentArgs) -> anyhow::Result<()> {
-    use driftfleet_mission::external::{ExternalFix, FixTime};
+    use driftfleet_wire::{ExternalFix, FixTime};
     let (Some(track), Some(id)) = (&a.track, a.id) else {
         bail!("agent replay-drifter: expected TRACK and --id N (the real drifter it plays)");
     };

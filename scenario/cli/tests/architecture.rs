@@ -62,7 +62,7 @@ fn sources() -> BTreeMap<PathBuf, String> {
         }
     }
     let mut out = BTreeMap::new();
-    for top in ["agents", "bus", "scenario", "tests"] {
+    for top in ["agents", "bus", "wire", "scenario", "tests"] {
         walk(&root().join(top), &mut out);
     }
     out
@@ -135,6 +135,21 @@ fn the_dependency_rules_it_states_hold() {
             if p != "driftfleet-bus" && set.contains(d) {
                 broken.push(format!("{p} depends on {d}: only bus knows Zenoh and postcard"));
             }
+        }
+    }
+    // The wire types sit below everything that moves, files or computes them.
+    for d in deps.keys().filter(|d| d.starts_with("driftfleet-")) {
+        if has("driftfleet-wire", d) {
+            broken.push(format!(
+                "driftfleet-wire depends on {d}: the wire types know no transport, file or science"
+            ));
+        }
+    }
+    for d in ["driftfleet-mission", "driftfleet-runtime", "driftfleet-bus"] {
+        if has("driftfleet-formats", d) {
+            broken.push(format!(
+                "driftfleet-formats depends on {d}: files know the wire types and the science's values, not the agents"
+            ));
         }
     }
     for p in deps.keys().filter(|p| p.as_str() != "driftfleet") {

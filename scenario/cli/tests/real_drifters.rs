@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use driftfleet_mission::external::{ExternalFix, FixTime};
 use driftfleet_ocean::{GeoFrame, Point};
 use driftfleet_test_support::{Exe, Killed, drifters, read_to_end_async, wait_for_exit};
+use driftfleet_wire::{ExternalFix, FixTime};
 
 const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
@@ -95,7 +95,7 @@ fn put_bad_fixes(endpoint: &str, run: &str) {
         let node = driftfleet_bus::Node::open(&driftfleet_bus::NodeConfig::client(endpoint))
             .await
             .unwrap();
-        let keys = driftfleet_bus::KeySpace::new(run).unwrap();
+        let keys = driftfleet_wire::KeySpace::new(run).unwrap();
         let epoch = driftfleet_runtime::fetch_epoch(&node, &keys, Duration::from_secs(60))
             .await
             .unwrap();

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use driftfleet_mission::external::{ExternalFix, FixTime};
+use driftfleet_wire::{ExternalFix, FixTime};
 
 use crate::FormatError;
 use crate::field_csv::{columns, number, open};

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use driftfleet_mission::external::{ExternalFix, FixTime};
+use driftfleet_wire::{ExternalFix, FixTime};
 use netcdf::Variable;
 
 use crate::FormatError;

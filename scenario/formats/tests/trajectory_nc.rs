@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use driftfleet_formats::trajectory_nc;
-use driftfleet_mission::external::FixTime;
+use driftfleet_wire::FixTime;
 
 /// Fill of a masked step, as OpenDrift's netCDF4 writes it for float32.
 const FILL: f32 = 9.969_21e36;

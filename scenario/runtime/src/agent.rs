@@ -11,11 +11,13 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use driftfleet_bus::{KeySpace, Node};
+use driftfleet_bus::Node;
 use driftfleet_mission::agent::{Agent, Host, Phase, Round, Step};
 use driftfleet_mission::external::{FixGate, RunEpoch};
-use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_mission::msg::{Body, Envelope};
 use driftfleet_ocean::GeoFrame;
+use driftfleet_wire::AgentId;
+use driftfleet_wire::KeySpace;
 
 use crate::device::{Device, DeviceClock};
 use crate::endpoint::{Endpoint, Event};

@@ -9,13 +9,15 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use driftfleet_bus::{Format, KeySpace, Node};
+use driftfleet_bus::{Format, Node};
 use driftfleet_mission::agent::Scheduler;
-use driftfleet_mission::external::{RunEpoch, rfc3339};
-use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_mission::external::RunEpoch;
+use driftfleet_mission::msg::{Body, Envelope};
+use driftfleet_wire::AgentId;
+use driftfleet_wire::{EpochInfo, KeySpace, rfc3339};
 
 use crate::endpoint::{Endpoint, Event};
-use crate::protocol::{ClockMsg, EpochInfo, Payload, Report};
+use crate::protocol::{ClockMsg, Payload, Report};
 use crate::timers::{LOST_AFTER, START_TIMEOUT, WARN_EVERY};
 use crate::{BadMessages, BusStats, RuntimeError, record, unix_now_s};
 

@@ -2,10 +2,11 @@
 //! `…/drifter/{id}/fix`, through the gate, placed in mission time; fixes that come before
 //! the realtime start held until it; and the deploy order published for the crew.
 
-use driftfleet_bus::{Format, Incoming, KeySpace, Node};
-use driftfleet_mission::external::{DeployOrder, FixGate, RunEpoch, gate_published, rfc3339};
+use driftfleet_bus::{Format, Incoming, Node};
+use driftfleet_mission::external::{FixGate, RunEpoch, gate_published};
 use driftfleet_mission::msg::{Envelope, Xy};
 use driftfleet_ocean::{GeoFrame, Point};
+use driftfleet_wire::{DeployOrder, KeySpace, rfc3339};
 
 use crate::{BadMessages, RuntimeError, unix_now_s};
 

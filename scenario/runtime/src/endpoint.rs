@@ -12,8 +12,9 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use driftfleet_bus::{Blob, Format, Incoming, KeySpace, Node, Presence, decode, encode_postcard};
-use driftfleet_mission::msg::AgentId;
+use driftfleet_bus::{Blob, Format, Incoming, Node, Presence, decode, encode_postcard};
+use driftfleet_wire::AgentId;
+use driftfleet_wire::{Key, KeySpace};
 
 use crate::journal::{Journal, Record};
 use crate::protocol::{Frame, Payload};
@@ -64,9 +65,9 @@ impl<'n> Endpoint<'n> {
         journal: Option<Journal>,
     ) -> Result<Self, RuntimeError> {
         let name = me.key();
-        let inbox = node.subscribe(&keys.inbox_all(&name)).await?;
+        let inbox = node.subscribe(&keys.inbox_all(me)).await?;
         let presence = node.presence(&keys.alive_all()).await?;
-        node.announce(&keys.alive(&name)).await?;
+        node.announce(&keys.alive(me)).await?;
         Ok(Self {
             node,
             keys: keys.clone(),
@@ -144,7 +145,7 @@ impl<'n> Endpoint<'n> {
             self.stats.puts += 1;
             self.stats.bytes += bytes.len() as u64;
             self.node
-                .put(&self.keys.inbox(&peer.key(), &self.name), bytes, Format::Postcard)
+                .put(&self.keys.inbox(peer, self.me), bytes, Format::Postcard)
                 .await?;
         }
         Ok(())
@@ -166,7 +167,7 @@ impl<'n> Endpoint<'n> {
         match raw {
             Raw::Frame(m) => self.frame(&m),
             Raw::Presence(p) => {
-                let Some(a) = self.keys.entity_of(&p.key, "alive").and_then(AgentId::parse) else {
+                let Some(Key::Alive(a)) = self.keys.parse(&p.key) else {
                     return Ok(Vec::new());
                 };
                 if a == self.me {
@@ -186,7 +187,10 @@ impl<'n> Endpoint<'n> {
     }
 
     fn frame(&mut self, m: &Incoming) -> Result<Vec<Event>, RuntimeError> {
-        let sender = self.keys.inbox_sender(&self.name, &m.key).unwrap_or("?").to_string();
+        let sender = match self.keys.parse(&m.key) {
+            Some(Key::Inbox { from, .. }) => from.to_string(),
+            _ => "?".to_string(),
+        };
         let f = match decode::<Frame>(self.keys.run(), m.format, &m.payload) {
             Ok(f) => f,
             Err(e) => {

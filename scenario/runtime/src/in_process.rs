@@ -3,10 +3,11 @@
 
 use std::sync::Arc;
 
-use driftfleet_bus::{KeySpace, Node, NodeConfig};
-use driftfleet_mission::msg::AgentId;
+use driftfleet_bus::{Node, NodeConfig};
 use driftfleet_mission::{MissionConfig, MissionResult, Stopwatch, build_agents, in_memory};
 use driftfleet_ocean::FlowField;
+use driftfleet_wire::AgentId;
+use driftfleet_wire::KeySpace;
 
 use crate::agent::{AgentOptions, run_agent};
 use crate::clock::{ClockOptions, run_clock};

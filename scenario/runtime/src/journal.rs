@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 
 use driftfleet_bus::Blob;
 use driftfleet_mission::agent::Phase;
-use driftfleet_mission::msg::{AgentId, Envelope};
+use driftfleet_mission::msg::Envelope;
+use driftfleet_wire::AgentId;
 use serde::{Deserialize, Serialize};
 
 use crate::RuntimeError;

@@ -17,11 +17,12 @@
 
 use std::time::{Duration, Instant};
 
-use driftfleet_bus::{CodecError, KeySpace, Node};
+use driftfleet_bus::{CodecError, Node};
 use driftfleet_mission::external::RunEpoch;
-use driftfleet_mission::msg::AgentId;
 use driftfleet_mission::{MissionConfig, MissionError};
 use driftfleet_ocean::GeoFrame;
+use driftfleet_wire::AgentId;
+use driftfleet_wire::KeySpace;
 use thiserror::Error;
 
 pub mod agent;
@@ -41,7 +42,7 @@ pub use agent::{AgentOptions, AgentOutcome, run_agent, run_agent_observed};
 pub use clock::{Clock, ClockOptions, ClockOutcome, run_clock};
 pub use digest::digest;
 pub use in_process::{InProcessOutcome, Topology, free_port, run_in_process};
-pub use protocol::{ClockMsg, EpochInfo, Frame, Payload, Report};
+pub use protocol::{ClockMsg, Frame, Payload, Report};
 pub use stats::{BadMessages, BusStats};
 pub use timers::LOST_AFTER;
 
@@ -50,7 +51,7 @@ pub async fn fetch_epoch(node: &Node, keys: &KeySpace, timeout: Duration) -> Res
     let started = Instant::now();
     loop {
         for r in node.get(&keys.epoch(), timers::EPOCH_QUERY).await? {
-            if let Ok(e) = serde_json::from_slice::<EpochInfo>(&r.payload) {
+            if let Ok(e) = serde_json::from_slice::<driftfleet_wire::EpochInfo>(&r.payload) {
                 return Ok(RunEpoch {
                     epoch_unix_s: e.epoch_unix_s,
                     speed: e.speed,
@@ -72,7 +73,7 @@ pub enum RuntimeError {
     #[error(transparent)]
     Bus(#[from] driftfleet_bus::BusError),
     #[error(transparent)]
-    Key(#[from] driftfleet_bus::KeyError),
+    Key(#[from] driftfleet_wire::KeyError),
     #[error(transparent)]
     Codec(#[from] CodecError),
     #[error(transparent)]

@@ -4,7 +4,8 @@
 
 use driftfleet_bus::Blob;
 use driftfleet_mission::agent::Step;
-use driftfleet_mission::msg::{AgentId, Envelope};
+use driftfleet_mission::msg::Envelope;
+use driftfleet_wire::AgentId;
 use serde::{Deserialize, Serialize};
 
 /// One frame of the stream from `from` to `to`: its number on that stream (0: it carries
@@ -73,14 +74,4 @@ pub enum Report {
     Refused { reason: String },
     /// Realtime: it has done its part and leaves.
     Finished,
-}
-
-/// What a realtime clock serves on `…/clock/epoch` (JSON): mission time t is
-/// (UTC − `epoch_unix_s`) × `speed`. A replayed track stamps its fixes by it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-pub struct EpochInfo {
-    pub epoch_unix_s: f64,
-    pub speed: f64,
-    /// The same instant in RFC 3339.
-    pub epoch: String,
 }

@@ -8,9 +8,11 @@ use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use driftfleet_bus::{Incoming, KeySpace, Node, decode};
-use driftfleet_mission::external::{DeployOrder, ExternalFix, FixGate, RunEpoch, gate_published};
-use driftfleet_mission::msg::{AgentId, Envelope};
+use driftfleet_bus::{Incoming, Node, decode};
+use driftfleet_mission::external::{FixGate, RunEpoch, gate_published};
+use driftfleet_mission::msg::Envelope;
+use driftfleet_wire::AgentId;
+use driftfleet_wire::{DeployOrder, ExternalFix, Key, KeySpace};
 use serde::Serialize;
 
 use crate::RuntimeError;
@@ -127,7 +129,10 @@ impl Channels {
     fn take(&mut self, keys: &KeySpace, m: &Incoming) -> Result<(), RuntimeError> {
         let now = now_ns();
         let run = keys.run();
-        if m.key.contains("/inbox/") {
+        let Some(key) = keys.parse(&m.key) else {
+            return Ok(());
+        };
+        if let Key::Inbox { .. } = key {
             // Each frame once (a frame put again is the same frame), its payload by kind.
             let Ok(f) = decode::<Frame>(run, m.format, &m.payload) else {
                 return Ok(());
@@ -145,7 +150,7 @@ impl Channels {
                 Ok(Payload::Report(r)) => self.write(REPORT_SCHEMA, &m.key, &r, now)?,
                 Err(_) => {}
             }
-        } else if m.key.ends_with("/fix") {
+        } else if let Key::Fix(_) = key {
             // As published, good or bad: a replay passes them through the gate again.
             match serde_json::from_slice::<ExternalFix>(&m.payload) {
                 Ok(f) => self.write(FIX_SCHEMA, &m.key, &f, now)?,
@@ -158,7 +163,7 @@ impl Channels {
                     now,
                 )?,
             }
-        } else if m.key.ends_with("/deploy")
+        } else if let Key::Deploy(_) = key
             && let Ok(d) = serde_json::from_slice::<DeployOrder>(&m.payload)
         {
             self.write("driftfleet.DeployOrder", &m.key, &d, now)?;
@@ -188,7 +193,7 @@ impl Recording {
         };
         ch.write(
             SCENARIO_SCHEMA,
-            &format!("{}/scenario", keys.prefix()),
+            &keys.scenario(),
             &ScenarioRecord {
                 run: keys.run().to_string(),
                 toml: to.scenario_toml.clone(),

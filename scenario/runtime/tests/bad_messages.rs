@@ -5,11 +5,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use driftfleet_bus::{Format, KeySpace, Node, NodeConfig, encode_postcard};
-use driftfleet_mission::msg::{AgentId, Body, Envelope};
+use driftfleet_bus::{Format, Node, NodeConfig, encode_postcard};
+use driftfleet_mission::msg::{Body, Envelope};
 use driftfleet_mission::{MissionConfig, Strategy, run_mission_with};
 use driftfleet_ocean::embedded;
 use driftfleet_runtime::{ClockOptions, Topology, free_port, run_in_process};
+use driftfleet_wire::AgentId;
+use driftfleet_wire::KeySpace;
 
 /// A well-formed batch of one envelope, as a drifter would send it.
 fn batch() -> Vec<Envelope> {
@@ -43,7 +45,7 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
     .await;
     let Ok(node) = opened else { return 0 };
     let keys = KeySpace::new(&run).unwrap();
-    let mut clock = node.presence(&keys.alive("clock")).await.unwrap();
+    let mut clock = node.presence(&keys.alive(AgentId::Clock)).await.unwrap();
     // Bounded, so that a run which ended before the injector saw it fails the test below
     // instead of hanging it.
     let seen = tokio::time::timeout(Duration::from_secs(30), async {
@@ -63,15 +65,35 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
     while !stop.load(Ordering::Relaxed) {
         let puts = [
             (
-                keys.inbox("planner", "drifter/0"),
+                keys.inbox(AgentId::Planner, AgentId::Drifter(0)),
                 vec![0xff, 0x13, 0x37, 0x00],
                 Format::Postcard,
             ),
-            (keys.inbox("planner", "drifter/0"), b"{not json".to_vec(), Format::Json),
-            (keys.inbox("env", "intruder"), wrong_version.clone(), Format::Json),
-            (keys.inbox("planner", "drifter/0"), foreign.clone(), Format::Postcard),
-            (keys.inbox("asv", "clock"), vec![1, 2, 3], Format::Postcard),
-            (keys.inbox("clock", "drifter/1"), foreign.clone(), Format::Postcard),
+            (
+                keys.inbox(AgentId::Planner, AgentId::Drifter(0)),
+                b"{not json".to_vec(),
+                Format::Json,
+            ),
+            (
+                format!("{}/env/inbox/intruder", keys.prefix()),
+                wrong_version.clone(),
+                Format::Json,
+            ),
+            (
+                keys.inbox(AgentId::Planner, AgentId::Drifter(0)),
+                foreign.clone(),
+                Format::Postcard,
+            ),
+            (
+                keys.inbox(AgentId::Asv, AgentId::Clock),
+                vec![1, 2, 3],
+                Format::Postcard,
+            ),
+            (
+                keys.inbox(AgentId::Clock, AgentId::Drifter(1)),
+                foreign.clone(),
+                Format::Postcard,
+            ),
         ];
         for (key, bytes, format) in puts {
             node.put(&key, bytes, format).await.unwrap();
