@@ -15,10 +15,10 @@ for field in 0 6 12 18 24; do
     --out "$out/field$field" "$@" >/dev/null
   echo "field $field done" >&2
 done
-python3 - "$out" <<'PY'
+python3 - "$out" "$("$bin" strategies --names)" <<'PY'
 import json, sys, pathlib
 out = pathlib.Path(sys.argv[1])
-strategies = ["lawnmower", "adaptive", "adaptive-drifters", "random-drifters", "drifters-at-start"]
+strategies = sys.argv[2].split()  # driftfleet's one list (`driftfleet strategies`)
 fmt = lambda x: "—" if x is None else f"{x:.3f}"
 print("| field | strategy | 15 min | 30 min | 60 min | 120 min | end | end < 30 min |")
 print("|---|---|---|---|---|---|---|---|")

@@ -19,10 +19,12 @@ pub mod link;
 pub mod msg;
 pub mod planner;
 pub mod report;
+pub mod strategy;
 
 pub use in_memory::{build_agents, run_mission, run_mission_with};
 pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
 pub use planner::Stopwatch;
+pub use strategy::Strategy;
 
 use driftfleet_estimate::{GpConfig, GpError, NoiseModel, Posterior, Sample, SampleError, SampleWindow};
 use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track};
@@ -32,49 +34,6 @@ use driftfleet_plan::proposals::{Proposal, ProposalParams};
 use driftfleet_plan::reward::CoverageParams;
 use rand_distr::Normal;
 use thiserror::Error;
-
-/// Which survey to fly.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub enum Strategy {
-    /// Boustrophedon lanes `lane_spacing_cells` apart, ASV only.
-    Lawnmower { lane_spacing_cells: usize },
-    /// Value-iteration paths, ASV only.
-    Adaptive,
-    /// Value-iteration paths and the deploy decision (the paper's method).
-    AdaptiveDrifters,
-    /// Adaptive, and at each update with drifters left a drifter goes, with probability ½,
-    /// to a random buffered water cell.
-    RandomDrifters,
-    /// Adaptive, with every drifter dropped at even spacing along the start manoeuvre.
-    DriftersAtStart,
-}
-
-impl Strategy {
-    pub fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "lawnmower" => Strategy::Lawnmower { lane_spacing_cells: 10 },
-            "adaptive" => Strategy::Adaptive,
-            "adaptive-drifters" => Strategy::AdaptiveDrifters,
-            "random-drifters" => Strategy::RandomDrifters,
-            "drifters-at-start" => Strategy::DriftersAtStart,
-            _ => return None,
-        })
-    }
-
-    pub fn name(&self) -> &'static str {
-        match self {
-            Strategy::Lawnmower { .. } => "lawnmower",
-            Strategy::Adaptive => "adaptive",
-            Strategy::AdaptiveDrifters => "adaptive-drifters",
-            Strategy::RandomDrifters => "random-drifters",
-            Strategy::DriftersAtStart => "drifters-at-start",
-        }
-    }
-
-    pub fn uses_drifters(&self) -> bool {
-        !matches!(self, Strategy::Lawnmower { .. } | Strategy::Adaptive)
-    }
-}
 
 /// How the planner looks ahead along a path between assimilations (SPEC §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

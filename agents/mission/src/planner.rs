@@ -9,18 +9,16 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use driftfleet_estimate::{Gp, Sample};
 use driftfleet_ocean::{FlowField, Grid, Point};
-use driftfleet_plan::decision::{Decision, decide};
-use driftfleet_plan::proposals::{propose, safety_buffer};
 use driftfleet_plan::reward::{KnownDrifter, reward_map};
-use driftfleet_plan::routes::{lawnmower, shortest_path, start_manoeuvre};
 use driftfleet_plan::{Cell, ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::agent::{Agent, Outbox};
 use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
-use crate::report::{DecisionReport, DrifterTally, ProposalReport, Report, Source, cell, cell32, point, xy};
-use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, Strategy, predicted_track};
+use crate::report::{DecisionReport, DrifterTally, Report, Source, cell, point, xy};
+use crate::strategy::{Survey, Update};
+use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, predicted_track};
 use driftfleet_wire::AgentId;
 
 /// The GP's posterior covariance, for the exact-drop planner.
@@ -56,9 +54,7 @@ pub struct PlannerAgent {
     gp: Gp,
     rng: ChaCha8Rng,
     stopwatch: Stopwatch,
-    lawn: Vec<Cell>,
-    lawn_at: usize,
-    buffered: Vec<usize>,
+    survey: Box<dyn Survey>,
     start_legs: Vec<Leg>,
     asv_pending: Vec<Sample>,
     drifter_pending: BTreeMap<(u32, u64), Sample>,
@@ -84,35 +80,13 @@ pub struct PlannerAgent {
     /// Since rejoining: the ASV has sent its history; drifters yet to send theirs again.
     asv_resynced: bool,
     resyncing: BTreeSet<u32>,
-    lawn_resynced: bool,
 }
 
 impl PlannerAgent {
     pub fn new(grid: Grid, water: Vec<bool>, cfg: &MissionConfig, stopwatch: Stopwatch) -> Result<Self, MissionError> {
         let gp = Gp::new(grid, water.clone(), cfg.gp)?;
-        let mut start_legs = Vec::new();
-        let mut lawn = Vec::new();
-        match cfg.strategy {
-            Strategy::Lawnmower { lane_spacing_cells } => lawn = lawnmower(&grid, &water, lane_spacing_cells),
-            _ => {
-                let start = start_manoeuvre(&grid, &water).ok_or(MissionError::Stuck)?;
-                let legs = |cells: &[Cell], deploy| Leg {
-                    cells: cells.iter().map(|&c| cell32(c)).collect(),
-                    deploy,
-                };
-                if cfg.strategy == Strategy::DriftersAtStart && cfg.drifters > 0 {
-                    let every = (start.len() / cfg.drifters).max(1);
-                    for (k, chunk) in start.chunks(every).enumerate() {
-                        start_legs.push(legs(chunk, k < cfg.drifters));
-                    }
-                    let dropped = start.chunks(every).count().min(cfg.drifters);
-                    start_legs.extend((dropped..cfg.drifters).map(|_| legs(&[], true)));
-                } else {
-                    start_legs.push(legs(&start, false));
-                }
-            }
-        }
-        let buffer = safety_buffer(&grid, &water, cfg.proposals.margin_cells);
+        let survey = (cfg.strategy.info().build)(&grid, &water, cfg)?;
+        let start_legs = survey.start_legs();
         let on_board = if cfg.strategy.uses_drifters() {
             cfg.drifters as u32
         } else {
@@ -121,14 +95,12 @@ impl PlannerAgent {
         Ok(Self {
             cfg: cfg.clone(),
             grid,
-            buffered: (0..grid.len()).filter(|&k| buffer[k]).collect(),
             water,
             gp,
             // The stream the reference loop drew proposals and random deployments from.
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             stopwatch,
-            lawn,
-            lawn_at: 0,
+            survey,
             start_legs,
             asv_pending: Vec::new(),
             drifter_pending: BTreeMap::new(),
@@ -151,7 +123,6 @@ impl PlannerAgent {
             rejoined_s: None,
             asv_resynced: false,
             resyncing: BTreeSet::new(),
-            lawn_resynced: false,
         })
     }
 
@@ -296,14 +267,8 @@ impl PlannerAgent {
         self.plan = *plan;
         self.answered = *plan;
         self.asv_at = cell(*c);
-        if self.rejoined_s.is_some() && !self.lawn_resynced && !self.lawn.is_empty() {
-            // Take the pattern up again from the lane cell nearest the ASV.
-            self.lawn_resynced = true;
-            let at = self.asv_at;
-            let d = |c: &Cell| c.0.abs_diff(at.0) + c.1.abs_diff(at.1);
-            if let Some(k) = (0..self.lawn.len()).min_by_key(|&k| d(&self.lawn[k])) {
-                self.lawn_at = k + 1;
-            }
+        if self.rejoined_s.is_some() {
+            self.survey.resume_at(self.asv_at);
         }
         self.on_board = *on_board;
         self.asv_done = *done;
@@ -411,112 +376,30 @@ impl PlannerAgent {
                     5.0,
                 )),
             };
-            let t2 = (self.stopwatch)();
-            wall[1] = Some(t2 - t1);
-            let at = self.asv_at;
-            let leg = |cells: &[Cell], deploy| Leg {
-                cells: cells.iter().map(|&c| cell32(c)).collect(),
-                deploy,
+            wall[1] = Some((self.stopwatch)() - t1);
+            let mut u = Update {
+                cfg: &cfg,
+                grid: g,
+                water: &self.water,
+                t_s,
+                at: self.asv_at,
+                on_board: self.on_board,
+                estimate: &estimate,
+                reward: &reward,
+                known: &known,
+                vi: &mut vi,
+                visit: &visit,
+                stand_in: &stand_in,
+                rng: &mut self.rng,
+                stopwatch: &self.stopwatch,
+                proposals_s: None,
+                decision_s: None,
+                decisions: &mut self.decisions,
             };
-            let legs = match cfg.strategy {
-                Strategy::Lawnmower { .. } => {
-                    let end = (self.lawn_at + cfg.f_n).min(self.lawn.len());
-                    let cells = self.lawn[self.lawn_at..end].to_vec();
-                    self.lawn_at = end;
-                    if cells.is_empty() {
-                        // Covered: start the pattern again.
-                        self.lawn_at = 0;
-                    }
-                    decision = "lawnmower";
-                    vec![leg(&cells, false)]
-                }
-                Strategy::Adaptive | Strategy::DriftersAtStart => {
-                    let (path, _) = vi.plan_path(at, cfg.f_n, &mut visit.clone());
-                    decision = "adapt";
-                    vec![leg(&path, false)]
-                }
-                Strategy::RandomDrifters => {
-                    let mut chosen = None;
-                    if self.on_board > 0 && self.rng.random::<f64>() < 0.5 && !self.buffered.is_empty() {
-                        let target = g.cell(self.buffered[self.rng.random_range(0..self.buffered.len())]);
-                        if let Some(route) = shortest_path(&g, &self.water, at, target)
-                            && route.len() <= cfg.b_n
-                        {
-                            decision = "deploy";
-                            chosen = Some(leg(&route, true));
-                        }
-                    }
-                    vec![chosen.unwrap_or_else(|| {
-                        let (path, _) = vi.plan_path(at, cfg.f_n, &mut visit.clone());
-                        decision = "adapt";
-                        leg(&path, false)
-                    })]
-                }
-                Strategy::AdaptiveDrifters => {
-                    let proposals = if self.on_board > 0 {
-                        let p = propose(&estimate, &reward, &cfg.proposals, &mut self.rng);
-                        wall[2] = Some((self.stopwatch)() - t2);
-                        p
-                    } else {
-                        Vec::new()
-                    };
-                    let t3 = (self.stopwatch)();
-                    // The exact drop plans only the legs driven: the comparison and candidate
-                    // paths of a decision (B_n moves, a path per proposal) keep the stand-in.
-                    let decision_visit = match cfg.planner {
-                        LookAhead::ExactDrop if !proposals.is_empty() => &stand_in,
-                        _ => &visit,
-                    };
-                    let d = decide(
-                        &vi,
-                        at,
-                        &proposals,
-                        cfg.b_n,
-                        cfg.f_n,
-                        self.on_board as usize,
-                        decision_visit,
-                    );
-                    wall[3] = Some((self.stopwatch)() - t3);
-                    match d {
-                        Decision::Deploy { path, comparison, .. } => {
-                            let deployed_tracks = known
-                                .iter()
-                                .map(|d| {
-                                    predicted_track(&estimate, d.last_fix, d.remaining_life_s, cfg.fix_period_s)
-                                        .into_iter()
-                                        .map(xy)
-                                        .collect()
-                                })
-                                .collect();
-                            self.decisions.push(DecisionReport {
-                                t_s,
-                                asv: cell32(at),
-                                estimate_u: estimate.u_mps().to_vec(),
-                                estimate_v: estimate.v_mps().to_vec(),
-                                reward: reward.clone(),
-                                proposals: proposals
-                                    .iter()
-                                    .map(|p| ProposalReport {
-                                        cell: cell32(p.cell),
-                                        likelihood: p.likelihood,
-                                        score: p.score,
-                                        trajectory_cells: p.trajectory_cells.iter().map(|&k| k as u64).collect(),
-                                    })
-                                    .collect(),
-                                comparison_path: comparison.iter().map(|&c| cell32(c)).collect(),
-                                chosen_path: path.iter().map(|&c| cell32(c)).collect(),
-                                deployed_tracks,
-                            });
-                            decision = "deploy";
-                            vec![leg(&path, true)]
-                        }
-                        Decision::Adapt { path, .. } => {
-                            decision = "adapt";
-                            vec![leg(&path, false)]
-                        }
-                    }
-                }
-            };
+            let choice = self.survey.at_update(&mut u);
+            (wall[2], wall[3]) = (u.proposals_s, u.decision_s);
+            decision = choice.decision;
+            let legs = choice.legs;
             // A leg that moves nowhere and drops nothing (boxed in by land, or a
             // pattern starting again) is an empty plan: wait one leg's time.
             let idle = legs

@@ -66,6 +66,25 @@ enum Command {
         /// The study folder.
         dir: PathBuf,
     },
+    /// The survey strategies a scenario may name, and whether each carries drifters.
+    Strategies {
+        /// Only the names, one per line (for scripts).
+        #[arg(long)]
+        names: bool,
+    },
+}
+
+/// `driftfleet strategies`: the one list of strategies (`driftfleet_mission::strategy::ALL`).
+fn strategies(names: bool) -> anyhow::Result<()> {
+    for s in driftfleet_mission::strategy::ALL {
+        if names {
+            println!("{}", s.name);
+        } else {
+            let drifters = if s.carries_drifters { "drifters" } else { "ASV only" };
+            println!("{:<18} {drifters:<9} {}", s.name, s.summary);
+        }
+    }
+    Ok(())
 }
 
 /// Make sure the directory that will hold `path` exists.
@@ -122,6 +141,7 @@ fn main() -> ExitCode {
         Command::Scenario(c) => scenario::run(c),
         Command::Study(c) => study::run(c),
         Command::Report { dir } => study::report(&dir),
+        Command::Strategies { names } => strategies(names),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

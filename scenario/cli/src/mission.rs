@@ -11,7 +11,7 @@ use driftfleet_ocean::FlowField;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::flags::by_flag;
-use crate::settings::{STRATEGIES, SettingsArgs, mission_config};
+use crate::settings::{SettingsArgs, mission_config};
 use crate::{ensure_parent, load_scenario_field};
 
 #[derive(Args)]
@@ -125,7 +125,10 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(&scenario.outputs.dir));
     let truth = Arc::new(load_scenario_field(&scenario)?);
     let names: Vec<String> = if a.settings.strategy.as_deref() == Some("all") {
-        STRATEGIES.iter().map(|s| s.to_string()).collect()
+        driftfleet_mission::Strategy::names()
+            .into_iter()
+            .map(String::from)
+            .collect()
     } else {
         vec![scenario.strategy.name.clone()]
     };

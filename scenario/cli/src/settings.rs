@@ -11,8 +11,6 @@ use driftfleet_mission::MissionConfig;
 use driftfleet_ocean::FlowField;
 use driftfleet_scenario::Scenario;
 
-pub use driftfleet_scenario::STRATEGIES;
-
 /// Flags left out keep the scenario's value (`driftfleet scenario show` prints them all).
 #[derive(Args, Clone, Default)]
 pub struct SettingsArgs {

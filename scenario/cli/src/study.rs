@@ -595,10 +595,9 @@ fn comms_report(dir: &Path, runs: &[driftfleet_study::RunRecord], f_ns: &[u64]) 
     let rmse_measures = measures.len() - 1;
     for &f_n in f_ns {
         let mine: Vec<&RunRecord> = runs.iter().filter(|r| r.f_n == f_n && r.link.is_some()).collect();
-        let no_drifters = |l: &str| l == "lawnmower" || l == "adaptive";
         let mut drifter_labels: Vec<String> = mine
             .iter()
-            .filter(|r| !no_drifters(&r.label))
+            .filter(|r| r.carries_drifters())
             .map(|r| r.label.clone())
             .collect();
         drifter_labels.sort();

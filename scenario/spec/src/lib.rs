@@ -14,15 +14,6 @@ use driftfleet_mission::{LinkConfig, LookAhead, MissionConfig, PlannerSite, Stra
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// The strategies a scenario may name.
-pub const STRATEGIES: [&str; 5] = [
-    "lawnmower",
-    "adaptive",
-    "adaptive-drifters",
-    "random-drifters",
-    "drifters-at-start",
-];
-
 /// A whole scenario. Every section and key may be left out; its default is the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -511,7 +502,7 @@ impl Scenario {
             self.bad(
                 "strategy.name",
                 format!("{:?}", self.strategy.name),
-                &format!("one of {}", STRATEGIES.join(", ")),
+                &format!("one of {}", Strategy::names().join(", ")),
             )
         })
     }

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 /// A comms study's point is part of each run's record (its summary.json).
 pub use driftfleet_formats::run::{BURST_LONG_RUN_LOSS, CRITICAL_OF_RANGE, LinkPoint, Swept};
+use driftfleet_mission::Strategy;
 use driftfleet_scenario::Scenario;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -142,7 +143,7 @@ pub fn comms_runs(
     }
     let mut runs = Vec::new();
     for r in base {
-        let with_drifters = !matches!(r.strategy.as_str(), "lawnmower" | "adaptive");
+        let with_drifters = Strategy::parse(&r.strategy).is_some_and(|s| s.uses_drifters());
         for p in if with_drifters { &points[..] } else { &points[..1] } {
             runs.push(StudyRun {
                 link: Some(*p),
@@ -261,6 +262,8 @@ pub struct RunRecord {
     pub id: String,
     pub field: String,
     pub label: String,
+    /// The strategy the run flew (its label may add a B_n).
+    pub strategy: String,
     pub f_n: u64,
     pub b_n: u64,
     pub seed: u64,
@@ -279,6 +282,11 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
+    /// Whether the run's strategy carries drifters.
+    pub fn carries_drifters(&self) -> bool {
+        Strategy::parse(&self.strategy).is_some_and(|s| s.uses_drifters())
+    }
+
     /// Drifter samples that never reached the planner.
     pub fn samples_lost(&self) -> u64 {
         self.drifter_samples_made.saturating_sub(self.drifter_samples_received)
@@ -299,6 +307,7 @@ fn read_run(dir: &Path) -> Result<RunRecord, StudyError> {
     Ok(RunRecord {
         id,
         label: s.label.clone(),
+        strategy: s.strategy.clone(),
         link: s.link_sweep,
         rmse_at: s.rmse_at(),
         field: s.field,
@@ -520,6 +529,10 @@ mod tests {
         let fields: Vec<u32> = (0..25).collect();
         let runs = paper_runs(&fields, &[], &PAPER_F_N).unwrap();
         assert_eq!(runs.len(), 350);
+        // Every variant flies a strategy of the one list.
+        for (label, strategy, _) in PAPER_VARIANTS {
+            assert!(Strategy::parse(strategy).is_some(), "{label}: {strategy}");
+        }
         let ids: Vec<String> = runs.iter().map(StudyRun::id).collect();
         let mut sorted = ids.clone();
         sorted.sort();

@@ -1,0 +1,40 @@
+//! Adaptive: the start manoeuvre, then at each update the value-iteration path of F_n
+//! moves over the reward map. No drifters.
+
+use driftfleet_ocean::Grid;
+
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_cells};
+use crate::msg::Leg;
+use crate::{MissionConfig, MissionError};
+
+pub const INFO: StrategyInfo = StrategyInfo {
+    name: "adaptive",
+    carries_drifters: false,
+    summary: "value-iteration paths over the GP's uncertainty, ASV only",
+    default: Strategy::Adaptive,
+    build,
+};
+
+/// The adaptive ASV's state: the start leg it drives before the first update.
+pub(super) struct Adaptive {
+    pub(super) start: Vec<Leg>,
+}
+
+fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
+    Ok(Box::new(Adaptive {
+        start: vec![leg(&start_cells(grid, water)?, false)],
+    }))
+}
+
+impl Survey for Adaptive {
+    fn start_legs(&self) -> Vec<Leg> {
+        self.start.clone()
+    }
+
+    fn at_update(&mut self, u: &mut Update<'_>) -> Choice {
+        Choice {
+            legs: vec![leg(&u.adapt(), false)],
+            decision: "adapt",
+        }
+    }
+}
