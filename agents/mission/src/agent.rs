@@ -204,7 +204,7 @@ impl Host {
                     .inbox
                     .iter()
                     .take_while(|(k, _)| k.0.0 <= t_s)
-                    .filter(|(_, e)| e.round < before)
+                    .filter(|(_, e)| e.step < before)
                     .map(|(k, _)| *k)
                     .collect();
                 for k in due {
@@ -229,7 +229,7 @@ impl Host {
                     from,
                     to,
                     seq: self.seq,
-                    round: stamp,
+                    step: stamp,
                     sent_s: t_s,
                     // Nothing is delivered in the past.
                     deliver_s: at.map_or(t_s, |d| d.max(t_s)),
@@ -481,12 +481,12 @@ mod tests {
         }
     }
 
-    fn envelope(from: AgentId, seq: u64, round: u64, deliver_s: f64) -> Envelope {
+    fn envelope(from: AgentId, seq: u64, step: u64, deliver_s: f64) -> Envelope {
         Envelope {
             from,
             to: AgentId::Planner,
             seq,
-            round,
+            step,
             sent_s: 0.0,
             deliver_s,
             body: Body::Stopped,
@@ -544,7 +544,7 @@ mod tests {
         host.deliver(envelope(AgentId::Planner, 1, 0, 1.0));
         let r = host.step(1.0, Phase::Round, Round::Lockstep(3));
         // The reply to the message, then the wake-up's delayed send.
-        let seqs: Vec<(u64, u64, f64, f64)> = r.sent.iter().map(|e| (e.seq, e.round, e.sent_s, e.deliver_s)).collect();
+        let seqs: Vec<(u64, u64, f64, f64)> = r.sent.iter().map(|e| (e.seq, e.step, e.sent_s, e.deliver_s)).collect();
         assert_eq!(seqs, vec![(1, 3, 1.0, 1.0), (2, 3, 1.0, 6.0)]);
         assert!(r.settle);
         assert_eq!(r.next_wake, None);

@@ -156,7 +156,7 @@ fn to_device(id: u32, seq: u64, deliver_s: f64, checked: Result<FixMsg, FixRejec
         from: AgentId::Clock,
         to: AgentId::Drifter(id),
         seq,
-        round: 0,
+        step: 0,
         sent_s: deliver_s,
         deliver_s,
         body,

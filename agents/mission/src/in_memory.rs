@@ -114,7 +114,7 @@ pub fn run_agents(
             from: AgentId::Clock,
             to: AgentId::Env,
             seq: clock_seq,
-            round: n,
+            step: n,
             sent_s: sched.t_s(),
             deliver_s: sched.t_s(),
             body,

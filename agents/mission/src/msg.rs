@@ -22,7 +22,7 @@ pub struct Envelope {
     pub from: AgentId,
     pub to: AgentId,
     pub seq: u64,
-    pub round: u64,
+    pub step: u64,
     pub sent_s: f64,
     pub deliver_s: f64,
     pub body: Body,

@@ -75,13 +75,13 @@ struct Notices {
 }
 
 impl Notices {
-    fn send(&mut self, ep: &mut Endpoint<'_>, round: u64, t_s: f64, body: Body) -> Result<(), RuntimeError> {
+    fn send(&mut self, ep: &mut Endpoint<'_>, step: u64, t_s: f64, body: Body) -> Result<(), RuntimeError> {
         self.seq += 1;
         let notice = Envelope {
             from: AgentId::Clock,
             to: AgentId::Env,
             seq: self.seq,
-            round,
+            step,
             sent_s: t_s,
             deliver_s: t_s,
             body,

@@ -19,7 +19,7 @@ fn batch() -> Vec<Envelope> {
         from: AgentId::Drifter(0),
         to: AgentId::Planner,
         seq: 1,
-        round: 0,
+        step: 0,
         sent_s: 0.0,
         deliver_s: 0.0,
         body: Body::EndRun,
