@@ -142,7 +142,11 @@ pub enum Radio {
 pub struct EstimateMsg {
     pub t_s: f64,
     /// Posterior mean at every cell, row-major (NaN on land).
+    #[serde(with = "nan_as_null")]
+    #[schemars(with = "Vec<Option<f64>>")]
     pub mean_u: Vec<f64>,
+    #[serde(with = "nan_as_null")]
+    #[schemars(with = "Vec<Option<f64>>")]
     pub mean_v: Vec<f64>,
     pub samples: u64,
     pub rows: u64,
@@ -191,4 +195,30 @@ pub enum Body {
     AgentLost { agent: AgentId },
     /// Clock → env: a lost agent's process is back (the planner, started again).
     AgentBack { agent: AgentId },
+}
+
+/// Fields with NaN on land: JSON has no NaN, so a human-readable encoding (the recording's
+/// JSON, the docs' examples) writes them as null and reads null back as NaN; postcard
+/// keeps plain f64s. So a recorded envelope decodes to the envelope that was sent.
+pub(crate) mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            s.collect_seq(v.iter().map(|x| if x.is_nan() { None } else { Some(*x) }))
+        } else {
+            v.serialize(s)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        if d.is_human_readable() {
+            Ok(Vec::<Option<f64>>::deserialize(d)?
+                .into_iter()
+                .map(|x| x.unwrap_or(f64::NAN))
+                .collect())
+        } else {
+            Vec::<f64>::deserialize(d)
+        }
+    }
 }

@@ -26,8 +26,14 @@ pub struct ProposalReport {
 pub struct DecisionReport {
     pub t_s: f64,
     pub asv: (u32, u32),
+    #[serde(with = "crate::msg::nan_as_null")]
+    #[schemars(with = "Vec<Option<f64>>")]
     pub estimate_u: Vec<f64>,
+    #[serde(with = "crate::msg::nan_as_null")]
+    #[schemars(with = "Vec<Option<f64>>")]
     pub estimate_v: Vec<f64>,
+    #[serde(with = "crate::msg::nan_as_null")]
+    #[schemars(with = "Vec<Option<f64>>")]
     pub reward: Vec<f64>,
     pub proposals: Vec<ProposalReport>,
     pub comparison_path: Vec<(u32, u32)>,
@@ -53,9 +59,17 @@ pub enum Report {
         delivered: Vec<(f64, Source, SampleMsg)>,
         decisions: Vec<DecisionReport>,
         /// The final posterior (row-major, NaN on land) and reward map.
+        #[serde(with = "crate::msg::nan_as_null")]
+        #[schemars(with = "Vec<Option<f64>>")]
         final_mean_u: Vec<f64>,
+        #[serde(with = "crate::msg::nan_as_null")]
+        #[schemars(with = "Vec<Option<f64>>")]
         final_mean_v: Vec<f64>,
+        #[serde(with = "crate::msg::nan_as_null")]
+        #[schemars(with = "Vec<Option<f64>>")]
         final_variance: Vec<f64>,
+        #[serde(with = "crate::msg::nan_as_null")]
+        #[schemars(with = "Vec<Option<f64>>")]
         final_reward: Vec<f64>,
         samples: u64,
         rows: u64,

@@ -53,8 +53,11 @@ enum Command {
     Agent(net::AgentArgs),
     /// Run a mission as a router plus one process per agent, supervised.
     Launch(net::LaunchArgs),
-    /// Run a recorded mission (`run --record FILE.mcap`) again from its recording.
+    /// Hand a lockstep recording's messages (`run --record FILE.mcap`) to fresh agents and
+    /// check that every one answers as recorded.
     Replay(net::ReplayArgs),
+    /// Run a recorded mission again, in memory, from its recording's scenario and fixes.
+    Rerun(net::RerunArgs),
     /// Show the resolved scenario or check a scenario file.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
@@ -138,6 +141,7 @@ fn main() -> ExitCode {
         Command::Agent(a) => net::agent(a),
         Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
         Command::Replay(a) => net::replay(a),
+        Command::Rerun(a) => net::rerun(a),
         Command::Scenario(c) => scenario::run(c),
         Command::Study(c) => study::run(c),
         Command::Report { dir } => study::report(&dir),

@@ -183,6 +183,31 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
 
 #[derive(Args)]
 pub struct ReplayArgs {
+    /// A recording `driftfleet run --record` wrote under the lockstep clock.
+    file: PathBuf,
+}
+
+/// `driftfleet replay FILE.mcap`: the recorded envelopes and clock orders handed to fresh
+/// agents built from the recording's scenario; every envelope they send and every report
+/// they make must be the recorded one. Fails at the first that differs.
+pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
+    let label = a.file.display().to_string();
+    let r = driftfleet_runtime::record::read_recording(&a.file)?;
+    let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
+    let truth = Arc::new(load_scenario_field(&scenario)?);
+    let cfg = mission_config(&scenario, &truth)?;
+    // The stage wall times are not compared: no stopwatch is needed.
+    let agents = driftfleet_mission::build_agents(truth, &cfg, Box::new(|| 0.0))?;
+    let checked = driftfleet_runtime::replay::check_answers(&r, agents).with_context(|| label.clone())?;
+    println!(
+        "replayed run `{}` from {label}: {} agents, {} steps, {} envelopes sent again, every one as recorded",
+        r.run, checked.agents, checked.steps, checked.envelopes
+    );
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct RerunArgs {
     /// A recording `driftfleet run --record` wrote.
     file: PathBuf,
     /// Output directory for what `mission` writes.
@@ -190,11 +215,11 @@ pub struct ReplayArgs {
     out: PathBuf,
 }
 
-/// `driftfleet replay FILE.mcap`: the recorded mission again, in memory, from the file
+/// `driftfleet rerun FILE.mcap`: the recorded mission again, in memory, from the file
 /// alone: its scenario, and its real drifters' fixes through the gate at the mission
 /// times they arrived. A lockstep recording gives the run's results exactly; a realtime
 /// one the same real drifters' samples (the rest of a realtime run hangs on its timing).
-pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
+pub fn rerun(a: RerunArgs) -> anyhow::Result<()> {
     let label = a.file.display().to_string();
     let r = driftfleet_runtime::record::read_recording(&a.file)?;
     let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
@@ -202,7 +227,7 @@ pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
     let cfg = mission_config(&scenario, &truth)?;
     let feed = r.feed(&cfg);
     println!(
-        "replaying run `{}` from {label}: {} messages recorded, {} from real drifters",
+        "running the mission of `{}` again from {label}: {} messages recorded, {} from real drifters",
         r.run,
         r.messages,
         feed.len()

@@ -240,8 +240,8 @@ fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory(
     // The recording replays the drifter's fixes, good and bad, through the gate again.
     let again = dir.path().join("again");
     EXE.ok(
-        "replay",
-        ["replay".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
+        "rerun",
+        ["rerun".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
     );
     assert_eq!(drifter_samples(&again, "drifter7"), reference);
     let row = drifters(&again).into_iter().find(|r| r.drifter == 7).unwrap();

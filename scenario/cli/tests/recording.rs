@@ -22,10 +22,22 @@ fn a_recorded_run_replays_to_the_same_results() {
         .collect();
     EXE.ok("run --record", run);
     EXE.ok(
-        "replay",
-        ["replay".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
+        "rerun",
+        ["rerun".as_ref(), rec.as_os_str(), "--out".as_ref(), again.as_os_str()],
     );
     assert_eq!(deterministic_outputs(&again), deterministic_outputs(&live));
+    // Fresh agents handed the recorded messages answer as recorded.
+    let out = EXE.ok("replay", ["replay".as_ref(), rec.as_os_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("every one as recorded"), "{text}");
+    // And a recording whose planner said otherwise is caught: one estimate's sample count
+    // changed.
+    let forged = dir.path().join("forged.mcap");
+    forge(&rec, &forged);
+    let out = EXE.command().arg("replay").arg(&forged).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("planner answered otherwise"), "{err}");
 
     let bytes = std::fs::read(&rec).unwrap();
     let mut envelopes = 0u64;
@@ -58,4 +70,32 @@ fn a_recorded_run_replays_to_the_same_results() {
     for s in ["driftfleet.ClockMsg", "driftfleet.Report", "driftfleet.Envelope"] {
         assert!(schemas.contains(s), "{s} not in {schemas:?}");
     }
+}
+
+/// `from` with the first planner estimate's `samples` one more.
+fn forge(from: &std::path::Path, to: &std::path::Path) {
+    let bytes = std::fs::read(from).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(to).unwrap())).unwrap();
+    let mut done = false;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let mut m = m.unwrap();
+        let is_envelope = m
+            .channel
+            .schema
+            .as_ref()
+            .is_some_and(|s| s.name == "driftfleet.Envelope");
+        if is_envelope && !done {
+            let mut v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            if v["from"] == "Planner"
+                && let Some(n) = v["body"]["Estimate"]["samples"].as_u64()
+            {
+                v["body"]["Estimate"]["samples"] = (n + 1).into();
+                m.data = serde_json::to_vec(&v).unwrap().into();
+                done = true;
+            }
+        }
+        w.write(&m).unwrap();
+    }
+    w.finish().unwrap();
+    assert!(done, "no planner estimate in the recording");
 }

@@ -12,7 +12,7 @@
 //!   in-memory driver's, bit for bit, however the transport interleaves messages) or
 //!   **realtime** (simulated time is wall time since a shared epoch times a speed).
 //! * [`protocol`]: what crosses a process; [`device`]: a real drifter's fixes and deploy
-//!   orders; [`in_process`]: a whole run in one process; [`record`]: MCAP recordings;
+//!   orders; [`in_process`]: a whole run in one process; [`record`]: MCAP recordings; [`replay`]: a recording's answers checked;
 //!   [`timers`]: every timer, with what it bounds.
 
 use std::time::{Duration, Instant};
@@ -35,6 +35,7 @@ pub mod journal;
 pub mod protocol;
 pub mod record;
 pub mod reliable;
+pub mod replay;
 pub mod stats;
 pub mod timers;
 
@@ -102,6 +103,8 @@ pub enum RuntimeError {
     Journal { path: String, reason: String },
     #[error("recording: {0}")]
     Record(String),
+    #[error("replay: {0}")]
+    Replay(String),
     #[error("agent task failed: {0}")]
     Task(String),
 }

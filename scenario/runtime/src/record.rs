@@ -9,6 +9,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use driftfleet_bus::{Incoming, Node, decode};
+use driftfleet_mission::agent::Step;
 use driftfleet_mission::external::{FixGate, RunEpoch, gate_published};
 use driftfleet_mission::msg::Envelope;
 use driftfleet_wire::AgentId;
@@ -16,7 +17,7 @@ use driftfleet_wire::{DeployOrder, ExternalFix, Key, KeySpace};
 use serde::Serialize;
 
 use crate::RuntimeError;
-use crate::protocol::{ClockMsg, Frame, Payload};
+use crate::protocol::{ClockMsg, Frame, Payload, Report};
 
 /// Where to record, and the scenario (TOML) the run resolved.
 #[derive(Debug, Clone)]
@@ -226,9 +227,10 @@ pub struct RecordedFix {
     pub arrived_unix_s: f64,
 }
 
-/// What `driftfleet replay` needs from a recording: the scenario, the realtime clock's
-/// epoch and the messages from outside the run (devices' fixes as published), in the
-/// order recorded.
+/// What a recording holds for `driftfleet replay` and `rerun`: the scenario, the realtime
+/// clock's epoch and the messages from outside the run (devices' fixes as published), in
+/// the order recorded; every envelope between agents, and under lockstep each agent's
+/// orders from the clock and its reports back.
 pub struct Replay {
     pub run: String,
     pub scenario_toml: String,
@@ -236,6 +238,11 @@ pub struct Replay {
     pub fixes: Vec<RecordedFix>,
     /// Every message in the file.
     pub messages: u64,
+    pub envelopes: Vec<Envelope>,
+    /// Each agent's lockstep orders (step number, step), in the order recorded.
+    pub orders: BTreeMap<AgentId, Vec<(u64, Step)>>,
+    /// Each agent's reports to the clock, in the order recorded.
+    pub reports: BTreeMap<AgentId, Vec<Report>>,
 }
 
 impl Replay {
@@ -272,6 +279,8 @@ pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
     let mut epoch = None;
     let mut fixes = Vec::new();
     let mut messages = 0;
+    // Read once the scenario has named the run.
+    let mut framed: Vec<(&'static str, String, Vec<u8>)> = Vec::new();
     for m in mcap::MessageStream::new(&bytes).map_err(|e| mcap_err(path, e))? {
         let m = m.map_err(|e| mcap_err(path, e))?;
         messages += 1;
@@ -285,7 +294,10 @@ pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
                 {
                     epoch = Some(RunEpoch { epoch_unix_s, speed });
                 }
+                framed.push((CLOCK_SCHEMA, m.channel.topic.clone(), m.data.to_vec()));
             }
+            ENVELOPE_SCHEMA => framed.push((ENVELOPE_SCHEMA, m.channel.topic.clone(), m.data.to_vec())),
+            REPORT_SCHEMA => framed.push((REPORT_SCHEMA, m.channel.topic.clone(), m.data.to_vec())),
             FIX_SCHEMA | RAW_FIX_SCHEMA => {
                 let Some(drifter) = m
                     .channel
@@ -317,11 +329,38 @@ pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
             "no scenario in the recording (not one `driftfleet run --record` wrote)",
         )
     })?;
+    let keys = KeySpace::new(&s.run)?;
+    let (mut envelopes, mut orders, mut reports) = (Vec::new(), BTreeMap::new(), BTreeMap::new());
+    for (schema, topic, data) in framed {
+        let bad = |e: serde_json::Error| mcap_err(path, format!("a {schema} on {topic}: {e}"));
+        let Some(Key::Inbox { to, from }) = keys.parse(&topic) else {
+            continue;
+        };
+        match schema {
+            ENVELOPE_SCHEMA => envelopes.push(serde_json::from_slice::<Envelope>(&data).map_err(bad)?),
+            CLOCK_SCHEMA => {
+                if let ClockMsg::Step { n, step, .. } = serde_json::from_slice(&data).map_err(bad)? {
+                    orders.entry(to).or_insert_with(Vec::new).push((n, step));
+                }
+            }
+            _ => {
+                if let Some(agent) = AgentId::parse(from) {
+                    reports
+                        .entry(agent)
+                        .or_insert_with(Vec::new)
+                        .push(serde_json::from_slice::<Report>(&data).map_err(bad)?);
+                }
+            }
+        }
+    }
     Ok(Replay {
         run: s.run,
         scenario_toml: s.toml,
         epoch,
         fixes,
         messages,
+        envelopes,
+        orders,
+        reports,
     })
 }
