@@ -9,18 +9,19 @@ pub enum AgentId {
     Clock,
     Env,
     Planner,
-    Asv,
+    /// ASV n of the fleet (0 … asvs − 1).
+    Asv(u32),
     Drifter(u32),
 }
 
 impl AgentId {
-    /// The name used in keys and logs: `env`, `planner`, `asv`, `drifter/3`.
+    /// The name used in keys and logs: `env`, `planner`, `asv/0`, `drifter/3`.
     pub fn key(&self) -> String {
         match self {
             AgentId::Clock => "clock".into(),
             AgentId::Env => "env".into(),
             AgentId::Planner => "planner".into(),
-            AgentId::Asv => "asv".into(),
+            AgentId::Asv(n) => format!("asv/{n}"),
             AgentId::Drifter(n) => format!("drifter/{n}"),
         }
     }
@@ -31,8 +32,11 @@ impl AgentId {
             "clock" => AgentId::Clock,
             "env" => AgentId::Env,
             "planner" => AgentId::Planner,
-            "asv" => AgentId::Asv,
-            _ => AgentId::Drifter(s.strip_prefix("drifter/")?.parse().ok()?),
+            _ => match s.split_once('/')? {
+                ("asv", n) => AgentId::Asv(n.parse().ok()?),
+                ("drifter", n) => AgentId::Drifter(n.parse().ok()?),
+                _ => return None,
+            },
         })
     }
 }
@@ -53,12 +57,15 @@ mod tests {
             AgentId::Clock,
             AgentId::Env,
             AgentId::Planner,
-            AgentId::Asv,
+            AgentId::Asv(0),
+            AgentId::Asv(2),
             AgentId::Drifter(7),
         ] {
             assert_eq!(AgentId::parse(&a.key()), Some(a));
         }
         assert_eq!(AgentId::parse("drifter/x"), None);
         assert_eq!(AgentId::parse("intruder"), None);
+        assert_eq!(AgentId::parse("asv"), None);
+        assert_eq!(AgentId::Asv(1).key(), "asv/1");
     }
 }

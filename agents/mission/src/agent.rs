@@ -502,9 +502,9 @@ mod tests {
     fn a_host_handles_what_is_due_by_sender_and_sequence_whatever_the_arrival_order() {
         let mail = [
             envelope(AgentId::Drifter(1), 4, 0, 2.0),
-            envelope(AgentId::Asv, 9, 1, 2.0),
+            envelope(AgentId::Asv(0), 9, 1, 2.0),
             envelope(AgentId::Drifter(0), 2, 0, 2.0),
-            envelope(AgentId::Asv, 3, 1, 2.0),
+            envelope(AgentId::Asv(0), 3, 1, 2.0),
             // Sent in the step being run: not seen until the next one.
             envelope(AgentId::Env, 1, 5, 2.0),
             // Not due yet.
@@ -524,8 +524,8 @@ mod tests {
             orders.push(handled(&mut host));
         }
         let first_step = vec![
-            (2.0, AgentId::Asv, 3),
-            (2.0, AgentId::Asv, 9),
+            (2.0, AgentId::Asv(0), 3),
+            (2.0, AgentId::Asv(0), 9),
             (2.0, AgentId::Drifter(0), 2),
             (2.0, AgentId::Drifter(1), 4),
         ];
@@ -540,7 +540,7 @@ mod tests {
 
     #[test]
     fn a_host_numbers_what_it_sends_and_never_delivers_in_the_past() {
-        let mut host = Host::new(Recorder::boxed(AgentId::Asv, Some(1.0), Some(AgentId::Env)));
+        let mut host = Host::new(Recorder::boxed(AgentId::Asv(0), Some(1.0), Some(AgentId::Env)));
         host.deliver(envelope(AgentId::Planner, 1, 0, 1.0));
         let r = host.step(1.0, Phase::Round, Round::Lockstep(3));
         // The reply to the message, then the wake-up's delayed send.
@@ -553,7 +553,7 @@ mod tests {
 
     #[test]
     fn the_scheduler_runs_rounds_then_settles_then_skips_idle_time() {
-        let (a, b) = (AgentId::Planner, AgentId::Asv);
+        let (a, b) = (AgentId::Planner, AgentId::Asv(0));
         let mut s = Scheduler::new([a, b]);
         let start = s.next_step().unwrap();
         assert_eq!(

@@ -37,6 +37,7 @@ enum State {
 }
 
 pub struct AsvAgent {
+    index: u32,
     grid: Grid,
     speed_mps: f64,
     time_s: f64,
@@ -67,13 +68,15 @@ pub struct AsvAgent {
 }
 
 impl AsvAgent {
-    pub fn new(grid: Grid, cfg: &MissionConfig) -> Self {
+    /// ASV `index` of the fleet.
+    pub fn new(index: u32, grid: Grid, cfg: &MissionConfig) -> Self {
         let drifters = if cfg.strategy.uses_drifters() {
             cfg.drifters as u32
         } else {
             0
         };
         Self {
+            index,
             grid,
             speed_mps: cfg.asv_speed_mps,
             time_s: cfg.asv_time_s,
@@ -84,6 +87,8 @@ impl AsvAgent {
             },
             drifters,
             on_board: drifters,
+            // One ASV until the fleet issue (`MissionConfig::validate`): its stream is the
+            // one ASV's of old.
             sensor: ChaCha8Rng::seed_from_u64(driftfleet_ocean::drifter::particle_seed(cfg.seed, 3000)),
             sensor_noise: normal(cfg.asv_noise_mps),
             noise_var: cfg.noise.asv_var(),
@@ -113,7 +118,7 @@ impl AsvAgent {
             None => out.send(
                 AgentId::Planner,
                 Body::Received {
-                    from: AgentId::Asv,
+                    from: AgentId::Asv(self.index),
                     msg,
                 },
             ),
@@ -188,7 +193,7 @@ impl AsvAgent {
 
 impl Agent for AsvAgent {
     fn id(&self) -> AgentId {
-        AgentId::Asv
+        AgentId::Asv(self.index)
     }
 
     fn start(&mut self, out: &mut Outbox) {

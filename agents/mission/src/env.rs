@@ -44,10 +44,8 @@ pub struct EnvAgent {
     drifters: Vec<u32>,
     links: BTreeMap<(AgentId, AgentId), Link>,
     bodies: Vec<DrifterBody>,
-    asv_cell: (usize, usize),
-    asv_distance_m: f64,
-    asv_path: Vec<Point>,
-    asv_stopped: bool,
+    /// Each ASV's true state, by index.
+    asvs: BTreeMap<u32, AsvTruth>,
     lost: Vec<AgentId>,
     outages: Vec<Outage>,
     /// When the planner was last heard from (what its outage starts at when nobody
@@ -69,6 +67,15 @@ pub struct EnvAgent {
     heard: BTreeMap<u32, (f64, Vec<(f64, Point)>)>,
 }
 
+/// Where an ASV truly is, how far it has driven, and whether its time is over.
+#[derive(Debug, Clone)]
+struct AsvTruth {
+    cell: (usize, usize),
+    distance_m: f64,
+    path: Vec<Point>,
+    stopped: bool,
+}
+
 impl EnvAgent {
     pub fn new(truth: Arc<FlowField>, cfg: &MissionConfig) -> Self {
         let g = *truth.grid();
@@ -77,10 +84,18 @@ impl EnvAgent {
             drifters: cfg.drifter_ids(),
             links: BTreeMap::new(),
             bodies: Vec::new(),
-            asv_cell: (0, 0),
-            asv_distance_m: 0.0,
-            asv_path: vec![g.cell_centre(0, 0)],
-            asv_stopped: false,
+            asvs: cfg
+                .asv_ids()
+                .map(|n| {
+                    let truth = AsvTruth {
+                        cell: (0, 0),
+                        distance_m: 0.0,
+                        path: vec![g.cell_centre(0, 0)],
+                        stopped: false,
+                    };
+                    (n, truth)
+                })
+                .collect(),
             lost: Vec::new(),
             outages: Vec::new(),
             planner_heard_s: None,
@@ -104,8 +119,9 @@ impl EnvAgent {
         self.result.take()
     }
 
-    fn asv_position(&self) -> Point {
-        self.truth.grid().cell_centre(self.asv_cell.0, self.asv_cell.1)
+    fn asv_position(&self, n: u32) -> Point {
+        let c = self.asvs.get(&n).map_or((0, 0), |a| a.cell);
+        self.truth.grid().cell_centre(c.0, c.1)
     }
 
     /// Where an agent's radio is now (the truth, which only the medium sees).
@@ -115,12 +131,14 @@ impl EnvAgent {
                 .bodies
                 .iter()
                 .find(|b| b.drifter == n)
-                .map_or_else(|| self.asv_position(), |b| b.at),
+                // Not yet in the water: on board ASV 0, which carries every drifter.
+                .map_or_else(|| self.asv_position(0), |b| b.at),
             AgentId::Planner => match self.cfg.comms.planner_site {
-                PlannerSite::Asv => self.asv_position(),
+                PlannerSite::Asv => self.asv_position(0),
                 PlannerSite::Shore { x_m, y_m } => Point::new(x_m, y_m),
             },
-            _ => self.asv_position(),
+            AgentId::Asv(n) => self.asv_position(n),
+            AgentId::Clock | AgentId::Env => self.asv_position(0),
         }
     }
 
@@ -186,7 +204,9 @@ impl EnvAgent {
             return;
         }
         let failed = self.failure.is_some();
-        if self.end_at.is_none() && (failed || (self.asv_stopped && self.bodies.iter().all(|b| b.ended))) {
+        if self.end_at.is_none()
+            && (failed || (self.asvs.values().all(|a| a.stopped) && self.bodies.iter().all(|b| b.ended)))
+        {
             let l = self.cfg.comms.link;
             let drain = if failed { 0.0 } else { l.latency_s + l.jitter_s };
             self.end_at = Some(t_s + drain);
@@ -197,7 +217,8 @@ impl EnvAgent {
     }
 
     fn live_agents(&self) -> Vec<AgentId> {
-        let mut all = vec![AgentId::Planner, AgentId::Asv];
+        let mut all = vec![AgentId::Planner];
+        all.extend(self.cfg.asv_ids().map(AgentId::Asv));
         all.extend(self.drifters.iter().map(|&n| AgentId::Drifter(n)));
         all.retain(|a| !self.lost.contains(a));
         all
@@ -224,7 +245,7 @@ impl EnvAgent {
             rows: e.rows as usize,
             drifters_deployed: deployed,
             drifters_active: active,
-            asv_distance_m: self.asv_distance_m,
+            asv_distance_m: self.asvs.values().map(|a| a.distance_m).sum(),
             decision,
             wall: StageTimes {
                 assimilate_s: e.wall[0].unwrap_or(0.0),
@@ -392,7 +413,12 @@ impl EnvAgent {
         Ok(MissionResult {
             strategy: self.cfg.strategy.name(),
             updates: std::mem::take(&mut self.updates),
-            asv_path: std::mem::take(&mut self.asv_path),
+            // ASV 0's (one ASV until the fleet issue).
+            asv_path: self
+                .asvs
+                .get_mut(&0)
+                .map(|a| std::mem::take(&mut a.path))
+                .unwrap_or_default(),
             delivered,
             drifters,
             decisions,
@@ -434,20 +460,27 @@ impl Agent for EnvAgent {
             Body::Arrived { cell: c } => {
                 let g = *self.truth.grid();
                 let to = cell(*c);
+                let AgentId::Asv(n) = msg.from else {
+                    return;
+                };
+                let speed_mps = self.cfg.asv_speed_mps;
+                let Some(asv) = self.asvs.get_mut(&n) else {
+                    return;
+                };
                 if to.0 >= g.cols || to.1 >= g.rows {
                     return;
                 }
                 // The start cell is reported where the ASV already is: no move.
-                let start = t_s == 0.0 && to == self.asv_cell && self.asv_path.len() == 1;
+                let start = t_s == 0.0 && to == asv.cell && asv.path.len() == 1;
                 if !start {
-                    let dt = travel_time_s(&g, self.asv_cell, &[to], self.cfg.asv_speed_mps);
-                    self.asv_distance_m += dt * self.cfg.asv_speed_mps;
-                    self.asv_path.push(g.cell_centre(to.0, to.1));
+                    let dt = travel_time_s(&g, asv.cell, &[to], speed_mps);
+                    asv.distance_m += dt * speed_mps;
+                    asv.path.push(g.cell_centre(to.0, to.1));
                 }
-                self.asv_cell = to;
+                asv.cell = to;
                 let k = g.index(to.0, to.1);
                 out.send(
-                    AgentId::Asv,
+                    msg.from,
                     Body::Reading {
                         cell: *c,
                         u_mps: self.truth.u_mps()[k],
@@ -457,7 +490,11 @@ impl Agent for EnvAgent {
             }
             Body::Release { drifter, at } => self.release(t_s, *drifter, *at, out),
             Body::Stopped => {
-                self.asv_stopped = true;
+                if let AgentId::Asv(n) = msg.from
+                    && let Some(a) = self.asvs.get_mut(&n)
+                {
+                    a.stopped = true;
+                }
                 self.check_end(t_s, out);
             }
             Body::Transmit { to, msg: radio } => {
@@ -578,7 +615,11 @@ impl Agent for EnvAgent {
                             b.next = None;
                         }
                     }
-                    AgentId::Asv => self.asv_stopped = true,
+                    AgentId::Asv(n) => {
+                        if let Some(a) = self.asvs.get_mut(n) {
+                            a.stopped = true;
+                        }
+                    }
                     _ => {}
                 }
                 self.check_end(t_s, out);

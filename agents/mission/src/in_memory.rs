@@ -32,8 +32,10 @@ pub fn build_agents(
     let mut agents: Vec<Box<dyn Agent>> = vec![
         Box::new(EnvAgent::new(truth.clone(), cfg)),
         Box::new(PlannerAgent::new(g, water, cfg, stopwatch)?),
-        Box::new(AsvAgent::new(g, cfg)),
     ];
+    for n in cfg.asv_ids() {
+        agents.push(Box::new(AsvAgent::new(n, g, cfg)));
+    }
     for n in cfg.drifter_ids() {
         agents.push(Box::new(DrifterAgent::new(n, cfg)));
     }

@@ -87,6 +87,9 @@ pub struct MissionConfig {
     pub f_n: usize,
     pub b_n: usize,
     pub drifters: usize,
+    /// ASVs in the fleet, `AgentId::Asv(0 … asvs − 1)`; one until the fleet issue builds
+    /// what several do.
+    pub asvs: usize,
     pub deploy_time_s: f64,
     pub asv_speed_mps: f64,
     pub asv_time_s: f64,
@@ -141,6 +144,7 @@ impl MissionConfig {
             f_n: 15,
             b_n: 90,
             drifters: 5,
+            asvs: 1,
             deploy_time_s: 10.0,
             asv_speed_mps: 1.0,
             asv_time_s: 2.0 * 3600.0,
@@ -491,6 +495,11 @@ fn setting(name: &'static str, value: impl ToString, expected: impl Into<String>
 }
 
 impl MissionConfig {
+    /// Every ASV of the fleet, by index.
+    pub fn asv_ids(&self) -> std::ops::Range<u32> {
+        0..self.asvs as u32
+    }
+
     /// Every drifter of the run: those the strategy carries (0 … N_d − 1), then the real
     /// ones not among them, in id order.
     pub fn drifter_ids(&self) -> Vec<u32> {
@@ -528,6 +537,13 @@ impl MissionConfig {
     /// setting (its field name here; the CLI reports its flag) and what was expected.
     pub fn validate(&self, grid: &driftfleet_ocean::Grid) -> Result<(), MissionError> {
         self.gp.validate()?;
+        if self.asvs != 1 {
+            return Err(MissionError::Config {
+                name: "fleet.asvs",
+                value: self.asvs.to_string(),
+                expected: "1 (the fleet's vehicles are typed by index; what several do is still to build)".into(),
+            });
+        }
         if !self.external_drifters.is_empty() && self.frame.is_none() {
             return Err(MissionError::Config {
                 name: "external_drifters",

@@ -227,7 +227,8 @@ pub fn link_seed(seed: u64, a: AgentId, b: AgentId) -> u64 {
         AgentId::Clock => 0u64,
         AgentId::Env => 1,
         AgentId::Planner => 2,
-        AgentId::Asv => 3,
+        // One ASV until the fleet issue (`MissionConfig::validate`).
+        AgentId::Asv(_) => 3,
         AgentId::Drifter(n) => 1000 + n as u64,
     };
     driftfleet_ocean::drifter::particle_seed(seed ^ 0x6c69_6e6b, code(a) << 32 | code(b))

@@ -62,13 +62,8 @@ pub struct PlannerAgent {
     drifters: BTreeMap<u32, Known>,
     estimate: Option<FlowField>,
     decisions: Vec<DecisionReport>,
-    asv_at: Cell,
-    on_board: u32,
-    asv_done: bool,
-    /// The plan last sent, and the report it answered.
-    plan: u64,
-    last_plan: Option<Radio>,
-    answered: u64,
+    /// Each ASV of the fleet, by index.
+    vehicles: BTreeMap<u32, Vehicle>,
     update_due: bool,
     last_update_s: Option<f64>,
     ended: bool,
@@ -77,9 +72,22 @@ pub struct PlannerAgent {
     wake: Option<f64>,
     /// When this planner's process started again mid-run (None: it ran from the start).
     rejoined_s: Option<f64>,
-    /// Since rejoining: the ASV has sent its history; drifters yet to send theirs again.
-    asv_resynced: bool,
+    /// Since rejoining: drifters yet to send their stores again.
     resyncing: BTreeSet<u32>,
+}
+
+/// What the planner knows of one ASV, and what it last told it.
+#[derive(Debug, Clone)]
+struct Vehicle {
+    at: Cell,
+    on_board: u32,
+    done: bool,
+    /// The plan last sent, and the report it answered.
+    plan: u64,
+    last_plan: Option<Radio>,
+    answered: u64,
+    /// Since this planner rejoined: the ASV has sent its history.
+    resynced: bool,
 }
 
 impl PlannerAgent {
@@ -92,6 +100,21 @@ impl PlannerAgent {
         } else {
             0
         };
+        let vehicles = cfg
+            .asv_ids()
+            .map(|n| {
+                let vehicle = Vehicle {
+                    at: (0, 0),
+                    on_board,
+                    done: false,
+                    plan: 0,
+                    last_plan: None,
+                    answered: 0,
+                    resynced: false,
+                };
+                (n, vehicle)
+            })
+            .collect();
         Ok(Self {
             cfg: cfg.clone(),
             grid,
@@ -108,12 +131,7 @@ impl PlannerAgent {
             drifters: BTreeMap::new(),
             estimate: None,
             decisions: Vec::new(),
-            asv_at: (0, 0),
-            on_board,
-            asv_done: false,
-            plan: 0,
-            last_plan: None,
-            answered: 0,
+            vehicles,
             update_due: false,
             last_update_s: None,
             ended: false,
@@ -121,7 +139,6 @@ impl PlannerAgent {
             failed: false,
             wake: None,
             rejoined_s: None,
-            asv_resynced: false,
             resyncing: BTreeSet::new(),
         })
     }
@@ -134,7 +151,8 @@ impl PlannerAgent {
     }
 
     fn send_radio(&self, to: AgentId, msg: Radio, out: &mut Outbox) {
-        let wired = to == AgentId::Asv && self.cfg.comms.planner_site == PlannerSite::Asv;
+        // A planner on board rides ASV 0 (one wire); every other link is radio.
+        let wired = to == AgentId::Asv(0) && self.cfg.comms.planner_site == PlannerSite::Asv;
         if wired {
             out.send(
                 to,
@@ -148,16 +166,19 @@ impl PlannerAgent {
         }
     }
 
-    fn send_plan(&mut self, legs: Vec<Leg>, out: &mut Outbox) {
-        self.plan += 1;
+    fn send_plan(&mut self, asv: u32, legs: Vec<Leg>, out: &mut Outbox) {
         let idle_s = self.cfg.f_n as f64 * self.grid.cell_size_m / self.cfg.asv_speed_mps;
+        let Some(v) = self.vehicles.get_mut(&asv) else {
+            return;
+        };
+        v.plan += 1;
         let msg = Radio::Plan {
-            plan: self.plan,
+            plan: v.plan,
             legs,
             idle_s,
         };
-        self.last_plan = Some(msg.clone());
-        self.send_radio(AgentId::Asv, msg, out);
+        v.last_plan = Some(msg.clone());
+        self.send_radio(AgentId::Asv(asv), msg, out);
     }
 
     /// What the planner knows of each deployed drifter still sampling: its last fix and
@@ -237,7 +258,7 @@ impl PlannerAgent {
         }
     }
 
-    fn leg_done(&mut self, msg: &Radio, out: &mut Outbox) {
+    fn leg_done(&mut self, asv: u32, msg: &Radio, out: &mut Outbox) {
         let Radio::LegDone {
             plan,
             cell: c,
@@ -249,29 +270,32 @@ impl PlannerAgent {
         else {
             return;
         };
-        if self.asv_done {
+        let Some(v) = self.vehicles.get_mut(&asv) else {
+            return;
+        };
+        if v.done {
             return;
         }
-        if *plan == self.answered && self.answered > 0 {
+        if *plan == v.answered && v.answered > 0 {
             // The ASV did not hear the answer: say it again.
-            if let Some(p) = self.last_plan.clone() {
-                self.send_radio(AgentId::Asv, p, out);
+            if let Some(p) = v.last_plan.clone() {
+                self.send_radio(AgentId::Asv(asv), p, out);
             }
             return;
         }
-        if *plan < self.plan {
+        if *plan < v.plan {
             return;
         }
         // A planner started again numbers its plans on from the ASV's (which ignores
         // numbers it has driven); otherwise this is the plan it sent.
-        self.plan = *plan;
-        self.answered = *plan;
-        self.asv_at = cell(*c);
+        v.plan = *plan;
+        v.answered = *plan;
+        v.at = cell(*c);
+        v.on_board = *on_board;
+        v.done = *done;
         if self.rejoined_s.is_some() {
-            self.survey.resume_at(self.asv_at);
+            self.survey.resume_at(v.at);
         }
-        self.on_board = *on_board;
-        self.asv_done = *done;
         for r in released {
             let d = self.drifters.entry(r.drifter).or_default();
             d.released_s.get_or_insert(r.t_s);
@@ -292,7 +316,7 @@ impl PlannerAgent {
     }
 
     /// The ASV's answer to a resync: every sample it has taken, its plan, its drops.
-    fn asv_history(&mut self, t_s: f64, msg: &Radio) {
+    fn asv_history(&mut self, asv: u32, t_s: f64, msg: &Radio) {
         let Radio::AsvHistory {
             samples,
             plan,
@@ -301,15 +325,18 @@ impl PlannerAgent {
         else {
             return;
         };
-        if self.rejoined_s.is_none() || self.asv_resynced {
+        let Some(v) = self.vehicles.get_mut(&asv) else {
+            return;
+        };
+        if self.rejoined_s.is_none() || v.resynced {
             return;
         }
-        self.asv_resynced = true;
+        v.resynced = true;
+        v.plan = v.plan.max(*plan);
         for m in samples {
             self.asv_pending.push(m.sample());
             self.delivered.push((t_s, Source::Asv, *m));
         }
-        self.plan = self.plan.max(*plan);
         for r in released {
             let d = self.drifters.entry(r.drifter).or_default();
             d.released_s.get_or_insert(r.t_s);
@@ -341,7 +368,8 @@ impl PlannerAgent {
         let t1 = (self.stopwatch)();
         let mut wall = [Some(t1 - t0), None, None, None];
         let mut decision = "none";
-        if !self.asv_done {
+        let driving: Vec<u32> = self.vehicles.iter().filter(|(_, v)| !v.done).map(|(&n, _)| n).collect();
+        if !driving.is_empty() {
             let prior_var = cfg.gp.kernel.variance;
             let estimate = post.mean_field();
             self.estimate = Some(estimate.clone());
@@ -377,37 +405,43 @@ impl PlannerAgent {
                 )),
             };
             wall[1] = Some((self.stopwatch)() - t1);
-            let mut u = Update {
-                cfg: &cfg,
-                grid: g,
-                water: &self.water,
-                t_s,
-                at: self.asv_at,
-                on_board: self.on_board,
-                estimate: &estimate,
-                reward: &reward,
-                known: &known,
-                vi: &mut vi,
-                visit: &visit,
-                stand_in: &stand_in,
-                rng: &mut self.rng,
-                stopwatch: &self.stopwatch,
-                proposals_s: None,
-                decision_s: None,
-                decisions: &mut self.decisions,
-            };
-            let choice = self.survey.at_update(&mut u);
-            (wall[2], wall[3]) = (u.proposals_s, u.decision_s);
-            decision = choice.decision;
-            let legs = choice.legs;
-            // A leg that moves nowhere and drops nothing (boxed in by land, or a
-            // pattern starting again) is an empty plan: wait one leg's time.
-            let idle = legs
-                .iter()
-                .all(|l| l.cells.is_empty() && (!l.deploy || self.on_board == 0));
-            self.send_plan(if idle { Vec::new() } else { legs }, out);
+            let mut plans = Vec::new();
+            for asv in driving {
+                let v = &self.vehicles[&asv];
+                let (at, on_board) = (v.at, v.on_board);
+                let mut u = Update {
+                    cfg: &cfg,
+                    grid: g,
+                    water: &self.water,
+                    t_s,
+                    at,
+                    on_board,
+                    estimate: &estimate,
+                    reward: &reward,
+                    known: &known,
+                    vi: &mut vi,
+                    visit: &visit,
+                    stand_in: &stand_in,
+                    rng: &mut self.rng,
+                    stopwatch: &self.stopwatch,
+                    proposals_s: None,
+                    decision_s: None,
+                    decisions: &mut self.decisions,
+                };
+                let choice = self.survey.at_update(&mut u);
+                (wall[2], wall[3]) = (u.proposals_s, u.decision_s);
+                decision = choice.decision;
+                let legs = choice.legs;
+                // A leg that moves nowhere and drops nothing (boxed in by land, or a
+                // pattern starting again) is an empty plan: wait one leg's time.
+                let idle = legs.iter().all(|l| l.cells.is_empty() && (!l.deploy || on_board == 0));
+                plans.push((asv, if idle { Vec::new() } else { legs }));
+            }
+            for (asv, legs) in plans {
+                self.send_plan(asv, legs, out);
+            }
         } else if !self.ended {
-            // The ASV has stopped; drifters sample on until the run ends.
+            // The ASVs have stopped; drifters sample on until the run ends.
             self.wake = Some(t_s + cfg.tail_update_s);
         }
         out.send(
@@ -476,7 +510,9 @@ impl Agent for PlannerAgent {
         // and from what the drifters still hold.
         self.start_legs.clear();
         self.rejoined_s = Some(t_s);
-        self.ask_resync(AgentId::Asv, out);
+        for n in self.cfg.asv_ids() {
+            self.ask_resync(AgentId::Asv(n), out);
+        }
         if self.cfg.comms.store_and_forward {
             for n in self.cfg.drifter_ids() {
                 self.resyncing.insert(n);
@@ -494,7 +530,9 @@ impl Agent for PlannerAgent {
             let legs = std::mem::take(&mut self.start_legs);
             // The start manoeuvre is planned without an update; its report is answered
             // by the first one.
-            self.send_plan(legs, out);
+            for n in self.cfg.asv_ids() {
+                self.send_plan(n, legs.clone(), out);
+            }
         }
     }
 
@@ -504,12 +542,12 @@ impl Agent for PlannerAgent {
         }
         match &msg.body {
             Body::Received { from, msg: radio } => match (from, radio) {
-                (AgentId::Asv, Radio::AsvSample { sample: m }) => {
+                (AgentId::Asv(_), Radio::AsvSample { sample: m }) => {
                     self.asv_pending.push(m.sample());
                     self.delivered.push((t_s, Source::Asv, *m));
                 }
-                (AgentId::Asv, Radio::LegDone { .. }) => self.leg_done(radio, out),
-                (AgentId::Asv, Radio::AsvHistory { .. }) => self.asv_history(t_s, radio),
+                (AgentId::Asv(n), Radio::LegDone { .. }) => self.leg_done(*n, radio, out),
+                (AgentId::Asv(n), Radio::AsvHistory { .. }) => self.asv_history(*n, t_s, radio),
                 (AgentId::Drifter(_), Radio::DrifterSamples { .. }) => self.receive_drifter(t_s, radio, out),
                 (AgentId::Drifter(_), Radio::DrifterEnded { drifter, .. }) => {
                     self.drifters.entry(*drifter).or_default().ended = true;

@@ -510,12 +510,13 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
     let id = match (a.role.as_str(), a.id) {
         ("environment" | "env", None) => Some(AgentId::Env),
         ("planner", None) => Some(AgentId::Planner),
-        ("asv", None) => Some(AgentId::Asv),
+        // One ASV today: `asv` is ASV 0.
+        ("asv", id) => Some(AgentId::Asv(id.unwrap_or(0))),
         ("drifter", Some(n)) => Some(AgentId::Drifter(n)),
         ("drifter", None) => bail!("agent drifter: expected --id N"),
         ("clock", None) => None,
-        (role @ ("environment" | "env" | "planner" | "asv" | "clock"), Some(_)) => {
-            bail!("agent {role}: --id is for drifters only")
+        (role @ ("environment" | "env" | "planner" | "clock"), Some(_)) => {
+            bail!("agent {role}: --id is for drifters and ASVs only")
         }
         (other, _) => bail!("agent {other:?}: expected environment, planner, asv, drifter or clock"),
     };
@@ -718,6 +719,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
         roles.push(match id {
             AgentId::Env => ("env".into(), vec!["environment".into()]),
             AgentId::Drifter(n) => (id.key(), vec!["drifter".into(), "--id".into(), n.to_string()]),
+            AgentId::Asv(n) => (id.key(), vec!["asv".into(), "--id".into(), n.to_string()]),
             other => (other.key(), vec![other.key()]),
         });
     }
@@ -759,7 +761,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let mut router_restarts = 0;
     let restartable = |role: &str| match role {
         "planner" => a.restart_planner,
-        "asv" => a.restart_asv,
+        r if r.starts_with("asv/") => a.restart_asv,
         r if r.starts_with("drifter/") => a.restart_drifters,
         _ => false,
     };

@@ -269,6 +269,12 @@ fn mission_writes_metrics_summary_and_figures() {
         &driftfleet(&["mission", "--fn", "0", "--out", "x"], dir.path()),
         "--fn 0: expected 1 to 15500",
     );
+    // The fleet's vehicles are typed by index; several are refused until they do something.
+    std::fs::write(dir.path().join("two.toml"), "[fleet]\nasvs = 2\n").unwrap();
+    fails_with(
+        &driftfleet(&["mission", "--scenario", "two.toml", "--out", "x"], dir.path()),
+        "`fleet.asvs` = 2: expected 1",
+    );
 }
 
 #[test]

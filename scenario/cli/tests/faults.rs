@@ -40,7 +40,7 @@ const RESTARTS: &[&str] = &[
 /// The killer's plan: who, after how long since the previous kill.
 const KILLS: &[(&str, u64)] = &[
     ("planner", 300),
-    ("asv", 800),
+    ("asv/0", 800),
     ("drifter/1", 800),
     ("router", 800),
     ("router", 1500),
@@ -73,7 +73,7 @@ fn lockstep_outputs_equal_the_in_memory_run_under_kills_of_every_process() {
     let (status, log) = launch.finish(Duration::from_secs(600));
     assert!(status.success(), "launch failed: {status}; {log:#?}");
     assert!(
-        ["planner", "router", "asv", "drifter/1"]
+        ["planner", "router", "asv/0", "drifter/1"]
             .iter()
             .all(|r| killed.iter().any(|k| k == r)),
         "the run ended before every kill: {killed:?}"

@@ -61,8 +61,8 @@ fn a_recorded_run_replays_to_the_same_results() {
     // The clock's orders to an agent, its report back, and envelopes between agents.
     for t in [
         "driftfleet/v1/default/scenario",
-        "driftfleet/v1/default/asv/inbox/clock",
-        "driftfleet/v1/default/clock/inbox/asv",
+        "driftfleet/v1/default/asv/0/inbox/clock",
+        "driftfleet/v1/default/clock/inbox/asv/0",
         "driftfleet/v1/default/planner/inbox/env",
     ] {
         assert!(topics.contains(t), "{t} not in {topics:?}");

@@ -85,7 +85,7 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
                 Format::Postcard,
             ),
             (
-                keys.inbox(AgentId::Asv, AgentId::Clock),
+                keys.inbox(AgentId::Asv(0), AgentId::Clock),
                 vec![1, 2, 3],
                 Format::Postcard,
             ),
@@ -150,7 +150,7 @@ async fn bad_messages_are_counted_logged_once_per_sender_and_change_nothing() {
         ("planner", "drifter/0", "garbage"),
         ("planner", "drifter/0", "foreign-run"),
         ("env", "intruder", "version"),
-        ("asv", "clock", "garbage"),
+        ("asv/0", "clock", "garbage"),
         ("clock", "drifter/1", "foreign-run"),
     ] {
         assert!(

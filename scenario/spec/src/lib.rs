@@ -94,6 +94,9 @@ pub struct Frame {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Fleet {
+    /// ASVs in the fleet (agents `asv/0` …). One: the vehicles are typed by index, and
+    /// what several do is still to build.
+    pub asvs: usize,
     /// ASV speed over ground (m/s).
     pub asv_speed_mps: f64,
     /// ASV mission time, e.g. "2h", "30min".
@@ -253,6 +256,7 @@ impl Default for Fleet {
     fn default() -> Self {
         let p = paper();
         Self {
+            asvs: p.asvs,
             asv_speed_mps: p.asv_speed_mps,
             asv_time: human(p.asv_time_s),
             drifters: p.drifters,
@@ -526,6 +530,7 @@ impl Scenario {
         cfg.f_n = st.f_n;
         cfg.b_n = st.b_n;
         cfg.drifters = f.drifters;
+        cfg.asvs = f.asvs;
         cfg.asv_speed_mps = f.asv_speed_mps;
         cfg.asv_time_s = self.duration("fleet.asv_time", &f.asv_time)?;
         cfg.drifter_life_s = self.duration("fleet.drifter_life", &f.drifter_life)?;
