@@ -80,9 +80,11 @@ pub trait Agent: Send {
     /// say the run is over, stops it then).
     fn finished(&self) -> bool;
 
-    /// Lets a driver that owns agents of every kind reach one kind's state at the end
-    /// (the environment's results).
-    fn as_any(&mut self) -> &mut dyn std::any::Any;
+    /// The run's results, once the environment has every report (the driver that hosts
+    /// the environment asks after each step); every other agent has none.
+    fn take_result(&mut self) -> Option<Result<crate::MissionResult, crate::MissionError>> {
+        None
+    }
 }
 
 /// Which step an agent takes.
@@ -439,19 +441,24 @@ mod tests {
     /// Records what it handles; wakes when told; sends one reply per message to `reply_to`.
     struct Recorder {
         id: AgentId,
-        handled: Vec<(f64, AgentId, u64)>,
+        handled: Handled,
         wake: Option<f64>,
         reply_to: Option<AgentId>,
     }
 
+    /// What a recorder handled, read by the test that holds the other end.
+    type Handled = std::sync::Arc<std::sync::Mutex<Vec<(f64, AgentId, u64)>>>;
+
     impl Recorder {
-        fn boxed(id: AgentId, wake: Option<f64>, reply_to: Option<AgentId>) -> Box<dyn Agent> {
-            Box::new(Recorder {
+        fn boxed(id: AgentId, wake: Option<f64>, reply_to: Option<AgentId>) -> (Box<dyn Agent>, Handled) {
+            let handled = Handled::default();
+            let agent = Box::new(Recorder {
                 id,
-                handled: Vec::new(),
+                handled: handled.clone(),
                 wake,
                 reply_to,
-            })
+            });
+            (agent, handled)
         }
     }
 
@@ -460,7 +467,7 @@ mod tests {
             self.id
         }
         fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
-            self.handled.push((t_s, msg.from, msg.seq));
+            self.handled.lock().unwrap().push((t_s, msg.from, msg.seq));
             if let Some(to) = self.reply_to {
                 out.send(to, Body::Stopped);
             }
@@ -476,9 +483,6 @@ mod tests {
         fn finished(&self) -> bool {
             false
         }
-        fn as_any(&mut self) -> &mut dyn std::any::Any {
-            self
-        }
     }
 
     fn envelope(from: AgentId, seq: u64, step: u64, deliver_s: f64) -> Envelope {
@@ -491,11 +495,6 @@ mod tests {
             deliver_s,
             body: Body::Stopped,
         }
-    }
-
-    fn handled(host: &mut Host) -> Vec<(f64, AgentId, u64)> {
-        let any = host.agent_mut().as_any();
-        any.downcast_mut::<Recorder>().unwrap().handled.clone()
     }
 
     #[test]
@@ -512,16 +511,17 @@ mod tests {
         ];
         let mut orders = Vec::new();
         for order in [[0, 1, 2, 3, 4, 5], [5, 4, 3, 2, 1, 0], [2, 5, 0, 4, 1, 3]] {
-            let mut host = Host::new(Recorder::boxed(AgentId::Planner, None, None));
+            let (agent, handled) = Recorder::boxed(AgentId::Planner, None, None);
+            let mut host = Host::new(agent);
             for k in order {
                 host.deliver(mail[k].clone());
             }
             assert_eq!(host.received(), 6);
             host.step(2.0, Phase::Round, Round::Lockstep(5));
-            orders.push(handled(&mut host));
+            orders.push(handled.lock().unwrap().clone());
             host.step(2.0, Phase::Round, Round::Lockstep(6));
             host.step(3.0, Phase::Round, Round::Lockstep(7));
-            orders.push(handled(&mut host));
+            orders.push(handled.lock().unwrap().clone());
         }
         let first_step = vec![
             (2.0, AgentId::Asv(0), 3),
@@ -540,7 +540,7 @@ mod tests {
 
     #[test]
     fn a_host_numbers_what_it_sends_and_never_delivers_in_the_past() {
-        let mut host = Host::new(Recorder::boxed(AgentId::Asv(0), Some(1.0), Some(AgentId::Env)));
+        let mut host = Host::new(Recorder::boxed(AgentId::Asv(0), Some(1.0), Some(AgentId::Env)).0);
         host.deliver(envelope(AgentId::Planner, 1, 0, 1.0));
         let r = host.step(1.0, Phase::Round, Round::Lockstep(3));
         // The reply to the message, then the wake-up's delayed send.

@@ -330,8 +330,4 @@ impl Agent for AsvAgent {
     fn finished(&self) -> bool {
         self.state == State::Stopped && self.wake.is_none() && self.ended
     }
-
-    fn as_any(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
 }

@@ -239,8 +239,4 @@ impl Agent for DrifterAgent {
     fn finished(&self) -> bool {
         self.over
     }
-
-    fn as_any(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
 }

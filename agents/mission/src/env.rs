@@ -11,7 +11,6 @@ use std::sync::Arc;
 
 use driftfleet_estimate::Posterior;
 use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState, drifter::particle_seed};
-use driftfleet_plan::proposals::Proposal;
 use driftfleet_plan::value_iteration::travel_time_s;
 
 use crate::agent::{Agent, Outbox};
@@ -19,8 +18,8 @@ use crate::link::{Link, LinkReport, link_seed};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{Report, Source, cell, point, xy};
 use crate::{
-    DecisionState, DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage,
-    PlannerSite, SampleSource, StageTimes, UpdateMetrics, rmse_of,
+    DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage, PlannerSite,
+    SampleSource, StageTimes, UpdateMetrics, rmse_of,
 };
 use driftfleet_wire::AgentId;
 
@@ -112,11 +111,6 @@ impl EnvAgent {
             heard: BTreeMap::new(),
             truth,
         }
-    }
-
-    /// The run's results, once every report is in.
-    pub fn take_result(&mut self) -> Option<Result<MissionResult, MissionError>> {
-        self.result.take()
     }
 
     fn asv_position(&self, n: u32) -> Point {
@@ -316,35 +310,6 @@ impl EnvAgent {
                 sample: s.sample(),
             })
             .collect();
-        let decisions = decisions
-            .into_iter()
-            .filter_map(|d| {
-                let estimate = FlowField::new(g, d.estimate_u, d.estimate_v, water.clone()).ok()?;
-                Some(DecisionState {
-                    t_s: d.t_s,
-                    asv: cell(d.asv),
-                    estimate,
-                    reward: d.reward,
-                    proposals: d
-                        .proposals
-                        .into_iter()
-                        .map(|p| Proposal {
-                            cell: cell(p.cell),
-                            likelihood: p.likelihood,
-                            score: p.score,
-                            trajectory_cells: p.trajectory_cells.into_iter().map(|k| k as usize).collect(),
-                        })
-                        .collect(),
-                    comparison_path: d.comparison_path.into_iter().map(cell).collect(),
-                    chosen_path: d.chosen_path.into_iter().map(cell).collect(),
-                    deployed_tracks: d
-                        .deployed_tracks
-                        .into_iter()
-                        .map(|t| t.into_iter().map(point).collect())
-                        .collect(),
-                })
-            })
-            .collect();
         let mut predicted: BTreeMap<u32, Vec<Point>> = predicted
             .into_iter()
             .map(|(n, t)| (n, t.into_iter().map(point).collect()))
@@ -445,6 +410,10 @@ impl EnvAgent {
 impl Agent for EnvAgent {
     fn id(&self) -> AgentId {
         AgentId::Env
+    }
+
+    fn take_result(&mut self) -> Option<Result<MissionResult, MissionError>> {
+        self.result.take()
     }
 
     fn start(&mut self, _out: &mut Outbox) {
@@ -668,9 +637,5 @@ impl Agent for EnvAgent {
 
     fn finished(&self) -> bool {
         self.assembled
-    }
-
-    fn as_any(&mut self) -> &mut dyn std::any::Any {
-        self
     }
 }

@@ -63,11 +63,6 @@ pub fn build_agent(
         })
 }
 
-/// Takes the environment's results out of its agent once the run is over.
-pub fn take_result(env: &mut dyn Agent) -> Option<Result<MissionResult, MissionError>> {
-    env.as_any().downcast_mut::<EnvAgent>()?.take_result()
-}
-
 /// Kills an agent at a simulated time (for studies of what losing one does).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Kill {
@@ -176,7 +171,7 @@ pub fn run_agents(
         agent: AgentId::Env.key(),
         reason: "it was lost".into(),
     })?;
-    take_result(env.agent_mut()).unwrap_or_else(|| {
+    env.agent_mut().take_result().unwrap_or_else(|| {
         Err(MissionError::Agent {
             agent: AgentId::Env.key(),
             reason: "the run stopped before every agent had reported".into(),

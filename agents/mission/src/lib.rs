@@ -28,9 +28,8 @@ pub use strategy::Strategy;
 
 use driftfleet_estimate::{GpConfig, GpError, NoiseModel, Posterior, Sample, SampleError, SampleWindow};
 use driftfleet_ocean::{Advection, DrifterPhysics, FlowField, Point, Scheme, Track};
-use driftfleet_plan::Cell;
 use driftfleet_plan::ViParams;
-use driftfleet_plan::proposals::{Proposal, ProposalParams};
+use driftfleet_plan::proposals::ProposalParams;
 use driftfleet_plan::reward::CoverageParams;
 use rand_distr::Normal;
 use thiserror::Error;
@@ -247,21 +246,6 @@ pub struct DeliveredSample {
     pub sample: Sample,
 }
 
-/// The state at a deployment, for the decision-state figure.
-#[derive(Debug, Clone)]
-pub struct DecisionState {
-    pub t_s: f64,
-    pub asv: Cell,
-    pub estimate: FlowField,
-    pub reward: Vec<f64>,
-    pub proposals: Vec<Proposal>,
-    pub comparison_path: Vec<Cell>,
-    pub chosen_path: Vec<Cell>,
-    /// Where the drifters already deployed are predicted to go (from their last fix,
-    /// under the estimate, for the life they have left).
-    pub deployed_tracks: Vec<Vec<Point>>,
-}
-
 /// A drifter's whole life.
 #[derive(Debug, Clone)]
 pub struct DrifterRun {
@@ -283,7 +267,9 @@ pub struct MissionResult {
     /// Every sample in the order it reached the planner, with when and from whom.
     pub delivered: Vec<DeliveredSample>,
     pub drifters: Vec<DrifterRun>,
-    pub decisions: Vec<DecisionState>,
+    /// The state at each deploy decision (the decision-state figure), as the planner
+    /// reported it.
+    pub decisions: Vec<report::DecisionReport>,
     pub final_posterior: Posterior,
     /// The reward map at the end (variance / σ², minus the predicted coverage of drifters
     /// still sampling), as the planner would have seen it.

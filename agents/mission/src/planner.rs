@@ -595,8 +595,4 @@ impl Agent for PlannerAgent {
     fn finished(&self) -> bool {
         self.over || self.failed
     }
-
-    fn as_any(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
 }

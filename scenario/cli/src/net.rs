@@ -595,7 +595,10 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     )?;
                 }
                 if id == AgentId::Env {
-                    let result = in_memory::take_result(out.host.agent_mut())
+                    let result = out
+                        .host
+                        .agent_mut()
+                        .take_result()
                         .context("the environment ended without results")?
                         .map_err(by_flag)?;
                     let dir = net.out(&a.out);

@@ -174,7 +174,8 @@ pub fn write_run(
         return Ok(line);
     }
     let g = *truth.grid();
-    let cell_pt = |c: (usize, usize)| g.cell_centre(c.0, c.1);
+    let cell_pt = |c: (u32, u32)| g.cell_centre(c.0 as usize, c.1 as usize);
+    let xy_pt = |p: &driftfleet_mission::msg::Xy| Point::new(p.x_m, p.y_m);
     let tracks: Vec<Vec<Point>> = result
         .drifters
         .iter()
@@ -221,17 +222,30 @@ pub fn write_run(
                 (
                     cell_pt(p.cell),
                     p.score,
-                    p.trajectory_cells.iter().map(|&k| cell_pt(g.cell(k))).collect(),
+                    p.trajectory_cells
+                        .iter()
+                        .map(|&k| {
+                            let (i, j) = g.cell(k as usize);
+                            g.cell_centre(i, j)
+                        })
+                        .collect(),
                 )
             })
             .collect();
+        // The estimate of the time, on the truth's grid and water.
+        let estimate = FlowField::new(g, d.estimate_u.clone(), d.estimate_v.clone(), truth.water().to_vec())?;
+        let deployed: Vec<Vec<Point>> = d
+            .deployed_tracks
+            .iter()
+            .map(|t| t.iter().map(xy_pt).collect())
+            .collect();
         driftfleet_figures::decision_png(
             &dir.join(format!("decision_{n:02}.png")),
-            &d.estimate,
+            &estimate,
             &d.reward,
             cell_pt(d.asv),
             &props,
-            &d.deployed_tracks,
+            &deployed,
             &d.comparison_path.iter().map(|&c| cell_pt(c)).collect::<Vec<_>>(),
             &d.chosen_path.iter().map(|&c| cell_pt(c)).collect::<Vec<_>>(),
             &format!("t = {:.0} min", d.t_s / 60.0),

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use driftfleet_bus::{Node, NodeConfig};
-use driftfleet_mission::{MissionConfig, MissionResult, Stopwatch, build_agents, in_memory};
+use driftfleet_mission::{MissionConfig, MissionResult, Stopwatch, build_agents};
 use driftfleet_ocean::FlowField;
 use driftfleet_wire::AgentId;
 use driftfleet_wire::KeySpace;
@@ -152,7 +152,7 @@ pub async fn run_in_process(
         stats.add(&o.stats);
         bad.push(o.bad);
         if o.host.id() == AgentId::Env {
-            result = in_memory::take_result(o.host.agent_mut());
+            result = o.host.agent_mut().take_result();
         }
     }
     let result = result.ok_or_else(|| RuntimeError::Task("the environment ended without results".into()))??;
