@@ -1,7 +1,8 @@
 //! Process faults across processes under `launch --processes` with every `--restart-…`
 //! flag (a supervisor starting what dies again, as systemd would): an outside killer
-//! SIGKILLs the router several times and the planner, the ASV and a drifter once each,
-//! at moments it chooses. Every agent keeps a journal of what it took; a process started
+//! SIGKILLs the planner, the ASV, a drifter and the router five times each under
+//! lockstep, and the router twice and the others once under realtime, at moments it
+//! chooses. Every agent keeps a journal of what it took; a process started
 //! again reads it back and takes the run up where the old one stood, and the links send
 //! again what each peer says it lacks. Under lockstep the run's deterministic outputs are
 //! those of the in-memory run, bit for bit; under realtime the run completes and nothing
@@ -30,6 +31,9 @@ const SCENARIO: &[&str] = &[
     "7",
 ];
 
+/// The lockstep run's ASV time (the realtime one keeps 45 min: at 60× it lasts 45 s).
+const LOCKSTEP_ASV_TIME: &str = "120min";
+
 const RESTARTS: &[&str] = &[
     "--restart-router",
     "--restart-planner",
@@ -37,7 +41,7 @@ const RESTARTS: &[&str] = &[
     "--restart-drifters",
 ];
 
-/// The killer's plan: who, after how long since the previous kill.
+/// The realtime killer's plan: who, after how long since the previous kill.
 const KILLS: &[(&str, u64)] = &[
     ("planner", 300),
     ("asv/0", 800),
@@ -46,11 +50,18 @@ const KILLS: &[(&str, u64)] = &[
     ("router", 1500),
 ];
 
-/// Kills by the plan while the run goes on; returns who was killed (a kill after the run
+/// The lockstep killer's plan: each process five times, in turn.
+fn five_of_each() -> Vec<(&'static str, u64)> {
+    (0..5)
+        .flat_map(|_| [("planner", 300), ("asv/0", 400), ("drifter/1", 400), ("router", 500)])
+        .collect()
+}
+
+/// Kills by `plan` while the run goes on; returns who was killed (a kill after the run
 /// ended is skipped).
-fn kill_by_plan(launch: &Launch) -> Vec<String> {
+fn kill_by_plan(launch: &Launch, plan: &[(&str, u64)]) -> Vec<String> {
     let mut killed = Vec::new();
-    for (role, after_ms) in KILLS {
+    for (role, after_ms) in plan {
         std::thread::sleep(Duration::from_millis(*after_ms));
         if launch.try_kill(role).is_some() {
             killed.push(role.to_string());
@@ -60,24 +71,25 @@ fn kill_by_plan(launch: &Launch) -> Vec<String> {
 }
 
 #[test]
-fn lockstep_outputs_equal_the_in_memory_run_under_kills_of_every_process() {
+fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() {
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole");
-    let args = ["mission"].iter().chain(SCENARIO).map(|a| a.as_ref());
+    // Long enough in wall time for twenty kills with the processes' restarts between.
+    let scenario: Vec<&str> = SCENARIO
+        .iter()
+        .map(|&a| if a == "45min" { LOCKSTEP_ASV_TIME } else { a })
+        .collect();
+    let args = ["mission"].iter().chain(&scenario).map(|a| a.as_ref());
     EXE.ok("mission", args.chain(["--out".as_ref(), whole.as_os_str()]));
     let out = dir.path().join("faulted");
-    let args: Vec<&str> = SCENARIO.iter().chain(RESTARTS).copied().collect();
+    let args: Vec<&str> = scenario.iter().chain(RESTARTS).copied().collect();
     let mut launch = EXE.launch(&args, &out);
     launch.wait_for_line("drifter/3: in the water");
-    let killed = kill_by_plan(&launch);
+    let plan = five_of_each();
+    let killed = kill_by_plan(&launch, &plan);
     let (status, log) = launch.finish(Duration::from_secs(600));
     assert!(status.success(), "launch failed: {status}; {log:#?}");
-    assert!(
-        ["planner", "router", "asv/0", "drifter/1"]
-            .iter()
-            .all(|r| killed.iter().any(|k| k == r)),
-        "the run ended before every kill: {killed:?}"
-    );
+    assert_eq!(killed.len(), plan.len(), "the run ended before every kill: {killed:?}");
     let (a, b) = (deterministic_outputs(&whole), deterministic_outputs(&out));
     for (k, file) in ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"]
         .iter()
@@ -113,7 +125,7 @@ fn a_realtime_run_completes_and_loses_nothing_under_kills_of_every_process() {
         .collect();
     let mut launch = EXE.launch(&args, &out);
     launch.wait_for_line("drifter/3: in the water");
-    let killed = kill_by_plan(&launch);
+    let killed = kill_by_plan(&launch, KILLS);
     let (status, log) = launch.finish(Duration::from_secs(600));
     assert!(status.success(), "launch failed: {status}; {log:#?}");
     assert_eq!(killed.len(), KILLS.len(), "the run ended before every kill: {killed:?}");
