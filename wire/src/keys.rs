@@ -22,6 +22,8 @@ pub enum KeyError {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct KeySpace {
     run: String,
+    /// `driftfleet/v1/{run}`, made once: every frame's key is read against it.
+    prefix: String,
 }
 
 /// A key of one run, read back.
@@ -56,7 +58,10 @@ impl KeySpace {
         if !ok {
             return Err(KeyError::RunName(run.to_string()));
         }
-        Ok(Self { run: run.to_string() })
+        Ok(Self {
+            run: run.to_string(),
+            prefix: format!("driftfleet/{KEY_VERSION}/{run}"),
+        })
     }
 
     pub fn run(&self) -> &str {
@@ -64,8 +69,8 @@ impl KeySpace {
     }
 
     /// `driftfleet/v1/{run}`.
-    pub fn prefix(&self) -> String {
-        format!("driftfleet/{KEY_VERSION}/{}", self.run)
+    pub fn prefix(&self) -> &str {
+        &self.prefix
     }
 
     /// Where `from` puts a message for `to`: `…/{to}/inbox/{from}`.
@@ -114,7 +119,7 @@ impl KeySpace {
 
     /// What `key` is, if it is one of this run's.
     pub fn parse<'k>(&self, key: &'k str) -> Option<Key<'k>> {
-        let rest = key.strip_prefix(self.prefix().as_str())?.strip_prefix('/')?;
+        let rest = key.strip_prefix(self.prefix.as_str())?.strip_prefix('/')?;
         if rest == "scenario" {
             return Some(Key::Scenario);
         }

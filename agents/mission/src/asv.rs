@@ -70,7 +70,7 @@ pub struct AsvAgent {
 impl AsvAgent {
     /// ASV `index` of the fleet.
     pub fn new(index: u32, grid: Grid, cfg: &MissionConfig) -> Self {
-        let drifters = if cfg.strategy.uses_drifters() {
+        let drifters = if cfg.strategy.carries_drifters() {
             cfg.drifters as u32
         } else {
             0

@@ -58,7 +58,11 @@ pub fn build_agent(
             expected: format!(
                 "env, planner, asv or drifter/0 … drifter/{} (this run carries {} drifters)",
                 cfg.drifters.saturating_sub(1),
-                if cfg.strategy.uses_drifters() { cfg.drifters } else { 0 }
+                if cfg.strategy.carries_drifters() {
+                    cfg.drifters
+                } else {
+                    0
+                }
             ),
         })
 }

@@ -489,7 +489,7 @@ impl MissionConfig {
     /// Every drifter of the run: those the strategy carries (0 … N_d − 1), then the real
     /// ones not among them, in id order.
     pub fn drifter_ids(&self) -> Vec<u32> {
-        let carried = if self.strategy.uses_drifters() {
+        let carried = if self.strategy.carries_drifters() {
             self.drifters as u32
         } else {
             0
@@ -508,7 +508,7 @@ impl MissionConfig {
     /// Whether `drifter` is one of the run's ([`MissionConfig::drifter_ids`]), without
     /// listing them.
     pub fn has_drifter(&self, drifter: u32) -> bool {
-        (self.strategy.uses_drifters() && (drifter as usize) < self.drifters) || self.is_external(drifter)
+        (self.strategy.carries_drifters() && (drifter as usize) < self.drifters) || self.is_external(drifter)
     }
 
     /// The bound on any path length the ASV is asked to plan (F_n, B_n): the moves it can
@@ -638,7 +638,7 @@ impl MissionConfig {
         } else {
             MAX_DRIFTERS
         };
-        if self.strategy.uses_drifters() && self.drifters > deployments {
+        if self.strategy.carries_drifters() && self.drifters > deployments {
             return Err(setting(
                 "drifters",
                 self.drifters,

@@ -95,7 +95,7 @@ impl PlannerAgent {
         let gp = Gp::new(grid, water.clone(), cfg.gp)?;
         let survey = (cfg.strategy.info().build)(&grid, &water, cfg)?;
         let start_legs = survey.start_legs();
-        let on_board = if cfg.strategy.uses_drifters() {
+        let on_board = if cfg.strategy.carries_drifters() {
             cfg.drifters as u32
         } else {
             0

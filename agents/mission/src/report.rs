@@ -92,7 +92,7 @@ pub(crate) fn xy(p: driftfleet_ocean::Point) -> Xy {
     Xy { x_m: p.x_m, y_m: p.y_m }
 }
 
-pub(crate) fn point(p: Xy) -> driftfleet_ocean::Point {
+pub fn point(p: Xy) -> driftfleet_ocean::Point {
     driftfleet_ocean::Point::new(p.x_m, p.y_m)
 }
 
@@ -100,6 +100,6 @@ pub(crate) fn cell32(c: (usize, usize)) -> (u32, u32) {
     (c.0 as u32, c.1 as u32)
 }
 
-pub(crate) fn cell(c: (u32, u32)) -> (usize, usize) {
+pub fn cell(c: (u32, u32)) -> (usize, usize) {
     (c.0 as usize, c.1 as usize)
 }

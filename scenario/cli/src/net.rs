@@ -191,11 +191,7 @@ pub struct ReplayArgs {
 /// agents built from the recording's scenario; every envelope they send and every report
 /// they make must be the recorded one. Fails at the first that differs.
 pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
-    let label = a.file.display().to_string();
-    let r = driftfleet_runtime::record::read_recording(&a.file)?;
-    let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
-    let truth = Arc::new(load_scenario_field(&scenario)?);
-    let cfg = mission_config(&scenario, &truth)?;
+    let (label, r, _, truth, cfg) = open_recording(&a.file)?;
     // The stage wall times are not compared: no stopwatch is needed.
     let agents = driftfleet_mission::build_agents(truth, &cfg, Box::new(|| 0.0))?;
     let checked = driftfleet_runtime::replay::check_answers(&r, agents).with_context(|| label.clone())?;
@@ -204,6 +200,25 @@ pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
         r.run, checked.agents, checked.steps, checked.envelopes
     );
     Ok(())
+}
+
+/// A recording, and the run its scenario describes: the file's name for messages, what it
+/// holds, the scenario, the truth and the mission's settings.
+type Opened = (
+    String,
+    driftfleet_runtime::record::Replay,
+    driftfleet_scenario::Scenario,
+    Arc<driftfleet_ocean::FlowField>,
+    driftfleet_mission::MissionConfig,
+);
+
+fn open_recording(file: &Path) -> anyhow::Result<Opened> {
+    let label = file.display().to_string();
+    let r = driftfleet_runtime::record::read_recording(file)?;
+    let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
+    let truth = Arc::new(load_scenario_field(&scenario)?);
+    let cfg = mission_config(&scenario, &truth)?;
+    Ok((label, r, scenario, truth, cfg))
 }
 
 #[derive(Args)]
@@ -220,11 +235,7 @@ pub struct RerunArgs {
 /// times they arrived. A lockstep recording gives the run's results exactly; a realtime
 /// one the same real drifters' samples (the rest of a realtime run hangs on its timing).
 pub fn rerun(a: RerunArgs) -> anyhow::Result<()> {
-    let label = a.file.display().to_string();
-    let r = driftfleet_runtime::record::read_recording(&a.file)?;
-    let scenario = driftfleet_scenario::Scenario::parse(&format!("{label} (its scenario)"), &r.scenario_toml)?;
-    let truth = Arc::new(load_scenario_field(&scenario)?);
-    let cfg = mission_config(&scenario, &truth)?;
+    let (label, r, scenario, truth, cfg) = open_recording(&a.file)?;
     let feed = r.feed(&cfg);
     println!(
         "running the mission of `{}` again from {label}: {} messages recorded, {} from real drifters",

@@ -174,8 +174,11 @@ pub fn write_run(
         return Ok(line);
     }
     let g = *truth.grid();
-    let cell_pt = |c: (u32, u32)| g.cell_centre(c.0 as usize, c.1 as usize);
-    let xy_pt = |p: &driftfleet_mission::msg::Xy| Point::new(p.x_m, p.y_m);
+    use driftfleet_mission::report::{cell, point};
+    let cell_pt = |c: (u32, u32)| {
+        let (i, j) = cell(c);
+        g.cell_centre(i, j)
+    };
     let tracks: Vec<Vec<Point>> = result
         .drifters
         .iter()
@@ -237,7 +240,7 @@ pub fn write_run(
         let deployed: Vec<Vec<Point>> = d
             .deployed_tracks
             .iter()
-            .map(|t| t.iter().map(xy_pt).collect())
+            .map(|t| t.iter().copied().map(point).collect())
             .collect();
         driftfleet_figures::decision_png(
             &dir.join(format!("decision_{n:02}.png")),

@@ -402,6 +402,17 @@ impl CsvIn {
         })
     }
 
+    fn u32(&self, line: u64, rec: &csv::StringRecord, c: usize) -> Result<u32, FormatError> {
+        let n = self.u64(line, rec, c)?;
+        u32::try_from(n).map_err(|_| {
+            FormatError::line(
+                &self.path,
+                line,
+                format!("`{}` = {n}: expected an id below 2^32", &self.header[c]),
+            )
+        })
+    }
+
     fn bool(&self, line: u64, rec: &csv::StringRecord, c: usize) -> Result<bool, FormatError> {
         match self.text(rec, c) {
             "true" => Ok(true),
@@ -659,7 +670,7 @@ pub fn read_drifters(path: &Path) -> Result<Vec<DrifterRow>, FormatError> {
                 })
                 .collect::<Result<_, _>>()?;
             Ok(DrifterRow {
-                drifter: f.u64(l, r, c[0])? as u32,
+                drifter: f.u32(l, r, c[0])?,
                 released_s: f.opt_f64(l, r, c[1])?,
                 made: f.u64(l, r, c[2])?,
                 received: f.u64(l, r, c[3])?,

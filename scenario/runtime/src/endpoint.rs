@@ -187,20 +187,21 @@ impl<'n> Endpoint<'n> {
     }
 
     fn frame(&mut self, m: &Incoming) -> Result<Vec<Event>, RuntimeError> {
+        // The sender as its key names it (anyone may put on a key): no allocation per frame.
         let sender = match self.keys.parse(&m.key) {
-            Some(Key::Inbox { from, .. }) => from.to_string(),
-            _ => "?".to_string(),
+            Some(Key::Inbox { from, .. }) => from,
+            _ => "?",
         };
         let f = match decode::<Frame>(self.keys.run(), m.format, &m.payload) {
             Ok(f) => f,
             Err(e) => {
-                self.bad.note(&sender, &e);
+                self.bad.note(sender, &e);
                 return Ok(Vec::new());
             }
         };
-        if f.to != self.me || f.from.key() != sender {
+        if f.to != self.me || AgentId::parse(sender) != Some(f.from) {
             self.bad.note_other(
-                &sender,
+                sender,
                 "misaddressed",
                 &format!("from {} to {} on {}", f.from, f.to, m.key),
             );
@@ -231,7 +232,7 @@ impl<'n> Endpoint<'n> {
             }
             match blob.decode::<Payload>() {
                 Ok(payload) => events.push(Event::Payload { from: f.from, payload }),
-                Err(e) => self.bad.note(&sender, &e),
+                Err(e) => self.bad.note(sender, &e),
             }
         }
         Ok(events)

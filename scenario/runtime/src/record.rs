@@ -275,40 +275,53 @@ impl Replay {
 
 pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
     let bytes = std::fs::read(path).map_err(|e| mcap_err(path, e))?;
-    let mut scenario: Option<ScenarioRecord> = None;
+    let not_ours = || {
+        mcap_err(
+            path,
+            "no scenario ahead of the messages (not a recording `driftfleet run --record` wrote)",
+        )
+    };
+    // The recorder writes the scenario first: it names the run, and so the keys.
+    let mut scenario: Option<(ScenarioRecord, KeySpace)> = None;
     let mut epoch = None;
     let mut fixes = Vec::new();
     let mut messages = 0;
-    // Read once the scenario has named the run.
-    let mut framed: Vec<(&'static str, String, Vec<u8>)> = Vec::new();
+    let (mut envelopes, mut orders, mut reports) = (Vec::new(), BTreeMap::new(), BTreeMap::new());
     for m in mcap::MessageStream::new(&bytes).map_err(|e| mcap_err(path, e))? {
         let m = m.map_err(|e| mcap_err(path, e))?;
         messages += 1;
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        match schema {
-            SCENARIO_SCHEMA => scenario = serde_json::from_slice(&m.data).ok(),
-            CLOCK_SCHEMA => {
-                if let Ok(ClockMsg::Start {
-                    epoch_unix_s, speed, ..
-                }) = serde_json::from_slice(&m.data)
-                {
-                    epoch = Some(RunEpoch { epoch_unix_s, speed });
-                }
-                framed.push((CLOCK_SCHEMA, m.channel.topic.clone(), m.data.to_vec()));
+        let topic = m.channel.topic.as_str();
+        let bad = |e: serde_json::Error| mcap_err(path, format!("a {schema} on {topic}: {e}"));
+        if schema == SCENARIO_SCHEMA {
+            let s: ScenarioRecord = serde_json::from_slice(&m.data).map_err(bad)?;
+            let keys = KeySpace::new(&s.run)?;
+            scenario = Some((s, keys));
+            continue;
+        }
+        let Some((_, keys)) = &scenario else {
+            return Err(not_ours());
+        };
+        match (schema, keys.parse(topic.trim_end_matches("/unparsed"))) {
+            (ENVELOPE_SCHEMA, Some(Key::Inbox { .. })) => {
+                envelopes.push(serde_json::from_slice::<Envelope>(&m.data).map_err(bad)?)
             }
-            ENVELOPE_SCHEMA => framed.push((ENVELOPE_SCHEMA, m.channel.topic.clone(), m.data.to_vec())),
-            REPORT_SCHEMA => framed.push((REPORT_SCHEMA, m.channel.topic.clone(), m.data.to_vec())),
-            FIX_SCHEMA | RAW_FIX_SCHEMA => {
-                let Some(drifter) = m
-                    .channel
-                    .topic
-                    .trim_end_matches("/unparsed")
-                    .strip_suffix("/fix")
-                    .and_then(|t| t.rsplit_once("/drifter/"))
-                    .and_then(|(_, n)| n.parse::<u32>().ok())
-                else {
-                    continue;
-                };
+            (CLOCK_SCHEMA, Some(Key::Inbox { to, .. })) => match serde_json::from_slice(&m.data).map_err(bad)? {
+                ClockMsg::Start {
+                    epoch_unix_s, speed, ..
+                } => epoch = Some(RunEpoch { epoch_unix_s, speed }),
+                ClockMsg::Step { n, step, .. } => orders.entry(to).or_insert_with(Vec::new).push((n, step)),
+                ClockMsg::Finish => {}
+            },
+            (REPORT_SCHEMA, Some(Key::Inbox { from, .. })) => {
+                if let Some(agent) = AgentId::parse(from) {
+                    reports
+                        .entry(agent)
+                        .or_insert_with(Vec::new)
+                        .push(serde_json::from_slice::<Report>(&m.data).map_err(bad)?);
+                }
+            }
+            (FIX_SCHEMA | RAW_FIX_SCHEMA, Some(Key::Fix(drifter))) => {
                 let payload = if schema == RAW_FIX_SCHEMA {
                     serde_json::from_slice::<RawFix>(&m.data).map_or_else(|_| Vec::new(), |r| r.text.into_bytes())
                 } else {
@@ -323,36 +336,7 @@ pub fn read_recording(path: &Path) -> Result<Replay, RuntimeError> {
             _ => {}
         }
     }
-    let s = scenario.ok_or_else(|| {
-        mcap_err(
-            path,
-            "no scenario in the recording (not one `driftfleet run --record` wrote)",
-        )
-    })?;
-    let keys = KeySpace::new(&s.run)?;
-    let (mut envelopes, mut orders, mut reports) = (Vec::new(), BTreeMap::new(), BTreeMap::new());
-    for (schema, topic, data) in framed {
-        let bad = |e: serde_json::Error| mcap_err(path, format!("a {schema} on {topic}: {e}"));
-        let Some(Key::Inbox { to, from }) = keys.parse(&topic) else {
-            continue;
-        };
-        match schema {
-            ENVELOPE_SCHEMA => envelopes.push(serde_json::from_slice::<Envelope>(&data).map_err(bad)?),
-            CLOCK_SCHEMA => {
-                if let ClockMsg::Step { n, step, .. } = serde_json::from_slice(&data).map_err(bad)? {
-                    orders.entry(to).or_insert_with(Vec::new).push((n, step));
-                }
-            }
-            _ => {
-                if let Some(agent) = AgentId::parse(from) {
-                    reports
-                        .entry(agent)
-                        .or_insert_with(Vec::new)
-                        .push(serde_json::from_slice::<Report>(&data).map_err(bad)?);
-                }
-            }
-        }
-    }
+    let (s, _) = scenario.ok_or_else(not_ours)?;
     Ok(Replay {
         run: s.run,
         scenario_toml: s.toml,

@@ -25,12 +25,12 @@ pub struct Checked {
 
 /// An envelope as compared: everything but the planner's stage wall times (which no run
 /// repeats).
-fn comparable(e: &Envelope) -> serde_json::Value {
+fn comparable(e: &Envelope) -> Result<serde_json::Value, RuntimeError> {
     let mut e = e.clone();
     if let Body::Estimate(m) = &mut e.body {
         m.wall = [None; 4];
     }
-    serde_json::to_value(&e).unwrap_or_default()
+    serde_json::to_value(&e).map_err(|x| RuntimeError::Replay(format!("envelope {} of {}: {x}", e.seq, e.from)))
 }
 
 /// Hands each of `agents` the envelopes `recording` holds for it and steps it as the clock
@@ -84,16 +84,9 @@ pub fn check_answers(recording: &Replay, agents: Vec<Box<dyn Agent>>) -> Result<
             ));
         }
         for (ours, rec) in sent.iter().zip(theirs) {
-            if comparable(ours) != comparable(rec) {
-                return Err(mismatch(
-                    id,
-                    format!(
-                        "envelope {} is {}, recorded {}",
-                        ours.seq,
-                        comparable(ours),
-                        comparable(rec)
-                    ),
-                ));
+            let (a, b) = (comparable(ours)?, comparable(rec)?);
+            if a != b {
+                return Err(mismatch(id, format!("envelope {} is {a}, recorded {b}", ours.seq)));
             }
             checked.envelopes += 1;
         }

@@ -143,7 +143,7 @@ pub fn comms_runs(
     }
     let mut runs = Vec::new();
     for r in base {
-        let with_drifters = Strategy::parse(&r.strategy).is_some_and(|s| s.uses_drifters());
+        let with_drifters = Strategy::parse(&r.strategy).is_some_and(|s| s.carries_drifters());
         for p in if with_drifters { &points[..] } else { &points[..1] } {
             runs.push(StudyRun {
                 link: Some(*p),
@@ -284,7 +284,7 @@ pub struct RunRecord {
 impl RunRecord {
     /// Whether the run's strategy carries drifters.
     pub fn carries_drifters(&self) -> bool {
-        Strategy::parse(&self.strategy).is_some_and(|s| s.uses_drifters())
+        Strategy::parse(&self.strategy).is_some_and(|s| s.carries_drifters())
     }
 
     /// Drifter samples that never reached the planner.

@@ -3,7 +3,7 @@
 
 use driftfleet_ocean::Grid;
 
-use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_cells};
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_leg};
 use crate::msg::Leg;
 use crate::{MissionConfig, MissionError};
 
@@ -22,7 +22,7 @@ pub(super) struct Adaptive {
 
 fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
     Ok(Box::new(Adaptive {
-        start: vec![leg(&start_cells(grid, water)?, false)],
+        start: start_leg(grid, water)?,
     }))
 }
 

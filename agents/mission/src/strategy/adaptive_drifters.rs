@@ -7,7 +7,7 @@ use driftfleet_ocean::Grid;
 use driftfleet_plan::decision::{Decision, decide};
 use driftfleet_plan::proposals::propose;
 
-use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_cells};
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_leg};
 use crate::msg::Leg;
 use crate::report::{DecisionReport, ProposalReport, cell32, xy};
 use crate::{LookAhead, MissionConfig, MissionError, predicted_track};
@@ -26,7 +26,7 @@ struct AdaptiveDrifters {
 
 fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
     Ok(Box::new(AdaptiveDrifters {
-        start: vec![leg(&start_cells(grid, water)?, false)],
+        start: start_leg(grid, water)?,
     }))
 }
 

@@ -4,7 +4,7 @@
 use driftfleet_ocean::Grid;
 
 use super::adaptive::Adaptive;
-use super::{Strategy, StrategyInfo, Survey, leg, start_cells};
+use super::{Strategy, StrategyInfo, Survey, leg, start_cells, start_leg};
 use crate::{MissionConfig, MissionError};
 
 pub const INFO: StrategyInfo = StrategyInfo {
@@ -16,12 +16,12 @@ pub const INFO: StrategyInfo = StrategyInfo {
 };
 
 fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
-    let start = start_cells(grid, water)?;
     if cfg.drifters == 0 {
         return Ok(Box::new(Adaptive {
-            start: vec![leg(&start, false)],
+            start: start_leg(grid, water)?,
         }));
     }
+    let start = start_cells(grid, water)?;
     let every = (start.len() / cfg.drifters).max(1);
     let mut legs: Vec<_> = start
         .chunks(every)

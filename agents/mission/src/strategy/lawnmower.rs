@@ -13,9 +13,14 @@ pub const INFO: StrategyInfo = StrategyInfo {
     name: "lawnmower",
     carries_drifters: false,
     summary: "boustrophedon lanes 10 cells apart, ASV only",
-    default: Strategy::Lawnmower { lane_spacing_cells: 10 },
+    default: Strategy::Lawnmower {
+        lane_spacing_cells: LANE_SPACING_CELLS,
+    },
     build,
 };
+
+/// The lanes' spacing a scenario's `lawnmower` flies.
+const LANE_SPACING_CELLS: usize = 10;
 
 struct Lawnmower {
     lanes: Vec<Cell>,
@@ -27,7 +32,7 @@ struct Lawnmower {
 fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
     let spacing = match cfg.strategy {
         Strategy::Lawnmower { lane_spacing_cells } => lane_spacing_cells,
-        _ => 10,
+        _ => LANE_SPACING_CELLS,
     };
     Ok(Box::new(Lawnmower {
         lanes: lawnmower(grid, water, spacing),

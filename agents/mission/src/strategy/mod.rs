@@ -83,7 +83,7 @@ impl Strategy {
         self.info().name
     }
 
-    pub fn uses_drifters(&self) -> bool {
+    pub fn carries_drifters(&self) -> bool {
         self.info().carries_drifters
     }
 
@@ -155,6 +155,12 @@ pub fn leg(cells: &[Cell], deploy: bool) -> Leg {
 /// The start manoeuvre the adaptive strategies drive first.
 fn start_cells(grid: &Grid, water: &[bool]) -> Result<Vec<Cell>, MissionError> {
     start_manoeuvre(grid, water).ok_or(MissionError::Stuck)
+}
+
+/// The start manoeuvre as one leg, no drop: what every adaptive strategy but drifters at
+/// the start drives first.
+fn start_leg(grid: &Grid, water: &[bool]) -> Result<Vec<Leg>, MissionError> {
+    Ok(vec![leg(&start_cells(grid, water)?, false)])
 }
 
 #[cfg(test)]

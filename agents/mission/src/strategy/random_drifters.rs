@@ -7,7 +7,7 @@ use driftfleet_plan::proposals::safety_buffer;
 use driftfleet_plan::routes::shortest_path;
 use rand::Rng;
 
-use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_cells};
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_leg};
 use crate::msg::Leg;
 use crate::{MissionConfig, MissionError};
 
@@ -28,7 +28,7 @@ struct RandomDrifters {
 fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
     let buffer = safety_buffer(grid, water, cfg.proposals.margin_cells);
     Ok(Box::new(RandomDrifters {
-        start: vec![leg(&start_cells(grid, water)?, false)],
+        start: start_leg(grid, water)?,
         buffered: (0..grid.len()).filter(|&k| buffer[k]).collect(),
     }))
 }
