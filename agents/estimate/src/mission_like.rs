@@ -104,7 +104,7 @@ pub fn track(field: &FlowField, start: Point, seed: u64) -> Vec<Sample> {
     let fixes: Vec<Fix> = t
         .points
         .iter()
-        .filter(|p| p.inside)
+        .filter(|p| p.afloat)
         .map(|p| Fix::new(p.t_s, p.p))
         .collect();
     flow_samples_from_fixes(&fixes, &NoiseModel::default(), SampleWindow::Fixed(5.0))

@@ -9,12 +9,12 @@ use std::collections::VecDeque;
 use driftfleet_ocean::Grid;
 use driftfleet_plan::Cell;
 use driftfleet_plan::value_iteration::travel_time_s;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::agent::{Agent, Outbox};
 use crate::msg::{Body, Envelope, Leg, Radio, Released, SampleMsg, Xy};
+use crate::streams::Stream;
 use crate::{MissionConfig, PlannerSite, normal};
 use driftfleet_wire::AgentId;
 
@@ -87,9 +87,7 @@ impl AsvAgent {
             },
             drifters,
             on_board: drifters,
-            // One ASV until the fleet issue (`MissionConfig::validate`): its stream is the
-            // one ASV's of old.
-            sensor: ChaCha8Rng::seed_from_u64(driftfleet_ocean::drifter::particle_seed(cfg.seed, 3000)),
+            sensor: Stream::Sensor(index).rng(cfg.seed),
             sensor_noise: normal(cfg.asv_noise_mps),
             noise_var: cfg.noise.asv_var(),
             at: (0, 0),

@@ -12,13 +12,13 @@ use std::collections::{BTreeMap, VecDeque};
 
 use driftfleet_estimate::{Fix, FixSampler};
 use driftfleet_ocean::Point;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::agent::{Agent, Outbox};
 use crate::msg::{Body, Envelope, Radio, SampleMsg, Stored, Xy};
 use crate::report::Report;
+use crate::streams::Stream;
 use crate::{CommsConfig, MissionConfig, normal};
 use driftfleet_wire::AgentId;
 
@@ -42,6 +42,8 @@ pub struct DrifterAgent {
     released_s: Option<f64>,
     last_fix: Option<(f64, Xy)>,
     ended: bool,
+    /// It has told the environment that it is ended and holds nothing unacknowledged.
+    drained: bool,
     over: bool,
     wake: Option<f64>,
     /// Its fixes come from outside (a real drifter).
@@ -54,8 +56,7 @@ impl DrifterAgent {
         let c: &CommsConfig = &cfg.comms;
         Self {
             id,
-            // The same stream the reference loop drew a drifter's GPS noise from.
-            gps: ChaCha8Rng::seed_from_u64(driftfleet_ocean::drifter::particle_seed(cfg.seed, 2000 + id as u64)),
+            gps: Stream::Gps(id).rng(cfg.seed),
             gps_noise: normal(cfg.gps_noise_m),
             sampler: FixSampler::new(cfg.noise, cfg.sample_window()),
             store_and_forward: c.store_and_forward,
@@ -70,6 +71,7 @@ impl DrifterAgent {
             released_s: None,
             last_fix: None,
             ended: false,
+            drained: false,
             over: false,
             wake: None,
             external: cfg.is_external(id),
@@ -124,6 +126,15 @@ impl DrifterAgent {
         );
     }
 
+    /// Tells the environment, once, that its body has stopped and nothing it made waits
+    /// for an acknowledgement any more: the survey's end waits for this (bounded).
+    fn tell_drained(&mut self, out: &mut Outbox) {
+        if self.ended && !self.drained && (!self.store_and_forward || self.store.is_empty()) {
+            self.drained = true;
+            out.send(AgentId::Env, Body::Drained);
+        }
+    }
+
     fn keep(&mut self, sample: SampleMsg) {
         self.made += 1;
         if self.store.len() >= self.capacity {
@@ -166,6 +177,7 @@ impl Agent for DrifterAgent {
                 // it keeps trying on its own every fix period.
                 self.wake =
                     (self.ended && self.store_and_forward && !self.store.is_empty()).then_some(t_s + self.fix_period_s);
+                self.tell_drained(out);
             }
             Body::Fix(f) if self.external => {
                 // The fix's own time, not the handling time: a real fix is stamped when taken.
@@ -186,6 +198,7 @@ impl Agent for DrifterAgent {
                 if self.store.is_empty() {
                     self.wake = None;
                 }
+                self.tell_drained(out);
             }
             Body::Received {
                 msg: Radio::Resync { incarnation_s },

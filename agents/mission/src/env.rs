@@ -6,17 +6,18 @@
 //! makes against the truth, ends the run when the ASV has stopped and every body has, and
 //! assembles the results from its records and the agents' reports.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 use driftfleet_estimate::Posterior;
-use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState, drifter::particle_seed};
+use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState};
 use driftfleet_plan::value_iteration::travel_time_s;
 
 use crate::agent::{Agent, Outbox};
-use crate::link::{Link, LinkReport, link_seed};
+use crate::link::{Link, LinkReport};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{Report, Source, cell, point, xy};
+use crate::streams::Stream;
 use crate::{
     DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage, PlannerSite,
     SampleSource, StageTimes, UpdateMetrics, rmse_of,
@@ -35,7 +36,14 @@ struct DrifterBody {
     fixes: Vec<(f64, Point)>,
     /// Stopped (left the region, stranded, life over) or its device lost.
     ended: bool,
+    /// When it stopped (its last fix), if it did.
+    stopped_s: Option<f64>,
 }
+
+/// How long the survey's end waits, after a drifter's body stops, for its store to drain
+/// (its device says so with `Drained`): a drifter stranded out of range would otherwise
+/// hold the run open for ever. Simulated seconds.
+pub const DRAIN_S: f64 = 600.0;
 
 pub struct EnvAgent {
     cfg: MissionConfig,
@@ -51,6 +59,8 @@ pub struct EnvAgent {
     /// announced it: only the planner rejoins).
     planner_heard_s: Option<f64>,
     failure: Option<(AgentId, String)>,
+    /// Drifters whose devices have said they hold nothing more to send.
+    drained: BTreeSet<u32>,
     updates: Vec<UpdateMetrics>,
     end_at: Option<f64>,
     ended_s: Option<f64>,
@@ -99,6 +109,7 @@ impl EnvAgent {
             outages: Vec::new(),
             planner_heard_s: None,
             failure: None,
+            drained: BTreeSet::new(),
             updates: Vec::new(),
             end_at: None,
             ended_s: None,
@@ -149,12 +160,7 @@ impl EnvAgent {
         let Ok(adv) = Advection::new(Scheme::Rk4, cfg.fix_period_s, cfg.drifter_life_s) else {
             return;
         };
-        let mut state = TrackState::drifter(
-            point(at),
-            adv,
-            &cfg.physics,
-            particle_seed(cfg.seed, 1000 + drifter as u64),
-        );
+        let mut state = TrackState::drifter(point(at), adv, &cfg.physics, Stream::Body(drifter).seed(cfg.seed));
         let Some(first) = state.step(&self.truth) else {
             return;
         };
@@ -166,6 +172,7 @@ impl EnvAgent {
             next: None,
             fixes: Vec::new(),
             ended: false,
+            stopped_s: None,
         };
         let lost = self.lost.contains(&AgentId::Drifter(drifter));
         Self::fix(&self.truth, &mut body, t_s, lost, out);
@@ -179,9 +186,12 @@ impl EnvAgent {
         b.next = b
             .state
             .step(truth)
-            .filter(|p| p.inside && !truth.is_land_at(p.p))
+            .filter(|p| p.afloat)
             .map(|p| (b.released_s + p.t_s, p.p));
         let last = b.next.is_none();
+        if last {
+            b.stopped_s = Some(t_s);
+        }
         if !lost {
             out.send(AgentId::Drifter(b.drifter), Body::Position { at: xy(b.at), last });
         }
@@ -199,7 +209,9 @@ impl EnvAgent {
         }
         let failed = self.failure.is_some();
         if self.end_at.is_none()
-            && (failed || (self.asvs.values().all(|a| a.stopped) && self.bodies.iter().all(|b| b.ended)))
+            && (failed
+                || (self.asvs.values().all(|a| a.stopped)
+                    && self.bodies.iter().all(|b| b.ended && self.waited_for(b, t_s))))
         {
             let l = self.cfg.comms.link;
             let drain = if failed { 0.0 } else { l.latency_s + l.jitter_s };
@@ -208,6 +220,14 @@ impl EnvAgent {
         if self.end_at.is_some_and(|end| end <= t_s) {
             out.settle();
         }
+    }
+
+    /// Whether the end need wait no longer for ended body `b`'s device: it has drained, it
+    /// is lost, or it has had [`DRAIN_S`] since its body stopped.
+    fn waited_for(&self, b: &DrifterBody, t_s: f64) -> bool {
+        self.drained.contains(&b.drifter)
+            || self.lost.contains(&AgentId::Drifter(b.drifter))
+            || b.stopped_s.is_none_or(|s| t_s >= s + DRAIN_S)
     }
 
     fn live_agents(&self) -> Vec<AgentId> {
@@ -508,7 +528,7 @@ impl Agent for EnvAgent {
                 let link = self
                     .links
                     .entry((from, to))
-                    .or_insert_with(|| Link::new(config, link_seed(seed, from, to)));
+                    .or_insert_with(|| Link::new(config, Stream::Link { from, to }.seed(seed)));
                 if let Ok(at) = link.transmit(t_s, distance) {
                     out.send_at(
                         to,
@@ -521,6 +541,12 @@ impl Agent for EnvAgent {
                 }
             }
             Body::Estimate(e) => self.estimate(t_s, e),
+            Body::Drained => {
+                if let AgentId::Drifter(n) = msg.from {
+                    self.drained.insert(n);
+                    self.check_end(t_s, out);
+                }
+            }
             Body::Report(r) => {
                 match r.as_ref() {
                     Report::Planner { .. } => self.planner_report = Some((**r).clone()),
@@ -627,9 +653,16 @@ impl Agent for EnvAgent {
     }
 
     fn next_wake(&self) -> Option<f64> {
+        // The instants an undrained device's wait runs out, while the end is not yet due.
+        let drain_ends = self
+            .bodies
+            .iter()
+            .filter(|b| self.end_at.is_none() && !self.waited_for(b, self.now_s))
+            .filter_map(|b| b.stopped_s.map(|s| s + DRAIN_S));
         self.bodies
             .iter()
             .filter_map(|b| b.next.map(|n| n.0))
+            .chain(drain_ends)
             // An end due now waits for the settle, not a wake-up.
             .chain(self.end_at.filter(|&end| end > self.now_s))
             .reduce(f64::min)

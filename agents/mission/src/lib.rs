@@ -20,6 +20,7 @@ pub mod msg;
 pub mod planner;
 pub mod report;
 pub mod strategy;
+pub mod streams;
 
 pub use in_memory::{build_agents, run_mission, run_mission_with};
 pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
@@ -251,7 +252,7 @@ pub struct DeliveredSample {
 pub struct DrifterRun {
     pub drifter: u32,
     pub released_s: f64,
-    /// True positions at every fix: (t_s, position), inside the domain.
+    /// True positions at every fix: (t_s, position), afloat.
     pub fixes: Vec<(f64, Point)>,
     /// Its track as the planner predicted it at release (pure advection under the estimate
     /// of the time; empty for drifters released before the first assimilation).
@@ -405,12 +406,12 @@ impl MissionResult {
 }
 
 /// The planner's prediction of a drifter released at `start`: pure advection under
-/// `estimate` (RK4 at `dt_s`, a point every step) until `life_s` ends or it leaves the
-/// domain.
+/// `estimate` (RK4 at `dt_s`, a point every step) while it is afloat (the stop rule of
+/// [`driftfleet_ocean::advect`], the environment's for true bodies too) and `life_s` lasts.
 pub fn predicted_track(estimate: &FlowField, start: Point, life_s: f64, dt_s: f64) -> Vec<Point> {
     match Advection::new(Scheme::Rk4, dt_s, life_s) {
         Ok(cfg) => Track::new(estimate, start, cfg)
-            .filter(|p| p.inside)
+            .filter(|p| p.afloat)
             .map(|p| p.p)
             .collect(),
         Err(_) => Vec::new(),

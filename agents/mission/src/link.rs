@@ -221,19 +221,6 @@ pub struct Link {
     last_heard_s: Option<f64>,
 }
 
-/// The seed of the link from `a` to `b` in a run seeded `seed`.
-pub fn link_seed(seed: u64, a: AgentId, b: AgentId) -> u64 {
-    let code = |x: AgentId| match x {
-        AgentId::Clock => 0u64,
-        AgentId::Env => 1,
-        AgentId::Planner => 2,
-        // One ASV until the fleet issue (`MissionConfig::validate`).
-        AgentId::Asv(_) => 3,
-        AgentId::Drifter(n) => 1000 + n as u64,
-    };
-    driftfleet_ocean::drifter::particle_seed(seed ^ 0x6c69_6e6b, code(a) << 32 | code(b))
-}
-
 impl Link {
     pub fn new(config: LinkConfig, seed: u64) -> Self {
         Self {
@@ -541,11 +528,14 @@ mod tests {
             jitter_s: 2.0,
             ..LinkConfig::IDEAL
         };
-        let seed = link_seed(5, AgentId::Drifter(2), AgentId::Planner);
+        let seed = crate::streams::Stream::Link {
+            from: AgentId::Drifter(2),
+            to: AgentId::Planner,
+        }
+        .seed(5);
         let (mut a, mut b) = (Link::new(cfg, seed), Link::new(cfg, seed));
         let fa: Vec<_> = (0..500).map(|k| a.transmit(k as f64, 10.0)).collect();
         let fb: Vec<_> = (0..500).map(|k| b.transmit(k as f64, 10.0)).collect();
         assert_eq!(fa, fb);
-        assert_ne!(seed, link_seed(5, AgentId::Planner, AgentId::Drifter(2)));
     }
 }

@@ -185,7 +185,11 @@ pub enum Body {
     // Instrumentation.
     /// Planner → env.
     Estimate(Box<EstimateMsg>),
-    /// Env → everyone: the survey is over (the ASV has stopped and every drifter ended).
+    /// Drifter → env: its body has stopped and it holds nothing unacknowledged (or keeps
+    /// nothing: no store and forward), so the survey's end need not wait for it.
+    Drained,
+    /// Env → everyone: the survey is over (the ASV has stopped, every drifter has ended
+    /// and drained or had `DRAIN_S` to).
     EndRun,
     /// Agent → env at the end: what it alone knows, for the results.
     Report(Box<crate::report::Report>),

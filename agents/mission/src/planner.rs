@@ -11,13 +11,13 @@ use driftfleet_estimate::{Gp, Sample};
 use driftfleet_ocean::{FlowField, Grid, Point};
 use driftfleet_plan::reward::{KnownDrifter, reward_map};
 use driftfleet_plan::{Cell, ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::agent::{Agent, Outbox};
 use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
 use crate::report::{DecisionReport, DrifterTally, Report, Source, cell, point, xy};
 use crate::strategy::{Survey, Update};
+use crate::streams::Stream;
 use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, predicted_track};
 use driftfleet_wire::AgentId;
 
@@ -120,8 +120,7 @@ impl PlannerAgent {
             grid,
             water,
             gp,
-            // The stream the reference loop drew proposals and random deployments from.
-            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            rng: Stream::Planner.rng(cfg.seed),
             stopwatch,
             survey,
             start_legs,

@@ -414,3 +414,44 @@ fn impossible_settings_are_named_with_what_was_expected() {
         assert!(e.contains(needle), "expected {needle:?} in {e}");
     }
 }
+
+#[test]
+fn a_predicted_track_under_the_true_field_stops_where_the_true_body_does() {
+    // Uniform flow toward a coast, no slip and no diffusion: a drifter's true body and its
+    // prediction under the true field are the same motion, so with one stop rule they end
+    // at the same point, the last one afloat before the land.
+    let open = catalog::build("uniform:u=0.4,v=0").unwrap();
+    let g = *open.grid();
+    // A coast four cells east of the start line (the diagonal from the start corner), so
+    // that the ASV's way stays open and every drifter, carried east, strands.
+    let slope = (g.cols - 1) as f64 / (g.rows - 1) as f64;
+    let land: Vec<bool> = (0..g.len())
+        .map(|k| (k % g.cols) as f64 > (k / g.cols) as f64 * slope + 4.0)
+        .collect();
+    let truth = open.with_land(&land).unwrap();
+    let mut cfg = MissionConfig::paper(Strategy::DriftersAtStart, 5.0);
+    cfg.asv_time_s = 15.0 * 60.0;
+    cfg.drifter_life_s = 60.0 * 60.0;
+    cfg.proposals.horizon_s = cfg.drifter_life_s;
+    cfg.physics = DrifterPhysics::NONE;
+    let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
+    let full_life = (cfg.drifter_life_s / cfg.fix_period_s) as usize + 1;
+    let mut stranded = 0;
+    for d in &r.drifters {
+        let body: Vec<Point> = d.fixes.iter().map(|f| f.1).collect();
+        let predicted = driftfleet_mission::predicted_track(&truth, body[0], cfg.drifter_life_s, cfg.fix_period_s);
+        assert_eq!(body, predicted, "drifter {}", d.drifter);
+        assert!(
+            body.iter().all(|&p| !truth.is_land_at(p)),
+            "drifter {} on land",
+            d.drifter
+        );
+        stranded += usize::from(body.len() < full_life);
+    }
+    assert!(!r.drifters.is_empty());
+    assert_eq!(
+        stranded,
+        r.drifters.len(),
+        "every drifter reaches the coast within its life"
+    );
+}

@@ -6,6 +6,11 @@
 //! its duration, at its first point outside the domain (that point is yielded with
 //! `inside = false`, as OpenDrift writes it), or at its first point in a land cell
 //! (stranded; that point is yielded too).
+//!
+//! The one stop rule for every body and prediction: a drifter is where a track's points
+//! are `afloat` (in the domain and in water). The point where a track leaves the domain
+//! or strands is yielded (OpenDrift's files have it) but is not afloat, so a true body
+//! under the environment and its prediction under the same field stop at the same point.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -156,6 +161,8 @@ pub struct TrackPoint {
     pub p: Point,
     /// In the domain (hull of the cell centres).
     pub inside: bool,
+    /// In the domain and in water: where a drifter can be (the stop rule).
+    pub afloat: bool,
 }
 
 /// A whole trajectory and why it ended.
@@ -344,6 +351,7 @@ fn judged(status: PointStatus, p: Point, k: u32, steps: u32, dt_s: f64) -> (Trac
             t_s: k as f64 * dt_s,
             p,
             inside: status != PointStatus::Outside,
+            afloat: status == PointStatus::Water,
         },
         end,
     )

@@ -50,7 +50,7 @@ pub fn seed_ring(p: Point, params: &CoverageParams) -> Vec<Point> {
     seeds
 }
 
-/// Collects the grid cells a predicted track's points fall in (inside the domain), each
+/// Collects the grid cells a predicted track's points fall in (afloat: the stop rule), each
 /// cell once, in the order first visited: SPEC §7 counts a cell once however long a
 /// predicted drifter lingers there.
 struct Cells<'a> {
@@ -64,7 +64,7 @@ impl TrackSink for Cells<'_> {
 
     fn point(&mut self, point: TrackPoint) {
         let g = self.field.grid();
-        if point.inside
+        if point.afloat
             && let Some((i, j)) = g.cell_of(point.p)
         {
             let k = g.index(i, j);

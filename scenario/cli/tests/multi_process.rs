@@ -22,7 +22,7 @@ const SCENARIO: &[&str] = &[
     "--links",
     "latency=0.5,jitter=1,loss=0.2",
     "--seed",
-    "4",
+    "5",
 ];
 
 fn mission(out: &std::path::Path) -> Vec<DrifterRow> {

@@ -72,6 +72,9 @@ pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>, FormatError> {
                 t_s: f(1, "t_seconds")?,
                 p: Point::new(f(2, "x_m")?, f(3, "y_m")?),
                 inside,
+                // The file does not say whether a point is in water; a track read back
+                // is taken as written (in the domain: afloat).
+                afloat: inside,
             },
         });
     }
@@ -91,11 +94,13 @@ mod tests {
                 t_s: 0.0,
                 p: Point::new(1.5, 2.25),
                 inside: true,
+                afloat: true,
             },
             TrackPoint {
                 t_s: 5.0,
                 p: Point::new(-0.5, 2.0),
                 inside: false,
+                afloat: false,
             },
         ];
         write(&p, [(7u64, &pts[..])]).unwrap();

@@ -50,6 +50,8 @@ async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_realtime_clock_runs_the_mission_to_its_end() {
     let (truth, mut cfg) = short_mission();
+    // Drifters in the water from the start whatever the decision would say in 20 min.
+    cfg.strategy = Strategy::DriftersAtStart;
     cfg.asv_time_s = 20.0 * 60.0;
     cfg.drifter_life_s = 10.0 * 60.0;
     cfg.proposals.horizon_s = cfg.drifter_life_s;
