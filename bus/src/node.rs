@@ -76,6 +76,19 @@ impl NodeConfig {
         }
     }
 
+    /// A peer that listens nowhere and dials nobody: a session for agents of one process
+    /// that share it ([`Node::share`]) and reach nobody else.
+    pub fn alone() -> Self {
+        Self {
+            mode: Mode::Peer,
+            connect: Vec::new(),
+            listen: Vec::new(),
+            multicast_scouting: false,
+            wait_for_router: false,
+            file: None,
+        }
+    }
+
     /// A peer listening on `listen` and dialling each of `connect` directly (no router
     /// between them: one hop instead of two).
     pub fn peer(listen: &str, connect: &[String]) -> Self {
@@ -212,9 +225,11 @@ fn incoming(s: &zenoh::sample::Sample) -> Incoming {
     }
 }
 
-/// One Zenoh session and what it has declared.
+/// One Zenoh session (or a share of one, [`Node::share`]) and what it has declared.
 pub struct Node {
     session: zenoh::Session,
+    /// Whether closing this node closes the session (false for a share).
+    owns_session: bool,
     subscribers: Mutex<Vec<zenoh::pubsub::Subscriber<()>>>,
     queryables: Mutex<Vec<zenoh::query::Queryable<()>>>,
     tokens: Mutex<Vec<(String, zenoh::liveliness::LivelinessToken)>>,
@@ -230,10 +245,25 @@ impl Node {
         })?;
         Ok(Self {
             session,
+            owns_session: true,
             subscribers: Mutex::new(Vec::new()),
             queryables: Mutex::new(Vec::new()),
             tokens: Mutex::new(Vec::new()),
         })
+    }
+
+    /// Another node on this node's session, with declarations of its own: several agents
+    /// of one process on one session reach each other without a socket (Zenoh delivers
+    /// to a session's own subscribers and tokens locally). Closing a share undeclares what
+    /// it declared; the session closes with the node it was opened as.
+    pub fn share(&self) -> Self {
+        Self {
+            session: self.session.clone(),
+            owns_session: false,
+            subscribers: Mutex::new(Vec::new()),
+            queryables: Mutex::new(Vec::new()),
+            tokens: Mutex::new(Vec::new()),
+        }
     }
 
     /// Whether this session reaches a router or a peer now (a client whose router has gone
@@ -368,7 +398,7 @@ impl Node {
         Ok(out)
     }
 
-    /// Undeclares everything and closes the session.
+    /// Undeclares everything and closes the session (a share: only undeclares).
     pub async fn close(self) {
         if let Ok(mut v) = self.queryables.lock() {
             v.clear();
@@ -379,7 +409,9 @@ impl Node {
         if let Ok(mut v) = self.subscribers.lock() {
             v.clear();
         }
-        let _ = self.session.close().await;
+        if self.owns_session {
+            let _ = self.session.close().await;
+        }
     }
 }
 

@@ -5,8 +5,10 @@ use serde::{Deserialize, Serialize};
 /// An agent of the run. The order is the canonical order of senders at one instant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum AgentId {
-    /// The driver itself, for the notices it injects (an agent's process has died).
-    Clock,
+    /// The run's driver: the in-memory loop, or over the bus the clock. It orders the
+    /// steps and is the sender of what no agent sends: the notices it injects (an agent's
+    /// process gone or back) and the fixes that come from outside.
+    Driver,
     Env,
     Planner,
     /// ASV n of the fleet (0 … asvs − 1).
@@ -15,10 +17,10 @@ pub enum AgentId {
 }
 
 impl AgentId {
-    /// The name used in keys and logs: `env`, `planner`, `asv/0`, `drifter/3`.
+    /// The name used in keys and logs: `driver`, `env`, `planner`, `asv/0`, `drifter/3`.
     pub fn key(&self) -> String {
         match self {
-            AgentId::Clock => "clock".into(),
+            AgentId::Driver => "driver".into(),
             AgentId::Env => "env".into(),
             AgentId::Planner => "planner".into(),
             AgentId::Asv(n) => format!("asv/{n}"),
@@ -29,7 +31,7 @@ impl AgentId {
     /// The inverse of [`AgentId::key`].
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
-            "clock" => AgentId::Clock,
+            "driver" => AgentId::Driver,
             "env" => AgentId::Env,
             "planner" => AgentId::Planner,
             _ => match s.split_once('/')? {
@@ -54,7 +56,7 @@ mod tests {
     #[test]
     fn names_read_back() {
         for a in [
-            AgentId::Clock,
+            AgentId::Driver,
             AgentId::Env,
             AgentId::Planner,
             AgentId::Asv(0),

@@ -143,7 +143,7 @@ impl EnvAgent {
                 PlannerSite::Shore { x_m, y_m } => Point::new(x_m, y_m),
             },
             AgentId::Asv(n) => self.asv_position(n),
-            AgentId::Clock | AgentId::Env => self.asv_position(0),
+            AgentId::Driver | AgentId::Env => self.asv_position(0),
         }
     }
 

@@ -153,7 +153,7 @@ fn to_device(id: u32, seq: u64, deliver_s: f64, checked: Result<FixMsg, FixRejec
         Err(e) => Body::FixRejected { kind: e.kind().into() },
     };
     Envelope {
-        from: AgentId::Clock,
+        from: AgentId::Driver,
         to: AgentId::Drifter(id),
         seq,
         step: 0,

@@ -96,7 +96,7 @@ pub fn run_agents(
     let mut sched = Scheduler::new(hosts.keys().copied());
     for e in feed {
         if let Some(h) = hosts.get_mut(&e.to) {
-            sched.report(AgentId::Clock, &[(e.to, e.deliver_s)], None, false);
+            sched.report(AgentId::Driver, &[(e.to, e.deliver_s)], None, false);
             h.deliver(e);
         }
     }
@@ -112,7 +112,7 @@ pub fn run_agents(
     let mut notify = |sched: &mut Scheduler, hosts: &mut BTreeMap<AgentId, Host>, n: u64, body: Body| {
         clock_seq += 1;
         let notice = Envelope {
-            from: AgentId::Clock,
+            from: AgentId::Driver,
             to: AgentId::Env,
             seq: clock_seq,
             step: n,
@@ -120,7 +120,7 @@ pub fn run_agents(
             deliver_s: sched.t_s(),
             body,
         };
-        sched.report(AgentId::Clock, &[(AgentId::Env, notice.deliver_s)], None, false);
+        sched.report(AgentId::Driver, &[(AgentId::Env, notice.deliver_s)], None, false);
         if let Some(env) = hosts.get_mut(&AgentId::Env) {
             env.deliver(notice);
         }

@@ -51,7 +51,7 @@ impl Stream {
         };
         let agent = |a: AgentId| -> u64 {
             match a {
-                AgentId::Clock => 0,
+                AgentId::Driver => 0,
                 AgentId::Env => 1,
                 AgentId::Planner => 2,
                 AgentId::Asv(k) => 1 << 24 | index(k),
@@ -84,7 +84,7 @@ mod tests {
         let mut streams = vec![Stream::Planner];
         streams.extend((0..drifters).flat_map(|k| [Stream::Body(k), Stream::Gps(k)]));
         streams.extend((0..asvs).map(Stream::Sensor));
-        let mut agents = vec![AgentId::Clock, AgentId::Env, AgentId::Planner];
+        let mut agents = vec![AgentId::Driver, AgentId::Env, AgentId::Planner];
         agents.extend((0..asvs).map(AgentId::Asv));
         let fixed = agents.len();
         agents.extend((0..drifters).map(AgentId::Drifter));

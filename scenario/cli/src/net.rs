@@ -157,7 +157,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             &net.cfg,
             net.keys.run(),
             &opts,
-            &a.listen.clone().map_or(Topology::Mesh, Topology::Router),
+            &a.listen.clone().map_or(Topology::Shared, Topology::Router),
             stopwatch,
         ))
         .map_err(by_flag)?;

@@ -58,11 +58,11 @@ fn a_recorded_run_replays_to_the_same_results() {
     }
     let bus = driftfleet_formats::run::read_bus(&live.join("bus.json")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(envelopes, bus.envelopes, "the recording missed envelopes");
-    // The clock's orders to an agent, its report back, and envelopes between agents.
+    // The clock's (the driver's) orders to an agent, its report back, and envelopes between agents.
     for t in [
         "driftfleet/v1/default/scenario",
-        "driftfleet/v1/default/asv/0/inbox/clock",
-        "driftfleet/v1/default/clock/inbox/asv/0",
+        "driftfleet/v1/default/asv/0/inbox/driver",
+        "driftfleet/v1/default/driver/inbox/asv/0",
         "driftfleet/v1/default/planner/inbox/env",
     ] {
         assert!(topics.contains(t), "{t} not in {topics:?}");

@@ -128,7 +128,7 @@ impl Core {
                     self.host.deliver(e);
                 }
             }
-            Payload::Clock(msg) if from == AgentId::Clock => self.order(ep, msg)?,
+            Payload::Clock(msg) if from == AgentId::Driver => self.order(ep, msg)?,
             Payload::Clock(_) | Payload::Report(_) => {
                 ep.bad
                     .note_other(&from.key(), "misaddressed", "a clock message from an agent");
@@ -140,7 +140,7 @@ impl Core {
     fn check(&mut self, ep: &mut Endpoint<'_>, digest: u64, instance: u64) -> Result<(), RuntimeError> {
         if digest != self.digest {
             let reason = format!("settings digest {:016x}, the clock's {digest:016x}", self.digest);
-            ep.send(AgentId::Clock, &Payload::Report(Report::Refused { reason }))?;
+            ep.send(AgentId::Driver, &Payload::Report(Report::Refused { reason }))?;
             return Err(RuntimeError::Settings {
                 agent: self.me.key(),
                 theirs: self.digest,
@@ -228,7 +228,7 @@ impl Core {
             settle: r.settle,
         };
         self.send_all(ep, r.sent)?;
-        ep.send(AgentId::Clock, &Payload::Report(report))?;
+        ep.send(AgentId::Driver, &Payload::Report(report))?;
         Ok(true)
     }
 
@@ -360,7 +360,7 @@ pub async fn run_agent_observed(
         }
         if core.finished {
             // The clock waits for this acknowledgement (or for the token to go).
-            ep.ack_now(AgentId::Clock);
+            ep.ack_now(AgentId::Driver);
             ep.pump().await?;
             break;
         }
@@ -369,7 +369,7 @@ pub async fn run_agent_observed(
             && core.host.agent_mut().finished()
         {
             leaving = true;
-            ep.send(AgentId::Clock, &Payload::Report(Report::Finished))?;
+            ep.send(AgentId::Driver, &Payload::Report(Report::Finished))?;
         }
         // It leaves once every peer has what it sent (its last report to the environment
         // may still be crossing a slow link) and the clock its Finished.
@@ -400,8 +400,8 @@ pub async fn run_agent_observed(
                 for ev in ep.handle(raw?)? {
                     match ev {
                         Event::Payload { from, payload } => core.take(&mut ep, from, payload, observe)?,
-                        Event::Up(AgentId::Clock) => clock_gone = None,
-                        Event::Gone(AgentId::Clock) => {
+                        Event::Up(AgentId::Driver) => clock_gone = None,
+                        Event::Gone(AgentId::Driver) => {
                             clock_gone.get_or_insert_with(|| tokio::time::Instant::now() + opts.lost_after);
                         }
                         Event::Up(_) | Event::Gone(_) => {}

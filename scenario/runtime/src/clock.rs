@@ -78,7 +78,7 @@ impl Notices {
     fn send(&mut self, ep: &mut Endpoint<'_>, step: u64, t_s: f64, body: Body) -> Result<(), RuntimeError> {
         self.seq += 1;
         let notice = Envelope {
-            from: AgentId::Clock,
+            from: AgentId::Driver,
             to: AgentId::Env,
             seq: self.seq,
             step,
@@ -151,7 +151,7 @@ pub async fn run_clock(
     digest: u64,
     opts: &ClockOptions,
 ) -> Result<ClockOutcome, RuntimeError> {
-    let mut ep = Endpoint::open(node, keys, AgentId::Clock, None).await?;
+    let mut ep = Endpoint::open(node, keys, AgentId::Driver, None).await?;
     // This clock's run, told apart from any other a journal may have been written under.
     let instance = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -275,7 +275,7 @@ async fn lockstep(
                         sched.remove(a);
                         pending.remove(&a);
                         out.lost.push(a);
-                        sched.report(AgentId::Clock, &[(AgentId::Env, t_s)], None, false);
+                        sched.report(AgentId::Driver, &[(AgentId::Env, t_s)], None, false);
                         notices.send(ep, n, t_s, Body::AgentLost { agent: a })?;
                     }
                 }

@@ -1,5 +1,5 @@
-//! A whole run in one process: every agent and the clock on its own Zenoh session, in a
-//! full mesh of loopback peers or as clients of one router.
+//! A whole run in one process: every agent and the clock on one shared Zenoh session, or
+//! each on its own session in a full mesh of loopback peers or as clients of one router.
 
 use std::sync::Arc;
 
@@ -34,9 +34,13 @@ pub struct InProcessOutcome {
 /// How the sessions of a run in one process reach each other.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub enum Topology {
+    /// One session that every agent, the clock and the recorder share: no socket between
+    /// them (Zenoh delivers within a session), the same frames, keys and reliability
+    /// layer as over a network. Nobody outside the process can join.
+    #[default]
+    Shared,
     /// A full mesh of peers on free loopback ports, each dialling those opened before it:
     /// every message one hop.
-    #[default]
     Mesh,
     /// A router listening on this endpoint and every agent a client of it: two hops a
     /// message, but peers outside the process (a real drifter, a recorder) can join.
@@ -64,11 +68,17 @@ pub async fn run_in_process(
         ))
     };
     let mut router = None;
+    let mut shared = None;
     let mut nodes = Vec::new();
     // The recorder's session comes first, so that every agent's session knows its
     // subscription before time starts.
     let extra = usize::from(opts.record.is_some());
     match topology {
+        Topology::Shared => {
+            let session = Node::open(&NodeConfig::alone()).await?;
+            nodes.extend((0..=agents.len() + extra).map(|_| session.share()));
+            shared = Some(session);
+        }
         Topology::Mesh => {
             let mut endpoints: Vec<String> = Vec::new();
             for _ in 0..=agents.len() + extra {
@@ -137,8 +147,8 @@ pub async fn run_in_process(
         Some(r) => Some(r.finish().await),
         None => None,
     };
-    if let Some(r) = router {
-        r.close().await;
+    for session in [shared, router].into_iter().flatten() {
+        session.close().await;
     }
     let clock = clock?;
     let recorded = recorded.transpose()?;

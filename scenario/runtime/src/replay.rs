@@ -92,7 +92,7 @@ pub fn check_answers(recording: &Replay, agents: Vec<Box<dyn Agent>>) -> Result<
         }
         checked.agents += 1;
     }
-    if let Some((id, _)) = recorded.iter().find(|(id, _)| **id != AgentId::Clock) {
+    if let Some((id, _)) = recorded.iter().find(|(id, _)| **id != AgentId::Driver) {
         return Err(RuntimeError::Replay(format!(
             "the recording holds envelopes from {id}, which the scenario does not build"
         )));

@@ -45,7 +45,7 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
     .await;
     let Ok(node) = opened else { return 0 };
     let keys = KeySpace::new(&run).unwrap();
-    let mut clock = node.presence(&keys.alive(AgentId::Clock)).await.unwrap();
+    let mut clock = node.presence(&keys.alive(AgentId::Driver)).await.unwrap();
     // Bounded, so that a run which ended before the injector saw it fails the test below
     // instead of hanging it.
     let seen = tokio::time::timeout(Duration::from_secs(30), async {
@@ -85,12 +85,12 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
                 Format::Postcard,
             ),
             (
-                keys.inbox(AgentId::Asv(0), AgentId::Clock),
+                keys.inbox(AgentId::Asv(0), AgentId::Driver),
                 vec![1, 2, 3],
                 Format::Postcard,
             ),
             (
-                keys.inbox(AgentId::Clock, AgentId::Drifter(1)),
+                keys.inbox(AgentId::Driver, AgentId::Drifter(1)),
                 foreign.clone(),
                 Format::Postcard,
             ),
@@ -150,8 +150,8 @@ async fn bad_messages_are_counted_logged_once_per_sender_and_change_nothing() {
         ("planner", "drifter/0", "garbage"),
         ("planner", "drifter/0", "foreign-run"),
         ("env", "intruder", "version"),
-        ("asv/0", "clock", "garbage"),
-        ("clock", "drifter/1", "foreign-run"),
+        ("asv/0", "driver", "garbage"),
+        ("driver", "drifter/1", "foreign-run"),
     ] {
         assert!(
             count(receiver, sender, kind) >= 2,

@@ -18,7 +18,13 @@ fn short_mission() -> (Arc<driftfleet_ocean::FlowField>, MissionConfig) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
-    for (name, link) in [("ideal", LinkConfig::IDEAL), ("lossy", LinkConfig::LOSSY)] {
+    // Sessions shared and sessions meshed over loopback sockets, each link kind once.
+    let cases = [
+        ("ideal", LinkConfig::IDEAL, Topology::Shared),
+        ("lossy", LinkConfig::LOSSY, Topology::Mesh),
+        ("lossy-shared", LinkConfig::LOSSY, Topology::Shared),
+    ];
+    for (name, link, topology) in cases {
         let (truth, mut cfg) = short_mission();
         cfg.comms.link = link;
         let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
@@ -27,7 +33,7 @@ async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
             &cfg,
             &format!("test-{name}"),
             &ClockOptions::default(),
-            &Topology::Mesh,
+            &topology,
             Box::new(|| 0.0),
         )
         .await
@@ -39,7 +45,7 @@ async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
             memory.updates.len(),
             memory.drifters.len()
         );
-        if name == "lossy" {
+        if link == LinkConfig::LOSSY {
             let dropped: u64 = memory.links.iter().map(|l| l.counters.dropped()).sum();
             assert!(dropped > 0, "the lossy links dropped nothing");
         }
