@@ -340,7 +340,8 @@ pub struct StatusArgs {
     /// How long to listen for tokens (s).
     #[arg(long, default_value_t = 2.0)]
     wait: f64,
-    /// Fail (exit 1) unless every one of these is up, e.g. env,planner,asv,drifter/0,clock.
+    /// Fail (exit 1) unless every one of these is up, e.g. env,planner,asv/0,drifter/0,driver
+    /// (the clock's token).
     #[arg(long, value_delimiter = ',')]
     expect: Vec<String>,
 }
