@@ -3,25 +3,23 @@
 //! fix period at a time under the true field with slip and diffusion (`TrackState`, so a
 //! body's position at t is computed at t), is the radio medium that applies each link's
 //! model from the true positions at the send time, scores every estimate the planner
-//! makes against the truth, ends the run when the ASV has stopped and every body has, and
-//! assembles the results from its records and the agents' reports.
+//! makes against the truth, and ends the run when the ASV has stopped and every body has
+//! (and drained). It keeps the run's record and collects the agents' reports at the end;
+//! `assembly` makes the results of them.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
-use driftfleet_estimate::Posterior;
 use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState};
 use driftfleet_plan::value_iteration::travel_time_s;
 
 use crate::agent::{Agent, Outbox};
+use crate::assembly::{self, Record};
 use crate::link::{Link, LinkReport};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
-use crate::report::{Report, Source, cell, point, xy};
+use crate::report::{Report, cell, point, xy};
 use crate::streams::Stream;
-use crate::{
-    DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage, PlannerSite,
-    SampleSource, StageTimes, UpdateMetrics, rmse_of,
-};
+use crate::{MissionConfig, MissionError, MissionResult, Outage, PlannerSite, StageTimes, UpdateMetrics, rmse_of};
 use driftfleet_wire::AgentId;
 
 /// A drifter's body in the water.
@@ -299,131 +297,40 @@ impl EnvAgent {
                 reason,
             });
         }
-        let Some(Report::Planner {
-            delivered,
-            decisions,
-            final_mean_u,
-            final_mean_v,
-            final_variance,
-            final_reward,
-            samples,
-            rows,
-            predicted,
-            tallies,
-        }) = self.planner_report.take()
-        else {
-            return Err(MissionError::Agent {
-                agent: AgentId::Planner.key(),
-                reason: "its process was lost before the end of the run".into(),
-            });
-        };
-        let g = *self.truth.grid();
-        let water = self.truth.water().to_vec();
-        let delivered = delivered
-            .into_iter()
-            .map(|(t_s, source, s)| DeliveredSample {
-                t_s,
-                source: match source {
-                    Source::Asv => SampleSource::Asv,
-                    Source::Drifter(n) => SampleSource::Drifter(n as usize),
-                },
-                sample: s.sample(),
-            })
-            .collect();
-        let mut predicted: BTreeMap<u32, Vec<Point>> = predicted
-            .into_iter()
-            .map(|(n, t)| (n, t.into_iter().map(point).collect()))
-            .collect();
         // Simulated bodies and real drifters heard from, in id order.
         let mut runs: BTreeMap<u32, (f64, Vec<(f64, Point)>)> = std::mem::take(&mut self.bodies)
             .into_iter()
             .map(|b| (b.drifter, (b.released_s, b.fixes)))
             .collect();
         runs.extend(std::mem::take(&mut self.heard));
-        let drifters = runs
-            .into_iter()
-            .map(|(n, (released_s, fixes))| DrifterRun {
-                drifter: n,
-                released_s,
-                fixes,
-                predicted: predicted.remove(&n).unwrap_or_default(),
-            })
-            .collect();
-        let drifter_comms = self
-            .drifters
-            .iter()
-            .map(|&n| {
-                let tally = tallies.iter().find(|t| t.drifter == n);
-                let received = tally.map_or(0, |t| t.received);
-                let lost = self.lost.contains(&AgentId::Drifter(n));
-                let (made, overflowed, rejected) = match self.drifter_reports.get(&n) {
-                    Some(Report::Drifter {
-                        made,
-                        overflowed,
-                        rejected,
-                        ..
-                    }) => (*made, *overflowed, rejected.clone()),
-                    // Its process is gone: what it put on the air is all that is known
-                    // (samples made after its last transmission are known to nobody).
-                    _ => (
-                        self.announced
-                            .get(&n)
-                            .copied()
-                            .unwrap_or(0)
-                            .max(tally.map_or(0, |t| t.newest)),
-                        0,
-                        Vec::new(),
-                    ),
-                };
-                DrifterComms {
-                    drifter: n,
-                    made,
-                    received,
-                    unsent: made.saturating_sub(received),
-                    overflowed,
-                    lost,
-                    rejected,
-                }
-            })
-            .collect();
-        let links = self
-            .links
-            .iter()
-            .map(|(&(from, to), l)| LinkReport {
-                from,
-                to,
-                counters: l.counters,
-            })
-            .collect();
-        Ok(MissionResult {
+        let record = Record {
             strategy: self.cfg.strategy.name(),
-            updates: std::mem::take(&mut self.updates),
+            grid: *self.truth.grid(),
+            water: self.truth.water().to_vec(),
+            drifters: self.drifters.clone(),
+            runs,
+            links: self
+                .links
+                .iter()
+                .map(|(&(from, to), l)| LinkReport {
+                    from,
+                    to,
+                    counters: l.counters,
+                })
+                .collect(),
             // ASV 0's (one ASV until the fleet issue).
             asv_path: self
                 .asvs
                 .get_mut(&0)
                 .map(|a| std::mem::take(&mut a.path))
                 .unwrap_or_default(),
-            delivered,
-            drifters,
-            decisions,
-            final_posterior: Posterior {
-                grid: g,
-                water,
-                mean_u: final_mean_u,
-                mean_v: final_mean_v,
-                mean_scalar: None,
-                variance: final_variance,
-                samples: samples as usize,
-                rows: rows as usize,
-            },
-            final_reward,
-            end_s: self.ended_s.unwrap_or(0.0),
-            links,
-            drifter_comms,
-            lost: self.lost.iter().map(|a| a.key()).collect(),
+            updates: std::mem::take(&mut self.updates),
+            announced: std::mem::take(&mut self.announced),
+            lost: self.lost.clone(),
             outages: self.outages.clone(),
-        })
+            end_s: self.ended_s.unwrap_or(0.0),
+        };
+        assembly::assemble(record, self.planner_report.take(), &self.drifter_reports)
     }
 }
 

@@ -10,6 +10,7 @@
 //! stage wall times (this crate reads no clock and does no I/O).
 
 pub mod agent;
+mod assembly;
 pub mod asv;
 pub mod drifter;
 pub mod env;
