@@ -45,8 +45,13 @@ pub struct NodeConfig {
     /// Endpoints to listen on (never all interfaces by default).
     pub listen: Vec<String>,
     pub multicast_scouting: bool,
-    /// A client waits for its router rather than failing when it is not up yet.
+    /// A client waits for its router rather than failing when it is not up yet (a peer
+    /// keeps trying to reach the endpoints it connects to).
     pub wait_for_router: bool,
+    /// Gossip: a router tells the peers connected to it of each other, and a peer that
+    /// hears of another connects to it directly, so peers that meet through a router talk
+    /// in one hop. Off for clients and for peers dialled explicitly.
+    pub gossip: bool,
     /// A Zenoh configuration file (JSON5, as zenohd reads) to start from: a deployment's
     /// router configuration (deploy/zenoh/). The mode is this config's; endpoints given
     /// here replace the file's; scouting is the file's.
@@ -61,6 +66,7 @@ impl NodeConfig {
             listen: Vec::new(),
             multicast_scouting: false,
             wait_for_router: true,
+            gossip: false,
             file: None,
         }
     }
@@ -72,6 +78,8 @@ impl NodeConfig {
             listen: vec![listen.to_string()],
             multicast_scouting: false,
             wait_for_router: false,
+            // So that peers of `mesh_peer` meet through it; its clients are unaffected.
+            gossip: true,
             file: None,
         }
     }
@@ -85,6 +93,22 @@ impl NodeConfig {
             listen: Vec::new(),
             multicast_scouting: false,
             wait_for_router: false,
+            gossip: false,
+            file: None,
+        }
+    }
+
+    /// A peer on this machine that joins through the router on `router`, hears of the
+    /// other peers from it (gossip) and connects to each directly: one process per agent
+    /// under `launch`, one loopback hop a message instead of two through the router.
+    pub fn mesh_peer(router: &str) -> Self {
+        Self {
+            mode: Mode::Peer,
+            connect: vec![router.to_string()],
+            listen: vec!["tcp/127.0.0.1:0".to_string()],
+            multicast_scouting: false,
+            wait_for_router: true,
+            gossip: true,
             file: None,
         }
     }
@@ -98,6 +122,7 @@ impl NodeConfig {
             listen: vec![listen.to_string()],
             multicast_scouting: false,
             wait_for_router: false,
+            gossip: false,
             file: None,
         }
     }
@@ -122,12 +147,11 @@ impl NodeConfig {
         }
         if self.file.is_none() {
             set(&mut c, "scouting/multicast/enabled", &self.multicast_scouting)?;
-            // Gossip would have every session dial every other's listeners.
-            set(&mut c, "scouting/gossip/enabled", &false)?;
+            set(&mut c, "scouting/gossip/enabled", &self.gossip)?;
             // Routers and peers wait 500 ms before their first routing decision by default.
             set(&mut c, "scouting/delay", &0)?;
         }
-        if self.mode == Mode::Client && self.wait_for_router {
+        if self.mode != Mode::Router && self.wait_for_router {
             set(&mut c, "connect/timeout_ms", &-1)?;
         }
         Ok(c)
@@ -436,6 +460,15 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_router_carries_puts_and_presence_between_clients() {
+        carries(NodeConfig::client).await;
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn peers_that_meet_through_a_router_carry_puts_and_presence() {
+        carries(NodeConfig::mesh_peer).await;
+    }
+
+    async fn carries(session: fn(&str) -> NodeConfig) {
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()
@@ -443,8 +476,8 @@ mod tests {
             .port();
         let ep = format!("tcp/127.0.0.1:{port}");
         let router = Node::open(&NodeConfig::router(&ep)).await.unwrap();
-        let a = Node::open(&NodeConfig::client(&ep)).await.unwrap();
-        let b = Node::open(&NodeConfig::client(&ep)).await.unwrap();
+        let a = Node::open(&session(&ep)).await.unwrap();
+        let b = Node::open(&session(&ep)).await.unwrap();
         let mut rx = b.subscribe("t/**").await.unwrap();
         let mut who = b.presence("t/*/alive").await.unwrap();
         a.announce("t/a/alive").await.unwrap();

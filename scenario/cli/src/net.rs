@@ -436,6 +436,10 @@ pub struct AgentArgs {
     /// The router to connect to.
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     connect: String,
+    /// Join as a peer on this machine: hear of the other agents from the router and reach
+    /// them directly (one hop a message instead of two; `launch --processes` does).
+    #[arg(long)]
+    peer: bool,
     #[command(flatten)]
     net: NetArgs,
     /// The environment writes the run's results here; every agent writes its bus report
@@ -536,8 +540,13 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let rt = tokio_runtime()?;
     let name = id.map_or("clock".to_string(), |i| i.key());
+    let session = if a.peer {
+        NodeConfig::mesh_peer(&a.connect)
+    } else {
+        NodeConfig::client(&a.connect)
+    };
     rt.block_on(async {
-        let node = Node::open(&NodeConfig::client(&a.connect)).await?;
+        let node = Node::open(&session).await?;
         match id {
             None => {
                 let ids: Vec<AgentId> = in_memory::build_agents(truth.clone(), &cfg, Box::new(|| 0.0))
@@ -742,7 +751,13 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     for (role, head) in &roles {
         let mut args = vec!["agent".to_string()];
         args.extend(head.iter().cloned());
-        args.extend(["--connect".into(), endpoint.clone(), "--out".into(), out.clone()]);
+        args.extend([
+            "--connect".into(),
+            endpoint.clone(),
+            "--peer".into(),
+            "--out".into(),
+            out.clone(),
+        ]);
         if role != "clock" {
             args.extend(["--state".into(), state.clone()]);
         }
