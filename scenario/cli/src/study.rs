@@ -417,7 +417,7 @@ fn run_one(out: &Path, r: &StudyRun, base: &Scenario, driver: &str, figures: boo
                     &cfg,
                     &format!("study-{id}"),
                     &driftfleet_runtime::ClockOptions::default(),
-                    &driftfleet_runtime::Topology::Mesh,
+                    &driftfleet_runtime::Topology::Shared,
                     stopwatch,
                 ))
                 .map_err(by_flag)?
