@@ -10,10 +10,8 @@ use driftfleet_ocean::{Grid, Point};
 use driftfleet_wire::AgentId;
 
 use crate::link::LinkReport;
-use crate::report::{Report, Source, point};
-use crate::{
-    DeliveredSample, DrifterComms, DrifterRun, MissionError, MissionResult, Outage, SampleSource, UpdateMetrics,
-};
+use crate::report::{Report, point};
+use crate::{DeliveredSample, DrifterComms, DrifterRun, MissionError, MissionResult, Outage, UpdateMetrics};
 
 /// What the environment observed over the run.
 pub(crate) struct Record {
@@ -64,10 +62,7 @@ pub(crate) fn assemble(
         .into_iter()
         .map(|(t_s, source, s)| DeliveredSample {
             t_s,
-            source: match source {
-                Source::Asv => SampleSource::Asv,
-                Source::Drifter(n) => SampleSource::Drifter(n as usize),
-            },
+            source,
             sample: s.sample(),
         })
         .collect();

@@ -232,12 +232,12 @@ pub struct UpdateMetrics {
     pub wall: StageTimes,
 }
 
-/// Who made a sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Who made a sample (the one name for it: the planner reports it so, the results keep it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub enum SampleSource {
     Asv,
-    /// Drifter n, in order of deployment.
-    Drifter(usize),
+    /// The drifter with this id.
+    Drifter(u32),
 }
 
 /// A sample and the simulated time at which it reached the planner.

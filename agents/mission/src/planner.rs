@@ -15,10 +15,10 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::agent::{Agent, Outbox};
 use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
-use crate::report::{DecisionReport, DrifterTally, Report, Source, cell, point, xy};
+use crate::report::{DecisionReport, DrifterTally, Report, cell, point, xy};
 use crate::strategy::{Survey, Update};
 use crate::streams::Stream;
-use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, predicted_track};
+use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, SampleSource, predicted_track};
 use driftfleet_wire::AgentId;
 
 /// The GP's posterior covariance, for the exact-drop planner.
@@ -58,7 +58,7 @@ pub struct PlannerAgent {
     start_legs: Vec<Leg>,
     asv_pending: Vec<Sample>,
     drifter_pending: BTreeMap<(u32, u64), Sample>,
-    delivered: Vec<(f64, Source, SampleMsg)>,
+    delivered: Vec<(f64, SampleSource, SampleMsg)>,
     drifters: BTreeMap<u32, Known>,
     estimate: Option<FlowField>,
     decisions: Vec<DecisionReport>,
@@ -242,7 +242,7 @@ impl PlannerAgent {
             d.received += 1;
             let m = s.sample;
             self.drifter_pending.insert((*drifter, s.seq), m.sample());
-            self.delivered.push((t_s, Source::Drifter(*drifter), m));
+            self.delivered.push((t_s, SampleSource::Drifter(*drifter), m));
         }
         if self.cfg.comms.store_and_forward && !samples.is_empty() {
             let through = self.drifters[drifter].through;
@@ -334,7 +334,7 @@ impl PlannerAgent {
         v.plan = v.plan.max(*plan);
         for m in samples {
             self.asv_pending.push(m.sample());
-            self.delivered.push((t_s, Source::Asv, *m));
+            self.delivered.push((t_s, SampleSource::Asv, *m));
         }
         for r in released {
             let d = self.drifters.entry(r.drifter).or_default();
@@ -543,7 +543,7 @@ impl Agent for PlannerAgent {
             Body::Received { from, msg: radio } => match (from, radio) {
                 (AgentId::Asv(_), Radio::AsvSample { sample: m }) => {
                     self.asv_pending.push(m.sample());
-                    self.delivered.push((t_s, Source::Asv, *m));
+                    self.delivered.push((t_s, SampleSource::Asv, *m));
                 }
                 (AgentId::Asv(n), Radio::LegDone { .. }) => self.leg_done(*n, radio, out),
                 (AgentId::Asv(n), Radio::AsvHistory { .. }) => self.asv_history(*n, t_s, radio),

@@ -3,14 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::SampleSource;
 use crate::msg::{SampleMsg, Xy};
-
-/// Where a delivered sample came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
-pub enum Source {
-    Asv,
-    Drifter(u32),
-}
 
 /// A proposal as it was scored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -56,7 +50,7 @@ pub struct DrifterTally {
 pub enum Report {
     Planner {
         /// Every sample the planner received, in order, with when and from whom.
-        delivered: Vec<(f64, Source, SampleMsg)>,
+        delivered: Vec<(f64, SampleSource, SampleMsg)>,
         decisions: Vec<DecisionReport>,
         /// The final posterior (row-major, NaN on land) and reward map.
         #[serde(with = "crate::msg::nan_as_null")]

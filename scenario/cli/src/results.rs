@@ -308,7 +308,7 @@ fn delivered_rows(r: &MissionResult) -> Vec<run::DeliveredRow> {
             t_s: d.t_s,
             source: match d.source {
                 SampleSource::Asv => run::SourceName::Asv,
-                SampleSource::Drifter(n) => run::SourceName::Drifter(n),
+                SampleSource::Drifter(n) => run::SourceName::Drifter(n as usize),
             },
             x_m: d.sample.p.x_m,
             y_m: d.sample.p.y_m,
