@@ -59,43 +59,41 @@ pub struct NodeConfig {
 }
 
 impl NodeConfig {
-    pub fn client(connect: &str) -> Self {
+    /// A session of `mode` that dials and listens nowhere, waits for nobody and gossips
+    /// with nobody: what every constructor below starts from.
+    fn base(mode: Mode) -> Self {
         Self {
-            mode: Mode::Client,
-            connect: vec![connect.to_string()],
+            mode,
+            connect: Vec::new(),
             listen: Vec::new(),
             multicast_scouting: false,
-            wait_for_router: true,
+            wait_for_router: false,
             gossip: false,
             file: None,
         }
     }
 
+    pub fn client(connect: &str) -> Self {
+        Self {
+            connect: vec![connect.to_string()],
+            wait_for_router: true,
+            ..Self::base(Mode::Client)
+        }
+    }
+
     pub fn router(listen: &str) -> Self {
         Self {
-            mode: Mode::Router,
-            connect: Vec::new(),
             listen: vec![listen.to_string()],
-            multicast_scouting: false,
-            wait_for_router: false,
             // So that peers of `mesh_peer` meet through it; its clients are unaffected.
             gossip: true,
-            file: None,
+            ..Self::base(Mode::Router)
         }
     }
 
     /// A peer that listens nowhere and dials nobody: a session for agents of one process
     /// that share it ([`Node::share`]) and reach nobody else.
     pub fn alone() -> Self {
-        Self {
-            mode: Mode::Peer,
-            connect: Vec::new(),
-            listen: Vec::new(),
-            multicast_scouting: false,
-            wait_for_router: false,
-            gossip: false,
-            file: None,
-        }
+        Self::base(Mode::Peer)
     }
 
     /// A peer on this machine that joins through the router on `router`, hears of the
@@ -103,13 +101,11 @@ impl NodeConfig {
     /// under `launch`, one loopback hop a message instead of two through the router.
     pub fn mesh_peer(router: &str) -> Self {
         Self {
-            mode: Mode::Peer,
             connect: vec![router.to_string()],
             listen: vec!["tcp/127.0.0.1:0".to_string()],
-            multicast_scouting: false,
             wait_for_router: true,
             gossip: true,
-            file: None,
+            ..Self::base(Mode::Peer)
         }
     }
 
@@ -117,13 +113,9 @@ impl NodeConfig {
     /// between them: one hop instead of two).
     pub fn peer(listen: &str, connect: &[String]) -> Self {
         Self {
-            mode: Mode::Peer,
             connect: connect.to_vec(),
             listen: vec![listen.to_string()],
-            multicast_scouting: false,
-            wait_for_router: false,
-            gossip: false,
-            file: None,
+            ..Self::base(Mode::Peer)
         }
     }
 

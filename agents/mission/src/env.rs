@@ -34,8 +34,13 @@ struct DrifterBody {
     fixes: Vec<(f64, Point)>,
     /// Stopped (left the region, stranded, life over) or its device lost.
     ended: bool,
-    /// When it stopped (its last fix), if it did.
-    stopped_s: Option<f64>,
+}
+
+impl DrifterBody {
+    /// When it ended: the time of its last fix (a body always has its first).
+    fn ended_at_s(&self) -> Option<f64> {
+        self.fixes.last().map(|f| f.0).filter(|_| self.ended)
+    }
 }
 
 /// How long the survey's end waits, after a drifter's body stops, for its store to drain
@@ -170,7 +175,6 @@ impl EnvAgent {
             next: None,
             fixes: Vec::new(),
             ended: false,
-            stopped_s: None,
         };
         let lost = self.lost.contains(&AgentId::Drifter(drifter));
         Self::fix(&self.truth, &mut body, t_s, lost, out);
@@ -187,9 +191,6 @@ impl EnvAgent {
             .filter(|p| p.afloat)
             .map(|p| (b.released_s + p.t_s, p.p));
         let last = b.next.is_none();
-        if last {
-            b.stopped_s = Some(t_s);
-        }
         if !lost {
             out.send(AgentId::Drifter(b.drifter), Body::Position { at: xy(b.at), last });
         }
@@ -225,7 +226,7 @@ impl EnvAgent {
     fn waited_for(&self, b: &DrifterBody, t_s: f64) -> bool {
         self.drained.contains(&b.drifter)
             || self.lost.contains(&AgentId::Drifter(b.drifter))
-            || b.stopped_s.is_none_or(|s| t_s >= s + DRAIN_S)
+            || b.ended_at_s().is_none_or(|s| t_s >= s + DRAIN_S)
     }
 
     fn live_agents(&self) -> Vec<AgentId> {
@@ -565,7 +566,7 @@ impl Agent for EnvAgent {
             .bodies
             .iter()
             .filter(|b| self.end_at.is_none() && !self.waited_for(b, self.now_s))
-            .filter_map(|b| b.stopped_s.map(|s| s + DRAIN_S));
+            .filter_map(|b| b.ended_at_s().map(|s| s + DRAIN_S));
         self.bodies
             .iter()
             .filter_map(|b| b.next.map(|n| n.0))
