@@ -26,6 +26,11 @@ pub struct Gp {
     engines: Engines,
     samples: usize,
     value_sum: [f64; 3],
+    /// Every batch added, in order: the GP's state is a function of them, so they are
+    /// what it saves (its m × m factors would be tens of MB a snapshot).
+    batches: Vec<Vec<Sample>>,
+    /// It has merged another's statistics: its state is no longer its batches.
+    merged: bool,
 }
 
 impl Gp {
@@ -81,6 +86,8 @@ impl Gp {
             engines,
             samples: 0,
             value_sum: [0.0; 3],
+            batches: Vec::new(),
+            merged: false,
         })
     }
 
@@ -147,6 +154,7 @@ impl Gp {
         info.merge(other)?;
         s.set_information(info)?;
         self.samples += other.samples() as usize;
+        self.merged = true;
         Ok(())
     }
 
@@ -199,6 +207,7 @@ impl Gp {
             self.value_sum[2] += s.scalar.unwrap_or(0.0);
         }
         self.samples += batch.len();
+        self.batches.push(batch.to_vec());
         Ok(())
     }
 
@@ -254,6 +263,53 @@ impl Gp {
             }
         }
         out
+    }
+}
+
+/// A GP saved as what it was built from and fed, in order: loading builds it again and
+/// adds the same batches, so the loaded GP is the saved one bit for bit (each engine is a
+/// deterministic function of its batches), at the cost of assimilating them again.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SavedGp {
+    cfg: GpConfig,
+    grid: Grid,
+    water: Vec<bool>,
+    batches: Vec<Vec<Sample>>,
+}
+
+impl serde::Serialize for Gp {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        if self.merged {
+            return Err(serde::ser::Error::custom(
+                "a GP that merged another's statistics cannot be saved as its batches",
+            ));
+        }
+        // Borrowed, not cloned: the batches are the GP's largest part.
+        #[derive(serde::Serialize)]
+        struct Borrowed<'a> {
+            cfg: &'a GpConfig,
+            grid: &'a Grid,
+            water: &'a [bool],
+            batches: &'a [Vec<Sample>],
+        }
+        Borrowed {
+            cfg: &self.cfg,
+            grid: &self.grid,
+            water: &self.water,
+            batches: &self.batches,
+        }
+        .serialize(ser)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Gp {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        let saved = SavedGp::deserialize(de)?;
+        let mut gp = Gp::new(saved.grid, saved.water, saved.cfg).map_err(serde::de::Error::custom)?;
+        for b in &saved.batches {
+            gp.add(b).map_err(serde::de::Error::custom)?;
+        }
+        Ok(gp)
     }
 }
 
@@ -386,6 +442,35 @@ mod tests {
         }
         assert_eq!(separate.rows(), s.len());
         close(&merged.posterior(), &separate.posterior(), 1e-9);
+    }
+
+    #[test]
+    fn a_gp_saved_and_loaded_is_the_same_bits_and_goes_on_the_same() {
+        let (g, water) = small();
+        let s = spread(120);
+        for cfg in [unit(), spectral(5.0)] {
+            // Small batches (spectral updates) and one large (a rebuild).
+            let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
+            for chunk in s[..40].chunks(7) {
+                gp.add(chunk).unwrap();
+            }
+            gp.add(&s[40..100]).unwrap();
+            let json = serde_json::to_string(&gp).unwrap();
+            let mut back: Gp = serde_json::from_str(&json).unwrap();
+            assert!(same_bits(&back.posterior(), &gp.posterior()), "{:?}", cfg.mode);
+            assert_eq!((back.samples(), back.rows()), (gp.samples(), gp.rows()));
+            assert_eq!(back.spectral_counters(), gp.spectral_counters());
+            gp.add(&s[100..]).unwrap();
+            back.add(&s[100..]).unwrap();
+            assert!(same_bits(&back.posterior(), &gp.posterior()), "{:?} after", cfg.mode);
+        }
+        // A GP that merged another's statistics is not its batches any more: refused.
+        let mut merged = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
+        let mut other = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
+        other.add(&s[..10]).unwrap();
+        merged.merge(other.information().unwrap()).unwrap();
+        let e = serde_json::to_string(&merged).unwrap_err().to_string();
+        assert!(e.contains("merged"), "{e}");
     }
 
     #[test]

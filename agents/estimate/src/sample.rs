@@ -6,7 +6,7 @@ use driftfleet_ocean::{Grid, Point};
 use thiserror::Error;
 
 /// One observation: position (m), the sampled components and how noisy they are.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sample {
     pub p: Point,
     pub u_mps: f64,
@@ -129,7 +129,7 @@ impl NoiseModel {
 
 /// A drifter's GPS fix: when, where, and (for a real receiver that reports it) its
 /// per-axis horizontal error.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Fix {
     pub t_s: f64,
     pub p: Point,
@@ -151,7 +151,7 @@ pub struct DrifterSample {
 }
 
 /// How long a drifter sample's window is.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum SampleWindow {
     /// Fixes at least this far apart (s).
     Fixed(f64),
@@ -209,7 +209,7 @@ pub fn flow_samples_from_fixes(fixes: &[Fix], model: &NoiseModel, window: Sample
 
 /// [`flow_samples_from_fixes`] one fix at a time, for a drifter that makes its samples as
 /// its fixes come: after the same fixes, it has made the same samples.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct FixSampler {
     model: NoiseModel,
     window: SampleWindow,

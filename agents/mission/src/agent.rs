@@ -85,6 +85,82 @@ pub trait Agent: Send {
     fn take_result(&mut self) -> Option<Result<crate::MissionResult, crate::MissionError>> {
         None
     }
+
+    /// Its state, for a checkpoint (every field beyond its settings: an agent built from
+    /// the same settings that loads it stands where this one stands). None while it holds
+    /// what is not saved: the environment between assembling the results and handing
+    /// them to the driver (a process started again then goes back to the checkpoint
+    /// before).
+    fn save(&self) -> Option<Saving<'_>>;
+
+    /// Takes up what [`Agent::save`] gave, on an agent fresh from the same settings.
+    fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError>;
+}
+
+/// An agent's state as it saves it (borrowed: a checkpoint copies nothing but bytes).
+/// The same shape as [`Saved`], which reads it back.
+#[derive(Serialize)]
+pub enum Saving<'a> {
+    Planner {
+        state: &'a crate::planner::PlannerState,
+        /// The strategy's own state (JSON: a strategy keeps what it likes).
+        survey: String,
+    },
+    Asv(&'a crate::asv::AsvState),
+    Drifter(&'a crate::drifter::DrifterState),
+    Env(&'a crate::env::EnvState),
+}
+
+/// A saved agent's state, read back.
+#[derive(Deserialize)]
+pub enum Saved {
+    Planner {
+        state: Box<crate::planner::PlannerState>,
+        survey: String,
+    },
+    Asv(Box<crate::asv::AsvState>),
+    Drifter(Box<crate::drifter::DrifterState>),
+    Env(Box<crate::env::EnvState>),
+}
+
+impl Saved {
+    /// Which kind of agent saved it (for an error that says what was found).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Saved::Planner { .. } => "planner",
+            Saved::Asv(_) => "asv",
+            Saved::Drifter(_) => "drifter",
+            Saved::Env(_) => "env",
+        }
+    }
+
+    /// The error for a state saved by another kind of agent than `me`.
+    pub fn mismatch(&self, me: AgentId) -> crate::MissionError {
+        crate::MissionError::Load {
+            agent: me.key(),
+            reason: format!("the state was saved by a {} agent", self.kind()),
+        }
+    }
+}
+
+/// A [`Host`]'s state: its agent's, and the inbox and numbering around it.
+#[derive(Serialize)]
+pub struct HostSaving<'a> {
+    agent: Saving<'a>,
+    inbox: Vec<&'a Envelope>,
+    seq: u64,
+    received: u64,
+    seen: Vec<(AgentId, u64, u64)>,
+}
+
+/// A [`Host`]'s state, read back.
+#[derive(Deserialize)]
+pub struct HostSaved {
+    agent: Saved,
+    inbox: Vec<Envelope>,
+    seq: u64,
+    received: u64,
+    seen: Vec<(AgentId, u64, u64)>,
 }
 
 /// Which step an agent takes.
@@ -159,6 +235,34 @@ impl Host {
 
     pub fn id(&self) -> AgentId {
         self.agent.id()
+    }
+
+    /// Its state for a checkpoint (None while its agent saves none).
+    pub fn save(&self) -> Option<HostSaving<'_>> {
+        let mut seen: Vec<_> = self.seen.iter().copied().collect();
+        // A set's order is not the run's: sorted, the same state saves the same bytes.
+        seen.sort_unstable();
+        Some(HostSaving {
+            agent: self.agent.save()?,
+            inbox: self.inbox.values().collect(),
+            seq: self.seq,
+            received: self.received,
+            seen,
+        })
+    }
+
+    /// Takes up a state [`Host::save`] gave, on a host fresh from the same settings.
+    pub fn load(&mut self, saved: HostSaved) -> Result<(), crate::MissionError> {
+        self.agent.load(saved.agent)?;
+        self.inbox = saved
+            .inbox
+            .into_iter()
+            .map(|e| ((Time(e.deliver_s), e.from, e.seq), e))
+            .collect();
+        self.seq = saved.seq;
+        self.received = saved.received;
+        self.seen = saved.seen.into_iter().collect();
+        Ok(())
     }
 
     pub fn agent_mut(&mut self) -> &mut dyn Agent {
@@ -482,6 +586,12 @@ mod tests {
         }
         fn finished(&self) -> bool {
             false
+        }
+        fn save(&self) -> Option<Saving<'_>> {
+            None
+        }
+        fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError> {
+            Err(saved.mismatch(self.id))
         }
     }
 

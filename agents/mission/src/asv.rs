@@ -11,14 +11,15 @@ use driftfleet_plan::Cell;
 use driftfleet_plan::value_iteration::travel_time_s;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, Outbox};
+use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::msg::{Body, Envelope, Leg, Radio, Released, SampleMsg, Xy};
 use crate::streams::Stream;
 use crate::{MissionConfig, PlannerSite, normal};
 use driftfleet_wire::AgentId;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 enum State {
     /// Entered `at`; the reading is on its way.
     Reading,
@@ -44,10 +45,17 @@ pub struct AsvAgent {
     deploy_time_s: f64,
     retry_s: Option<f64>,
     drifters: u32,
-    on_board: u32,
-    sensor: ChaCha8Rng,
     sensor_noise: Option<Normal<f64>>,
     noise_var: f64,
+    /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
+    s: AsvState,
+}
+
+/// The ASV's state beyond its settings.
+#[derive(Serialize, Deserialize)]
+pub struct AsvState {
+    on_board: u32,
+    sensor: ChaCha8Rng,
     at: Cell,
     legs: VecDeque<Leg>,
     /// The next cell of the front leg.
@@ -86,22 +94,24 @@ impl AsvAgent {
                 PlannerSite::Shore { .. } => Some(cfg.comms.retry_s),
             },
             drifters,
-            on_board: drifters,
-            sensor: Stream::Sensor(index).rng(cfg.seed),
             sensor_noise: normal(cfg.asv_noise_mps),
             noise_var: cfg.noise.asv_var(),
-            at: (0, 0),
-            legs: VecDeque::new(),
-            next_cell: 0,
-            state: State::Reading,
-            plan: 0,
-            released: Vec::new(),
-            last_report: None,
-            wake: None,
-            ended: false,
-            history: Vec::new(),
-            all_released: Vec::new(),
-            resynced_for: None,
+            s: AsvState {
+                on_board: drifters,
+                sensor: Stream::Sensor(index).rng(cfg.seed),
+                at: (0, 0),
+                legs: VecDeque::new(),
+                next_cell: 0,
+                state: State::Reading,
+                plan: 0,
+                released: Vec::new(),
+                last_report: None,
+                wake: None,
+                ended: false,
+                history: Vec::new(),
+                all_released: Vec::new(),
+                resynced_for: None,
+            },
         }
     }
 
@@ -132,21 +142,21 @@ impl AsvAgent {
 
     fn report(&mut self, t_s: f64, done: bool, out: &mut Outbox) {
         let msg = Radio::LegDone {
-            plan: self.plan,
+            plan: self.s.plan,
             t_s,
-            cell: (self.at.0 as u32, self.at.1 as u32),
-            on_board: self.on_board,
-            released: self.released.clone(),
+            cell: (self.s.at.0 as u32, self.s.at.1 as u32),
+            on_board: self.s.on_board,
+            released: self.s.released.clone(),
             done,
         };
-        self.last_report = Some(msg.clone());
+        self.s.last_report = Some(msg.clone());
         self.to_planner(msg, out);
     }
 
     fn stop(&mut self, t_s: f64, out: &mut Outbox) {
-        self.state = State::Stopped;
-        self.wake = None;
-        self.legs.clear();
+        self.s.state = State::Stopped;
+        self.s.wake = None;
+        self.s.legs.clear();
         out.send(AgentId::Env, Body::Stopped);
         self.report(t_s, true, out);
     }
@@ -156,36 +166,36 @@ impl AsvAgent {
         if t_s >= self.time_s {
             return self.stop(t_s, out);
         }
-        while let Some(leg) = self.legs.front() {
-            if let Some(&(i, j)) = leg.cells.get(self.next_cell) {
+        while let Some(leg) = self.s.legs.front() {
+            if let Some(&(i, j)) = leg.cells.get(self.s.next_cell) {
                 let c = (i as usize, j as usize);
-                let dt = travel_time_s(&self.grid, self.at, &[c], self.speed_mps);
+                let dt = travel_time_s(&self.grid, self.s.at, &[c], self.speed_mps);
                 if t_s + dt > self.time_s {
-                    self.state = State::Stopping;
-                    self.wake = Some(self.time_s);
+                    self.s.state = State::Stopping;
+                    self.s.wake = Some(self.time_s);
                 } else {
-                    self.state = State::Moving(c);
-                    self.wake = Some(t_s + dt);
+                    self.s.state = State::Moving(c);
+                    self.s.wake = Some(t_s + dt);
                 }
                 return;
             }
-            if leg.deploy && self.on_board > 0 {
-                self.state = State::Deploying;
-                self.wake = Some((t_s + self.deploy_time_s).min(self.time_s));
+            if leg.deploy && self.s.on_board > 0 {
+                self.s.state = State::Deploying;
+                self.s.wake = Some((t_s + self.deploy_time_s).min(self.time_s));
                 return;
             }
-            self.legs.pop_front();
-            self.next_cell = 0;
+            self.s.legs.pop_front();
+            self.s.next_cell = 0;
         }
-        if self.plan == 0 {
+        if self.s.plan == 0 {
             // Nothing planned yet: the first plan comes unasked.
-            self.state = State::Waiting;
-            self.wake = Some(self.time_s);
+            self.s.state = State::Waiting;
+            self.s.wake = Some(self.time_s);
             return;
         }
         self.report(t_s, false, out);
-        self.state = State::Waiting;
-        self.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
+        self.s.state = State::Waiting;
+        self.s.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
     }
 }
 
@@ -200,11 +210,11 @@ impl Agent for AsvAgent {
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
         match &msg.body {
-            Body::Reading { cell, u_mps, v_mps } if self.state == State::Reading => {
+            Body::Reading { cell, u_mps, v_mps } if self.s.state == State::Reading => {
                 let (mut u, mut v) = (*u_mps, *v_mps);
                 if let Some(n) = &self.sensor_noise {
-                    u += n.sample(&mut self.sensor);
-                    v += n.sample(&mut self.sensor);
+                    u += n.sample(&mut self.s.sensor);
+                    v += n.sample(&mut self.s.sensor);
                 }
                 let c = self.centre((cell.0 as usize, cell.1 as usize));
                 let sample = SampleMsg {
@@ -216,7 +226,7 @@ impl Agent for AsvAgent {
                     dt_s: 0.0,
                     t_s,
                 };
-                self.history.push(sample);
+                self.s.history.push(sample);
                 self.to_planner(Radio::AsvSample { sample }, out);
                 self.advance(t_s, out);
             }
@@ -225,17 +235,17 @@ impl Agent for AsvAgent {
                 ..
             } => {
                 // A plan re-sent for a repeated report is one already being driven.
-                if *plan <= self.plan || self.state == State::Stopped {
+                if *plan <= self.s.plan || self.s.state == State::Stopped {
                     return;
                 }
-                self.plan = *plan;
-                self.released.clear();
-                self.legs = legs.iter().cloned().collect();
-                self.next_cell = 0;
+                self.s.plan = *plan;
+                self.s.released.clear();
+                self.s.legs = legs.iter().cloned().collect();
+                self.s.next_cell = 0;
                 if legs.is_empty() {
-                    self.state = State::Idle;
-                    self.wake = Some((t_s + idle_s).min(self.time_s));
-                } else if matches!(self.state, State::Waiting) {
+                    self.s.state = State::Idle;
+                    self.s.wake = Some((t_s + idle_s).min(self.time_s));
+                } else if matches!(self.s.state, State::Waiting) {
                     self.advance(t_s, out);
                 }
             }
@@ -243,43 +253,43 @@ impl Agent for AsvAgent {
                 msg: Radio::Resync { incarnation_s },
                 ..
             } => {
-                if self.resynced_for == Some(*incarnation_s) {
+                if self.s.resynced_for == Some(*incarnation_s) {
                     return;
                 }
-                self.resynced_for = Some(*incarnation_s);
+                self.s.resynced_for = Some(*incarnation_s);
                 self.to_planner(
                     Radio::AsvHistory {
-                        samples: self.history.clone(),
-                        plan: self.plan,
-                        released: self.all_released.clone(),
+                        samples: self.s.history.clone(),
+                        plan: self.s.plan,
+                        released: self.s.all_released.clone(),
                     },
                     out,
                 );
                 // Waiting for a plan (or done): the report the new planner answers.
                 // Driving, it reports when the leg is done, as always.
-                if matches!(self.state, State::Waiting | State::Stopped) {
-                    match self.last_report.clone() {
+                if matches!(self.s.state, State::Waiting | State::Stopped) {
+                    match self.s.last_report.clone() {
                         Some(r) => self.to_planner(r, out),
-                        None => self.report(t_s, self.state == State::Stopped, out),
+                        None => self.report(t_s, self.s.state == State::Stopped, out),
                     }
                 }
             }
             Body::EndRun => {
-                self.state = State::Stopped;
-                self.wake = None;
-                self.ended = true;
+                self.s.state = State::Stopped;
+                self.s.wake = None;
+                self.s.ended = true;
             }
             _ => {}
         }
     }
 
     fn wake(&mut self, t_s: f64, out: &mut Outbox) {
-        match self.state {
+        match self.s.state {
             State::Moving(c) => {
-                self.at = c;
-                self.next_cell += 1;
-                self.state = State::Reading;
-                self.wake = None;
+                self.s.at = c;
+                self.s.next_cell += 1;
+                self.s.state = State::Reading;
+                self.s.wake = None;
                 out.send(
                     AgentId::Env,
                     Body::Arrived {
@@ -288,14 +298,14 @@ impl Agent for AsvAgent {
                 );
             }
             State::Deploying => {
-                let drifter = self.drifters - self.on_board;
-                self.on_board -= 1;
-                let at = self.centre(self.at);
-                self.released.push(Released { drifter, at, t_s });
-                self.all_released.push(Released { drifter, at, t_s });
+                let drifter = self.drifters - self.s.on_board;
+                self.s.on_board -= 1;
+                let at = self.centre(self.s.at);
+                self.s.released.push(Released { drifter, at, t_s });
+                self.s.all_released.push(Released { drifter, at, t_s });
                 out.send(AgentId::Env, Body::Release { drifter, at });
-                self.legs.pop_front();
-                self.next_cell = 0;
+                self.s.legs.pop_front();
+                self.s.next_cell = 0;
                 self.advance(t_s, out);
             }
             State::Idle => {
@@ -303,29 +313,41 @@ impl Agent for AsvAgent {
                     return self.stop(t_s, out);
                 }
                 self.report(t_s, false, out);
-                self.state = State::Waiting;
-                self.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
+                self.s.state = State::Waiting;
+                self.s.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
             }
             State::Waiting => {
                 if t_s >= self.time_s {
                     return self.stop(t_s, out);
                 }
                 // The planner ashore has not answered: say it again.
-                if let Some(r) = self.last_report.clone() {
+                if let Some(r) = self.s.last_report.clone() {
                     self.to_planner(r, out);
                 }
-                self.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
+                self.s.wake = Some(self.retry_s.map_or(self.time_s, |r| (t_s + r).min(self.time_s)));
             }
             State::Stopping => self.stop(t_s, out),
-            State::Reading | State::Stopped => self.wake = None,
+            State::Reading | State::Stopped => self.s.wake = None,
         }
     }
 
     fn next_wake(&self) -> Option<f64> {
-        self.wake
+        self.s.wake
     }
 
     fn finished(&self) -> bool {
-        self.state == State::Stopped && self.wake.is_none() && self.ended
+        self.s.state == State::Stopped && self.s.wake.is_none() && self.s.ended
+    }
+
+    fn save(&self) -> Option<Saving<'_>> {
+        Some(Saving::Asv(&self.s))
+    }
+
+    fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError> {
+        let Saved::Asv(state) = saved else {
+            return Err(saved.mismatch(self.id()));
+        };
+        self.s = *state;
+        Ok(())
     }
 }

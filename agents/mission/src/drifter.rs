@@ -14,8 +14,9 @@ use driftfleet_estimate::{Fix, FixSampler};
 use driftfleet_ocean::Point;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, Outbox};
+use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::msg::{Body, Envelope, Radio, SampleMsg, Stored, Xy};
 use crate::report::Report;
 use crate::streams::Stream;
@@ -24,13 +25,22 @@ use driftfleet_wire::AgentId;
 
 pub struct DrifterAgent {
     id: u32,
-    gps: ChaCha8Rng,
     gps_noise: Option<Normal<f64>>,
-    sampler: FixSampler,
     store_and_forward: bool,
     capacity: usize,
     max_batch: usize,
     fix_period_s: f64,
+    /// Its fixes come from outside (a real drifter).
+    external: bool,
+    /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
+    s: DrifterState,
+}
+
+/// The drifter's state beyond its settings.
+#[derive(Serialize, Deserialize)]
+pub struct DrifterState {
+    gps: ChaCha8Rng,
+    sampler: FixSampler,
     /// Samples not yet acknowledged, oldest first.
     store: VecDeque<Stored>,
     /// Samples acknowledged, oldest first (as many as the store holds), sent again to a
@@ -46,8 +56,6 @@ pub struct DrifterAgent {
     drained: bool,
     over: bool,
     wake: Option<f64>,
-    /// Its fixes come from outside (a real drifter).
-    external: bool,
     rejected: BTreeMap<String, u64>,
 }
 
@@ -56,34 +64,36 @@ impl DrifterAgent {
         let c: &CommsConfig = &cfg.comms;
         Self {
             id,
-            gps: Stream::Gps(id).rng(cfg.seed),
             gps_noise: normal(cfg.gps_noise_m),
-            sampler: FixSampler::new(cfg.noise, cfg.sample_window()),
             store_and_forward: c.store_and_forward,
             capacity: c.store_capacity,
             max_batch: c.max_batch,
             fix_period_s: cfg.fix_period_s,
-            store: VecDeque::new(),
-            kept: VecDeque::new(),
-            resynced_for: None,
-            made: 0,
-            overflowed: 0,
-            released_s: None,
-            last_fix: None,
-            ended: false,
-            drained: false,
-            over: false,
-            wake: None,
             external: cfg.is_external(id),
-            rejected: BTreeMap::new(),
+            s: DrifterState {
+                gps: Stream::Gps(id).rng(cfg.seed),
+                sampler: FixSampler::new(cfg.noise, cfg.sample_window()),
+                store: VecDeque::new(),
+                kept: VecDeque::new(),
+                resynced_for: None,
+                made: 0,
+                overflowed: 0,
+                released_s: None,
+                last_fix: None,
+                ended: false,
+                drained: false,
+                over: false,
+                wake: None,
+                rejected: BTreeMap::new(),
+            },
         }
     }
 
     /// A fix at `t_s`: derive a sample when a window completes, keep it, report.
     fn take_fix(&mut self, t_s: f64, p: Point, sd_m: Option<f64>, out: &mut Outbox) {
-        self.released_s.get_or_insert(t_s);
-        self.last_fix = Some((t_s, Xy { x_m: p.x_m, y_m: p.y_m }));
-        if let Some(d) = self.sampler.push(Fix { t_s, p, sd_m }) {
+        self.s.released_s.get_or_insert(t_s);
+        self.s.last_fix = Some((t_s, Xy { x_m: p.x_m, y_m: p.y_m }));
+        if let Some(d) = self.s.sampler.push(Fix { t_s, p, sd_m }) {
             let s = d.sample;
             self.keep(SampleMsg {
                 x_m: s.p.x_m,
@@ -101,14 +111,14 @@ impl DrifterAgent {
     /// Sends the planner its unacknowledged samples (or, without store and forward, only
     /// those made since the last send) and its latest fix.
     fn transmit(&mut self, out: &mut Outbox) {
-        let (Some((fix_s, last_fix)), Some(released_s)) = (self.last_fix, self.released_s) else {
+        let (Some((fix_s, last_fix)), Some(released_s)) = (self.s.last_fix, self.s.released_s) else {
             return;
         };
         let samples: Vec<Stored> = if self.store_and_forward {
-            self.store.iter().take(self.max_batch).copied().collect()
+            self.s.store.iter().take(self.max_batch).copied().collect()
         } else {
             // Fire and forget: what is lost on the way stays lost.
-            self.store.drain(..).collect()
+            self.s.store.drain(..).collect()
         };
         out.send(
             AgentId::Env,
@@ -117,7 +127,7 @@ impl DrifterAgent {
                 msg: Radio::DrifterSamples {
                     drifter: self.id,
                     samples,
-                    newest: self.made,
+                    newest: self.s.made,
                     last_fix,
                     fix_s,
                     released_s,
@@ -129,20 +139,23 @@ impl DrifterAgent {
     /// Tells the environment, once, that its body has stopped and nothing it made waits
     /// for an acknowledgement any more: the survey's end waits for this (bounded).
     fn tell_drained(&mut self, out: &mut Outbox) {
-        if self.ended && !self.drained && (!self.store_and_forward || self.store.is_empty()) {
-            self.drained = true;
+        if self.s.ended && !self.s.drained && (!self.store_and_forward || self.s.store.is_empty()) {
+            self.s.drained = true;
             out.send(AgentId::Env, Body::Drained);
         }
     }
 
     fn keep(&mut self, sample: SampleMsg) {
-        self.made += 1;
-        if self.store.len() >= self.capacity {
+        self.s.made += 1;
+        if self.s.store.len() >= self.capacity {
             // The store is full: the oldest unacknowledged sample gives way.
-            self.store.pop_front();
-            self.overflowed += 1;
+            self.s.store.pop_front();
+            self.s.overflowed += 1;
         }
-        self.store.push_back(Stored { seq: self.made, sample });
+        self.s.store.push_back(Stored {
+            seq: self.s.made,
+            sample,
+        });
     }
 }
 
@@ -152,19 +165,19 @@ impl Agent for DrifterAgent {
     }
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
-        if self.over {
+        if self.s.over {
             return;
         }
         match &msg.body {
             Body::Position { at, last } if !self.external => {
                 let mut p = Point::new(at.x_m, at.y_m);
                 if let Some(n) = &self.gps_noise {
-                    p.x_m += n.sample(&mut self.gps);
-                    p.y_m += n.sample(&mut self.gps);
+                    p.x_m += n.sample(&mut self.s.gps);
+                    p.y_m += n.sample(&mut self.s.gps);
                 }
                 self.take_fix(t_s, p, None, out);
                 if *last {
-                    self.ended = true;
+                    self.s.ended = true;
                     out.send(
                         AgentId::Env,
                         Body::Transmit {
@@ -175,28 +188,28 @@ impl Agent for DrifterAgent {
                 }
                 // Once its body has stopped there are no more fixes to carry the store;
                 // it keeps trying on its own every fix period.
-                self.wake =
-                    (self.ended && self.store_and_forward && !self.store.is_empty()).then_some(t_s + self.fix_period_s);
+                self.s.wake = (self.s.ended && self.store_and_forward && !self.s.store.is_empty())
+                    .then_some(t_s + self.fix_period_s);
                 self.tell_drained(out);
             }
             Body::Fix(f) if self.external => {
                 // The fix's own time, not the handling time: a real fix is stamped when taken.
                 self.take_fix(f.t_s, Point::new(f.at.x_m, f.at.y_m), f.sd_m, out);
             }
-            Body::FixRejected { kind } => *self.rejected.entry(kind.clone()).or_default() += 1,
+            Body::FixRejected { kind } => *self.s.rejected.entry(kind.clone()).or_default() += 1,
             Body::Received {
                 msg: Radio::Ack { through, .. },
                 ..
             } => {
-                while let Some(s) = self.store.front().copied().filter(|s| s.seq <= *through) {
-                    self.store.pop_front();
-                    if self.kept.len() >= self.capacity {
-                        self.kept.pop_front();
+                while let Some(s) = self.s.store.front().copied().filter(|s| s.seq <= *through) {
+                    self.s.store.pop_front();
+                    if self.s.kept.len() >= self.capacity {
+                        self.s.kept.pop_front();
                     }
-                    self.kept.push_back(s);
+                    self.s.kept.push_back(s);
                 }
-                if self.store.is_empty() {
-                    self.wake = None;
+                if self.s.store.is_empty() {
+                    self.s.wake = None;
                 }
                 self.tell_drained(out);
             }
@@ -204,35 +217,35 @@ impl Agent for DrifterAgent {
                 msg: Radio::Resync { incarnation_s },
                 ..
             } => {
-                if self.resynced_for == Some(*incarnation_s) || !self.store_and_forward {
+                if self.s.resynced_for == Some(*incarnation_s) || !self.store_and_forward {
                     return;
                 }
                 // A planner that started again has none of our samples: everything kept
                 // goes back in front of what it has not had, and is sent again.
-                self.resynced_for = Some(*incarnation_s);
-                let mut all = std::mem::take(&mut self.kept);
-                all.extend(self.store.drain(..));
-                self.store = all;
+                self.s.resynced_for = Some(*incarnation_s);
+                let mut all = std::mem::take(&mut self.s.kept);
+                all.extend(self.s.store.drain(..));
+                self.s.store = all;
                 self.transmit(out);
-                if self.ended && !self.store.is_empty() {
-                    self.wake = Some(t_s + self.fix_period_s);
+                if self.s.ended && !self.s.store.is_empty() {
+                    self.s.wake = Some(t_s + self.fix_period_s);
                 }
             }
             Body::EndRun => {
-                self.over = true;
-                self.wake = None;
+                self.s.over = true;
+                self.s.wake = None;
                 out.send(
                     AgentId::Env,
                     Body::Report(Box::new(Report::Drifter {
                         drifter: self.id,
-                        made: self.made,
+                        made: self.s.made,
                         unacked: if self.store_and_forward {
-                            self.store.len() as u64
+                            self.s.store.len() as u64
                         } else {
                             0
                         },
-                        overflowed: self.overflowed,
-                        rejected: self.rejected.iter().map(|(k, n)| (k.clone(), *n)).collect(),
+                        overflowed: self.s.overflowed,
+                        rejected: self.s.rejected.iter().map(|(k, n)| (k.clone(), *n)).collect(),
                     })),
                 );
             }
@@ -242,14 +255,26 @@ impl Agent for DrifterAgent {
 
     fn wake(&mut self, t_s: f64, out: &mut Outbox) {
         self.transmit(out);
-        self.wake = Some(t_s + self.fix_period_s);
+        self.s.wake = Some(t_s + self.fix_period_s);
     }
 
     fn next_wake(&self) -> Option<f64> {
-        self.wake
+        self.s.wake
     }
 
     fn finished(&self) -> bool {
-        self.over
+        self.s.over
+    }
+
+    fn save(&self) -> Option<Saving<'_>> {
+        Some(Saving::Drifter(&self.s))
+    }
+
+    fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError> {
+        let Saved::Drifter(state) = saved else {
+            return Err(saved.mismatch(self.id()));
+        };
+        self.s = *state;
+        Ok(())
     }
 }

@@ -12,17 +12,21 @@ use std::sync::Arc;
 
 use driftfleet_ocean::{Advection, FlowField, Point, Scheme, TrackState};
 use driftfleet_plan::value_iteration::travel_time_s;
+use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, Outbox};
+use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::assembly::{self, Record};
 use crate::link::{Link, LinkReport};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{Report, cell, point, xy};
 use crate::streams::Stream;
-use crate::{MissionConfig, MissionError, MissionResult, Outage, PlannerSite, StageTimes, UpdateMetrics, rmse_of};
+use crate::{
+    MissionConfig, MissionError, MissionResult, Outage, PlannerSite, StageTimes, UpdateMetrics, decision_name, rmse_of,
+};
 use driftfleet_wire::AgentId;
 
 /// A drifter's body in the water.
+#[derive(Serialize, Deserialize)]
 struct DrifterBody {
     drifter: u32,
     released_s: f64,
@@ -52,6 +56,17 @@ pub struct EnvAgent {
     cfg: MissionConfig,
     truth: Arc<FlowField>,
     drifters: Vec<u32>,
+    /// The results, from when every report is in until the driver takes them (the
+    /// environment saves nothing from then on: see [`Agent::save`]).
+    result: Option<Result<MissionResult, MissionError>>,
+    assembled: bool,
+    /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
+    s: EnvState,
+}
+
+/// The environment's state beyond its settings and the truth.
+#[derive(Serialize, Deserialize)]
+pub struct EnvState {
     links: BTreeMap<(AgentId, AgentId), Link>,
     bodies: Vec<DrifterBody>,
     /// Each ASV's true state, by index.
@@ -73,14 +88,12 @@ pub struct EnvAgent {
     /// The newest sample number each drifter has put on the air, delivered or not (the
     /// medium hears every attempt): what is known of a drifter whose process is lost.
     announced: BTreeMap<u32, u64>,
-    result: Option<Result<MissionResult, MissionError>>,
-    assembled: bool,
     /// Real drifters as the medium has heard them: when first, and every fix reported.
     heard: BTreeMap<u32, (f64, Vec<(f64, Point)>)>,
 }
 
 /// Where an ASV truly is, how far it has driven, and whether its time is over.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct AsvTruth {
     cell: (usize, usize),
     distance_m: f64,
@@ -94,41 +107,43 @@ impl EnvAgent {
         Self {
             cfg: cfg.clone(),
             drifters: cfg.drifter_ids(),
-            links: BTreeMap::new(),
-            bodies: Vec::new(),
-            asvs: cfg
-                .asv_ids()
-                .map(|n| {
-                    let truth = AsvTruth {
-                        cell: (0, 0),
-                        distance_m: 0.0,
-                        path: vec![g.cell_centre(0, 0)],
-                        stopped: false,
-                    };
-                    (n, truth)
-                })
-                .collect(),
-            lost: Vec::new(),
-            outages: Vec::new(),
-            planner_heard_s: None,
-            failure: None,
-            drained: BTreeSet::new(),
-            updates: Vec::new(),
-            end_at: None,
-            ended_s: None,
-            now_s: 0.0,
-            planner_report: None,
-            drifter_reports: BTreeMap::new(),
-            announced: BTreeMap::new(),
             result: None,
             assembled: false,
-            heard: BTreeMap::new(),
+            s: EnvState {
+                links: BTreeMap::new(),
+                bodies: Vec::new(),
+                asvs: cfg
+                    .asv_ids()
+                    .map(|n| {
+                        let truth = AsvTruth {
+                            cell: (0, 0),
+                            distance_m: 0.0,
+                            path: vec![g.cell_centre(0, 0)],
+                            stopped: false,
+                        };
+                        (n, truth)
+                    })
+                    .collect(),
+                lost: Vec::new(),
+                outages: Vec::new(),
+                planner_heard_s: None,
+                failure: None,
+                drained: BTreeSet::new(),
+                updates: Vec::new(),
+                end_at: None,
+                ended_s: None,
+                now_s: 0.0,
+                planner_report: None,
+                drifter_reports: BTreeMap::new(),
+                announced: BTreeMap::new(),
+                heard: BTreeMap::new(),
+            },
             truth,
         }
     }
 
     fn asv_position(&self, n: u32) -> Point {
-        let c = self.asvs.get(&n).map_or((0, 0), |a| a.cell);
+        let c = self.s.asvs.get(&n).map_or((0, 0), |a| a.cell);
         self.truth.grid().cell_centre(c.0, c.1)
     }
 
@@ -136,6 +151,7 @@ impl EnvAgent {
     fn position(&self, a: AgentId) -> Point {
         match a {
             AgentId::Drifter(n) => self
+                .s
                 .bodies
                 .iter()
                 .find(|b| b.drifter == n)
@@ -151,7 +167,7 @@ impl EnvAgent {
     }
 
     fn release(&mut self, t_s: f64, drifter: u32, at: Xy, out: &mut Outbox) {
-        if self.bodies.iter().any(|b| b.drifter == drifter) || !self.drifters.contains(&drifter) {
+        if self.s.bodies.iter().any(|b| b.drifter == drifter) || !self.drifters.contains(&drifter) {
             return;
         }
         if self.cfg.is_external(drifter) {
@@ -176,9 +192,9 @@ impl EnvAgent {
             fixes: Vec::new(),
             ended: false,
         };
-        let lost = self.lost.contains(&AgentId::Drifter(drifter));
+        let lost = self.s.lost.contains(&AgentId::Drifter(drifter));
         Self::fix(&self.truth, &mut body, t_s, lost, out);
-        self.bodies.push(body);
+        self.s.bodies.push(body);
     }
 
     /// Takes body `b`'s fix at `t_s` (it is at `b.at`), looks one step ahead and tells
@@ -203,20 +219,20 @@ impl EnvAgent {
     /// The end is announced when its instant has settled, so that what the last fix sent
     /// is through first.
     fn check_end(&mut self, t_s: f64, out: &mut Outbox) {
-        if self.ended_s.is_some() {
+        if self.s.ended_s.is_some() {
             return;
         }
-        let failed = self.failure.is_some();
-        if self.end_at.is_none()
+        let failed = self.s.failure.is_some();
+        if self.s.end_at.is_none()
             && (failed
-                || (self.asvs.values().all(|a| a.stopped)
-                    && self.bodies.iter().all(|b| b.ended && self.waited_for(b, t_s))))
+                || (self.s.asvs.values().all(|a| a.stopped)
+                    && self.s.bodies.iter().all(|b| b.ended && self.waited_for(b, t_s))))
         {
             let l = self.cfg.comms.link;
             let drain = if failed { 0.0 } else { l.latency_s + l.jitter_s };
-            self.end_at = Some(t_s + drain);
+            self.s.end_at = Some(t_s + drain);
         }
-        if self.end_at.is_some_and(|end| end <= t_s) {
+        if self.s.end_at.is_some_and(|end| end <= t_s) {
             out.settle();
         }
     }
@@ -224,8 +240,8 @@ impl EnvAgent {
     /// Whether the end need wait no longer for ended body `b`'s device: it has drained, it
     /// is lost, or it has had [`DRAIN_S`] since its body stopped.
     fn waited_for(&self, b: &DrifterBody, t_s: f64) -> bool {
-        self.drained.contains(&b.drifter)
-            || self.lost.contains(&AgentId::Drifter(b.drifter))
+        self.s.drained.contains(&b.drifter)
+            || self.s.lost.contains(&AgentId::Drifter(b.drifter))
             || b.ended_at_s().is_none_or(|s| t_s >= s + DRAIN_S)
     }
 
@@ -233,32 +249,28 @@ impl EnvAgent {
         let mut all = vec![AgentId::Planner];
         all.extend(self.cfg.asv_ids().map(AgentId::Asv));
         all.extend(self.drifters.iter().map(|&n| AgentId::Drifter(n)));
-        all.retain(|a| !self.lost.contains(a));
+        all.retain(|a| !self.s.lost.contains(a));
         all
     }
 
     fn estimate(&mut self, t_s: f64, e: &EstimateMsg) {
-        let deployed = self.bodies.iter().filter(|b| b.released_s <= t_s).count() + self.heard.len();
-        let active = self.bodies.iter().filter(|b| !b.ended).count()
+        let deployed = self.s.bodies.iter().filter(|b| b.released_s <= t_s).count() + self.s.heard.len();
+        let active = self.s.bodies.iter().filter(|b| !b.ended).count()
             + self
+                .s
                 .heard
                 .keys()
-                .filter(|n| !self.lost.contains(&AgentId::Drifter(**n)))
+                .filter(|n| !self.s.lost.contains(&AgentId::Drifter(**n)))
                 .count();
-        let decision = match e.decision.as_str() {
-            "lawnmower" => "lawnmower",
-            "adapt" => "adapt",
-            "deploy" => "deploy",
-            _ => "none",
-        };
-        self.updates.push(UpdateMetrics {
+        let decision = decision_name(&e.decision);
+        self.s.updates.push(UpdateMetrics {
             t_s,
             rmse: rmse_of(&self.truth, &e.mean_u, &e.mean_v),
             samples: e.samples as usize,
             rows: e.rows as usize,
             drifters_deployed: deployed,
             drifters_active: active,
-            asv_distance_m: self.asvs.values().map(|a| a.distance_m).sum(),
+            asv_distance_m: self.s.asvs.values().map(|a| a.distance_m).sum(),
             decision,
             wall: StageTimes {
                 assimilate_s: e.wall[0].unwrap_or(0.0),
@@ -271,19 +283,19 @@ impl EnvAgent {
 
     /// Every report is in (the lost agents' excepted): assemble the results.
     fn try_finish(&mut self) {
-        if self.ended_s.is_none() || self.result.is_some() {
+        if self.s.ended_s.is_none() || self.result.is_some() {
             return;
         }
-        if self.failure.is_some() {
+        if self.s.failure.is_some() {
             self.result = Some(self.assemble());
             self.assembled = true;
             return;
         }
-        let planner_in = self.planner_report.is_some() || self.lost.contains(&AgentId::Planner);
+        let planner_in = self.s.planner_report.is_some() || self.s.lost.contains(&AgentId::Planner);
         let drifters_in = self
             .drifters
             .iter()
-            .all(|n| self.drifter_reports.contains_key(n) || self.lost.contains(&AgentId::Drifter(*n)));
+            .all(|n| self.s.drifter_reports.contains_key(n) || self.s.lost.contains(&AgentId::Drifter(*n)));
         if !(planner_in && drifters_in) {
             return;
         }
@@ -292,18 +304,18 @@ impl EnvAgent {
     }
 
     fn assemble(&mut self) -> Result<MissionResult, MissionError> {
-        if let Some((agent, reason)) = self.failure.take() {
+        if let Some((agent, reason)) = self.s.failure.take() {
             return Err(MissionError::Agent {
                 agent: agent.key(),
                 reason,
             });
         }
         // Simulated bodies and real drifters heard from, in id order.
-        let mut runs: BTreeMap<u32, (f64, Vec<(f64, Point)>)> = std::mem::take(&mut self.bodies)
+        let mut runs: BTreeMap<u32, (f64, Vec<(f64, Point)>)> = std::mem::take(&mut self.s.bodies)
             .into_iter()
             .map(|b| (b.drifter, (b.released_s, b.fixes)))
             .collect();
-        runs.extend(std::mem::take(&mut self.heard));
+        runs.extend(std::mem::take(&mut self.s.heard));
         let record = Record {
             strategy: self.cfg.strategy.name(),
             grid: *self.truth.grid(),
@@ -311,6 +323,7 @@ impl EnvAgent {
             drifters: self.drifters.clone(),
             runs,
             links: self
+                .s
                 .links
                 .iter()
                 .map(|(&(from, to), l)| LinkReport {
@@ -321,17 +334,18 @@ impl EnvAgent {
                 .collect(),
             // ASV 0's (one ASV until the fleet issue).
             asv_path: self
+                .s
                 .asvs
                 .get_mut(&0)
                 .map(|a| std::mem::take(&mut a.path))
                 .unwrap_or_default(),
-            updates: std::mem::take(&mut self.updates),
-            announced: std::mem::take(&mut self.announced),
-            lost: self.lost.clone(),
-            outages: self.outages.clone(),
-            end_s: self.ended_s.unwrap_or(0.0),
+            updates: std::mem::take(&mut self.s.updates),
+            announced: std::mem::take(&mut self.s.announced),
+            lost: self.s.lost.clone(),
+            outages: self.s.outages.clone(),
+            end_s: self.s.ended_s.unwrap_or(0.0),
         };
-        assembly::assemble(record, self.planner_report.take(), &self.drifter_reports)
+        assembly::assemble(record, self.s.planner_report.take(), &self.s.drifter_reports)
     }
 }
 
@@ -349,9 +363,9 @@ impl Agent for EnvAgent {
     }
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
-        self.now_s = t_s;
+        self.s.now_s = t_s;
         if msg.from == AgentId::Planner && !matches!(msg.body, Body::AgentBack { .. }) {
-            self.planner_heard_s = Some(t_s);
+            self.s.planner_heard_s = Some(t_s);
         }
         match &msg.body {
             Body::Arrived { cell: c } => {
@@ -361,7 +375,7 @@ impl Agent for EnvAgent {
                     return;
                 };
                 let speed_mps = self.cfg.asv_speed_mps;
-                let Some(asv) = self.asvs.get_mut(&n) else {
+                let Some(asv) = self.s.asvs.get_mut(&n) else {
                     return;
                 };
                 if to.0 >= g.cols || to.1 >= g.rows {
@@ -388,14 +402,14 @@ impl Agent for EnvAgent {
             Body::Release { drifter, at } => self.release(t_s, *drifter, *at, out),
             Body::Stopped => {
                 if let AgentId::Asv(n) = msg.from
-                    && let Some(a) = self.asvs.get_mut(&n)
+                    && let Some(a) = self.s.asvs.get_mut(&n)
                 {
                     a.stopped = true;
                 }
                 self.check_end(t_s, out);
             }
             Body::Transmit { to, msg: radio } => {
-                if self.ended_s.is_some() {
+                if self.s.ended_s.is_some() {
                     return;
                 }
                 let (from, to) = (msg.from, *to);
@@ -408,10 +422,10 @@ impl Agent for EnvAgent {
                     ..
                 } = radio
                 {
-                    let a = self.announced.entry(*drifter).or_default();
+                    let a = self.s.announced.entry(*drifter).or_default();
                     *a = (*a).max(*newest);
                     if self.cfg.is_external(*drifter) {
-                        let (_, fixes) = self.heard.entry(*drifter).or_insert((*released_s, Vec::new()));
+                        let (_, fixes) = self.s.heard.entry(*drifter).or_insert((*released_s, Vec::new()));
                         if fixes.last().is_none_or(|(t, _)| fix_s > t) {
                             fixes.push((*fix_s, point(*last_fix)));
                         }
@@ -434,6 +448,7 @@ impl Agent for EnvAgent {
                 let seed = self.cfg.seed;
                 let config = self.cfg.comms.link;
                 let link = self
+                    .s
                     .links
                     .entry((from, to))
                     .or_insert_with(|| Link::new(config, Stream::Link { from, to }.seed(seed)));
@@ -451,28 +466,29 @@ impl Agent for EnvAgent {
             Body::Estimate(e) => self.estimate(t_s, e),
             Body::Drained => {
                 if let AgentId::Drifter(n) = msg.from {
-                    self.drained.insert(n);
+                    self.s.drained.insert(n);
                     self.check_end(t_s, out);
                 }
             }
             Body::Report(r) => {
                 match r.as_ref() {
-                    Report::Planner { .. } => self.planner_report = Some((**r).clone()),
+                    Report::Planner { .. } => self.s.planner_report = Some((**r).clone()),
                     Report::Drifter { drifter, .. } => {
-                        self.drifter_reports.insert(*drifter, (**r).clone());
+                        self.s.drifter_reports.insert(*drifter, (**r).clone());
                     }
                 }
                 self.try_finish();
             }
             Body::Failed { reason } => {
-                if self.failure.is_none() {
-                    self.failure = Some((msg.from, reason.clone()));
+                if self.s.failure.is_none() {
+                    self.s.failure = Some((msg.from, reason.clone()));
                 }
                 self.check_end(t_s, out);
             }
             Body::AgentBack { agent } => {
-                self.lost.retain(|a| a != agent);
+                self.s.lost.retain(|a| a != agent);
                 match self
+                    .s
                     .outages
                     .iter_mut()
                     .rev()
@@ -481,9 +497,10 @@ impl Agent for EnvAgent {
                     Some(o) => o.back_s = Some(t_s),
                     // Back before anyone called it lost (a realtime planner started again
                     // within LOST_AFTER): gone since it was last heard.
-                    None => self.outages.push(Outage {
+                    None => self.s.outages.push(Outage {
                         agent: agent.key(),
                         lost_s: self
+                            .s
                             .planner_heard_s
                             .filter(|_| *agent == AgentId::Planner)
                             .unwrap_or(t_s),
@@ -494,18 +511,18 @@ impl Agent for EnvAgent {
             Body::AgentLost { agent } => {
                 // Under the realtime clock every agent leaves once it has done its part;
                 // only one that leaves before is lost.
-                let done_its_part = self.ended_s.is_some()
+                let done_its_part = self.s.ended_s.is_some()
                     && match agent {
-                        AgentId::Planner => self.planner_report.is_some(),
-                        AgentId::Drifter(n) => self.drifter_reports.contains_key(n),
+                        AgentId::Planner => self.s.planner_report.is_some(),
+                        AgentId::Drifter(n) => self.s.drifter_reports.contains_key(n),
                         _ => true,
                     };
                 if done_its_part {
                     return;
                 }
-                if !self.lost.contains(agent) {
-                    self.lost.push(*agent);
-                    self.outages.push(Outage {
+                if !self.s.lost.contains(agent) {
+                    self.s.lost.push(*agent);
+                    self.s.outages.push(Outage {
                         agent: agent.key(),
                         lost_s: t_s,
                         back_s: None,
@@ -513,13 +530,13 @@ impl Agent for EnvAgent {
                 }
                 match agent {
                     AgentId::Drifter(n) => {
-                        if let Some(b) = self.bodies.iter_mut().find(|b| b.drifter == *n) {
+                        if let Some(b) = self.s.bodies.iter_mut().find(|b| b.drifter == *n) {
                             b.ended = true;
                             b.next = None;
                         }
                     }
                     AgentId::Asv(n) => {
-                        if let Some(a) = self.asvs.get_mut(n) {
+                        if let Some(a) = self.s.asvs.get_mut(n) {
                             a.stopped = true;
                         }
                     }
@@ -533,14 +550,14 @@ impl Agent for EnvAgent {
     }
 
     fn wake(&mut self, t_s: f64, out: &mut Outbox) {
-        self.now_s = t_s;
-        for k in 0..self.bodies.len() {
-            let b = &mut self.bodies[k];
+        self.s.now_s = t_s;
+        for k in 0..self.s.bodies.len() {
+            let b = &mut self.s.bodies[k];
             if let Some((next_s, p)) = b.next
                 && next_s <= t_s
             {
                 b.at = p;
-                let lost = self.lost.contains(&AgentId::Drifter(b.drifter));
+                let lost = self.s.lost.contains(&AgentId::Drifter(b.drifter));
                 Self::fix(&self.truth, b, next_s, lost, out);
             }
         }
@@ -548,11 +565,11 @@ impl Agent for EnvAgent {
     }
 
     fn settle(&mut self, t_s: f64, out: &mut Outbox) {
-        if let Some(end) = self.end_at
+        if let Some(end) = self.s.end_at
             && end <= t_s
         {
-            self.end_at = None;
-            self.ended_s = Some(t_s);
+            self.s.end_at = None;
+            self.s.ended_s = Some(t_s);
             for a in self.live_agents() {
                 out.send(a, Body::EndRun);
             }
@@ -563,20 +580,35 @@ impl Agent for EnvAgent {
     fn next_wake(&self) -> Option<f64> {
         // The instants an undrained device's wait runs out, while the end is not yet due.
         let drain_ends = self
+            .s
             .bodies
             .iter()
-            .filter(|b| self.end_at.is_none() && !self.waited_for(b, self.now_s))
+            .filter(|b| self.s.end_at.is_none() && !self.waited_for(b, self.s.now_s))
             .filter_map(|b| b.ended_at_s().map(|s| s + DRAIN_S));
-        self.bodies
+        self.s
+            .bodies
             .iter()
             .filter_map(|b| b.next.map(|n| n.0))
             .chain(drain_ends)
             // An end due now waits for the settle, not a wake-up.
-            .chain(self.end_at.filter(|&end| end > self.now_s))
+            .chain(self.s.end_at.filter(|&end| end > self.s.now_s))
             .reduce(f64::min)
     }
 
     fn finished(&self) -> bool {
         self.assembled
+    }
+
+    fn save(&self) -> Option<Saving<'_>> {
+        // Assembling takes the record apart into the results, which are not saved.
+        (!self.assembled).then_some(Saving::Env(&self.s))
+    }
+
+    fn load(&mut self, saved: Saved) -> Result<(), MissionError> {
+        let Saved::Env(state) = saved else {
+            return Err(saved.mismatch(self.id()));
+        };
+        self.s = *state;
+        Ok(())
     }
 }

@@ -190,12 +190,14 @@ pub enum MissionError {
     Stuck,
     #[error("agent `{agent}` stopped the run: {reason}")]
     Agent { agent: String, reason: String },
+    #[error("agent `{agent}` cannot take up its saved state: {reason}")]
+    Load { agent: String, reason: String },
 }
 
 /// Wall time of each stage of one update (s), from the caller's stopwatch; `None` for a
 /// stage that did not run at that update (no planning after the ASV has stopped, no
 /// proposals without drifters on board), so averages can be taken per call.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct StageTimes {
     pub assimilate_s: f64,
     pub reward_s: Option<f64>,
@@ -204,7 +206,7 @@ pub struct StageTimes {
 }
 
 /// RMSE of an estimate against the truth over water cells (m/s).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Rmse {
     /// Of the vector error |V̂ − V|.
     pub vector_mps: f64,
@@ -219,7 +221,7 @@ pub struct Rmse {
 /// sample delivered by then; the drifter counts and the ASV distance are at the same
 /// instant; `decision` is what the planner chose at this update (the leg it starts at
 /// `t_s`), and `wall` what each stage of the update cost.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UpdateMetrics {
     pub t_s: f64,
     pub rmse: Rmse,
@@ -228,8 +230,27 @@ pub struct UpdateMetrics {
     pub drifters_deployed: usize,
     pub drifters_active: usize,
     pub asv_distance_m: f64,
-    pub decision: &'static str,
+    #[serde(deserialize_with = "decision_from")]
+    pub decision: DecisionName,
     pub wall: StageTimes,
+}
+
+/// One of [`DECISIONS`]. A name of its own so that serde's derive, which would take a
+/// `&'static str` field for one borrowed from the input, reads it through
+/// `decision_from` into the list's own strings instead.
+pub type DecisionName = &'static str;
+
+/// The names a metrics row's `decision` takes; anything else reads as `none`.
+pub const DECISIONS: [&str; 4] = ["lawnmower", "adapt", "deploy", "none"];
+
+/// `name` as one of [`DECISIONS`].
+pub fn decision_name(name: &str) -> &'static str {
+    DECISIONS.iter().copied().find(|d| *d == name).unwrap_or("none")
+}
+
+fn decision_from<'de, D: serde::Deserializer<'de>>(de: D) -> Result<&'static str, D::Error> {
+    let name: String = serde::Deserialize::deserialize(de)?;
+    Ok(decision_name(&name))
 }
 
 /// Who made a sample (the one name for it: the planner reports it so, the results keep it).
@@ -289,7 +310,7 @@ pub struct MissionResult {
 }
 
 /// An agent's process gone during a run, from `lost_s` until `back_s` (None: for good).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Outage {
     pub agent: String,
     pub lost_s: f64,

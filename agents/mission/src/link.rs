@@ -212,7 +212,7 @@ impl LinkCounters {
 }
 
 /// One directed link's state: its model, random stream, burst state and counters.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Link {
     pub config: LinkConfig,
     rng: ChaCha8Rng,

@@ -12,8 +12,9 @@ use driftfleet_ocean::{FlowField, Grid, Point};
 use driftfleet_plan::reward::{KnownDrifter, reward_map};
 use driftfleet_plan::{Cell, ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, Outbox};
+use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
 use crate::report::{DecisionReport, DrifterTally, Report, cell, point, xy};
 use crate::strategy::{Survey, Update};
@@ -34,7 +35,7 @@ impl PosteriorCovariance for GpCovariance<'_> {
 pub type Stopwatch = Box<dyn Fn() -> f64 + Send>;
 
 /// What the planner knows of a drifter.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 struct Known {
     released_s: Option<f64>,
     last_fix: Option<(f64, Point)>,
@@ -51,10 +52,17 @@ pub struct PlannerAgent {
     cfg: MissionConfig,
     grid: Grid,
     water: Vec<bool>,
-    gp: Gp,
-    rng: ChaCha8Rng,
     stopwatch: Stopwatch,
     survey: Box<dyn Survey>,
+    /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
+    s: PlannerState,
+}
+
+/// The planner's state beyond its settings and its strategy's.
+#[derive(Serialize, Deserialize)]
+pub struct PlannerState {
+    gp: Gp,
+    rng: ChaCha8Rng,
     start_legs: Vec<Leg>,
     asv_pending: Vec<Sample>,
     drifter_pending: BTreeMap<(u32, u64), Sample>,
@@ -77,7 +85,7 @@ pub struct PlannerAgent {
 }
 
 /// What the planner knows of one ASV, and what it last told it.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Vehicle {
     at: Cell,
     on_board: u32,
@@ -119,32 +127,34 @@ impl PlannerAgent {
             cfg: cfg.clone(),
             grid,
             water,
-            gp,
-            rng: Stream::Planner.rng(cfg.seed),
             stopwatch,
             survey,
-            start_legs,
-            asv_pending: Vec::new(),
-            drifter_pending: BTreeMap::new(),
-            delivered: Vec::new(),
-            drifters: BTreeMap::new(),
-            estimate: None,
-            decisions: Vec::new(),
-            vehicles,
-            update_due: false,
-            last_update_s: None,
-            ended: false,
-            over: false,
-            failed: false,
-            wake: None,
-            rejoined_s: None,
-            resyncing: BTreeSet::new(),
+            s: PlannerState {
+                gp,
+                rng: Stream::Planner.rng(cfg.seed),
+                start_legs,
+                asv_pending: Vec::new(),
+                drifter_pending: BTreeMap::new(),
+                delivered: Vec::new(),
+                drifters: BTreeMap::new(),
+                estimate: None,
+                decisions: Vec::new(),
+                vehicles,
+                update_due: false,
+                last_update_s: None,
+                ended: false,
+                over: false,
+                failed: false,
+                wake: None,
+                rejoined_s: None,
+                resyncing: BTreeSet::new(),
+            },
         })
     }
 
     /// Asks `to` to send everything it holds again (this planner started again).
     fn ask_resync(&self, to: AgentId, out: &mut Outbox) {
-        if let Some(incarnation_s) = self.rejoined_s {
+        if let Some(incarnation_s) = self.s.rejoined_s {
             self.send_radio(to, Radio::Resync { incarnation_s }, out);
         }
     }
@@ -167,7 +177,7 @@ impl PlannerAgent {
 
     fn send_plan(&mut self, asv: u32, legs: Vec<Leg>, out: &mut Outbox) {
         let idle_s = self.cfg.f_n as f64 * self.grid.cell_size_m / self.cfg.asv_speed_mps;
-        let Some(v) = self.vehicles.get_mut(&asv) else {
+        let Some(v) = self.s.vehicles.get_mut(&asv) else {
             return;
         };
         v.plan += 1;
@@ -183,7 +193,8 @@ impl PlannerAgent {
     /// What the planner knows of each deployed drifter still sampling: its last fix and
     /// the life it has left.
     fn known_drifters(&self, t_s: f64) -> Vec<KnownDrifter> {
-        self.drifters
+        self.s
+            .drifters
             .values()
             .filter(|d| !d.ended)
             .filter_map(|d| {
@@ -212,8 +223,8 @@ impl PlannerAgent {
         if !self.cfg.has_drifter(*drifter) {
             return;
         }
-        let d = self.drifters.entry(*drifter).or_default();
-        if self.resyncing.contains(drifter) {
+        let d = self.s.drifters.entry(*drifter).or_default();
+        if self.s.resyncing.contains(drifter) {
             // A drifter that sends from beyond what this planner has did not hear the
             // request to send its whole store again: ask again.
             match samples.first() {
@@ -221,12 +232,12 @@ impl PlannerAgent {
                     self.ask_resync(AgentId::Drifter(*drifter), out);
                 }
                 Some(_) => {
-                    self.resyncing.remove(drifter);
+                    self.s.resyncing.remove(drifter);
                 }
                 None => {}
             }
         }
-        let d = self.drifters.entry(*drifter).or_default();
+        let d = self.s.drifters.entry(*drifter).or_default();
         d.released_s.get_or_insert(*released_s);
         d.newest = d.newest.max(*newest);
         if d.last_fix.is_none_or(|(t, _)| *fix_s > t) {
@@ -241,11 +252,11 @@ impl PlannerAgent {
             }
             d.received += 1;
             let m = s.sample;
-            self.drifter_pending.insert((*drifter, s.seq), m.sample());
-            self.delivered.push((t_s, SampleSource::Drifter(*drifter), m));
+            self.s.drifter_pending.insert((*drifter, s.seq), m.sample());
+            self.s.delivered.push((t_s, SampleSource::Drifter(*drifter), m));
         }
         if self.cfg.comms.store_and_forward && !samples.is_empty() {
-            let through = self.drifters[drifter].through;
+            let through = self.s.drifters[drifter].through;
             self.send_radio(
                 AgentId::Drifter(*drifter),
                 Radio::Ack {
@@ -269,7 +280,7 @@ impl PlannerAgent {
         else {
             return;
         };
-        let Some(v) = self.vehicles.get_mut(&asv) else {
+        let Some(v) = self.s.vehicles.get_mut(&asv) else {
             return;
         };
         if v.done {
@@ -292,11 +303,11 @@ impl PlannerAgent {
         v.at = cell(*c);
         v.on_board = *on_board;
         v.done = *done;
-        if self.rejoined_s.is_some() {
+        if self.s.rejoined_s.is_some() {
             self.survey.resume_at(v.at);
         }
         for r in released {
-            let d = self.drifters.entry(r.drifter).or_default();
+            let d = self.s.drifters.entry(r.drifter).or_default();
             d.released_s.get_or_insert(r.t_s);
             if d.last_fix.is_none() {
                 d.last_fix = Some((r.t_s, point(r.at)));
@@ -304,13 +315,13 @@ impl PlannerAgent {
             if d.predicted.is_none() {
                 // Predicted at release from the estimate of the time (none before the
                 // first assimilation).
-                d.predicted = Some(match &self.estimate {
+                d.predicted = Some(match &self.s.estimate {
                     Some(e) => predicted_track(e, point(r.at), self.cfg.drifter_life_s, self.cfg.fix_period_s),
                     None => Vec::new(),
                 });
             }
         }
-        self.update_due = true;
+        self.s.update_due = true;
         out.settle();
     }
 
@@ -324,20 +335,20 @@ impl PlannerAgent {
         else {
             return;
         };
-        let Some(v) = self.vehicles.get_mut(&asv) else {
+        let Some(v) = self.s.vehicles.get_mut(&asv) else {
             return;
         };
-        if self.rejoined_s.is_none() || v.resynced {
+        if self.s.rejoined_s.is_none() || v.resynced {
             return;
         }
         v.resynced = true;
         v.plan = v.plan.max(*plan);
         for m in samples {
-            self.asv_pending.push(m.sample());
-            self.delivered.push((t_s, SampleSource::Asv, *m));
+            self.s.asv_pending.push(m.sample());
+            self.s.delivered.push((t_s, SampleSource::Asv, *m));
         }
         for r in released {
-            let d = self.drifters.entry(r.drifter).or_default();
+            let d = self.s.drifters.entry(r.drifter).or_default();
             d.released_s.get_or_insert(r.t_s);
             if d.last_fix.is_none() {
                 d.last_fix = Some((r.t_s, point(r.at)));
@@ -346,8 +357,8 @@ impl PlannerAgent {
     }
 
     fn fail(&mut self, e: impl std::fmt::Display, out: &mut Outbox) {
-        self.failed = true;
-        self.wake = None;
+        self.s.failed = true;
+        self.s.wake = None;
         out.send(AgentId::Env, Body::Failed { reason: e.to_string() });
     }
 
@@ -356,22 +367,28 @@ impl PlannerAgent {
     fn update(&mut self, t_s: f64, out: &mut Outbox) {
         let cfg = self.cfg.clone();
         let g = self.grid;
-        self.last_update_s = Some(t_s);
+        self.s.last_update_s = Some(t_s);
         let t0 = (self.stopwatch)();
-        let mut batch = std::mem::take(&mut self.asv_pending);
-        batch.extend(std::mem::take(&mut self.drifter_pending).into_values());
-        if let Err(e) = self.gp.add(&batch) {
+        let mut batch = std::mem::take(&mut self.s.asv_pending);
+        batch.extend(std::mem::take(&mut self.s.drifter_pending).into_values());
+        if let Err(e) = self.s.gp.add(&batch) {
             return self.fail(e, out);
         }
-        let post = self.gp.posterior();
+        let post = self.s.gp.posterior();
         let t1 = (self.stopwatch)();
         let mut wall = [Some(t1 - t0), None, None, None];
         let mut decision = "none";
-        let driving: Vec<u32> = self.vehicles.iter().filter(|(_, v)| !v.done).map(|(&n, _)| n).collect();
+        let driving: Vec<u32> = self
+            .s
+            .vehicles
+            .iter()
+            .filter(|(_, v)| !v.done)
+            .map(|(&n, _)| n)
+            .collect();
         if !driving.is_empty() {
             let prior_var = cfg.gp.kernel.variance;
             let estimate = post.mean_field();
-            self.estimate = Some(estimate.clone());
+            self.s.estimate = Some(estimate.clone());
             let known = self.known_drifters(t_s);
             let reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
             let vi_params = ViParams {
@@ -387,7 +404,7 @@ impl PlannerAgent {
                 cfg.noise.asv_var(),
                 3.0,
             ));
-            let source = GpCovariance(&self.gp);
+            let source = GpCovariance(&self.s.gp);
             let visit = match cfg.planner {
                 LookAhead::Paper => VisitModel::Negate,
                 LookAhead::VarianceDrop => stand_in.clone(),
@@ -406,7 +423,7 @@ impl PlannerAgent {
             wall[1] = Some((self.stopwatch)() - t1);
             let mut plans = Vec::new();
             for asv in driving {
-                let v = &self.vehicles[&asv];
+                let v = &self.s.vehicles[&asv];
                 let (at, on_board) = (v.at, v.on_board);
                 let mut u = Update {
                     cfg: &cfg,
@@ -421,11 +438,11 @@ impl PlannerAgent {
                     vi: &mut vi,
                     visit: &visit,
                     stand_in: &stand_in,
-                    rng: &mut self.rng,
+                    rng: &mut self.s.rng,
                     stopwatch: &self.stopwatch,
                     proposals_s: None,
                     decision_s: None,
-                    decisions: &mut self.decisions,
+                    decisions: &mut self.s.decisions,
                 };
                 let choice = self.survey.at_update(&mut u);
                 (wall[2], wall[3]) = (u.proposals_s, u.decision_s);
@@ -439,9 +456,9 @@ impl PlannerAgent {
             for (asv, legs) in plans {
                 self.send_plan(asv, legs, out);
             }
-        } else if !self.ended {
+        } else if !self.s.ended {
             // The ASVs have stopped; drifters sample on until the run ends.
-            self.wake = Some(t_s + cfg.tail_update_s);
+            self.s.wake = Some(t_s + cfg.tail_update_s);
         }
         out.send(
             AgentId::Env,
@@ -449,20 +466,20 @@ impl PlannerAgent {
                 t_s,
                 mean_u: post.mean_u.clone(),
                 mean_v: post.mean_v.clone(),
-                samples: self.gp.samples() as u64,
-                rows: self.gp.rows() as u64,
+                samples: self.s.gp.samples() as u64,
+                rows: self.s.gp.rows() as u64,
                 decision: decision.into(),
                 wall,
             })),
         );
-        if self.ended {
+        if self.s.ended {
             self.report(t_s, &post, out);
         }
     }
 
     fn report(&mut self, t_s: f64, post: &driftfleet_estimate::Posterior, out: &mut Outbox) {
-        self.over = true;
-        self.wake = None;
+        self.s.over = true;
+        self.s.wake = None;
         let final_reward = reward_map(
             &post.mean_field(),
             &post.variance,
@@ -471,20 +488,22 @@ impl PlannerAgent {
             &self.cfg.coverage,
         );
         let report = Report::Planner {
-            delivered: std::mem::take(&mut self.delivered),
-            decisions: std::mem::take(&mut self.decisions),
+            delivered: std::mem::take(&mut self.s.delivered),
+            decisions: std::mem::take(&mut self.s.decisions),
             final_mean_u: post.mean_u.clone(),
             final_mean_v: post.mean_v.clone(),
             final_variance: post.variance.clone(),
             final_reward,
-            samples: self.gp.samples() as u64,
-            rows: self.gp.rows() as u64,
+            samples: self.s.gp.samples() as u64,
+            rows: self.s.gp.rows() as u64,
             predicted: self
+                .s
                 .drifters
                 .iter()
                 .filter_map(|(&n, d)| Some((n, d.predicted.clone()?.into_iter().map(xy).collect())))
                 .collect(),
             tallies: self
+                .s
                 .drifters
                 .iter()
                 .map(|(&n, d)| DrifterTally {
@@ -507,26 +526,26 @@ impl Agent for PlannerAgent {
         // The run is under way: no start manoeuvre; the state comes back from the ASV
         // (its samples, plan and drops, then its report, which is answered with a plan)
         // and from what the drifters still hold.
-        self.start_legs.clear();
-        self.rejoined_s = Some(t_s);
+        self.s.start_legs.clear();
+        self.s.rejoined_s = Some(t_s);
         for n in self.cfg.asv_ids() {
             self.ask_resync(AgentId::Asv(n), out);
         }
         if self.cfg.comms.store_and_forward {
             for n in self.cfg.drifter_ids() {
-                self.resyncing.insert(n);
+                self.s.resyncing.insert(n);
                 self.ask_resync(AgentId::Drifter(n), out);
             }
         }
     }
 
     fn start(&mut self, out: &mut Outbox) {
-        if self.start_legs.is_empty() {
+        if self.s.start_legs.is_empty() {
             // The lawnmower plans from the start cell's sample, at once.
-            self.update_due = true;
+            self.s.update_due = true;
             out.settle();
         } else {
-            let legs = std::mem::take(&mut self.start_legs);
+            let legs = std::mem::take(&mut self.s.start_legs);
             // The start manoeuvre is planned without an update; its report is answered
             // by the first one.
             for n in self.cfg.asv_ids() {
@@ -536,27 +555,27 @@ impl Agent for PlannerAgent {
     }
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
-        if self.over || self.failed {
+        if self.s.over || self.s.failed {
             return;
         }
         match &msg.body {
             Body::Received { from, msg: radio } => match (from, radio) {
                 (AgentId::Asv(_), Radio::AsvSample { sample: m }) => {
-                    self.asv_pending.push(m.sample());
-                    self.delivered.push((t_s, SampleSource::Asv, *m));
+                    self.s.asv_pending.push(m.sample());
+                    self.s.delivered.push((t_s, SampleSource::Asv, *m));
                 }
                 (AgentId::Asv(n), Radio::LegDone { .. }) => self.leg_done(*n, radio, out),
                 (AgentId::Asv(n), Radio::AsvHistory { .. }) => self.asv_history(*n, t_s, radio),
                 (AgentId::Drifter(_), Radio::DrifterSamples { .. }) => self.receive_drifter(t_s, radio, out),
                 (AgentId::Drifter(_), Radio::DrifterEnded { drifter, .. }) => {
-                    self.drifters.entry(*drifter).or_default().ended = true;
+                    self.s.drifters.entry(*drifter).or_default().ended = true;
                 }
                 _ => {}
             },
             Body::EndRun => {
-                self.ended = true;
-                self.update_due = true;
-                self.wake = None;
+                self.s.ended = true;
+                self.s.update_due = true;
+                self.s.wake = None;
                 out.settle();
             }
             _ => {}
@@ -564,34 +583,53 @@ impl Agent for PlannerAgent {
     }
 
     fn wake(&mut self, _t_s: f64, out: &mut Outbox) {
-        self.wake = None;
-        self.update_due = true;
+        self.s.wake = None;
+        self.s.update_due = true;
         out.settle();
     }
 
     fn settle(&mut self, t_s: f64, out: &mut Outbox) {
-        if self.over || self.failed {
+        if self.s.over || self.s.failed {
             return;
         }
         // The end of the run right after an update at the same instant, with nothing new
         // since, adds no update of its own.
         let nothing_new =
-            self.last_update_s == Some(t_s) && self.asv_pending.is_empty() && self.drifter_pending.is_empty();
-        if self.update_due && !(self.ended && nothing_new) {
-            self.update_due = false;
+            self.s.last_update_s == Some(t_s) && self.s.asv_pending.is_empty() && self.s.drifter_pending.is_empty();
+        if self.s.update_due && !(self.s.ended && nothing_new) {
+            self.s.update_due = false;
             self.update(t_s, out);
-        } else if self.ended {
-            self.update_due = false;
-            let post = self.gp.posterior();
+        } else if self.s.ended {
+            self.s.update_due = false;
+            let post = self.s.gp.posterior();
             self.report(t_s, &post, out);
         }
     }
 
     fn next_wake(&self) -> Option<f64> {
-        self.wake
+        self.s.wake
     }
 
     fn finished(&self) -> bool {
-        self.over || self.failed
+        self.s.over || self.s.failed
+    }
+
+    fn save(&self) -> Option<Saving<'_>> {
+        Some(Saving::Planner {
+            state: &self.s,
+            survey: self.survey.save(),
+        })
+    }
+
+    fn load(&mut self, saved: Saved) -> Result<(), MissionError> {
+        let Saved::Planner { state, survey } = saved else {
+            return Err(saved.mismatch(self.id()));
+        };
+        self.survey.load(&survey).map_err(|reason| MissionError::Load {
+            agent: self.id().key(),
+            reason: format!("its strategy's state: {reason}"),
+        })?;
+        self.s = *state;
+        Ok(())
     }
 }

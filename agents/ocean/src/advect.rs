@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use crate::{DrifterPhysics, FlowField, OceanError, Point, PointStatus};
 
 /// Integration scheme for `dp/dt = v(p)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Scheme {
     /// `p += dt·v(p)`; first order.
     Euler,
@@ -86,7 +86,7 @@ impl Scheme {
 }
 
 /// How to integrate: scheme, step and duration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Advection {
     pub scheme: Scheme,
     pub dt_s: f64,
@@ -134,7 +134,7 @@ impl Advection {
 }
 
 /// Why a trajectory ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum TrackEnd {
     /// It ran for the whole duration (or drifter life).
     Duration,
@@ -173,7 +173,7 @@ pub struct Trajectory {
 }
 
 /// Random walk with diffusivity K: a step of dt adds N(0, 2·K·dt) to each coordinate.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct RandomWalk {
     sigma_m: f64,
     rng: ChaCha8Rng,
@@ -183,7 +183,7 @@ struct RandomWalk {
 /// borrow (the environment agent stepping a drifter's body as simulated time passes)
 /// keeps, handing the field to each [`TrackState::step`]. [`Track`] is the same state
 /// with the field borrowed, as an iterator.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TrackState {
     cfg: Advection,
     velocity_factor: f64,

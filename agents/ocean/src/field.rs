@@ -4,7 +4,7 @@
 use crate::{Grid, OceanError, Point};
 
 /// What interpolation sees at land (masked) cells.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum LandFill {
     /// Land cells carry zero velocity: the coast slows the flow next to it.
     #[default]
@@ -33,7 +33,7 @@ pub struct ComponentStats {
 }
 
 /// A steady flow field: u (grid-x) and v (grid-y) components in m/s at cell centres.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlowField {
     grid: Grid,
     u_mps: Vec<f64>,

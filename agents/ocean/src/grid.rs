@@ -4,7 +4,7 @@
 use crate::OceanError;
 
 /// A position in the run's local metric frame (metres).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Point {
     pub x_m: f64,
     pub y_m: f64,
@@ -21,7 +21,7 @@ impl Point {
 }
 
 /// A regular grid of square cells.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Grid {
     pub cols: usize,
     pub rows: usize,

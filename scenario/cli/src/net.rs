@@ -452,6 +452,11 @@ pub struct AgentArgs {
     /// passes OUT/state, emptied at the start of each launch.
     #[arg(long)]
     state: Option<PathBuf>,
+    /// With --state: a checkpoint of the agent's state every N journal records (ROLE.checkpoint),
+    /// after which the journal starts afresh: the journal, and what a process started
+    /// again replays, stays within N records. 0: no checkpoints (the whole run's journal).
+    #[arg(long, value_name = "N", default_value_t = driftfleet_runtime::CHECKPOINT_EVERY)]
+    checkpoint_every: u64,
 }
 
 /// `driftfleet agent replay-drifter TRACK --id N`: a recorded track published as a real
@@ -603,6 +608,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     real: driftfleet_runtime::real_drifter_frame(&cfg, id),
                     state_dir: a.state.clone(),
                     lost_after: net.lost_after,
+                    checkpoint_every: a.checkpoint_every,
                 };
                 let mut out = run_agent_observed(&node, &keys, agent, digest, &opts, &mut observe).await?;
                 if let Some(dir) = &a.out {
@@ -673,6 +679,10 @@ pub struct LaunchArgs {
     /// Start a drifter's process again when it dies (up to RESTARTS times each).
     #[arg(long)]
     restart_drifters: bool,
+    /// Every agent checkpoints its state every N journal records (passed to each
+    /// `agent --checkpoint-every`); 0: never.
+    #[arg(long, value_name = "N", default_value_t = driftfleet_runtime::CHECKPOINT_EVERY)]
+    checkpoint_every: u64,
 }
 
 /// A child process, killed when dropped.
@@ -759,7 +769,12 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             out.clone(),
         ]);
         if role != "clock" {
-            args.extend(["--state".into(), state.clone()]);
+            args.extend([
+                "--state".into(),
+                state.clone(),
+                "--checkpoint-every".into(),
+                a.checkpoint_every.to_string(),
+            ]);
         }
         args.extend(passthrough.iter().cloned());
         children.push(spawn(role, &args)?);
@@ -866,10 +881,10 @@ fn passthrough_args(raw: &[String]) -> Vec<String> {
     while let Some(arg) = it.next() {
         match arg.as_str() {
             "--processes" | "--restart-planner" | "--restart-router" | "--restart-asv" | "--restart-drifters" => {}
-            "--out" => {
+            "--out" | "--checkpoint-every" => {
                 it.next();
             }
-            s if s.starts_with("--out=") => {}
+            s if s.starts_with("--out=") || s.starts_with("--checkpoint-every=") => {}
             _ => out.push(arg.clone()),
         }
     }

@@ -82,7 +82,9 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
     let args = ["mission"].iter().chain(&scenario).map(|a| a.as_ref());
     EXE.ok("mission", args.chain(["--out".as_ref(), whole.as_os_str()]));
     let out = dir.path().join("faulted");
-    let args: Vec<&str> = scenario.iter().chain(RESTARTS).copied().collect();
+    // Checkpoints far more often than by default, so that most restarts load one.
+    let every = ["--checkpoint-every", "256"];
+    let args: Vec<&str> = scenario.iter().chain(RESTARTS).chain(&every).copied().collect();
     let mut launch = EXE.launch(&args, &out);
     launch.wait_for_line("drifter/3: in the water");
     let plan = five_of_each();
@@ -102,6 +104,23 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
     }
     let comms = summary(&out).comms;
     assert!(comms.lost_agents.is_empty() && comms.outages.is_empty(), "{comms:?}");
+    // Every journal stayed within the checkpoint interval (and so did what each restart
+    // replayed: a restart after the first checkpoint has only the journal after the
+    // latest to read, so the outputs above being equal shows the checkpoints load).
+    let state = out.join("state");
+    for role in ["planner", "asv-0", "drifter-1", "env"] {
+        assert!(
+            state.join(format!("{role}.checkpoint")).exists(),
+            "{role} took no checkpoint"
+        );
+        let bytes = std::fs::read(state.join(format!("{role}.journal"))).unwrap();
+        let (mut at, mut records) = (0, 0);
+        while at + 4 <= bytes.len() {
+            at += 4 + u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+            records += 1;
+        }
+        assert!(records <= 2 * 256, "{role}'s journal holds {records} records");
+    }
 }
 
 #[test]

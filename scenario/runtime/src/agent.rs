@@ -11,18 +11,20 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use driftfleet_bus::Node;
-use driftfleet_mission::agent::{Agent, Host, Phase, Round, Step};
+use driftfleet_bus::{Blob, Node};
+use driftfleet_mission::agent::{Agent, Host, HostSaved, HostSaving, Phase, Round, Step};
 use driftfleet_mission::external::{FixGate, RunEpoch};
 use driftfleet_mission::msg::{Body, Envelope};
 use driftfleet_ocean::GeoFrame;
 use driftfleet_wire::AgentId;
 use driftfleet_wire::KeySpace;
+use serde::{Deserialize, Serialize};
 
 use crate::device::{Device, DeviceClock};
 use crate::endpoint::{Endpoint, Event};
-use crate::journal::{Journal, Record};
+use crate::journal::{Journal, Record, Resume};
 use crate::protocol::{ClockMsg, Payload, Report};
+use crate::reliable::LinkState;
 use crate::timers::{LOST_AFTER, REALTIME_QUIET, instant_at_unix_s};
 use crate::{BadMessages, BusStats, RuntimeError, unix_now_s};
 
@@ -46,7 +48,15 @@ pub struct AgentOptions {
     pub state_dir: Option<PathBuf>,
     /// How long the clock's token may be gone before the agent gives the run up.
     pub lost_after: Duration,
+    /// With a journal: a checkpoint every this many records (0: never), so the journal,
+    /// and what a process started again replays, stays within it.
+    pub checkpoint_every: u64,
 }
+
+/// Records between checkpoints by default: a few seconds of a busy agent's steps, a
+/// checkpoint of the planner costs one write of its state (its samples, not its GP's
+/// factors: see `driftfleet_estimate::Gp`'s serialisation).
+pub const CHECKPOINT_EVERY: u64 = 4096;
 
 impl Default for AgentOptions {
     fn default() -> Self {
@@ -54,11 +64,12 @@ impl Default for AgentOptions {
             real: None,
             state_dir: None,
             lost_after: LOST_AFTER,
+            checkpoint_every: CHECKPOINT_EVERY,
         }
     }
 }
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Serialize, Deserialize)]
 enum Clocked {
     NotYet,
     Lockstep,
@@ -71,6 +82,15 @@ struct Core {
     host: Host,
     me: AgentId,
     digest: u64,
+    device: Option<Device>,
+    /// Deploy orders to publish (a real drifter's agent), with when they fall.
+    deploys: Vec<(f64, driftfleet_mission::msg::Xy)>,
+    p: Progress,
+}
+
+/// Where the agent is in the protocol: what a checkpoint keeps beside the host.
+#[derive(Clone, Serialize, Deserialize)]
+struct Progress {
     instance: Option<u64>,
     clocked: Clocked,
     /// A lockstep order that waits for its messages: (step number, step, count).
@@ -80,15 +100,31 @@ struct Core {
     /// A realtime step asked to settle (the settle is taken [`REALTIME_QUIET`] later).
     settle_wanted: bool,
     finished: bool,
-    device: Option<Device>,
-    /// Deploy orders to publish (a real drifter's agent), with when they fall.
-    deploys: Vec<(f64, driftfleet_mission::msg::Xy)>,
+    /// Realtime: it has done its part and said so; it leaves once everything it sent
+    /// has arrived.
+    leaving: bool,
     envelopes: u64,
+}
+
+/// A checkpoint as written: the host, the protocol's progress and the links, borrowed.
+#[derive(Serialize)]
+struct Saving<'a> {
+    progress: &'a Progress,
+    host: HostSaving<'a>,
+    links: Vec<(AgentId, LinkState<Blob>)>,
+}
+
+/// A checkpoint read back.
+#[derive(Deserialize)]
+struct Loaded {
+    progress: Progress,
+    host: HostSaved,
+    links: Vec<(AgentId, LinkState<Blob>)>,
 }
 
 impl Core {
     fn send_all(&mut self, ep: &mut Endpoint<'_>, sent: Vec<Envelope>) -> Result<(), RuntimeError> {
-        self.envelopes += sent.len() as u64;
+        self.p.envelopes += sent.len() as u64;
         for (to, batch) in by_addressee(sent) {
             ep.send(to, &Payload::Envelopes(batch))?;
         }
@@ -147,8 +183,8 @@ impl Core {
                 ours: digest,
             });
         }
-        match self.instance {
-            None => self.instance = Some(instance),
+        match self.p.instance {
+            None => self.p.instance = Some(instance),
             Some(i) if i != instance => {
                 return Err(RuntimeError::Task(format!(
                     "{}: the clock is another than the one this agent's journal was written under (instance {i:016x}, now {instance:016x}); the clock's process cannot be started again mid-run",
@@ -169,18 +205,18 @@ impl Core {
                 step,
             } => {
                 self.check(ep, digest, instance)?;
-                if matches!(self.clocked, Clocked::NotYet)
+                if matches!(self.p.clocked, Clocked::NotYet)
                     && let Some(d) = self.device.as_mut()
                 {
                     d.not_realtime(&mut ep.bad);
                 }
-                self.clocked = Clocked::Lockstep;
-                if self.highest.is_some_and(|h| n <= h) {
+                self.p.clocked = Clocked::Lockstep;
+                if self.p.highest.is_some_and(|h| n <= h) {
                     return Ok(());
                 }
-                self.highest = Some(n);
+                self.p.highest = Some(n);
                 if let Some(&(_, expected)) = step.agents.iter().find(|(a, _)| *a == self.me) {
-                    self.order = Some((n, step, expected));
+                    self.p.order = Some((n, step, expected));
                 }
             }
             ClockMsg::Start {
@@ -191,7 +227,7 @@ impl Core {
             } => {
                 self.check(ep, digest, instance)?;
                 let epoch = RunEpoch { epoch_unix_s, speed };
-                self.clocked = Clocked::Realtime(epoch);
+                self.p.clocked = Clocked::Realtime(epoch);
                 // Fixes held until now are placed (and written down) as they are taken.
                 let held = match self.device.as_mut() {
                     Some(d) => d.started(epoch, &mut ep.bad),
@@ -202,24 +238,24 @@ impl Core {
                     self.host.deliver(e);
                 }
                 let r = self.host.step(0.0, Phase::Start, Round::Realtime);
-                self.settle_wanted |= r.settle;
+                self.p.settle_wanted |= r.settle;
                 self.send_all(ep, r.sent)?;
             }
-            ClockMsg::Finish => self.finished = true,
+            ClockMsg::Finish => self.p.finished = true,
         }
         Ok(())
     }
 
     /// Takes the lockstep step ordered, once its messages are in.
     fn try_step(&mut self, ep: &mut Endpoint<'_>) -> Result<bool, RuntimeError> {
-        let Some((n, step, expected)) = &self.order else {
+        let Some((n, step, expected)) = &self.p.order else {
             return Ok(false);
         };
         if self.host.received() < *expected {
             return Ok(false);
         }
         let (n, t_s, phase) = (*n, step.t_s, step.phase);
-        self.order = None;
+        self.p.order = None;
         let r = self.host.step(t_s, phase, Round::Lockstep(n));
         let report = Report::Stepped {
             n,
@@ -237,10 +273,40 @@ impl Core {
         ep.note(&Record::Local { t_s, phase })?;
         let r = self.host.step(t_s, phase, Round::Realtime);
         if phase == Phase::Settle {
-            self.settle_wanted = false;
+            self.p.settle_wanted = false;
         }
-        self.settle_wanted |= r.settle;
+        self.p.settle_wanted |= r.settle;
         self.send_all(ep, r.sent)
+    }
+
+    /// Keeps the agent's state, its progress and its links as its checkpoint; the journal
+    /// starts afresh after it. Not while the agent saves none (the environment with its
+    /// results), nor for a real drifter's agent, whose device gate is not saved (its
+    /// journal holds a fix a fix period: it stays small without).
+    fn checkpoint(&mut self, ep: &mut Endpoint<'_>) -> Result<(), RuntimeError> {
+        if self.device.is_some() {
+            return Ok(());
+        }
+        let Some(host) = self.host.save() else {
+            return Ok(());
+        };
+        let state = Blob::encode(&Saving {
+            progress: &self.p,
+            host,
+            links: ep.save_links(),
+        })?;
+        ep.checkpoint(state)
+    }
+
+    /// Takes the run up from a checkpoint (before its journal's records).
+    fn load(&mut self, ep: &mut Endpoint<'_>, state: &Blob) -> Result<(), RuntimeError> {
+        let loaded: Loaded = state.decode()?;
+        self.host
+            .load(loaded.host)
+            .map_err(|e| RuntimeError::Task(e.to_string()))?;
+        self.p = loaded.progress;
+        ep.restore_links(loaded.links);
+        Ok(())
     }
 
     fn replay(
@@ -251,6 +317,7 @@ impl Core {
     ) -> Result<(), RuntimeError> {
         ep.set_replaying(true);
         let n = records.len();
+        let from_checkpoint = self.p.highest.is_some() || self.host.received() > 0;
         for r in records {
             match r {
                 Record::Taken { from, seq, payload } => {
@@ -265,13 +332,14 @@ impl Core {
         }
         self.deploys.clear();
         ep.set_replaying(false);
-        if n > 0 {
-            let at = match self.highest {
+        if n > 0 || from_checkpoint {
+            let at = match self.p.highest {
                 Some(step) => format!("lockstep step {step}"),
                 None => "where it was".to_string(),
             };
+            let checkpoint = if from_checkpoint { "its checkpoint and " } else { "" };
             eprintln!(
-                "driftfleet: {} read back {n} records of its journal; it takes the run up at {at}",
+                "driftfleet: {} read back {checkpoint}{n} records of its journal; it takes the run up at {at}",
                 self.me
             );
         }
@@ -310,12 +378,12 @@ pub async fn run_agent_observed(
 ) -> Result<AgentOutcome, RuntimeError> {
     let me = agent.id();
     let name = me.key();
-    let (journal, records) = match &opts.state_dir {
+    let (journal, resume) = match &opts.state_dir {
         Some(dir) => {
             let (j, r) = Journal::open(dir, me, keys.run(), digest)?;
             (Some(j), r)
         }
-        None => (None, Vec::new()),
+        None => (None, Resume::default()),
     };
     let (device, mut fixes, mut device_presence) = match (me, opts.real) {
         (AgentId::Drifter(id), Some(frame)) => (
@@ -330,27 +398,36 @@ pub async fn run_agent_observed(
         host: Host::new(agent),
         me,
         digest,
-        instance: None,
-        clocked: Clocked::NotYet,
-        order: None,
-        highest: None,
-        settle_wanted: false,
-        finished: false,
         device,
         deploys: Vec::new(),
-        envelopes: 0,
+        p: Progress {
+            instance: None,
+            clocked: Clocked::NotYet,
+            order: None,
+            highest: None,
+            settle_wanted: false,
+            finished: false,
+            leaving: false,
+            envelopes: 0,
+        },
     };
-    core.replay(&mut ep, records, observe)?;
+    if let Some(state) = resume.state {
+        core.load(&mut ep, &state)?;
+    }
+    core.replay(&mut ep, resume.records, observe)?;
     // When the clock's token went: it counts as lost LOST_AFTER later.
     let mut clock_gone: Option<tokio::time::Instant> = None;
-    let mut settle_at: Option<tokio::time::Instant> =
-        core.settle_wanted.then(|| tokio::time::Instant::now() + REALTIME_QUIET);
-    // Realtime: it has done its part; it leaves once everything it sent has arrived.
-    let mut leaving = false;
+    let mut settle_at: Option<tokio::time::Instant> = core
+        .p
+        .settle_wanted
+        .then(|| tokio::time::Instant::now() + REALTIME_QUIET);
     loop {
         while core.try_step(&mut ep)? {}
+        if ep.checkpoint_due(opts.checkpoint_every) {
+            core.checkpoint(&mut ep)?;
+        }
         if let Some(d) = &core.device {
-            let epoch = match core.clocked {
+            let epoch = match core.p.clocked {
                 Clocked::Realtime(epoch) => Some(epoch),
                 _ => None,
             };
@@ -358,31 +435,31 @@ pub async fn run_agent_observed(
                 d.publish_order(node, keys, t_s, at, epoch).await?;
             }
         }
-        if core.finished {
+        if core.p.finished {
             // The clock waits for this acknowledgement (or for the token to go).
             ep.ack_now(AgentId::Driver);
             ep.pump().await?;
             break;
         }
-        if let Clocked::Realtime(_) = core.clocked
-            && !leaving
+        if let Clocked::Realtime(_) = core.p.clocked
+            && !core.p.leaving
             && core.host.agent_mut().finished()
         {
-            leaving = true;
+            core.p.leaving = true;
             ep.send(AgentId::Driver, &Payload::Report(Report::Finished))?;
         }
         // It leaves once every peer has what it sent (its last report to the environment
         // may still be crossing a slow link) and the clock its Finished.
-        if leaving && ep.all_acked() {
+        if core.p.leaving && ep.all_acked() {
             break;
         }
         ep.pump().await?;
-        if core.settle_wanted && settle_at.is_none() {
+        if core.p.settle_wanted && settle_at.is_none() {
             settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
         }
         // Realtime: the next thing due, as a wall-clock deadline.
-        let deadline = match core.clocked {
-            Clocked::Realtime(epoch) if !leaving => {
+        let deadline = match core.p.clocked {
+            Clocked::Realtime(epoch) if !core.p.leaving => {
                 let next = [core.host.next_delivery(), core.host.next_wake()]
                     .into_iter()
                     .flatten()
@@ -410,7 +487,7 @@ pub async fn run_agent_observed(
             }
             m = recv_or_never(&mut fixes) => {
                 let m = m.ok_or_else(|| RuntimeError::Closed(name.clone()))?;
-                let clock = match (core.clocked, core.highest) {
+                let clock = match (core.p.clocked, core.p.highest) {
                     (Clocked::Realtime(epoch), _) => DeviceClock::Realtime(epoch),
                     (_, Some(_)) | (Clocked::Lockstep, _) => DeviceClock::Lockstep,
                     (Clocked::NotYet, None) => DeviceClock::NotYet,
@@ -429,7 +506,7 @@ pub async fn run_agent_observed(
                 return Err(RuntimeError::ClockLost);
             }
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
-                let Clocked::Realtime(epoch) = core.clocked else { continue };
+                let Clocked::Realtime(epoch) = core.p.clocked else { continue };
                 let t_s = epoch.elapsed_s(unix_now_s());
                 core.local_step(&mut ep, t_s, Phase::Round)?;
                 if settle_at.is_some_and(|at| at <= tokio::time::Instant::now()) {
@@ -440,7 +517,7 @@ pub async fn run_agent_observed(
         }
     }
     let (bad, mut stats) = ep.into_parts();
-    stats.envelopes = core.envelopes;
+    stats.envelopes = core.p.envelopes;
     Ok(AgentOutcome {
         host: core.host,
         bad,

@@ -18,7 +18,7 @@ use driftfleet_wire::{Key, KeySpace};
 
 use crate::journal::{Journal, Record};
 use crate::protocol::{Frame, Payload};
-use crate::reliable::{Header, Link};
+use crate::reliable::{Header, Link, LinkState};
 use crate::{BadMessages, BusStats, RuntimeError};
 
 /// What an agent hears, in order.
@@ -250,6 +250,30 @@ impl<'n> Endpoint<'n> {
         match self.journal.as_mut() {
             Some(j) if !self.replaying => j.append(r),
             _ => Ok(()),
+        }
+    }
+
+    /// A checkpoint is due: the journal holds `every` records or more since the last
+    /// (never without a journal, or with `every` 0).
+    pub fn checkpoint_due(&self, every: u64) -> bool {
+        every > 0 && self.journal.as_ref().is_some_and(|j| j.records() >= every)
+    }
+
+    /// Every link's state, for a checkpoint.
+    pub fn save_links(&self) -> Vec<(AgentId, LinkState<Blob>)> {
+        self.links.iter().map(|(&peer, l)| (peer, l.save())).collect()
+    }
+
+    /// Takes the links up from a checkpoint (before anything is taken or sent).
+    pub fn restore_links(&mut self, links: Vec<(AgentId, LinkState<Blob>)>) {
+        self.links = links.into_iter().map(|(peer, s)| (peer, Link::restored(s))).collect();
+    }
+
+    /// Keeps `state` as the agent's checkpoint; the journal starts afresh after it.
+    pub fn checkpoint(&mut self, state: Blob) -> Result<(), RuntimeError> {
+        match self.journal.as_mut() {
+            Some(j) => j.checkpoint(state),
+            None => Ok(()),
         }
     }
 

@@ -1,10 +1,18 @@
 //! An agent's journal: what it has taken, in the order it took it, written before it
-//! acknowledges any of it. A process started again reads it back and hands its agent the
-//! same inputs in the same order; the agent is deterministic, so it ends where the old
-//! process was, bit for bit, and regenerates what it had sent (its peers take each frame
-//! once). One file per agent under the run's state folder; records are length-prefixed
-//! postcard; a record cut short by the kill is dropped, and the file cut back to the last
-//! whole one.
+//! acknowledges any of it, and its checkpoints. A process started again loads the latest
+//! checkpoint (the agent's state at a step: [`crate::agent`] makes it) and reads back what
+//! the journal holds after it, handing its agent the same inputs in the same order; the
+//! agent is deterministic, so it ends where the old process was, bit for bit, and
+//! regenerates what it had sent (its peers take each frame once).
+//!
+//! Bounded: a checkpoint is taken every `checkpoint_every` records (the caller says when),
+//! and the journal then starts a new segment, so it never holds more than that many
+//! records and a process started again replays at most as many. Files, per agent under
+//! the run's state folder: `ROLE.journal` (length-prefixed postcard records; a record cut
+//! short by the kill is dropped, and the file cut back to the last whole one) and
+//! `ROLE.checkpoint` (replaced whole, by rename: a kill leaves the old one or the new).
+//! A kill between the two steps of a checkpoint leaves a journal of the segment the new
+//! checkpoint already holds: its number says so, and it is dropped.
 
 use std::io::{BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -20,8 +28,14 @@ use crate::RuntimeError;
 /// One thing an agent took.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Record {
-    /// The first record: whose journal, for which run and settings.
-    Opened { agent: AgentId, run: String, digest: u64 },
+    /// The first record: whose journal, for which run and settings, and which segment
+    /// (0 before the first checkpoint; the checkpoint numbered k is followed by segment k).
+    Opened {
+        agent: AgentId,
+        run: String,
+        digest: u64,
+        segment: u64,
+    },
     /// Frame `seq` from `from`, taken in order.
     Taken { from: AgentId, seq: u64, payload: Blob },
     /// A real drifter's fix (or its refusal), placed by the device gate.
@@ -30,9 +44,35 @@ pub enum Record {
     Local { t_s: f64, phase: Phase },
 }
 
+/// A checkpoint file: whose, and the agent's state after everything before `segment`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Checkpoint {
+    agent: AgentId,
+    run: String,
+    digest: u64,
+    segment: u64,
+    state: Blob,
+}
+
+/// What a process started again takes the run up from.
+#[derive(Debug, Default)]
+pub struct Resume {
+    /// The latest checkpoint's state, if one was taken.
+    pub state: Option<Blob>,
+    /// What the journal holds after it.
+    pub records: Vec<Record>,
+}
+
 pub struct Journal {
+    dir: PathBuf,
+    agent: AgentId,
+    run: String,
+    digest: u64,
     path: PathBuf,
     file: BufWriter<std::fs::File>,
+    segment: u64,
+    /// Records in this segment (the `Opened` record not counted).
+    records: u64,
 }
 
 fn err(path: &Path, e: impl std::fmt::Display) -> RuntimeError {
@@ -42,17 +82,83 @@ fn err(path: &Path, e: impl std::fmt::Display) -> RuntimeError {
     }
 }
 
+fn file_stem(agent: AgentId) -> String {
+    agent.key().replace('/', "-")
+}
+
 /// The journal file of `agent` under `dir`.
 pub fn path_of(dir: &Path, agent: AgentId) -> PathBuf {
-    dir.join(format!("{}.journal", agent.key().replace('/', "-")))
+    dir.join(format!("{}.journal", file_stem(agent)))
+}
+
+/// The checkpoint file of `agent` under `dir`.
+pub fn checkpoint_path_of(dir: &Path, agent: AgentId) -> PathBuf {
+    dir.join(format!("{}.checkpoint", file_stem(agent)))
+}
+
+/// Length-prefixed records, as many as are whole, and where the whole ones end.
+fn read_records(path: &Path, bytes: &[u8]) -> Result<(Vec<Record>, usize), RuntimeError> {
+    let mut records = Vec::new();
+    let mut at = 0usize;
+    while at + 4 <= bytes.len() {
+        let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
+        let Some(body) = bytes.get(at + 4..at + 4 + len) else {
+            break;
+        };
+        let r: Record = Blob(body.into())
+            .decode()
+            .map_err(|e| err(path, format!("record at byte {at}: {e}")))?;
+        records.push(r);
+        at += 4 + len;
+    }
+    Ok((records, at))
+}
+
+fn framed(path: &Path, r: &Record) -> Result<Vec<u8>, RuntimeError> {
+    let body = Blob::encode(r).map_err(|e| err(path, e))?;
+    let mut out = Vec::with_capacity(body.len() + 4);
+    out.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    out.extend_from_slice(&body.0);
+    Ok(out)
+}
+
+/// Writes `bytes` to `path` whole or not at all (a temporary file, renamed).
+fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), RuntimeError> {
+    let tmp = PathBuf::from(format!("{}.tmp", path.display()));
+    std::fs::write(&tmp, bytes).map_err(|e| err(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(path, e))
 }
 
 impl Journal {
-    /// Opens `agent`'s journal under `dir` (creating both if need be) and returns what it
-    /// holds after its `Opened` record: nothing for a new one. One written for another
-    /// run or other settings is an error that names it.
-    pub fn open(dir: &Path, agent: AgentId, run: &str, digest: u64) -> Result<(Journal, Vec<Record>), RuntimeError> {
+    /// Opens `agent`'s journal under `dir` (creating both if need be) and returns what a
+    /// process takes the run up from: nothing for a new one. One written for another run
+    /// or other settings is an error that names it.
+    pub fn open(dir: &Path, agent: AgentId, run: &str, digest: u64) -> Result<(Journal, Resume), RuntimeError> {
         std::fs::create_dir_all(dir).map_err(|e| err(dir, e))?;
+        let refuse = |path: &Path, found: String| {
+            err(
+                path,
+                format!(
+                    "written by another run or other settings ({found}; this process: {agent} of run {run}, digest {digest:016x}); remove it to start afresh"
+                ),
+            )
+        };
+        let cp_path = checkpoint_path_of(dir, agent);
+        let checkpoint = match std::fs::read(&cp_path) {
+            Ok(bytes) => {
+                let cp: Checkpoint = Blob(bytes.into()).decode().map_err(|e| err(&cp_path, e))?;
+                if cp.agent != agent || cp.run != run || cp.digest != digest {
+                    return Err(refuse(
+                        &cp_path,
+                        format!("{} of run {}, digest {:016x}", cp.agent, cp.run, cp.digest),
+                    ));
+                }
+                Some(cp)
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(err(&cp_path, e)),
+        };
+        let segment = checkpoint.as_ref().map_or(0, |c| c.segment);
         let path = path_of(dir, agent);
         let mut file = std::fs::OpenOptions::new()
             .read(true)
@@ -62,58 +168,104 @@ impl Journal {
             .map_err(|e| err(&path, e))?;
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(|e| err(&path, e))?;
-        let mut records = Vec::new();
-        let mut at = 0usize;
-        while at + 4 <= bytes.len() {
-            let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
-            let Some(body) = bytes.get(at + 4..at + 4 + len) else {
-                break;
-            };
-            let r: Record = Blob(body.into())
-                .decode()
-                .map_err(|e| err(&path, format!("record at byte {at}: {e}")))?;
-            records.push(r);
-            at += 4 + len;
-        }
-        if at < bytes.len() {
+        let (mut records, whole) = read_records(&path, &bytes)?;
+        if whole < bytes.len() {
             // The kill came mid-record: what is whole stays.
-            file.set_len(at as u64).map_err(|e| err(&path, e))?;
+            file.set_len(whole as u64).map_err(|e| err(&path, e))?;
             file.seek(std::io::SeekFrom::End(0)).map_err(|e| err(&path, e))?;
         }
         let mut j = Journal {
-            path: path.clone(),
-            file: BufWriter::with_capacity(1 << 16, file),
-        };
-        let opened = Record::Opened {
+            dir: dir.to_path_buf(),
             agent,
             run: run.to_string(),
             digest,
+            path: path.clone(),
+            file: BufWriter::with_capacity(1 << 16, file),
+            segment,
+            records: 0,
         };
-        match records.first() {
-            None => {
-                j.append(&opened)?;
-                j.flush()?;
-                Ok((j, Vec::new()))
+        let fresh = match records.first() {
+            None => true,
+            Some(Record::Opened {
+                agent: a,
+                run: r,
+                digest: d,
+                segment: s,
+            }) if *a == agent && r == run && *d == digest => {
+                if *s > segment {
+                    return Err(err(
+                        &path,
+                        format!(
+                            "segment {s} follows a checkpoint that is not there (the checkpoint file says segment {segment}); remove the state folder to start afresh"
+                        ),
+                    ));
+                }
+                // A journal of a segment the checkpoint already holds: dropped.
+                *s < segment
             }
-            Some(first) if *first == opened => {
-                records.remove(0);
-                Ok((j, records))
-            }
-            Some(first) => Err(err(
-                &path,
-                format!(
-                    "written by another run or other settings ({first:?}; this process: {opened:?}); remove it to start afresh"
-                ),
-            )),
+            Some(first) => return Err(refuse(&path, format!("{first:?}"))),
+        };
+        if fresh {
+            records.clear();
+            j.start_segment()?;
+        } else {
+            records.remove(0);
+            j.records = records.len() as u64;
         }
+        Ok((
+            j,
+            Resume {
+                state: checkpoint.map(|c| c.state),
+                records,
+            },
+        ))
+    }
+
+    /// Replaces the journal with an empty segment `self.segment`.
+    fn start_segment(&mut self) -> Result<(), RuntimeError> {
+        let opened = Record::Opened {
+            agent: self.agent,
+            run: self.run.clone(),
+            digest: self.digest,
+            segment: self.segment,
+        };
+        replace_file(&self.path, &framed(&self.path, &opened)?)?;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&self.path)
+            .map_err(|e| err(&self.path, e))?;
+        self.file = BufWriter::with_capacity(1 << 16, file);
+        self.records = 0;
+        Ok(())
     }
 
     pub fn append(&mut self, r: &Record) -> Result<(), RuntimeError> {
-        let body = Blob::encode(r).map_err(|e| err(&self.path, e))?;
-        self.file
-            .write_all(&(body.len() as u32).to_le_bytes())
-            .and_then(|()| self.file.write_all(&body.0))
-            .map_err(|e| err(&self.path, e))
+        let bytes = framed(&self.path, r)?;
+        self.records += 1;
+        self.file.write_all(&bytes).map_err(|e| err(&self.path, e))
+    }
+
+    /// Records in the journal since the last checkpoint.
+    pub fn records(&self) -> u64 {
+        self.records
+    }
+
+    /// Keeps `state` (the agent's, after every record so far) as the latest checkpoint and
+    /// starts the journal afresh after it.
+    pub fn checkpoint(&mut self, state: Blob) -> Result<(), RuntimeError> {
+        self.flush()?;
+        let cp = Checkpoint {
+            agent: self.agent,
+            run: self.run.clone(),
+            digest: self.digest,
+            segment: self.segment + 1,
+            state,
+        };
+        let path = checkpoint_path_of(&self.dir, self.agent);
+        let bytes = Blob::encode(&cp).map_err(|e| err(&path, e))?;
+        replace_file(&path, &bytes.0)?;
+        self.segment += 1;
+        self.start_segment()
     }
 
     /// Hands what was appended to the operating system: a killed process loses none of it
@@ -127,20 +279,20 @@ impl Journal {
 mod tests {
     use super::*;
 
+    fn local(t_s: f64) -> Record {
+        Record::Local {
+            t_s,
+            phase: Phase::Round,
+        }
+    }
+
     #[test]
     fn a_journal_reads_back_what_was_written_and_drops_a_torn_last_record() {
         let dir = tempfile::tempdir().unwrap();
         let me = AgentId::Drifter(3);
         let (mut j, old) = Journal::open(dir.path(), me, "r", 7).unwrap();
-        assert!(old.is_empty());
-        let a = Record::Local {
-            t_s: 0.0,
-            phase: Phase::Start,
-        };
-        let b = Record::Local {
-            t_s: 1.5,
-            phase: Phase::Settle,
-        };
+        assert!(old.records.is_empty() && old.state.is_none());
+        let (a, b) = (local(0.0), local(1.5));
         j.append(&a).unwrap();
         j.append(&b).unwrap();
         j.flush().unwrap();
@@ -151,14 +303,54 @@ mod tests {
         f.write_all(&[9, 0, 0, 0, 1, 2]).unwrap();
         drop(f);
         let (mut j, back) = Journal::open(dir.path(), me, "r", 7).unwrap();
-        assert_eq!(back, vec![a.clone(), b.clone()]);
+        assert_eq!(back.records, vec![a.clone(), b.clone()]);
+        assert_eq!(j.records(), 2);
         j.append(&a).unwrap();
         j.flush().unwrap();
         drop(j);
         let (_, again) = Journal::open(dir.path(), me, "r", 7).unwrap();
-        assert_eq!(again, vec![a.clone(), b, a]);
+        assert_eq!(again.records, vec![a.clone(), b, a]);
         // Another run's journal is refused, by its path.
         let e = Journal::open(dir.path(), me, "other", 7).err().unwrap().to_string();
         assert!(e.contains("drifter-3.journal") && e.contains("another run"), "{e}");
+    }
+
+    #[test]
+    fn a_checkpoint_bounds_the_journal_and_survives_a_kill_between_its_two_steps() {
+        let dir = tempfile::tempdir().unwrap();
+        let me = AgentId::Planner;
+        let (mut j, _) = Journal::open(dir.path(), me, "r", 7).unwrap();
+        for k in 0..5 {
+            j.append(&local(k as f64)).unwrap();
+        }
+        j.checkpoint(Blob(vec![1, 2, 3].into())).unwrap();
+        assert_eq!(j.records(), 0);
+        j.append(&local(9.0)).unwrap();
+        j.flush().unwrap();
+        drop(j);
+        // Only what came after the checkpoint is read back, with the checkpoint.
+        let (j, back) = Journal::open(dir.path(), me, "r", 7).unwrap();
+        assert_eq!(back.state, Some(Blob(vec![1, 2, 3].into())));
+        assert_eq!(back.records, vec![local(9.0)]);
+        drop(j);
+        // A kill after the new checkpoint was renamed in but before the journal started
+        // its new segment: the old segment's records are in the checkpoint, and dropped.
+        let stale = std::fs::read(path_of(dir.path(), me)).unwrap();
+        let (mut j, _) = Journal::open(dir.path(), me, "r", 7).unwrap();
+        j.checkpoint(Blob(vec![4].into())).unwrap();
+        drop(j);
+        std::fs::write(path_of(dir.path(), me), &stale).unwrap();
+        let (mut j, back) = Journal::open(dir.path(), me, "r", 7).unwrap();
+        assert_eq!(back.state, Some(Blob(vec![4].into())));
+        assert!(back.records.is_empty(), "{:?}", back.records);
+        // And the journal goes on from the checkpoint's segment.
+        j.append(&local(10.0)).unwrap();
+        j.flush().unwrap();
+        drop(j);
+        let (_, back) = Journal::open(dir.path(), me, "r", 7).unwrap();
+        assert_eq!(back.records, vec![local(10.0)]);
+        // Another run's checkpoint is refused, by its path.
+        let e = Journal::open(dir.path(), me, "other", 7).err().unwrap().to_string();
+        assert!(e.contains("planner.checkpoint") && e.contains("another run"), "{e}");
     }
 }

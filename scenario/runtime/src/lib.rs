@@ -39,7 +39,7 @@ pub mod replay;
 pub mod stats;
 pub mod timers;
 
-pub use agent::{AgentOptions, AgentOutcome, run_agent, run_agent_observed};
+pub use agent::{AgentOptions, AgentOutcome, CHECKPOINT_EVERY, run_agent, run_agent_observed};
 pub use clock::{Clock, ClockOptions, ClockOutcome, run_clock};
 pub use digest::digest;
 pub use in_process::{InProcessOutcome, Topology, free_port, run_in_process};

@@ -130,6 +130,18 @@ impl<P> Default for Link<P> {
     }
 }
 
+/// What a checkpoint keeps of a link: the numbering both ways and the frames the peer
+/// has not acknowledged (the rest is timing, which starts afresh). A link taken up from
+/// it probes first, like any link whose process started again.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LinkState<P> {
+    next_seq: u64,
+    acked: u64,
+    /// (number, payload, bytes), oldest first.
+    unacked: Vec<(u64, P, usize)>,
+    delivered: u64,
+}
+
 /// What a frame that came brings.
 #[derive(Debug, PartialEq)]
 pub struct Taken<P> {
@@ -385,6 +397,39 @@ impl<P: Clone> Link<P> {
     pub fn restore_delivered(&mut self, seq: u64) {
         self.delivered = self.delivered.max(seq);
         self.ack_told = self.delivered;
+    }
+
+    /// What a checkpoint keeps of this link.
+    pub fn save(&self) -> LinkState<P> {
+        LinkState {
+            next_seq: self.next_seq,
+            acked: self.acked,
+            unacked: self
+                .unacked
+                .iter()
+                .map(|p| (p.seq, p.payload.clone(), p.bytes))
+                .collect(),
+            delivered: self.delivered,
+        }
+    }
+
+    /// A link taken up from a checkpoint: what it had sent counts as put (what goes again
+    /// counts as again), what it had taken as acknowledged.
+    pub fn restored(s: LinkState<P>) -> Self {
+        Self {
+            next_seq: s.next_seq,
+            acked: s.acked,
+            max_put: s.next_seq,
+            sent_upto: s.acked,
+            unacked: s
+                .unacked
+                .into_iter()
+                .map(|(seq, payload, bytes)| Pending { seq, payload, bytes })
+                .collect(),
+            delivered: s.delivered,
+            ack_told: s.delivered,
+            ..Self::default()
+        }
     }
 
     /// The next instant this link has something to do without any message: a probe to

@@ -3,7 +3,7 @@
 
 use driftfleet_ocean::Grid;
 
-use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_leg};
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, load_nothing, start_leg};
 use crate::msg::Leg;
 use crate::{MissionConfig, MissionError};
 
@@ -27,6 +27,14 @@ fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Su
 }
 
 impl Survey for Adaptive {
+    fn save(&self) -> String {
+        String::new()
+    }
+
+    fn load(&mut self, saved: &str) -> Result<(), String> {
+        load_nothing(saved)
+    }
+
     fn start_legs(&self) -> Vec<Leg> {
         self.start.clone()
     }

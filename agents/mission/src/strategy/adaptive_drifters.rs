@@ -7,7 +7,7 @@ use driftfleet_ocean::Grid;
 use driftfleet_plan::decision::{Decision, decide};
 use driftfleet_plan::proposals::propose;
 
-use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_leg};
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, load_nothing, start_leg};
 use crate::msg::Leg;
 use crate::report::{DecisionReport, ProposalReport, cell32, xy};
 use crate::{LookAhead, MissionConfig, MissionError, predicted_track};
@@ -31,6 +31,14 @@ fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Su
 }
 
 impl Survey for AdaptiveDrifters {
+    fn save(&self) -> String {
+        String::new()
+    }
+
+    fn load(&mut self, saved: &str) -> Result<(), String> {
+        load_nothing(saved)
+    }
+
     fn start_legs(&self) -> Vec<Leg> {
         self.start.clone()
     }

@@ -61,6 +61,15 @@ impl Survey for Lawnmower {
         }
     }
 
+    fn save(&self) -> String {
+        serde_json::to_string(&(self.next, self.resumed)).expect("two plain values serialise")
+    }
+
+    fn load(&mut self, saved: &str) -> Result<(), String> {
+        (self.next, self.resumed) = serde_json::from_str(saved).map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
     fn resume_at(&mut self, at: Cell) {
         if self.resumed || self.lanes.is_empty() {
             return;

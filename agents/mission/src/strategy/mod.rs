@@ -142,6 +142,24 @@ pub trait Survey: Send {
     /// A planner whose process started again hears the ASV is at `at`: a strategy that
     /// follows a pattern takes it up from there.
     fn resume_at(&mut self, _at: Cell) {}
+    /// What it holds that its build does not give again, for a checkpoint (JSON; empty
+    /// for a strategy that holds nothing it changes).
+    fn save(&self) -> String;
+    /// Takes up what [`Survey::save`] gave, on a strategy fresh from the same settings.
+    fn load(&mut self, saved: &str) -> Result<(), String>;
+}
+
+/// [`Survey::load`] for a strategy that changes nothing after its build (its `save` is
+/// empty): only nothing is taken up.
+fn load_nothing(saved: &str) -> Result<(), String> {
+    if saved.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "this strategy keeps no state, and was given {} bytes",
+            saved.len()
+        ))
+    }
 }
 
 /// A leg over `cells`, with a drop at its end when `deploy`.

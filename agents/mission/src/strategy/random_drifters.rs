@@ -7,7 +7,7 @@ use driftfleet_plan::proposals::safety_buffer;
 use driftfleet_plan::routes::shortest_path;
 use rand::Rng;
 
-use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, start_leg};
+use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, load_nothing, start_leg};
 use crate::msg::Leg;
 use crate::{MissionConfig, MissionError};
 
@@ -34,6 +34,14 @@ fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig) -> Result<Box<dyn Sur
 }
 
 impl Survey for RandomDrifters {
+    fn save(&self) -> String {
+        String::new()
+    }
+
+    fn load(&mut self, saved: &str) -> Result<(), String> {
+        load_nothing(saved)
+    }
+
     fn start_legs(&self) -> Vec<Leg> {
         self.start.clone()
     }

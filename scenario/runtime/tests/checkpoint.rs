@@ -1,0 +1,90 @@
+//! A checkpoint holds an agent's whole state: every agent of a lossy mission, saved to
+//! bytes every few steps and taken up by agents built afresh from the settings, runs to
+//! the results of the mission that was never interrupted, bit for bit. What the runtime
+//! does for one process started again, done here to all of them, many times, in memory.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use driftfleet_bus::Blob;
+use driftfleet_mission::agent::{Host, HostSaved, Round, Scheduler};
+use driftfleet_mission::in_memory::build_agents;
+use driftfleet_mission::{LinkConfig, MissionConfig, MissionResult, Strategy, run_mission_with};
+use driftfleet_ocean::{FlowField, embedded};
+use driftfleet_wire::AgentId;
+
+fn lossy_mission() -> (Arc<FlowField>, MissionConfig) {
+    let truth = Arc::new(embedded::norkyst(0).unwrap());
+    let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, truth.grid().cell_size_m);
+    cfg.asv_time_s = 45.0 * 60.0;
+    cfg.drifter_life_s = 15.0 * 60.0;
+    cfg.proposals.horizon_s = cfg.drifter_life_s;
+    cfg.drifters = 3;
+    cfg.comms.link = LinkConfig::LOSSY;
+    (truth, cfg)
+}
+
+/// Every host saved to bytes and loaded into hosts built afresh (None: one saved nothing,
+/// and every host goes on as it was).
+fn reload_all(hosts: &mut BTreeMap<AgentId, Host>, truth: &Arc<FlowField>, cfg: &MissionConfig) -> bool {
+    let mut saved = BTreeMap::new();
+    for (&id, h) in hosts.iter() {
+        let Some(s) = h.save() else { return false };
+        saved.insert(id, Blob::encode(&s).unwrap());
+    }
+    for agent in build_agents(truth.clone(), cfg, Box::new(|| 0.0)).unwrap() {
+        let id = agent.id();
+        let mut fresh = Host::new(agent);
+        let state: HostSaved = saved[&id].decode().unwrap();
+        fresh.load(state).unwrap();
+        hosts.insert(id, fresh);
+    }
+    true
+}
+
+/// The in-memory lockstep loop, every host reloaded from its checkpoint every `every` steps.
+fn run_reloading(truth: &Arc<FlowField>, cfg: &MissionConfig, every: u64) -> (MissionResult, u64) {
+    let agents = build_agents(truth.clone(), cfg, Box::new(|| 0.0)).unwrap();
+    let mut hosts: BTreeMap<AgentId, Host> = agents.into_iter().map(|a| (a.id(), Host::new(a))).collect();
+    let mut sched = Scheduler::new(hosts.keys().copied());
+    let (mut n, mut reloads) = (0u64, 0u64);
+    while let Some(step) = sched.next_step() {
+        if n > 0 && n % every == 0 && reload_all(&mut hosts, truth, cfg) {
+            reloads += 1;
+        }
+        let mut sent = Vec::new();
+        for &(id, _) in &step.agents {
+            let r = hosts
+                .get_mut(&id)
+                .unwrap()
+                .step(step.t_s, step.phase, Round::Lockstep(n));
+            sched.report(id, &r.deliveries(), r.next_wake, r.settle);
+            sent.extend(r.sent);
+        }
+        for e in sent {
+            hosts.get_mut(&e.to).unwrap().deliver(e);
+        }
+        n += 1;
+    }
+    let result = hosts
+        .get_mut(&AgentId::Env)
+        .unwrap()
+        .agent_mut()
+        .take_result()
+        .unwrap()
+        .unwrap();
+    (result, reloads)
+}
+
+#[test]
+fn every_agent_reloaded_from_its_checkpoint_every_few_steps_gives_the_same_results() {
+    let (truth, cfg) = lossy_mission();
+    let whole = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
+    assert!(whole.drifters.len() >= 2 && whole.updates.len() > 5);
+    let dropped: u64 = whole.links.iter().map(|l| l.counters.dropped()).sum();
+    assert!(dropped > 0, "the lossy links dropped nothing");
+    // 97 steps apart: reloads land at every phase of a step cycle, mid-leg and mid-update.
+    let (reloaded, reloads) = run_reloading(&truth, &cfg, 97);
+    assert!(reloads > 20, "{reloads} reloads");
+    assert_eq!(whole.first_difference(&reloaded), None, "after {reloads} reloads");
+}
