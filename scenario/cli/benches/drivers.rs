@@ -1,7 +1,8 @@
 //! The three drivers side by side on the default mission (NorKyst field 0, adaptive
 //! ASV with 5 drifters, F_n = 15, 2 h): `driftfleet mission` (the in-memory driver),
 //! `driftfleet run` (every agent on its own Zenoh session in one process) and
-//! `driftfleet launch --processes` (a router and one process per agent), each timed
+//! `driftfleet launch --processes` (a router and one process per agent, with and without
+//! checkpoints), each timed
 //! as a whole command, with the traffic through the bus and a check that all three
 //! wrote the same results.
 //!
@@ -73,10 +74,14 @@ fn main() {
     let reps: usize = arg("--reps").and_then(|r| r.parse().ok()).unwrap_or(1).max(1);
     let links = arg("--links").unwrap_or_else(|| "ideal".into());
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let drivers: [(&str, &[&str]); 3] = [
+    let drivers: [(&str, &[&str]); 4] = [
         ("in-memory (mission)", &["mission"]),
         ("one process (run)", &["run"]),
         ("processes (launch)", &["launch", "--processes"]),
+        (
+            "launch, no checkpoints",
+            &["launch", "--processes", "--checkpoint-every", "0"],
+        ),
     ];
     let mut walls = vec![Vec::new(); drivers.len()];
     let mut traffic = vec![(0u64, 0u64); drivers.len()];
@@ -131,5 +136,34 @@ fn main() {
             if k == 0 { "-".to_string() } else { env.to_string() }
         );
     }
-    println!("all three wrote identical metrics (wall-time columns aside), samples, drifters and links");
+    println!("all four wrote identical metrics (wall-time columns aside), samples, drifters and links");
+    // What launch's agents keep to be started again (every 4096 records by default).
+    println!("launch's state folder at the end (rep 0): per agent, checkpoint bytes and journal records since it");
+    let state = dir.path().join("2-0").join("state");
+    let mut files: Vec<_> = std::fs::read_dir(&state)
+        .expect("launch's state folder")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "journal"))
+        .collect();
+    files.sort();
+    for journal in files {
+        let bytes = std::fs::read(&journal).expect("a journal");
+        let (mut at, mut records) = (0usize, 0u64);
+        while at + 4 <= bytes.len() {
+            at += 4 + u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
+            records += 1;
+        }
+        let checkpoint = journal.with_extension("checkpoint");
+        let cp = std::fs::metadata(&checkpoint).map_or("none".to_string(), |m| m.len().to_string());
+        let role = journal
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        // The journal's first record names the run; the rest are what the agent took.
+        println!(
+            "  {role:<12} checkpoint {cp:>10} B   journal {:>6} records",
+            records.saturating_sub(1)
+        );
+    }
 }

@@ -631,6 +631,34 @@ mod tests {
     }
 
     #[test]
+    fn a_link_taken_up_from_a_checkpoint_sends_what_the_peer_lacks_and_numbers_on() {
+        let now = Instant::now();
+        let mut l = streaming(now);
+        for p in 1..=5 {
+            l.queue(p, 10);
+        }
+        assert_eq!(l.to_put(now).len(), 5);
+        // The peer has acknowledged two; this side has taken three of the peer's.
+        l.take(h(1, 2), Some(100), now);
+        l.take(h(2, 2), Some(101), now);
+        l.take(h(3, 2), Some(102), now);
+        let saved = l.save();
+        let mut back: Link<u32> = Link::restored(saved.clone());
+        assert_eq!(back.save(), saved, "what is restored saves the same");
+        assert_eq!((back.unacked(), back.delivered(), back.sent_seq()), (3, 3, 5));
+        // It probes first; the answer says the peer has four: only the fifth goes again.
+        back.peer_up();
+        assert!(back.probe_due(now));
+        back.take(h(0, 4), None, now);
+        assert_eq!(back.to_put(now), vec![(5, 5)]);
+        assert_eq!(back.stats().frames_again, 1);
+        // New frames are numbered on from the old stream; the peer's are taken once.
+        assert_eq!(back.queue(6, 10), 6);
+        assert!(back.take(h(3, 4), Some(102), now).duplicate);
+        assert_eq!(back.take(h(4, 4), Some(103), now).deliver, vec![(4, 103)]);
+    }
+
+    #[test]
     fn a_receiver_that_lost_what_it_had_taken_is_told_so_not_left_waiting() {
         let now = Instant::now();
         let mut fresh: Link<u32> = Link::default();
