@@ -96,7 +96,7 @@ impl RunEpoch {
 pub const FUTURE_TOLERANCE_S: f64 = 2.0;
 
 /// One peer's gate: converts to the local frame and refuses what cannot be a new fix.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FixGate {
     frame: GeoFrame,
     last_s: Option<f64>,

@@ -20,7 +20,7 @@ use driftfleet_wire::AgentId;
 use driftfleet_wire::KeySpace;
 use serde::{Deserialize, Serialize};
 
-use crate::device::{Device, DeviceClock};
+use crate::device::{Device, DeviceClock, DeviceState};
 use crate::endpoint::{Endpoint, Event};
 use crate::journal::{Journal, Record, Resume};
 use crate::protocol::{ClockMsg, Payload, Report};
@@ -112,6 +112,7 @@ struct Saving<'a> {
     progress: &'a Progress,
     host: HostSaving<'a>,
     links: Vec<(AgentId, LinkState<Blob>)>,
+    device: Option<DeviceState>,
 }
 
 /// A checkpoint read back.
@@ -120,6 +121,7 @@ struct Loaded {
     progress: Progress,
     host: HostSaved,
     links: Vec<(AgentId, LinkState<Blob>)>,
+    device: Option<DeviceState>,
 }
 
 impl Core {
@@ -279,21 +281,23 @@ impl Core {
         self.send_all(ep, r.sent)
     }
 
-    /// Keeps the agent's state, its progress and its links as its checkpoint; the journal
-    /// starts afresh after it. Not while the agent saves none (the environment with its
-    /// results), nor for a real drifter's agent, whose device gate is not saved (its
-    /// journal holds a fix a fix period: it stays small without).
+    /// Keeps the agent's state, its progress, its links and a real drifter's device as
+    /// its checkpoint; the journal starts afresh after it. Not while the agent saves none
+    /// (the environment with its results). Taken between loop turns, when every record
+    /// written has been handled and every deploy order published.
     fn checkpoint(&mut self, ep: &mut Endpoint<'_>) -> Result<(), RuntimeError> {
-        if self.device.is_some() {
-            return Ok(());
-        }
         let Some(host) = self.host.save() else {
             return Ok(());
         };
+        debug_assert!(
+            self.deploys.is_empty(),
+            "deploy orders are published before a checkpoint"
+        );
         let state = Blob::encode(&Saving {
             progress: &self.p,
             host,
             links: ep.save_links(),
+            device: self.device.as_ref().map(Device::save),
         })?;
         ep.checkpoint(state)
     }
@@ -306,6 +310,9 @@ impl Core {
             .map_err(|e| RuntimeError::Task(e.to_string()))?;
         self.p = loaded.progress;
         ep.restore_links(loaded.links);
+        if let (Some(d), Some(s)) = (self.device.as_mut(), loaded.device) {
+            d.load(s);
+        }
         Ok(())
     }
 
@@ -423,9 +430,6 @@ pub async fn run_agent_observed(
         .then(|| tokio::time::Instant::now() + REALTIME_QUIET);
     loop {
         while core.try_step(&mut ep)? {}
-        if ep.checkpoint_due(opts.checkpoint_every) {
-            core.checkpoint(&mut ep)?;
-        }
         if let Some(d) = &core.device {
             let epoch = match core.p.clocked {
                 Clocked::Realtime(epoch) => Some(epoch),
@@ -434,6 +438,9 @@ pub async fn run_agent_observed(
             for (t_s, at) in std::mem::take(&mut core.deploys) {
                 d.publish_order(node, keys, t_s, at, epoch).await?;
             }
+        }
+        if ep.checkpoint_due(opts.checkpoint_every) {
+            core.checkpoint(&mut ep)?;
         }
         if core.p.finished {
             // The clock waits for this acknowledgement (or for the token to go).

@@ -23,6 +23,14 @@ pub(crate) struct Device {
     early: Vec<(f64, Vec<u8>)>,
 }
 
+/// What a checkpoint keeps of a device: its gate, its numbering and what it holds.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub(crate) struct DeviceState {
+    gate: FixGate,
+    seq: u64,
+    early: Vec<(f64, Vec<u8>)>,
+}
+
 /// What a real drifter's agent knows of the run's clock when a fix comes.
 #[derive(Clone, Copy)]
 pub(crate) enum DeviceClock {
@@ -45,6 +53,20 @@ impl Device {
             peer,
             early: Vec::new(),
         }
+    }
+
+    /// What a checkpoint keeps of it.
+    pub(crate) fn save(&self) -> DeviceState {
+        DeviceState {
+            gate: self.gate.clone(),
+            seq: self.seq,
+            early: self.early.clone(),
+        }
+    }
+
+    /// Takes up what [`Device::save`] gave.
+    pub(crate) fn load(&mut self, s: DeviceState) {
+        (self.gate, self.seq, self.early) = (s.gate, s.seq, s.early);
     }
 
     /// Publishes the order to put this drifter in the water (JSON, for the crew or a
@@ -192,6 +214,39 @@ mod tests {
             d.take(&fix(now + 1.0), DeviceClock::Realtime(epoch), &mut bad)
                 .is_some()
         );
+    }
+
+    #[test]
+    fn a_device_taken_up_from_its_checkpoint_gates_and_numbers_as_before() {
+        let mut d = device();
+        let mut bad = BadMessages::new("drifter/7");
+        let now = unix_now_s();
+        let epoch = RunEpoch {
+            epoch_unix_s: (now - 5.0).floor(),
+            speed: 1.0,
+        };
+        assert!(
+            d.take(&fix(now - 2.0), DeviceClock::Realtime(epoch), &mut bad)
+                .is_some()
+        );
+        assert!(d.take(&fix(now), DeviceClock::NotYet, &mut bad).is_none());
+        let mut back = device();
+        back.load(d.save());
+        assert_eq!(back.save(), d.save());
+        // The same fix is refused by both (not newer than the last), a newer one numbered
+        // the same by both.
+        let (a, b) = (
+            d.take(&fix(now - 2.0), DeviceClock::Realtime(epoch), &mut bad),
+            back.take(&fix(now - 2.0), DeviceClock::Realtime(epoch), &mut bad),
+        );
+        assert_eq!(a.map(|e| (e.seq, e.body)), b.map(|e| (e.seq, e.body)));
+        let (a, b) = (
+            d.take(&fix(now + 1.0), DeviceClock::Realtime(epoch), &mut bad).unwrap(),
+            back.take(&fix(now + 1.0), DeviceClock::Realtime(epoch), &mut bad)
+                .unwrap(),
+        );
+        assert_eq!((a.seq, &a.body), (b.seq, &b.body));
+        assert_eq!(a.seq, 3, "the first fix, the refusal, this one");
     }
 
     #[test]
