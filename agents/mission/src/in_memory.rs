@@ -16,43 +16,79 @@ use crate::planner::{PlannerAgent, Stopwatch};
 use crate::{MissionConfig, MissionError, MissionResult};
 use driftfleet_wire::AgentId;
 
+/// Checks the config against the field: what every way of building agents does first.
+fn check(truth: &FlowField, cfg: &MissionConfig) -> Result<(), MissionError> {
+    let g = *truth.grid();
+    cfg.validate(&g)?;
+    if !truth.water()[g.index(0, 0)] {
+        return Err(MissionError::Stuck);
+    }
+    Ok(())
+}
+
+/// Every agent of a mission on `truth`, by id, after checking the config (nothing is
+/// built: a process that runs one agent, or the clock, needs only the list).
+pub fn agent_ids(truth: &FlowField, cfg: &MissionConfig) -> Result<Vec<AgentId>, MissionError> {
+    check(truth, cfg)?;
+    let mut ids = vec![AgentId::Env, AgentId::Planner];
+    ids.extend(cfg.asv_ids().map(AgentId::Asv));
+    ids.extend(cfg.drifter_ids().into_iter().map(AgentId::Drifter));
+    Ok(ids)
+}
+
+/// One agent of the mission, unchecked (the callers check first).
+fn build(
+    truth: &Arc<FlowField>,
+    cfg: &MissionConfig,
+    id: AgentId,
+    stopwatch: Stopwatch,
+) -> Result<Box<dyn Agent>, MissionError> {
+    let g = *truth.grid();
+    Ok(match id {
+        AgentId::Env => Box::new(EnvAgent::new(truth.clone(), cfg)),
+        AgentId::Planner => Box::new(PlannerAgent::new(g, truth.water().to_vec(), cfg, stopwatch)?),
+        AgentId::Asv(n) => Box::new(AsvAgent::new(n, g, cfg)),
+        AgentId::Drifter(n) => Box::new(DrifterAgent::new(n, cfg)),
+        AgentId::Driver => {
+            return Err(MissionError::Config {
+                name: "agent",
+                value: id.key(),
+                expected: "an agent, not the driver".into(),
+            });
+        }
+    })
+}
+
 /// Every agent of a mission on `truth`, after checking the config: the environment, the
-/// planner, the ASV and one per drifter the strategy carries.
+/// planner, each ASV and one per drifter the strategy carries.
 pub fn build_agents(
     truth: Arc<FlowField>,
     cfg: &MissionConfig,
     stopwatch: Stopwatch,
 ) -> Result<Vec<Box<dyn Agent>>, MissionError> {
-    let g = *truth.grid();
-    cfg.validate(&g)?;
-    let water = truth.water().to_vec();
-    if !water[g.index(0, 0)] {
-        return Err(MissionError::Stuck);
-    }
-    let mut agents: Vec<Box<dyn Agent>> = vec![
-        Box::new(EnvAgent::new(truth.clone(), cfg)),
-        Box::new(PlannerAgent::new(g, water, cfg, stopwatch)?),
-    ];
-    for n in cfg.asv_ids() {
-        agents.push(Box::new(AsvAgent::new(n, g, cfg)));
-    }
-    for n in cfg.drifter_ids() {
-        agents.push(Box::new(DrifterAgent::new(n, cfg)));
-    }
-    Ok(agents)
+    let mut stopwatch = Some(stopwatch);
+    agent_ids(&truth, cfg)?
+        .into_iter()
+        .map(|id| {
+            // Only the planner reads the stopwatch.
+            let watch = match id {
+                AgentId::Planner => stopwatch.take().expect("one planner"),
+                _ => Box::new(|| 0.0),
+            };
+            build(&truth, cfg, id, watch)
+        })
+        .collect()
 }
 
-/// One agent by id, for a process that runs only it.
+/// One agent by id, for a process that runs only it (the others are not built).
 pub fn build_agent(
     truth: Arc<FlowField>,
     cfg: &MissionConfig,
     id: AgentId,
     stopwatch: Stopwatch,
 ) -> Result<Box<dyn Agent>, MissionError> {
-    build_agents(truth, cfg, stopwatch)?
-        .into_iter()
-        .find(|a| a.id() == id)
-        .ok_or_else(|| MissionError::Config {
+    if !agent_ids(&truth, cfg)?.contains(&id) {
+        return Err(MissionError::Config {
             name: "agent",
             value: id.key(),
             expected: format!(
@@ -64,7 +100,9 @@ pub fn build_agent(
                     0
                 }
             ),
-        })
+        });
+    }
+    build(&truth, cfg, id, stopwatch)
 }
 
 /// Kills an agent at a simulated time (for studies of what losing one does).

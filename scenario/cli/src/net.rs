@@ -554,11 +554,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
         let node = Node::open(&session).await?;
         match id {
             None => {
-                let ids: Vec<AgentId> = in_memory::build_agents(truth.clone(), &cfg, Box::new(|| 0.0))
-                    .map_err(by_flag)?
-                    .iter()
-                    .map(|x| x.id())
-                    .collect();
+                let ids = in_memory::agent_ids(&truth, &cfg).map_err(by_flag)?;
                 let pb = progress_bar(&cfg);
                 let bar = pb.clone();
                 let opts = ClockOptions {
@@ -744,11 +740,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     }
     let state = state.display().to_string();
     let mut roles: Vec<(String, Vec<String>)> = vec![("clock".into(), vec!["clock".into()])];
-    let ids: Vec<AgentId> = in_memory::build_agents(truth, &cfg, Box::new(|| 0.0))
-        .map_err(by_flag)?
-        .iter()
-        .map(|x| x.id())
-        .collect();
+    let ids = in_memory::agent_ids(&truth, &cfg).map_err(by_flag)?;
     for id in &ids {
         roles.push(match id {
             AgentId::Env => ("env".into(), vec!["environment".into()]),
