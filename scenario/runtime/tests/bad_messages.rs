@@ -1,14 +1,15 @@
 //! Bad messages on a run's keys (garbage bytes, a wrong schema version, another run's
 //! id) are counted and logged once per sender, and change nothing.
 
+mod common;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use driftfleet_bus::{Format, Node, NodeConfig, encode_postcard};
 use driftfleet_mission::msg::{Body, Envelope};
-use driftfleet_mission::{MissionConfig, Strategy, run_mission_with};
-use driftfleet_ocean::embedded;
+use driftfleet_mission::run_mission_with;
 use driftfleet_runtime::{ClockOptions, Topology, free_port, run_in_process};
 use driftfleet_wire::AgentId;
 use driftfleet_wire::KeySpace;
@@ -107,12 +108,7 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_messages_are_counted_logged_once_per_sender_and_change_nothing() {
-    let truth = Arc::new(embedded::norkyst(0).unwrap());
-    let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, truth.grid().cell_size_m);
-    cfg.asv_time_s = 20.0 * 60.0;
-    cfg.drifter_life_s = 10.0 * 60.0;
-    cfg.proposals.horizon_s = cfg.drifter_life_s;
-    cfg.drifters = 2;
+    let (truth, cfg) = common::short_mission(20.0, 10.0, 2);
     let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
 
     let endpoint = format!("tcp/127.0.0.1:{}", free_port().unwrap());

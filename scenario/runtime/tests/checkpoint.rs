@@ -3,23 +3,20 @@
 //! the results of the mission that was never interrupted, bit for bit. What the runtime
 //! does for one process started again, done here to all of them, many times, in memory.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use driftfleet_bus::Blob;
 use driftfleet_mission::agent::{Host, HostSaved, Round, Scheduler};
 use driftfleet_mission::in_memory::build_agents;
-use driftfleet_mission::{LinkConfig, MissionConfig, MissionResult, Strategy, run_mission_with};
-use driftfleet_ocean::{FlowField, embedded};
+use driftfleet_mission::{LinkConfig, MissionConfig, MissionResult, run_mission_with};
+use driftfleet_ocean::FlowField;
 use driftfleet_wire::AgentId;
 
 fn lossy_mission() -> (Arc<FlowField>, MissionConfig) {
-    let truth = Arc::new(embedded::norkyst(0).unwrap());
-    let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, truth.grid().cell_size_m);
-    cfg.asv_time_s = 45.0 * 60.0;
-    cfg.drifter_life_s = 15.0 * 60.0;
-    cfg.proposals.horizon_s = cfg.drifter_life_s;
-    cfg.drifters = 3;
+    let (truth, mut cfg) = common::short_mission(45.0, 15.0, 3);
     cfg.comms.link = LinkConfig::LOSSY;
     (truth, cfg)
 }

@@ -1,19 +1,14 @@
 //! The Zenoh runtime gives the in-memory driver's results bit for bit.
 
+mod common;
+
 use std::sync::Arc;
 
 use driftfleet_mission::{LinkConfig, MissionConfig, Strategy, run_mission_with};
-use driftfleet_ocean::embedded;
 use driftfleet_runtime::{ClockOptions, Topology, run_in_process};
 
 fn short_mission() -> (Arc<driftfleet_ocean::FlowField>, MissionConfig) {
-    let truth = Arc::new(embedded::norkyst(0).unwrap());
-    let mut cfg = MissionConfig::paper(Strategy::AdaptiveDrifters, truth.grid().cell_size_m);
-    cfg.asv_time_s = 45.0 * 60.0;
-    cfg.drifter_life_s = 15.0 * 60.0;
-    cfg.proposals.horizon_s = cfg.drifter_life_s;
-    cfg.drifters = 3;
-    (truth, cfg)
+    common::short_mission(45.0, 15.0, 3)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
