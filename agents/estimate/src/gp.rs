@@ -26,9 +26,11 @@ pub struct Gp {
     engines: Engines,
     samples: usize,
     value_sum: [f64; 3],
-    /// Every batch added, in order: the GP's state is a function of them, so they are
-    /// what it saves (its m × m factors would be tens of MB a snapshot).
-    batches: Vec<Vec<Sample>>,
+    /// Every batch added, in order, when it keeps them ([`Gp::keeping_batches`]): the
+    /// GP's state is a function of them, so they are what it saves (its m × m factors
+    /// would be tens of MB a snapshot). None: it keeps none, and its memory does not grow
+    /// with the samples (spectral).
+    batches: Option<Vec<Vec<Sample>>>,
     /// It has merged another's statistics: its state is no longer its batches.
     merged: bool,
 }
@@ -86,9 +88,17 @@ impl Gp {
             engines,
             samples: 0,
             value_sum: [0.0; 3],
-            batches: Vec::new(),
+            batches: None,
             merged: false,
         })
+    }
+
+    /// This GP, keeping every batch it is fed from now on so that it can be saved (serde):
+    /// for an owner that checkpoints (the planner agent). Call it before the first batch.
+    pub fn keeping_batches(mut self) -> Self {
+        debug_assert_eq!(self.samples, 0, "batches kept from the first");
+        self.batches = Some(Vec::new());
+        self
     }
 
     pub fn config(&self) -> &GpConfig {
@@ -207,7 +217,9 @@ impl Gp {
             self.value_sum[2] += s.scalar.unwrap_or(0.0);
         }
         self.samples += batch.len();
-        self.batches.push(batch.to_vec());
+        if let Some(kept) = self.batches.as_mut() {
+            kept.push(batch.to_vec());
+        }
         Ok(())
     }
 
@@ -284,6 +296,11 @@ impl serde::Serialize for Gp {
                 "a GP that merged another's statistics cannot be saved as its batches",
             ));
         }
+        let Some(batches) = &self.batches else {
+            return Err(serde::ser::Error::custom(
+                "a GP that keeps no batches cannot be saved (build it with Gp::keeping_batches)",
+            ));
+        };
         // Borrowed, not cloned: the batches are the GP's largest part.
         #[derive(serde::Serialize)]
         struct Borrowed<'a> {
@@ -296,7 +313,7 @@ impl serde::Serialize for Gp {
             cfg: &self.cfg,
             grid: &self.grid,
             water: &self.water,
-            batches: &self.batches,
+            batches,
         }
         .serialize(ser)
     }
@@ -305,7 +322,9 @@ impl serde::Serialize for Gp {
 impl<'de> serde::Deserialize<'de> for Gp {
     fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
         let saved = SavedGp::deserialize(de)?;
-        let mut gp = Gp::new(saved.grid, saved.water, saved.cfg).map_err(serde::de::Error::custom)?;
+        let mut gp = Gp::new(saved.grid, saved.water, saved.cfg)
+            .map_err(serde::de::Error::custom)?
+            .keeping_batches();
         for b in &saved.batches {
             gp.add(b).map_err(serde::de::Error::custom)?;
         }
@@ -450,7 +469,7 @@ mod tests {
         let s = spread(120);
         for cfg in [unit(), spectral(5.0)] {
             // Small batches (spectral updates) and one large (a rebuild).
-            let mut gp = Gp::new(g, water.clone(), cfg).unwrap();
+            let mut gp = Gp::new(g, water.clone(), cfg).unwrap().keeping_batches();
             for chunk in s[..40].chunks(7) {
                 gp.add(chunk).unwrap();
             }
@@ -464,8 +483,13 @@ mod tests {
             back.add(&s[100..]).unwrap();
             assert!(same_bits(&back.posterior(), &gp.posterior()), "{:?} after", cfg.mode);
         }
-        // A GP that merged another's statistics is not its batches any more: refused.
-        let mut merged = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
+        // One that keeps no batches cannot be saved, nor one that merged another's
+        // statistics (it is not its batches any more).
+        let mut plain = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
+        plain.add(&s[..10]).unwrap();
+        let e = serde_json::to_string(&plain).unwrap_err().to_string();
+        assert!(e.contains("keeps no batches"), "{e}");
+        let mut merged = Gp::new(g, water.clone(), spectral(5.0)).unwrap().keeping_batches();
         let mut other = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
         other.add(&s[..10]).unwrap();
         merged.merge(other.information().unwrap()).unwrap();

@@ -88,9 +88,8 @@ pub trait Agent: Send {
 
     /// Its state, for a checkpoint (every field beyond its settings: an agent built from
     /// the same settings that loads it stands where this one stands). None while it holds
-    /// what is not saved: the environment between assembling the results and handing
-    /// them to the driver (a process started again then goes back to the checkpoint
-    /// before).
+    /// what is not saved: the environment from assembling the results on (its record has
+    /// become the results; a process started again goes back to the checkpoint before).
     fn save(&self) -> Option<Saving<'_>>;
 
     /// Takes up what [`Agent::save`] gave, on an agent fresh from the same settings.

@@ -107,6 +107,12 @@ impl FixGate {
         Self { frame, last_s: None }
     }
 
+    /// A fix at `t_s` passed this gate before (a process started again reads it back from
+    /// its journal): what comes next must be newer.
+    pub fn accepted(&mut self, t_s: f64) {
+        self.last_s = Some(self.last_s.map_or(t_s, |last| last.max(t_s)));
+    }
+
     /// Checks `fix`, stamped at mission time `t_s`, arriving when the run is at `now_s`.
     pub fn check(&mut self, fix: &ExternalFix, t_s: f64, now_s: f64) -> Result<FixMsg, FixRejection> {
         let at = self.frame.local(fix.lat, fix.lon)?;

@@ -100,7 +100,8 @@ struct Vehicle {
 
 impl PlannerAgent {
     pub fn new(grid: Grid, water: Vec<bool>, cfg: &MissionConfig, stopwatch: Stopwatch) -> Result<Self, MissionError> {
-        let gp = Gp::new(grid, water.clone(), cfg.gp)?;
+        // Kept batches: the planner's checkpoint saves its GP as them.
+        let gp = Gp::new(grid, water.clone(), cfg.gp)?.keeping_batches();
         let survey = (cfg.strategy.info().build)(&grid, &water, cfg)?;
         let start_legs = survey.start_legs();
         let on_board = if cfg.strategy.carries_drifters() {

@@ -148,22 +148,13 @@ fn main() {
         .collect();
     files.sort();
     for journal in files {
-        let bytes = std::fs::read(&journal).expect("a journal");
-        let (mut at, mut records) = (0usize, 0u64);
-        while at + 4 <= bytes.len() {
-            at += 4 + u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
-            records += 1;
-        }
-        let checkpoint = journal.with_extension("checkpoint");
-        let cp = std::fs::metadata(&checkpoint).map_or("none".to_string(), |m| m.len().to_string());
+        let records = driftfleet_runtime::journal::records_in(&journal).unwrap_or_else(|e| panic!("{e}"));
+        let cp =
+            std::fs::metadata(journal.with_extension("checkpoint")).map_or("none".to_string(), |m| m.len().to_string());
         let role = journal
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
-        // The journal's first record names the run; the rest are what the agent took.
-        println!(
-            "  {role:<12} checkpoint {cp:>10} B   journal {:>6} records",
-            records.saturating_sub(1)
-        );
+        println!("  {role:<12} checkpoint {cp:>10} B   journal {records:>6} records");
     }
 }

@@ -113,12 +113,7 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
             state.join(format!("{role}.checkpoint")).exists(),
             "{role} took no checkpoint"
         );
-        let bytes = std::fs::read(state.join(format!("{role}.journal"))).unwrap();
-        let (mut at, mut records) = (0, 0);
-        while at + 4 <= bytes.len() {
-            at += 4 + u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
-            records += 1;
-        }
+        let records = driftfleet_runtime::journal::records_in(&state.join(format!("{role}.journal"))).unwrap();
         assert!(records <= 2 * 256, "{role}'s journal holds {records} records");
     }
 }

@@ -320,11 +320,11 @@ impl Core {
         &mut self,
         ep: &mut Endpoint<'_>,
         records: Vec<Record>,
+        from_checkpoint: bool,
         observe: &mut (dyn FnMut(&Envelope) + Send),
     ) -> Result<(), RuntimeError> {
         ep.set_replaying(true);
         let n = records.len();
-        let from_checkpoint = self.p.highest.is_some() || self.host.received() > 0;
         for r in records {
             match r {
                 Record::Taken { from, seq, payload } => {
@@ -332,7 +332,12 @@ impl Core {
                     self.take(ep, from, p, observe)?;
                     while self.try_step(ep)? {}
                 }
-                Record::External(e) => self.host.deliver(e),
+                Record::External(e) => {
+                    if let Some(d) = self.device.as_mut() {
+                        d.replayed(&e);
+                    }
+                    self.host.deliver(e)
+                }
                 Record::Local { t_s, phase } => self.local_step(ep, t_s, phase)?,
                 Record::Opened { .. } => {}
             }
@@ -418,10 +423,11 @@ pub async fn run_agent_observed(
             envelopes: 0,
         },
     };
+    let from_checkpoint = resume.state.is_some();
     if let Some(state) = resume.state {
         core.load(&mut ep, &state)?;
     }
-    core.replay(&mut ep, resume.records, observe)?;
+    core.replay(&mut ep, resume.records, from_checkpoint, observe)?;
     // When the clock's token went: it counts as lost LOST_AFTER later.
     let mut clock_gone: Option<tokio::time::Instant> = None;
     let mut settle_at: Option<tokio::time::Instant> = core

@@ -64,6 +64,15 @@ impl Device {
         }
     }
 
+    /// An envelope it placed before, read back from the journal: its numbering and its
+    /// gate go on from there (a replay hands the envelope to the host, not through here).
+    pub(crate) fn replayed(&mut self, e: &Envelope) {
+        self.seq = self.seq.max(e.seq);
+        if let driftfleet_mission::msg::Body::Fix(f) = &e.body {
+            self.gate.accepted(f.t_s);
+        }
+    }
+
     /// Takes up what [`Device::save`] gave.
     pub(crate) fn load(&mut self, s: DeviceState) {
         (self.gate, self.seq, self.early) = (s.gate, s.seq, s.early);
@@ -226,13 +235,21 @@ mod tests {
             speed: 1.0,
         };
         assert!(
-            d.take(&fix(now - 2.0), DeviceClock::Realtime(epoch), &mut bad)
+            d.take(&fix(now - 3.0), DeviceClock::Realtime(epoch), &mut bad)
                 .is_some()
         );
+        let saved = d.save();
+        // After the checkpoint, a fix placed and written down; then a fix held.
+        let after = d.take(&fix(now - 2.0), DeviceClock::Realtime(epoch), &mut bad).unwrap();
         assert!(d.take(&fix(now), DeviceClock::NotYet, &mut bad).is_none());
+        // The process started again loads the checkpoint and reads the journal back.
         let mut back = device();
-        back.load(d.save());
-        assert_eq!(back.save(), d.save());
+        back.load(saved);
+        back.replayed(&after);
+        assert!(back.take(&fix(now), DeviceClock::NotYet, &mut bad).is_none());
+        // (The held fix is stamped with when it came, which differs between the two.)
+        let (b, a) = (back.save(), d.save());
+        assert_eq!((b.gate, b.seq, b.early.len()), (a.gate, a.seq, a.early.len()));
         // The same fix is refused by both (not newer than the last), a newer one numbered
         // the same by both.
         let (a, b) = (
@@ -246,7 +263,7 @@ mod tests {
                 .unwrap(),
         );
         assert_eq!((a.seq, &a.body), (b.seq, &b.body));
-        assert_eq!(a.seq, 3, "the first fix, the refusal, this one");
+        assert_eq!(a.seq, 4, "two fixes, the refusal, this one");
     }
 
     #[test]

@@ -5,9 +5,12 @@
 //! agent is deterministic, so it ends where the old process was, bit for bit, and
 //! regenerates what it had sent (its peers take each frame once).
 //!
-//! Bounded: a checkpoint is taken every `checkpoint_every` records (the caller says when),
-//! and the journal then starts a new segment, so it never holds more than that many
-//! records and a process started again replays at most as many. Files, per agent under
+//! Bounded: a checkpoint is taken every `checkpoint_every` records (the caller says when,
+//! between loop turns, so one turn's frames may go over), and the journal then starts a
+//! new segment, so a process started again replays about that many records at most (the
+//! environment takes no checkpoint once it has assembled the results: its journal grows
+//! by the little that comes after). Loading a checkpoint is not free: the planner's GP is
+//! built again from its batches. Files, per agent under
 //! the run's state folder: `ROLE.journal` (length-prefixed postcard records; a record cut
 //! short by the kill is dropped, and the file cut back to the last whole one) and
 //! `ROLE.checkpoint` (replaced whole, by rename: a kill leaves the old one or the new).
@@ -122,11 +125,31 @@ fn framed(path: &Path, r: &Record) -> Result<Vec<u8>, RuntimeError> {
     Ok(out)
 }
 
-/// Writes `bytes` to `path` whole or not at all (a temporary file, renamed).
+/// Writes `bytes` to `path` whole or not at all: a temporary file, on the disk before it
+/// is renamed over the old one, and the rename on the disk before this returns (a kill
+/// needs neither; a power loss on the vessel would otherwise leave an empty checkpoint
+/// beside a journal already started afresh). Once a checkpoint: cheap.
 fn replace_file(path: &Path, bytes: &[u8]) -> Result<(), RuntimeError> {
     let tmp = PathBuf::from(format!("{}.tmp", path.display()));
-    std::fs::write(&tmp, bytes).map_err(|e| err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(path, e))
+    let mut f = std::fs::File::create(&tmp).map_err(|e| err(&tmp, e))?;
+    f.write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .map_err(|e| err(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(path, e))?;
+    if let Some(dir) = path.parent() {
+        std::fs::File::open(dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|e| err(dir, e))?;
+    }
+    Ok(())
+}
+
+/// How many records a journal file holds (its `Opened` record not counted): what a process
+/// started now would replay after its checkpoint.
+pub fn records_in(path: &Path) -> Result<usize, RuntimeError> {
+    let bytes = std::fs::read(path).map_err(|e| err(path, e))?;
+    let (records, _) = read_records(path, &bytes)?;
+    Ok(records.len().saturating_sub(1))
 }
 
 impl Journal {
