@@ -149,8 +149,8 @@ fn main() {
     files.sort();
     for journal in files {
         let records = driftfleet_runtime::journal::records_in(&journal).unwrap_or_else(|e| panic!("{e}"));
-        let cp =
-            std::fs::metadata(journal.with_extension("checkpoint")).map_or("none".to_string(), |m| m.len().to_string());
+        let cp = std::fs::metadata(driftfleet_runtime::journal::checkpoint_beside(&journal))
+            .map_or("none".to_string(), |m| m.len().to_string());
         let role = journal
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())

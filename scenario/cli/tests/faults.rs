@@ -10,7 +10,9 @@
 
 use std::time::Duration;
 
+use driftfleet_runtime::journal;
 use driftfleet_test_support::{Exe, Launch, deterministic_outputs, drifters, summary};
+use driftfleet_wire::AgentId;
 
 const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
@@ -108,12 +110,13 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
     // replayed: a restart after the first checkpoint has only the journal after the
     // latest to read, so the outputs above being equal shows the checkpoints load).
     let state = out.join("state");
-    for role in ["planner", "asv-0", "drifter-1", "env"] {
+    for agent in [AgentId::Planner, AgentId::Asv(0), AgentId::Drifter(1), AgentId::Env] {
+        let role = agent.key();
         assert!(
-            state.join(format!("{role}.checkpoint")).exists(),
+            journal::checkpoint_path_of(&state, agent).exists(),
             "{role} took no checkpoint"
         );
-        let records = driftfleet_runtime::journal::records_in(&state.join(format!("{role}.journal"))).unwrap();
+        let records = journal::records_in(&journal::path_of(&state, agent)).unwrap();
         assert!(records <= 2 * 256, "{role}'s journal holds {records} records");
     }
 }

@@ -186,6 +186,14 @@ mod tests {
         }
     }
 
+    /// A realtime run at 1× that started a few seconds before `now`.
+    fn epoch_before(now: f64) -> RunEpoch {
+        RunEpoch {
+            epoch_unix_s: (now - 5.0).floor(),
+            speed: 1.0,
+        }
+    }
+
     fn fix(unix_s: f64) -> Incoming {
         Incoming {
             key: "driftfleet/v1/r/drifter/7/fix".into(),
@@ -199,10 +207,7 @@ mod tests {
         let mut d = device();
         let mut bad = BadMessages::new("drifter/7");
         let now = unix_now_s();
-        let epoch = RunEpoch {
-            epoch_unix_s: (now - 5.0).floor(),
-            speed: 1.0,
-        };
+        let epoch = epoch_before(now);
         assert!(d.take(&fix(now), DeviceClock::NotYet, &mut bad).is_none());
         let placed = d.started(epoch, &mut bad);
         assert_eq!(placed.len(), 1);
@@ -230,10 +235,7 @@ mod tests {
         let mut d = device();
         let mut bad = BadMessages::new("drifter/7");
         let now = unix_now_s();
-        let epoch = RunEpoch {
-            epoch_unix_s: (now - 5.0).floor(),
-            speed: 1.0,
-        };
+        let epoch = epoch_before(now);
         assert!(
             d.take(&fix(now - 3.0), DeviceClock::Realtime(epoch), &mut bad)
                 .is_some()

@@ -85,18 +85,19 @@ fn err(path: &Path, e: impl std::fmt::Display) -> RuntimeError {
     }
 }
 
-fn file_stem(agent: AgentId) -> String {
-    agent.key().replace('/', "-")
-}
-
 /// The journal file of `agent` under `dir`.
 pub fn path_of(dir: &Path, agent: AgentId) -> PathBuf {
-    dir.join(format!("{}.journal", file_stem(agent)))
+    dir.join(format!("{}.journal", agent.key().replace('/', "-")))
 }
 
 /// The checkpoint file of `agent` under `dir`.
 pub fn checkpoint_path_of(dir: &Path, agent: AgentId) -> PathBuf {
-    dir.join(format!("{}.checkpoint", file_stem(agent)))
+    checkpoint_beside(&path_of(dir, agent))
+}
+
+/// The checkpoint that goes with a journal file.
+pub fn checkpoint_beside(journal: &Path) -> PathBuf {
+    journal.with_extension("checkpoint")
 }
 
 /// Length-prefixed records, as many as are whole, and where the whole ones end.
