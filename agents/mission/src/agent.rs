@@ -80,17 +80,9 @@ pub trait Agent: Send {
     /// say the run is over, stops it then).
     fn finished(&self) -> bool;
 
-    /// The run's results, once the environment has every report (the driver that hosts
-    /// the environment asks after each step); every other agent has none.
-    fn take_result(&mut self) -> Option<Result<crate::MissionResult, crate::MissionError>> {
-        None
-    }
-
     /// Its state, for a checkpoint (every field beyond its settings: an agent built from
-    /// the same settings that loads it stands where this one stands). None while it holds
-    /// what is not saved: the environment from assembling the results on (its record has
-    /// become the results; a process started again goes back to the checkpoint before).
-    fn save(&self) -> Option<Saving<'_>>;
+    /// the same settings that loads it stands where this one stands).
+    fn save(&self) -> Saving<'_>;
 
     /// Takes up what [`Agent::save`] gave, on an agent fresh from the same settings.
     fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError>;
@@ -236,18 +228,18 @@ impl Host {
         self.agent.id()
     }
 
-    /// Its state for a checkpoint (None while its agent saves none).
-    pub fn save(&self) -> Option<HostSaving<'_>> {
+    /// Its state for a checkpoint.
+    pub fn save(&self) -> HostSaving<'_> {
         let mut seen: Vec<_> = self.seen.iter().copied().collect();
         // A set's order is not the run's: sorted, the same state saves the same bytes.
         seen.sort_unstable();
-        Some(HostSaving {
-            agent: self.agent.save()?,
+        HostSaving {
+            agent: self.agent.save(),
             inbox: self.inbox.values().collect(),
             seq: self.seq,
             received: self.received,
             seen,
-        })
+        }
     }
 
     /// Takes up a state [`Host::save`] gave, on a host fresh from the same settings.
@@ -586,8 +578,8 @@ mod tests {
         fn finished(&self) -> bool {
             false
         }
-        fn save(&self) -> Option<Saving<'_>> {
-            None
+        fn save(&self) -> Saving<'_> {
+            unreachable!("the scheduler's tests take no checkpoints")
         }
         fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError> {
             Err(saved.mismatch(self.id))

@@ -1,45 +1,82 @@
-//! A mission's results, from what the environment observed of the world and the medium
-//! (its [`Record`]) and what the agents reported at the end. A pure function: the
-//! environment keeps the record and collects the reports; this owns how they make a
-//! [`MissionResult`].
+//! A mission's results from the reports the driver received at the end: the environment's
+//! record of the world and the medium, the planner's model and decisions, each drifter's
+//! store. A pure function: every driver (the in-memory loop, the clock over the bus)
+//! collects the envelopes addressed to it and hands them here; no agent assembles.
 
 use std::collections::BTreeMap;
 
 use driftfleet_estimate::Posterior;
-use driftfleet_ocean::{Grid, Point};
+use driftfleet_ocean::{FlowField, Point};
 use driftfleet_wire::AgentId;
 
-use crate::link::LinkReport;
+use crate::msg::{Body, Envelope};
 use crate::report::{Report, point};
-use crate::{DeliveredSample, DrifterComms, DrifterRun, MissionError, MissionResult, Outage, UpdateMetrics};
+use crate::{DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage};
 
-/// What the environment observed over the run.
-pub(crate) struct Record {
-    pub strategy: &'static str,
-    pub grid: Grid,
-    pub water: Vec<bool>,
-    /// Every drifter of the run, simulated or real.
-    pub drifters: Vec<u32>,
-    /// Each drifter that was in the water: its release time and true fixes.
-    pub runs: BTreeMap<u32, (f64, Vec<(f64, Point)>)>,
-    pub links: Vec<LinkReport>,
-    pub asv_path: Vec<Point>,
-    pub updates: Vec<UpdateMetrics>,
-    /// The newest sample number each drifter put on the air (what is known of a drifter
-    /// whose process was lost).
-    pub announced: BTreeMap<u32, u64>,
-    pub lost: Vec<AgentId>,
-    pub outages: Vec<Outage>,
-    pub end_s: f64,
-}
-
-/// The results of a run from its record, the planner's report (None: its process was lost)
-/// and the drifters' reports by id (a lost drifter's is missing).
-pub(crate) fn assemble(
-    record: Record,
-    planner: Option<Report>,
-    drifter_reports: &BTreeMap<u32, Report>,
+/// The results of a run on `truth` with `cfg` from what was sent to the driver: one report
+/// from the environment, the planner and each drifter (the first of each, should a
+/// sender's process started again send its own again). A drifter without a report was lost
+/// before it could send one; a run without the environment's or the planner's report has
+/// no results.
+pub fn assemble(
+    truth: &FlowField,
+    cfg: &MissionConfig,
+    to_driver: Vec<Envelope>,
 ) -> Result<MissionResult, MissionError> {
+    let mut env = None;
+    let mut planner = None;
+    let mut drifter_reports: BTreeMap<u32, Report> = BTreeMap::new();
+    for e in to_driver {
+        let Body::Report(r) = e.body else { continue };
+        match *r {
+            r @ Report::Env { .. } => {
+                env.get_or_insert(r);
+            }
+            r @ Report::Planner { .. } => {
+                planner.get_or_insert(r);
+            }
+            r @ Report::Drifter { drifter, .. } => {
+                drifter_reports.entry(drifter).or_insert(r);
+            }
+        }
+    }
+    let Some(Report::Env {
+        runs,
+        links,
+        asv_path,
+        updates,
+        announced,
+        mut lost,
+        mut outages,
+        end_s,
+        failure,
+    }) = env
+    else {
+        return Err(MissionError::Agent {
+            agent: AgentId::Env.key(),
+            reason: "the run stopped before the environment had reported".into(),
+        });
+    };
+    if let Some((agent, reason)) = failure {
+        return Err(MissionError::Agent {
+            agent: agent.key(),
+            reason,
+        });
+    }
+    let announced: BTreeMap<u32, u64> = announced.into_iter().collect();
+    let drifter_ids = cfg.drifter_ids();
+    // Gone after the survey ended, before reporting.
+    for &n in &drifter_ids {
+        let a = AgentId::Drifter(n);
+        if !drifter_reports.contains_key(&n) && !lost.contains(&a) {
+            lost.push(a);
+            outages.push(Outage {
+                agent: a.key(),
+                lost_s: end_s,
+                back_s: None,
+            });
+        }
+    }
     let Some(Report::Planner {
         delivered,
         decisions,
@@ -70,23 +107,21 @@ pub(crate) fn assemble(
         .into_iter()
         .map(|(n, t)| (n, t.into_iter().map(point).collect()))
         .collect();
-    let drifters = record
-        .runs
+    let drifters = runs
         .into_iter()
-        .map(|(n, (released_s, fixes))| DrifterRun {
-            drifter: n,
-            released_s,
-            fixes,
-            predicted: predicted.remove(&n).unwrap_or_default(),
+        .map(|r| DrifterRun {
+            drifter: r.drifter,
+            released_s: r.released_s,
+            fixes: r.fixes.into_iter().map(|(t, p)| (t, point(p))).collect(),
+            predicted: predicted.remove(&r.drifter).unwrap_or_default(),
         })
         .collect();
-    let drifter_comms = record
-        .drifters
+    let drifter_comms = drifter_ids
         .iter()
         .map(|&n| {
             let tally = tallies.iter().find(|t| t.drifter == n);
             let received = tally.map_or(0, |t| t.received);
-            let lost = record.lost.contains(&AgentId::Drifter(n));
+            let lost = lost.contains(&AgentId::Drifter(n));
             let (made, overflowed, rejected) = match drifter_reports.get(&n) {
                 Some(Report::Drifter {
                     made,
@@ -97,8 +132,7 @@ pub(crate) fn assemble(
                 // Its process is gone: what it put on the air is all that is known
                 // (samples made after its last transmission are known to nobody).
                 _ => (
-                    record
-                        .announced
+                    announced
                         .get(&n)
                         .copied()
                         .unwrap_or(0)
@@ -119,15 +153,15 @@ pub(crate) fn assemble(
         })
         .collect();
     Ok(MissionResult {
-        strategy: record.strategy,
-        updates: record.updates,
-        asv_path: record.asv_path,
+        strategy: cfg.strategy.name(),
+        updates,
+        asv_path: asv_path.into_iter().map(point).collect(),
         delivered,
         drifters,
         decisions,
         final_posterior: Posterior {
-            grid: record.grid,
-            water: record.water,
+            grid: *truth.grid(),
+            water: truth.water().to_vec(),
             mean_u: final_mean_u,
             mean_v: final_mean_v,
             mean_scalar: None,
@@ -136,10 +170,10 @@ pub(crate) fn assemble(
             rows: rows as usize,
         },
         final_reward,
-        end_s: record.end_s,
-        links: record.links,
+        end_s,
+        links,
         drifter_comms,
-        lost: record.lost.iter().map(|a| a.key()).collect(),
-        outages: record.outages,
+        lost: lost.iter().map(|a| a.key()).collect(),
+        outages,
     })
 }

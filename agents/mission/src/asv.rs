@@ -339,8 +339,8 @@ impl Agent for AsvAgent {
         self.s.state == State::Stopped && self.s.wake.is_none() && self.s.ended
     }
 
-    fn save(&self) -> Option<Saving<'_>> {
-        Some(Saving::Asv(&self.s))
+    fn save(&self) -> Saving<'_> {
+        Saving::Asv(&self.s)
     }
 
     fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError> {

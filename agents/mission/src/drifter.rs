@@ -235,7 +235,7 @@ impl Agent for DrifterAgent {
                 self.s.over = true;
                 self.s.wake = None;
                 out.send(
-                    AgentId::Env,
+                    AgentId::Driver,
                     Body::Report(Box::new(Report::Drifter {
                         drifter: self.id,
                         made: self.s.made,
@@ -266,8 +266,8 @@ impl Agent for DrifterAgent {
         self.s.over
     }
 
-    fn save(&self) -> Option<Saving<'_>> {
-        Some(Saving::Drifter(&self.s))
+    fn save(&self) -> Saving<'_> {
+        Saving::Drifter(&self.s)
     }
 
     fn load(&mut self, saved: Saved) -> Result<(), crate::MissionError> {

@@ -4,8 +4,9 @@
 //! body's position at t is computed at t), is the radio medium that applies each link's
 //! model from the true positions at the send time, scores every estimate the planner
 //! makes against the truth, and ends the run when the ASV has stopped and every body has
-//! (and drained). It keeps the run's record and collects the agents' reports at the end;
-//! `assembly` makes the results of them.
+//! (and drained). At the end it sends the driver its record of the world and the medium
+//! (`Report::Env`), once the planner's last estimate is scored; the driver makes the
+//! results of it and the other agents' reports (`crate::assembly`).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
@@ -15,14 +16,11 @@ use driftfleet_plan::value_iteration::travel_time_s;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, Outbox, Saved, Saving};
-use crate::assembly::{self, Record};
 use crate::link::{Link, LinkReport};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
-use crate::report::{Report, cell, point, xy};
+use crate::report::{DrifterFixes, Report, cell, point, xy};
 use crate::streams::Stream;
-use crate::{
-    MissionConfig, MissionError, MissionResult, Outage, PlannerSite, StageTimes, UpdateMetrics, decision_name, rmse_of,
-};
+use crate::{MissionConfig, MissionError, Outage, PlannerSite, StageTimes, UpdateMetrics, decision_name, rmse_of};
 use driftfleet_wire::AgentId;
 
 /// A drifter's body in the water.
@@ -56,10 +54,6 @@ pub struct EnvAgent {
     cfg: MissionConfig,
     truth: Arc<FlowField>,
     drifters: Vec<u32>,
-    /// The results, from when every report is in until the driver takes them (the
-    /// environment saves nothing from then on: see [`Agent::save`]).
-    result: Option<Result<MissionResult, MissionError>>,
-    assembled: bool,
     /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
     s: EnvState,
 }
@@ -83,8 +77,10 @@ pub struct EnvState {
     end_at: Option<f64>,
     ended_s: Option<f64>,
     now_s: f64,
-    planner_report: Option<Report>,
-    drifter_reports: BTreeMap<u32, Report>,
+    /// The planner has said `Reported` (or is lost): its last estimate is scored.
+    planner_done: bool,
+    /// The record has gone to the driver: the environment's part is done.
+    reported: bool,
     /// The newest sample number each drifter has put on the air, delivered or not (the
     /// medium hears every attempt): what is known of a drifter whose process is lost.
     announced: BTreeMap<u32, u64>,
@@ -107,8 +103,6 @@ impl EnvAgent {
         Self {
             cfg: cfg.clone(),
             drifters: cfg.drifter_ids(),
-            result: None,
-            assembled: false,
             s: EnvState {
                 links: BTreeMap::new(),
                 bodies: Vec::new(),
@@ -133,8 +127,8 @@ impl EnvAgent {
                 end_at: None,
                 ended_s: None,
                 now_s: 0.0,
-                planner_report: None,
-                drifter_reports: BTreeMap::new(),
+                planner_done: false,
+                reported: false,
                 announced: BTreeMap::new(),
                 heard: BTreeMap::new(),
             },
@@ -281,47 +275,29 @@ impl EnvAgent {
         });
     }
 
-    /// Every report is in (the lost agents' excepted): assemble the results.
-    fn try_finish(&mut self) {
-        if self.s.ended_s.is_none() || self.result.is_some() {
+    /// Sends the driver the record once the survey is over and the planner's last estimate
+    /// is scored (at once after a failure, or when the planner is lost).
+    fn try_report(&mut self, out: &mut Outbox) {
+        let planner_done = self.s.planner_done || self.s.lost.contains(&AgentId::Planner);
+        if self.s.ended_s.is_none() || self.s.reported || !(planner_done || self.s.failure.is_some()) {
             return;
         }
-        if self.s.failure.is_some() {
-            self.result = Some(self.assemble());
-            self.assembled = true;
-            return;
-        }
-        let planner_in = self.s.planner_report.is_some() || self.s.lost.contains(&AgentId::Planner);
-        let drifters_in = self
-            .drifters
-            .iter()
-            .all(|n| self.s.drifter_reports.contains_key(n) || self.s.lost.contains(&AgentId::Drifter(*n)));
-        if !(planner_in && drifters_in) {
-            return;
-        }
-        self.result = Some(self.assemble());
-        self.assembled = true;
-    }
-
-    fn assemble(&mut self) -> Result<MissionResult, MissionError> {
-        if let Some((agent, reason)) = self.s.failure.take() {
-            return Err(MissionError::Agent {
-                agent: agent.key(),
-                reason,
-            });
-        }
+        self.s.reported = true;
         // Simulated bodies and real drifters heard from, in id order.
         let mut runs: BTreeMap<u32, (f64, Vec<(f64, Point)>)> = std::mem::take(&mut self.s.bodies)
             .into_iter()
             .map(|b| (b.drifter, (b.released_s, b.fixes)))
             .collect();
         runs.extend(std::mem::take(&mut self.s.heard));
-        let record = Record {
-            strategy: self.cfg.strategy.name(),
-            grid: *self.truth.grid(),
-            water: self.truth.water().to_vec(),
-            drifters: self.drifters.clone(),
-            runs,
+        let report = Report::Env {
+            runs: runs
+                .into_iter()
+                .map(|(drifter, (released_s, fixes))| DrifterFixes {
+                    drifter,
+                    released_s,
+                    fixes: fixes.into_iter().map(|(t, p)| (t, xy(p))).collect(),
+                })
+                .collect(),
             links: self
                 .s
                 .links
@@ -332,20 +308,20 @@ impl EnvAgent {
                     counters: l.counters,
                 })
                 .collect(),
-            // ASV 0's (one ASV until the fleet issue).
             asv_path: self
                 .s
                 .asvs
                 .get_mut(&0)
-                .map(|a| std::mem::take(&mut a.path))
+                .map(|a| std::mem::take(&mut a.path).into_iter().map(xy).collect())
                 .unwrap_or_default(),
             updates: std::mem::take(&mut self.s.updates),
-            announced: std::mem::take(&mut self.s.announced),
+            announced: std::mem::take(&mut self.s.announced).into_iter().collect(),
             lost: self.s.lost.clone(),
             outages: self.s.outages.clone(),
             end_s: self.s.ended_s.unwrap_or(0.0),
+            failure: self.s.failure.take(),
         };
-        assembly::assemble(record, self.s.planner_report.take(), &self.s.drifter_reports)
+        out.send(AgentId::Driver, Body::Report(Box::new(report)));
     }
 }
 
@@ -354,15 +330,14 @@ impl Agent for EnvAgent {
         AgentId::Env
     }
 
-    fn take_result(&mut self) -> Option<Result<MissionResult, MissionError>> {
-        self.result.take()
-    }
-
     fn start(&mut self, _out: &mut Outbox) {
         // With no drifters to wait for, the run ends when the ASV stops.
     }
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
+        if self.s.reported {
+            return;
+        }
         self.s.now_s = t_s;
         if msg.from == AgentId::Planner && !matches!(msg.body, Body::AgentBack { .. }) {
             self.s.planner_heard_s = Some(t_s);
@@ -470,14 +445,9 @@ impl Agent for EnvAgent {
                     self.check_end(t_s, out);
                 }
             }
-            Body::Report(r) => {
-                match r.as_ref() {
-                    Report::Planner { .. } => self.s.planner_report = Some((**r).clone()),
-                    Report::Drifter { drifter, .. } => {
-                        self.s.drifter_reports.insert(*drifter, (**r).clone());
-                    }
-                }
-                self.try_finish();
+            Body::Reported if msg.from == AgentId::Planner => {
+                self.s.planner_done = true;
+                self.try_report(out);
             }
             Body::Failed { reason } => {
                 if self.s.failure.is_none() {
@@ -509,15 +479,14 @@ impl Agent for EnvAgent {
                 }
             }
             Body::AgentLost { agent } => {
-                // Under the realtime clock every agent leaves once it has done its part;
-                // only one that leaves before is lost.
-                let done_its_part = self.s.ended_s.is_some()
-                    && match agent {
-                        AgentId::Planner => self.s.planner_report.is_some(),
-                        AgentId::Drifter(n) => self.s.drifter_reports.contains_key(n),
-                        _ => true,
-                    };
-                if done_its_part {
+                // After the end, whether an agent did its part is for its report to the
+                // driver to say: here a lost planner only ends the wait for its last
+                // estimate.
+                if self.s.ended_s.is_some() {
+                    if *agent == AgentId::Planner {
+                        self.s.planner_done = true;
+                        self.try_report(out);
+                    }
                     return;
                 }
                 if !self.s.lost.contains(agent) {
@@ -543,7 +512,6 @@ impl Agent for EnvAgent {
                     _ => {}
                 }
                 self.check_end(t_s, out);
-                self.try_finish();
             }
             _ => {}
         }
@@ -573,7 +541,7 @@ impl Agent for EnvAgent {
             for a in self.live_agents() {
                 out.send(a, Body::EndRun);
             }
-            self.try_finish();
+            self.try_report(out);
         }
     }
 
@@ -596,12 +564,11 @@ impl Agent for EnvAgent {
     }
 
     fn finished(&self) -> bool {
-        self.assembled
+        self.s.reported
     }
 
-    fn save(&self) -> Option<Saving<'_>> {
-        // Assembling takes the record apart into the results, which are not saved.
-        (!self.assembled).then_some(Saving::Env(&self.s))
+    fn save(&self) -> Saving<'_> {
+        Saving::Env(&self.s)
     }
 
     fn load(&mut self, saved: Saved) -> Result<(), MissionError> {

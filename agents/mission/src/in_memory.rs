@@ -119,17 +119,18 @@ pub struct Restart {
     pub at_s: f64,
 }
 
-/// Runs `agents` to the end in memory. `kills` and `restarts` are process faults at
-/// simulated times; `feed` are messages from outside the run (a recorded real drifter's
-/// fixes, `external::track_feed`), delivered at their times; `progress(t_s)` is called as
-/// simulated time moves.
+/// Runs `agents` to the end in memory and returns what they sent the driver (their
+/// reports: [`crate::assemble`] makes the results of them). `kills` and `restarts` are
+/// process faults at simulated times; `feed` are messages from outside the run (a recorded
+/// real drifter's fixes, `external::track_feed`), delivered at their times; `progress(t_s)`
+/// is called as simulated time moves.
 pub fn run_agents(
     agents: Vec<Box<dyn Agent>>,
     kills: &[Kill],
     restarts: Vec<Restart>,
     feed: Vec<Envelope>,
     progress: &mut dyn FnMut(f64),
-) -> Result<MissionResult, MissionError> {
+) -> Vec<Envelope> {
     let mut hosts: BTreeMap<AgentId, Host> = agents.into_iter().map(|a| (a.id(), Host::new(a))).collect();
     let mut sched = Scheduler::new(hosts.keys().copied());
     for e in feed {
@@ -145,6 +146,7 @@ pub fn run_agents(
     let mut clock_seq = 0;
     let mut last_progress = f64::NEG_INFINITY;
     let mut n = 0u64;
+    let mut to_driver = Vec::new();
     // The driver tells the environment, as the Zenoh runtime's clock does when a
     // liveliness token goes or comes back.
     let mut notify = |sched: &mut Scheduler, hosts: &mut BTreeMap<AgentId, Host>, n: u64, body: Body| {
@@ -199,7 +201,9 @@ pub fn run_agents(
             sent.extend(r.sent);
         }
         for e in sent {
-            if let Some(h) = hosts.get_mut(&e.to) {
+            if e.to == AgentId::Driver {
+                to_driver.push(e);
+            } else if let Some(h) = hosts.get_mut(&e.to) {
                 h.deliver(e);
             }
         }
@@ -209,16 +213,7 @@ pub fn run_agents(
             progress(step.t_s);
         }
     }
-    let env = hosts.get_mut(&AgentId::Env).ok_or_else(|| MissionError::Agent {
-        agent: AgentId::Env.key(),
-        reason: "it was lost".into(),
-    })?;
-    env.agent_mut().take_result().unwrap_or_else(|| {
-        Err(MissionError::Agent {
-            agent: AgentId::Env.key(),
-            reason: "the run stopped before every agent had reported".into(),
-        })
-    })
+    to_driver
 }
 
 /// Runs a whole mission on `truth` in memory with the config's links. `stopwatch()`
@@ -230,8 +225,8 @@ pub fn run_mission_with(
     stopwatch: Stopwatch,
     progress: &mut dyn FnMut(f64),
 ) -> Result<MissionResult, MissionError> {
-    let agents = build_agents(truth, cfg, stopwatch)?;
-    run_agents(agents, &[], Vec::new(), Vec::new(), progress)
+    let agents = build_agents(truth.clone(), cfg, stopwatch)?;
+    crate::assemble(&truth, cfg, run_agents(agents, &[], Vec::new(), Vec::new(), progress))
 }
 
 /// [`run_mission_with`] for a borrowed field.

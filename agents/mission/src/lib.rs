@@ -10,7 +10,7 @@
 //! stage wall times (this crate reads no clock and does no I/O).
 
 pub mod agent;
-mod assembly;
+pub mod assembly;
 pub mod asv;
 pub mod drifter;
 pub mod env;
@@ -23,6 +23,7 @@ pub mod report;
 pub mod strategy;
 pub mod streams;
 
+pub use assembly::assemble;
 pub use in_memory::{build_agents, run_mission, run_mission_with};
 pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
 pub use planner::Stopwatch;
@@ -197,7 +198,7 @@ pub enum MissionError {
 /// Wall time of each stage of one update (s), from the caller's stopwatch; `None` for a
 /// stage that did not run at that update (no planning after the ASV has stopped, no
 /// proposals without drifters on board), so averages can be taken per call.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct StageTimes {
     pub assimilate_s: f64,
     pub reward_s: Option<f64>,
@@ -206,7 +207,7 @@ pub struct StageTimes {
 }
 
 /// RMSE of an estimate against the truth over water cells (m/s).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct Rmse {
     /// Of the vector error |V̂ − V|.
     pub vector_mps: f64,
@@ -221,7 +222,7 @@ pub struct Rmse {
 /// sample delivered by then; the drifter counts and the ASV distance are at the same
 /// instant; `decision` is what the planner chose at this update (the leg it starts at
 /// `t_s`), and `wall` what each stage of the update cost.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct UpdateMetrics {
     pub t_s: f64,
     pub rmse: Rmse,
@@ -231,6 +232,7 @@ pub struct UpdateMetrics {
     pub drifters_active: usize,
     pub asv_distance_m: f64,
     #[serde(deserialize_with = "decision_from")]
+    #[schemars(with = "String")]
     pub decision: DecisionName,
     pub wall: StageTimes,
 }
@@ -310,7 +312,7 @@ pub struct MissionResult {
 }
 
 /// An agent's process gone during a run, from `lost_s` until `back_s` (None: for good).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct Outage {
     pub agent: String,
     pub lost_s: f64,

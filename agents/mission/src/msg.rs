@@ -191,8 +191,11 @@ pub enum Body {
     /// Env → everyone: the survey is over (the ASV has stopped, every drifter has ended
     /// and drained or had `DRAIN_S` to).
     EndRun,
-    /// Agent → env at the end: what it alone knows, for the results.
+    /// Agent → the driver at the end: what it alone knows, for the results.
     Report(Box<crate::report::Report>),
+    /// Planner → env, after its report: it sends the environment nothing more, so the
+    /// environment's record (every estimate scored) is complete.
+    Reported,
     /// Agent → env: it cannot go on (the GP failed); the run ends with this error.
     Failed { reason: String },
     /// Clock → env: an agent's process is gone.

@@ -514,7 +514,9 @@ impl PlannerAgent {
                 })
                 .collect(),
         };
-        out.send(AgentId::Env, Body::Report(Box::new(report)));
+        out.send(AgentId::Driver, Body::Report(Box::new(report)));
+        // After its last estimate: the environment's record is complete.
+        out.send(AgentId::Env, Body::Reported);
     }
 }
 
@@ -615,11 +617,11 @@ impl Agent for PlannerAgent {
         self.s.over || self.s.failed
     }
 
-    fn save(&self) -> Option<Saving<'_>> {
-        Some(Saving::Planner {
+    fn save(&self) -> Saving<'_> {
+        Saving::Planner {
             state: &self.s,
             survey: self.survey.save(),
-        })
+        }
     }
 
     fn load(&mut self, saved: Saved) -> Result<(), MissionError> {

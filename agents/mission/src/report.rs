@@ -1,10 +1,15 @@
-//! What each agent alone knows at the end of a run, sent to the environment, which
-//! assembles the run's results ([`crate::MissionResult`]) from them and its own records.
+//! What each agent alone knows at the end of a run, sent to the driver, which assembles
+//! the run's results ([`crate::MissionResult`]) from them (`crate::assembly`): the
+//! environment's record of the world and the medium, the planner's model and decisions,
+//! each drifter's store.
 
 use serde::{Deserialize, Serialize};
 
-use crate::SampleSource;
+use driftfleet_wire::AgentId;
+
+use crate::link::LinkReport;
 use crate::msg::{SampleMsg, Xy};
+use crate::{Outage, SampleSource, UpdateMetrics};
 
 /// A proposal as it was scored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -45,9 +50,37 @@ pub struct DrifterTally {
     pub newest: u64,
 }
 
+/// A drifter in the water as the environment saw it: its release time and true fixes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct DrifterFixes {
+    pub drifter: u32,
+    pub released_s: f64,
+    pub fixes: Vec<(f64, Xy)>,
+}
+
 /// One agent's report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Report {
+    /// What the environment observed of the world and the medium, once the survey is over
+    /// and the planner's last estimate is scored.
+    Env {
+        /// Each drifter that was in the water (simulated, or real and heard from), by id.
+        runs: Vec<DrifterFixes>,
+        links: Vec<LinkReport>,
+        /// ASV 0's true path (one ASV until the fleet issue).
+        asv_path: Vec<Xy>,
+        /// Every estimate the planner made, scored against the truth.
+        updates: Vec<UpdateMetrics>,
+        /// The newest sample number each drifter put on the air (what is known of a
+        /// drifter whose process was lost).
+        announced: Vec<(u32, u64)>,
+        /// Agents whose process was gone when the survey ended.
+        lost: Vec<AgentId>,
+        outages: Vec<Outage>,
+        end_s: f64,
+        /// The agent that could not go on, and why: the run's error.
+        failure: Option<(AgentId, String)>,
+    },
     Planner {
         /// Every sample the planner received, in order, with when and from whom.
         delivered: Vec<(f64, SampleSource, SampleMsg)>,

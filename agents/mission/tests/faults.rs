@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use driftfleet_mission::in_memory::{Kill, Restart, build_agent, run_agents};
-use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, build_agents};
+use driftfleet_mission::{MissionConfig, MissionResult, SampleSource, Strategy, assemble, build_agents};
 use driftfleet_ocean::{FlowField, embedded};
 use driftfleet_wire::AgentId;
 
@@ -26,7 +26,12 @@ fn config(strategy: Strategy) -> MissionConfig {
 
 fn run(cfg: &MissionConfig, kills: &[Kill], restarts: Vec<Restart>) -> MissionResult {
     let agents = build_agents(truth(), cfg, Box::new(|| 0.0)).unwrap();
-    run_agents(agents, kills, restarts, Vec::new(), &mut |_| {}).unwrap()
+    assemble(
+        &truth(),
+        cfg,
+        run_agents(agents, kills, restarts, Vec::new(), &mut |_| {}),
+    )
+    .unwrap()
 }
 
 const LOST_S: f64 = 900.0;
@@ -135,16 +140,66 @@ fn a_lawnmower_planner_started_again_takes_the_pattern_up_near_the_asv() {
 fn a_planner_lost_for_good_leaves_the_run_without_results_and_says_so() {
     let cfg = config(Strategy::DriftersAtStart);
     let agents = build_agents(truth(), &cfg, Box::new(|| 0.0)).unwrap();
-    let e = run_agents(
-        agents,
-        &[Kill {
-            agent: AgentId::Planner,
-            at_s: LOST_S,
-        }],
-        Vec::new(),
-        Vec::new(),
-        &mut |_| {},
-    )
-    .unwrap_err();
+    let kill = Kill {
+        agent: AgentId::Planner,
+        at_s: LOST_S,
+    };
+    let sent = run_agents(agents, &[kill], Vec::new(), Vec::new(), &mut |_| {});
+    let e = assemble(&truth(), &cfg, sent).unwrap_err();
     assert!(e.to_string().contains("planner"), "{e}");
+}
+
+#[test]
+fn the_driver_makes_the_results_of_the_reports_it_received_and_says_what_is_missing() {
+    use driftfleet_mission::msg::Body;
+    use driftfleet_mission::report::Report;
+    let cfg = config(Strategy::DriftersAtStart);
+    let agents = build_agents(truth(), &cfg, Box::new(|| 0.0)).unwrap();
+    let sent = run_agents(agents, &[], Vec::new(), Vec::new(), &mut |_| {});
+    // One report each from the environment, the planner and every drifter, nothing else.
+    let mut from: Vec<AgentId> = sent.iter().map(|e| e.from).collect();
+    from.sort();
+    let mut expected = vec![AgentId::Env, AgentId::Planner];
+    expected.extend((0..cfg.drifters as u32).map(AgentId::Drifter));
+    expected.sort();
+    assert_eq!(from, expected);
+    assert!(sent.iter().all(|e| matches!(e.body, Body::Report(_))));
+    let whole = assemble(&truth(), &cfg, sent.clone()).unwrap();
+    assert!(whole.lost.is_empty() && whole.outages.is_empty());
+    // The same reports in another order (a transport's), and one sent twice (a sender's
+    // process started again): the same results.
+    let mut shuffled = sent.clone();
+    shuffled.reverse();
+    shuffled.push(sent[0].clone());
+    assert_eq!(
+        assemble(&truth(), &cfg, shuffled).unwrap().first_difference(&whole),
+        None
+    );
+    // A drifter whose report never came was lost before it could send one: its samples
+    // are what it announced, and the results say so.
+    let without = |gone: AgentId| -> Vec<_> { sent.iter().filter(|e| e.from != gone).cloned().collect() };
+    let r = assemble(&truth(), &cfg, without(AgentId::Drifter(1))).unwrap();
+    assert_eq!(r.lost, vec!["drifter/1".to_string()]);
+    assert_eq!(r.outages.len(), 1);
+    assert_eq!(r.outages[0].lost_s, r.end_s);
+    let d1 = r.drifter_comms.iter().find(|d| d.drifter == 1).unwrap();
+    assert!(d1.lost && d1.made > 0, "{d1:?}");
+    assert_eq!(r.updates, whole.updates);
+    // Without the environment's or the planner's report there are no results, and the
+    // error names whose is missing.
+    for gone in [AgentId::Env, AgentId::Planner] {
+        let e = assemble(&truth(), &cfg, without(gone)).unwrap_err().to_string();
+        assert!(e.contains(&gone.key()), "{e}");
+    }
+    // The environment's report carries the run's failure: that is the error.
+    let mut failed = sent.clone();
+    for e in &mut failed {
+        if let Body::Report(r) = &mut e.body
+            && let Report::Env { failure, .. } = r.as_mut()
+        {
+            *failure = Some((AgentId::Planner, "the GP failed".into()));
+        }
+    }
+    let e = assemble(&truth(), &cfg, failed).unwrap_err().to_string();
+    assert!(e.contains("the GP failed"), "{e}");
 }

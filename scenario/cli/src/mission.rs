@@ -194,8 +194,8 @@ pub fn run_one(
     let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || clock.elapsed().as_secs_f64());
     let mut progress = |t: f64| pb.set_position(((t / 60.0).round() as u64).min(pb.length().unwrap_or(0)));
     let agents = driftfleet_mission::build_agents(truth.clone(), cfg, stopwatch).map_err(by_flag)?;
-    let result =
-        driftfleet_mission::in_memory::run_agents(agents, &[], Vec::new(), feed, &mut progress).map_err(by_flag)?;
+    let sent = driftfleet_mission::in_memory::run_agents(agents, &[], Vec::new(), feed, &mut progress);
+    let result = driftfleet_mission::assemble(truth, cfg, sent).map_err(by_flag)?;
     let wall = clock.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let line = crate::results::write_results(dir, truth, cfg, field, &result, wall, "in-memory")?;

@@ -442,8 +442,8 @@ pub struct AgentArgs {
     peer: bool,
     #[command(flatten)]
     net: NetArgs,
-    /// The environment writes the run's results here; every agent writes its bus report
-    /// (bus-ROLE.json).
+    /// The clock writes the run's results here (from every agent's report); every process
+    /// writes its bus report (bus-ROLE.json).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Keep the agent's journal in this folder (ROLE.journal): a process started again
@@ -582,6 +582,18 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     out.steps,
                     out.lost.iter().map(|x| x.key()).collect::<Vec<_>>()
                 );
+                // The driver writes the results, from the reports the agents sent it.
+                let result = driftfleet_mission::assemble(&truth, &cfg, out.to_driver).map_err(by_flag)?;
+                let line = crate::results::write_results(
+                    &net.out(&a.out),
+                    &truth,
+                    &cfg,
+                    &net.scenario.field_name(),
+                    &result,
+                    started.elapsed().as_secs_f64(),
+                    &net.driver("one process per agent"),
+                )?;
+                println!("{line}");
             }
             Some(id) => {
                 let agent = in_memory::build_agent(truth.clone(), &cfg, id, {
@@ -606,7 +618,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     lost_after: net.lost_after,
                     checkpoint_every: a.checkpoint_every,
                 };
-                let mut out = run_agent_observed(&node, &keys, agent, digest, &opts, &mut observe).await?;
+                let out = run_agent_observed(&node, &keys, agent, digest, &opts, &mut observe).await?;
                 if let Some(dir) = &a.out {
                     let file = format!("bus-{}.json", name.replace('/', "-"));
                     write_bus(
@@ -616,26 +628,6 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                         started.elapsed().as_secs_f64(),
                         None,
                     )?;
-                }
-                if id == AgentId::Env {
-                    let result = out
-                        .host
-                        .agent_mut()
-                        .take_result()
-                        .context("the environment ended without results")?
-                        .map_err(by_flag)?;
-                    let dir = net.out(&a.out);
-                    let driver = net.driver("one process per agent");
-                    let line = crate::results::write_results(
-                        &dir,
-                        &truth,
-                        &cfg,
-                        &net.scenario.field_name(),
-                        &result,
-                        started.elapsed().as_secs_f64(),
-                        &driver,
-                    )?;
-                    println!("{line}");
                 }
             }
         }
@@ -652,7 +644,7 @@ pub struct LaunchArgs {
     processes: bool,
     #[command(flatten)]
     net: NetArgs,
-    /// Where the environment writes the results and every process its bus report
+    /// Where the clock writes the results and every process its bus report
     /// [outputs.dir].
     #[arg(long)]
     out: Option<PathBuf>,

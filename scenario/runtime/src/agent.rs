@@ -282,20 +282,16 @@ impl Core {
     }
 
     /// Keeps the agent's state, its progress, its links and a real drifter's device as
-    /// its checkpoint; the journal starts afresh after it. Not while the agent saves none
-    /// (the environment with its results). Taken between loop turns, when every record
-    /// written has been handled and every deploy order published.
+    /// its checkpoint; the journal starts afresh after it. Taken between loop turns, when
+    /// every record written has been handled and every deploy order published.
     fn checkpoint(&mut self, ep: &mut Endpoint<'_>) -> Result<(), RuntimeError> {
-        let Some(host) = self.host.save() else {
-            return Ok(());
-        };
         debug_assert!(
             self.deploys.is_empty(),
             "deploy orders are published before a checkpoint"
         );
         let state = Blob::encode(&Saving {
             progress: &self.p,
-            host,
+            host: self.host.save(),
             links: ep.save_links(),
             device: self.device.as_ref().map(Device::save),
         })?;
@@ -461,8 +457,8 @@ pub async fn run_agent_observed(
             core.p.leaving = true;
             ep.send(AgentId::Driver, &Payload::Report(Report::Finished))?;
         }
-        // It leaves once every peer has what it sent (its last report to the environment
-        // may still be crossing a slow link) and the clock its Finished.
+        // It leaves once every peer has what it sent (its report to the clock may still be
+        // crossing a slow link) and the clock its Finished.
         if core.p.leaving && ep.all_acked() {
             break;
         }

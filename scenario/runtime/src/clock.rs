@@ -1,6 +1,8 @@
 //! The clock: under lockstep the shared [`Scheduler`] over the bus (each step ordered to
 //! the agents in it, the next once every one has reported); under realtime the epoch, and
-//! the end once every agent has done its part. It is an endpoint like the agents: its
+//! the end once every agent has done its part. It is the run's driver: what the agents send
+//! it (their end-of-run reports) it hands back for the results
+//! (`driftfleet_mission::assemble`). It is an endpoint like the agents: its
 //! orders and their reports travel on reliable streams, so it never orders anything twice
 //! and never waits on a timer for a message; the one thing it times is how long an agent's
 //! token may stay away before the agent counts as lost (`lost_after`).
@@ -65,6 +67,8 @@ impl Default for ClockOptions {
 pub struct ClockOutcome {
     pub steps: u64,
     pub lost: Vec<AgentId>,
+    /// Every envelope the agents sent the driver (their reports), as received.
+    pub to_driver: Vec<Envelope>,
     pub bad: BadMessages,
     pub stats: BusStats,
 }
@@ -135,6 +139,21 @@ impl Absences {
     }
 }
 
+/// Keeps the envelopes of `batch` that `from` sent the driver; anything else is counted.
+fn take_envelopes(ep: &mut Endpoint<'_>, from: AgentId, batch: Vec<Envelope>, into: &mut Vec<Envelope>) {
+    for e in batch {
+        if e.to == AgentId::Driver && e.from == from {
+            into.push(e);
+        } else {
+            ep.bad.note_other(
+                &from.key(),
+                "misaddressed",
+                &format!("an envelope from {} to {}", e.from, e.to),
+            );
+        }
+    }
+}
+
 /// Sleeps until `at`, or forever when there is none.
 async fn until(at: Option<Instant>) {
     match at {
@@ -197,7 +216,15 @@ pub async fn run_clock(
             break;
         }
         let raw = ep.wait().await?;
-        ep.handle(raw)?;
+        for ev in ep.handle(raw)? {
+            if let Event::Payload {
+                from,
+                payload: Payload::Envelopes(batch),
+            } = ev
+            {
+                take_envelopes(&mut ep, from, batch, &mut out.to_driver);
+            }
+        }
     }
     (out.bad, out.stats) = ep.into_parts();
     Ok(out)
@@ -249,6 +276,9 @@ async fn lockstep(
                             }
                             Event::Payload { from, payload: Payload::Report(Report::Refused { reason }) } => {
                                 return Err(RuntimeError::Task(format!("{from}: {reason}")));
+                            }
+                            Event::Payload { from, payload: Payload::Envelopes(batch) } => {
+                                take_envelopes(ep, from, batch, &mut out.to_driver);
                             }
                             Event::Payload { from, .. } => {
                                 ep.bad.note_other(&from.key(), "misaddressed", "not a report");
@@ -337,6 +367,9 @@ async fn realtime(
                         Event::Payload { from, payload: Payload::Report(Report::Refused { reason }) } => {
                             return Err(RuntimeError::Task(format!("{from}: {reason}")));
                         }
+                        Event::Payload { from, payload: Payload::Envelopes(batch) } => {
+                            take_envelopes(ep, from, batch, &mut out.to_driver);
+                        }
                         Event::Payload { from, .. } => ep.bad.note_other(&from.key(), "misaddressed", "not a report"),
                         Event::Up(a) if wanted.contains(&a) => {
                             if let Some(since) = gone.back(a) {
@@ -361,8 +394,8 @@ async fn realtime(
                 for a in gone.take_expired() {
                     eprintln!("driftfleet: {a} has been gone {} s; it is lost", opts.lost_after.as_secs());
                     if a == AgentId::Env {
-                        // Whether it had finished is for its own process to say (only it
-                        // holds the results); nobody is left to end the run.
+                        // Nobody is left to end the run; without its report there are no
+                        // results, and the assembly says so.
                         return Ok(out);
                     }
                     let t_s = run_epoch.elapsed_s(unix_now_s());

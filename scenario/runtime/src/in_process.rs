@@ -59,7 +59,7 @@ pub async fn run_in_process(
 ) -> Result<InProcessOutcome, RuntimeError> {
     let keys = KeySpace::new(run)?;
     let digest = digest(cfg, &truth);
-    let agents = build_agents(truth, cfg, stopwatch)?;
+    let agents = build_agents(truth.clone(), cfg, stopwatch)?;
     let ids: Vec<AgentId> = agents.iter().map(|a| a.id()).collect();
     let free_endpoint = || -> Result<String, RuntimeError> {
         Ok(format!(
@@ -157,15 +157,11 @@ pub async fn run_in_process(
     }
     let mut stats = clock.stats;
     let mut bad = vec![clock.bad];
-    let mut result = None;
-    for mut o in outcomes {
+    for o in outcomes {
         stats.add(&o.stats);
         bad.push(o.bad);
-        if o.host.id() == AgentId::Env {
-            result = o.host.agent_mut().take_result();
-        }
     }
-    let result = result.ok_or_else(|| RuntimeError::Task("the environment ended without results".into()))??;
+    let result = driftfleet_mission::assemble(&truth, cfg, clock.to_driver)?;
     Ok(InProcessOutcome {
         result,
         stats,

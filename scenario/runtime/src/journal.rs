@@ -7,9 +7,8 @@
 //!
 //! Bounded: a checkpoint is taken every `checkpoint_every` records (the caller says when,
 //! between loop turns, so one turn's frames may go over), and the journal then starts a
-//! new segment, so a process started again replays about that many records at most (the
-//! environment takes no checkpoint once it has assembled the results: its journal grows
-//! by the little that comes after). Loading a checkpoint is not free: the planner's GP is
+//! new segment, so a process started again replays about that many records at most.
+//! Loading a checkpoint is not free: the planner's GP is
 //! built again from its batches. Files, per agent under
 //! the run's state folder: `ROLE.journal` (length-prefixed postcard records; a record cut
 //! short by the kill is dropped, and the file cut back to the last whole one) and

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use driftfleet_bus::Blob;
 use driftfleet_mission::agent::{Host, HostSaved, Round, Scheduler};
 use driftfleet_mission::in_memory::build_agents;
-use driftfleet_mission::{LinkConfig, MissionConfig, MissionResult, run_mission_with};
+use driftfleet_mission::{LinkConfig, MissionConfig, MissionResult, assemble, run_mission_with};
 use driftfleet_ocean::FlowField;
 use driftfleet_wire::AgentId;
 
@@ -21,13 +21,11 @@ fn lossy_mission() -> (Arc<FlowField>, MissionConfig) {
     (truth, cfg)
 }
 
-/// Every host saved to bytes and loaded into hosts built afresh (None: one saved nothing,
-/// and every host goes on as it was).
-fn reload_all(hosts: &mut BTreeMap<AgentId, Host>, truth: &Arc<FlowField>, cfg: &MissionConfig) -> bool {
+/// Every host saved to bytes and loaded into hosts built afresh.
+fn reload_all(hosts: &mut BTreeMap<AgentId, Host>, truth: &Arc<FlowField>, cfg: &MissionConfig) {
     let mut saved = BTreeMap::new();
     for (&id, h) in hosts.iter() {
-        let Some(s) = h.save() else { return false };
-        saved.insert(id, Blob::encode(&s).unwrap());
+        saved.insert(id, Blob::encode(&h.save()).unwrap());
     }
     for agent in build_agents(truth.clone(), cfg, Box::new(|| 0.0)).unwrap() {
         let id = agent.id();
@@ -36,7 +34,6 @@ fn reload_all(hosts: &mut BTreeMap<AgentId, Host>, truth: &Arc<FlowField>, cfg: 
         fresh.load(state).unwrap();
         hosts.insert(id, fresh);
     }
-    true
 }
 
 /// The in-memory lockstep loop, every host reloaded from its checkpoint every `every` steps.
@@ -45,8 +42,10 @@ fn run_reloading(truth: &Arc<FlowField>, cfg: &MissionConfig, every: u64) -> (Mi
     let mut hosts: BTreeMap<AgentId, Host> = agents.into_iter().map(|a| (a.id(), Host::new(a))).collect();
     let mut sched = Scheduler::new(hosts.keys().copied());
     let (mut n, mut reloads) = (0u64, 0u64);
+    let mut to_driver = Vec::new();
     while let Some(step) = sched.next_step() {
-        if n > 0 && n % every == 0 && reload_all(&mut hosts, truth, cfg) {
+        if n > 0 && n % every == 0 {
+            reload_all(&mut hosts, truth, cfg);
             reloads += 1;
         }
         let mut sent = Vec::new();
@@ -59,18 +58,14 @@ fn run_reloading(truth: &Arc<FlowField>, cfg: &MissionConfig, every: u64) -> (Mi
             sent.extend(r.sent);
         }
         for e in sent {
-            hosts.get_mut(&e.to).unwrap().deliver(e);
+            match hosts.get_mut(&e.to) {
+                Some(h) => h.deliver(e),
+                None => to_driver.push(e),
+            }
         }
         n += 1;
     }
-    let result = hosts
-        .get_mut(&AgentId::Env)
-        .unwrap()
-        .agent_mut()
-        .take_result()
-        .unwrap()
-        .unwrap();
-    (result, reloads)
+    (assemble(truth, cfg, to_driver).unwrap(), reloads)
 }
 
 #[test]
