@@ -14,10 +14,12 @@ use crate::report::{Report, point};
 use crate::{DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage};
 
 /// The results of a run on `truth` with `cfg` from what was sent to the driver: one report
-/// from the environment, the planner and each drifter (the first of each, should a
-/// sender's process started again send its own again). A drifter without a report was lost
-/// before it could send one; a run without the environment's or the planner's report has
-/// no results.
+/// from the environment, the planner and each drifter, each taken from its own sender (the
+/// first of each, should a sender's process started again send its own again). A drifter
+/// without a report was lost before it could send one: after the survey's end, or the
+/// environment would have counted it; its outage starts at the end (the driver's notice of
+/// the loss is not kept, and no sample is made after the end). A run without the
+/// environment's or the planner's report has no results.
 pub fn assemble(
     truth: &FlowField,
     cfg: &MissionConfig,
@@ -28,16 +30,18 @@ pub fn assemble(
     let mut drifter_reports: BTreeMap<u32, Report> = BTreeMap::new();
     for e in to_driver {
         let Body::Report(r) = e.body else { continue };
-        match *r {
-            r @ Report::Env { .. } => {
+        match (e.from, *r) {
+            (AgentId::Env, r @ Report::Env { .. }) => {
                 env.get_or_insert(r);
             }
-            r @ Report::Planner { .. } => {
+            (AgentId::Planner, r @ Report::Planner { .. }) => {
                 planner.get_or_insert(r);
             }
-            r @ Report::Drifter { drifter, .. } => {
+            (AgentId::Drifter(n), r @ Report::Drifter { drifter, .. }) if n == drifter => {
                 drifter_reports.entry(drifter).or_insert(r);
             }
+            // Another agent's kind of report: not this sender's to give.
+            _ => {}
         }
     }
     let Some(Report::Env {
@@ -92,7 +96,7 @@ pub fn assemble(
     else {
         return Err(MissionError::Agent {
             agent: AgentId::Planner.key(),
-            reason: "its process was lost before the end of the run".into(),
+            reason: "its report never reached the driver: its process was lost".into(),
         });
     };
     let delivered = delivered

@@ -276,7 +276,9 @@ impl EnvAgent {
     }
 
     /// Sends the driver the record once the survey is over and the planner's last estimate
-    /// is scored (at once after a failure, or when the planner is lost).
+    /// is scored (at once after a failure, or when the planner is lost). Called from
+    /// `settle`, so that every message due at the instant is handled first (a planner's
+    /// last estimate due beside the notice that its process went).
     fn try_report(&mut self, out: &mut Outbox) {
         let planner_done = self.s.planner_done || self.s.lost.contains(&AgentId::Planner);
         if self.s.ended_s.is_none() || self.s.reported || !(planner_done || self.s.failure.is_some()) {
@@ -447,14 +449,18 @@ impl Agent for EnvAgent {
             }
             Body::Reported if msg.from == AgentId::Planner => {
                 self.s.planner_done = true;
-                self.try_report(out);
+                out.settle();
             }
             Body::Failed { reason } => {
                 if self.s.failure.is_none() {
                     self.s.failure = Some((msg.from, reason.clone()));
                 }
                 self.check_end(t_s, out);
+                // A failure after the end (the planner's last update): report it.
+                out.settle();
             }
+            // After the end nobody is back: the outages are final (as the losses are).
+            Body::AgentBack { .. } if self.s.ended_s.is_some() => {}
             Body::AgentBack { agent } => {
                 self.s.lost.retain(|a| a != agent);
                 match self
@@ -485,7 +491,7 @@ impl Agent for EnvAgent {
                 if self.s.ended_s.is_some() {
                     if *agent == AgentId::Planner {
                         self.s.planner_done = true;
-                        self.try_report(out);
+                        out.settle();
                     }
                     return;
                 }
@@ -541,8 +547,8 @@ impl Agent for EnvAgent {
             for a in self.live_agents() {
                 out.send(a, Body::EndRun);
             }
-            self.try_report(out);
         }
+        self.try_report(out);
     }
 
     fn next_wake(&self) -> Option<f64> {

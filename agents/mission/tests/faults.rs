@@ -166,25 +166,50 @@ fn the_driver_makes_the_results_of_the_reports_it_received_and_says_what_is_miss
     assert!(sent.iter().all(|e| matches!(e.body, Body::Report(_))));
     let whole = assemble(&truth(), &cfg, sent.clone()).unwrap();
     assert!(whole.lost.is_empty() && whole.outages.is_empty());
-    // The same reports in another order (a transport's), and one sent twice (a sender's
-    // process started again): the same results.
-    let mut shuffled = sent.clone();
-    shuffled.reverse();
-    shuffled.push(sent[0].clone());
-    assert_eq!(
-        assemble(&truth(), &cfg, shuffled).unwrap().first_difference(&whole),
-        None
-    );
-    // A drifter whose report never came was lost before it could send one: its samples
-    // are what it announced, and the results say so.
+    // The same reports in another order (a transport's), and each sent again with other
+    // content after it (a sender's process started again): the first of each counts.
+    let mut again = sent.clone();
+    again.reverse();
+    for e in &sent {
+        let mut e = e.clone();
+        if let Body::Report(r) = &mut e.body {
+            match r.as_mut() {
+                Report::Env { end_s, .. } => *end_s += 1.0,
+                Report::Planner { samples, .. } => *samples += 1,
+                Report::Drifter { made, .. } => *made += 1,
+            }
+        }
+        again.push(e);
+    }
+    assert_eq!(assemble(&truth(), &cfg, again).unwrap().first_difference(&whole), None);
+    // A report is its sender's own: drifter 2 cannot speak for drifter 1.
+    let mut forged: Vec<_> = sent.iter().filter(|e| e.from != AgentId::Drifter(1)).cloned().collect();
+    let mut as_other = sent.iter().find(|e| e.from == AgentId::Drifter(1)).unwrap().clone();
+    as_other.from = AgentId::Drifter(2);
+    forged.insert(0, as_other);
+    let r = assemble(&truth(), &cfg, forged).unwrap();
+    assert_eq!(r.lost, vec!["drifter/1".to_string()]);
+    // A drifter whose report never came was lost after the end, before it could send one:
+    // its samples are what it announced (all it made: it had drained), and its outage
+    // starts at the end.
     let without = |gone: AgentId| -> Vec<_> { sent.iter().filter(|e| e.from != gone).cloned().collect() };
     let r = assemble(&truth(), &cfg, without(AgentId::Drifter(1))).unwrap();
     assert_eq!(r.lost, vec!["drifter/1".to_string()]);
     assert_eq!(r.outages.len(), 1);
     assert_eq!(r.outages[0].lost_s, r.end_s);
-    let d1 = r.drifter_comms.iter().find(|d| d.drifter == 1).unwrap();
-    assert!(d1.lost && d1.made > 0, "{d1:?}");
-    assert_eq!(r.updates, whole.updates);
+    let made = |r: &MissionResult| r.drifter_comms.iter().find(|d| d.drifter == 1).unwrap().clone();
+    let d1 = made(&r);
+    assert!(d1.lost, "{d1:?}");
+    assert_eq!(d1.made, made(&whole).made);
+    // Killed at the instant the survey ends, before the environment's end: the
+    // environment counts it, and the results say when.
+    let kill = Kill {
+        agent: AgentId::Drifter(1),
+        at_s: whole.end_s,
+    };
+    let r = run(&cfg, &[kill], Vec::new());
+    assert_eq!(r.lost, vec!["drifter/1".to_string()]);
+    assert_eq!(r.outages[0].lost_s, whole.end_s);
     // Without the environment's or the planner's report there are no results, and the
     // error names whose is missing.
     for gone in [AgentId::Env, AgentId::Planner] {

@@ -30,7 +30,6 @@ use crate::{BadMessages, BusStats, RuntimeError, unix_now_s};
 
 /// What an agent task ends with.
 pub struct AgentOutcome {
-    pub host: Host,
     pub bad: BadMessages,
     pub stats: BusStats,
 }
@@ -527,11 +526,7 @@ pub async fn run_agent_observed(
     }
     let (bad, mut stats) = ep.into_parts();
     stats.envelopes = core.p.envelopes;
-    Ok(AgentOutcome {
-        host: core.host,
-        bad,
-        stats,
-    })
+    Ok(AgentOutcome { bad, stats })
 }
 
 /// Envelopes grouped by addressee, in order: one frame each.

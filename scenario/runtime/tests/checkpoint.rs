@@ -58,9 +58,10 @@ fn run_reloading(truth: &Arc<FlowField>, cfg: &MissionConfig, every: u64) -> (Mi
             sent.extend(r.sent);
         }
         for e in sent {
-            match hosts.get_mut(&e.to) {
-                Some(h) => h.deliver(e),
-                None => to_driver.push(e),
+            if e.to == AgentId::Driver {
+                to_driver.push(e);
+            } else {
+                hosts.get_mut(&e.to).unwrap().deliver(e);
             }
         }
         n += 1;
