@@ -680,6 +680,13 @@ struct Child {
     child: std::process::Child,
 }
 
+/// The most processes (the agents and the clock) `launch` joins as a full mesh of peers;
+/// beyond, every agent is the router's client. A mesh carries each message one hop, but in
+/// a large one some pairs never connect directly, and two peers that only share a router
+/// exchange nothing (Zenoh 1.10.2): 105 processes (100 drifters) waited at step 0 for two
+/// drifters, where 55 ran to the end; as clients of the router the 105 ran to the end.
+const MESH_MAX: usize = 32;
+
 /// How many times `launch --restart-…` starts each dead process again.
 const RESTARTS: usize = 10;
 
@@ -741,17 +748,15 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             other => (other.key(), vec![other.key()]),
         });
     }
+    let mesh = roles.len() <= MESH_MAX;
     let mut children = Vec::new();
     for (role, head) in &roles {
         let mut args = vec!["agent".to_string()];
         args.extend(head.iter().cloned());
-        args.extend([
-            "--connect".into(),
-            endpoint.clone(),
-            "--peer".into(),
-            "--out".into(),
-            out.clone(),
-        ]);
+        args.extend(["--connect".into(), endpoint.clone(), "--out".into(), out.clone()]);
+        if mesh {
+            args.push("--peer".into());
+        }
         if role != "clock" {
             args.extend([
                 "--state".into(),
@@ -774,8 +779,13 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     };
     write_pids(&router, &children)?;
     println!(
-        "launched {} processes on {endpoint}; pids in {}/processes.json",
+        "launched {} processes on {endpoint} ({}); pids in {}/processes.json",
         children.len() + 1,
+        if mesh {
+            "peers, each meeting the others through the router"
+        } else {
+            "every agent the router's client: a mesh of this many peers does not connect whole"
+        },
         out
     );
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
