@@ -318,8 +318,8 @@ impl EnvAgent {
                 .unwrap_or_default(),
             updates: std::mem::take(&mut self.s.updates),
             announced: std::mem::take(&mut self.s.announced).into_iter().collect(),
-            lost: self.s.lost.clone(),
-            outages: self.s.outages.clone(),
+            lost: std::mem::take(&mut self.s.lost),
+            outages: std::mem::take(&mut self.s.outages),
             end_s: self.s.ended_s.unwrap_or(0.0),
             failure: self.s.failure.take(),
         };

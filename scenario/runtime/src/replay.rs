@@ -53,7 +53,10 @@ fn first_difference(ours: &Value, recorded: &Value, path: &str) -> Option<String
                 let at = format!("{path}.{k}");
                 match (a.get(k), b.get(k)) {
                     (Some(x), Some(y)) => first_difference(x, y, &at),
-                    (x, y) => Some(format!("{at} is {x:?}, recorded {y:?}")),
+                    (x, y) => {
+                        let shown = |v: Option<&Value>| v.map_or("absent".to_string(), Value::to_string);
+                        Some(format!("{at} is {}, recorded {}", shown(x), shown(y)))
+                    }
                 }
             })
         }
