@@ -94,8 +94,9 @@ pub trait Agent: Send {
 pub enum Saving<'a> {
     Planner {
         state: &'a crate::planner::PlannerState,
-        /// The strategy's own state (JSON: a strategy keeps what it likes).
-        survey: String,
+        /// The strategy's own state for each vehicle, by index (JSON: a strategy keeps
+        /// what it likes).
+        surveys: Vec<String>,
     },
     Asv(&'a crate::asv::AsvState),
     Drifter(&'a crate::drifter::DrifterState),
@@ -107,7 +108,7 @@ pub enum Saving<'a> {
 pub enum Saved {
     Planner {
         state: Box<crate::planner::PlannerState>,
-        survey: String,
+        surveys: Vec<String>,
     },
     Asv(Box<crate::asv::AsvState>),
     Drifter(Box<crate::drifter::DrifterState>),

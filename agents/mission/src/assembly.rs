@@ -47,7 +47,7 @@ pub fn assemble(
     let Some(Report::Env {
         runs,
         links,
-        asv_path,
+        asv_paths,
         updates,
         announced,
         mut lost,
@@ -159,7 +159,10 @@ pub fn assemble(
     Ok(MissionResult {
         strategy: cfg.strategy.name(),
         updates,
-        asv_path: asv_path.into_iter().map(point).collect(),
+        asv_paths: asv_paths
+            .into_iter()
+            .map(|p| p.into_iter().map(point).collect())
+            .collect(),
         delivered,
         drifters,
         decisions,

@@ -44,7 +44,10 @@ pub struct AsvAgent {
     time_s: f64,
     deploy_time_s: f64,
     retry_s: Option<f64>,
+    /// The drifters it carries: ids `first_drifter …`, dropped in order.
     drifters: u32,
+    first_drifter: u32,
+    start: Cell,
     sensor_noise: Option<Normal<f64>>,
     noise_var: f64,
     /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
@@ -78,28 +81,28 @@ pub struct AsvState {
 impl AsvAgent {
     /// ASV `index` of the fleet.
     pub fn new(index: u32, grid: Grid, cfg: &MissionConfig) -> Self {
-        let drifters = if cfg.strategy.carries_drifters() {
-            cfg.drifters as u32
-        } else {
-            0
-        };
+        let v = cfg.vehicle(&grid, index);
         Self {
             index,
             grid,
-            speed_mps: cfg.asv_speed_mps,
-            time_s: cfg.asv_time_s,
+            speed_mps: v.speed_mps,
+            time_s: v.time_s,
             deploy_time_s: cfg.deploy_time_s,
+            // A planner on board rides ASV 0: a wire from it, a radio (which may lose a
+            // report, so it is said again) from the others.
             retry_s: match cfg.comms.planner_site {
-                PlannerSite::Asv => None,
-                PlannerSite::Shore { .. } => Some(cfg.comms.retry_s),
+                PlannerSite::Asv if index == 0 => None,
+                _ => Some(cfg.comms.retry_s),
             },
-            drifters,
+            drifters: v.drifters,
+            first_drifter: v.first_drifter,
+            start: v.start,
             sensor_noise: normal(cfg.asv_noise_mps),
             noise_var: cfg.noise.asv_var(),
             s: AsvState {
-                on_board: drifters,
+                on_board: v.drifters,
                 sensor: Stream::Sensor(index).rng(cfg.seed),
-                at: (0, 0),
+                at: v.start,
                 legs: VecDeque::new(),
                 next_cell: 0,
                 state: State::Reading,
@@ -205,7 +208,13 @@ impl Agent for AsvAgent {
     }
 
     fn start(&mut self, out: &mut Outbox) {
-        out.send(AgentId::Env, Body::Arrived { cell: (0, 0) });
+        let (i, j) = self.start;
+        out.send(
+            AgentId::Env,
+            Body::Arrived {
+                cell: (i as u32, j as u32),
+            },
+        );
     }
 
     fn handle(&mut self, t_s: f64, msg: &Envelope, out: &mut Outbox) {
@@ -298,7 +307,7 @@ impl Agent for AsvAgent {
                 );
             }
             State::Deploying => {
-                let drifter = self.drifters - self.s.on_board;
+                let drifter = self.first_drifter + self.drifters - self.s.on_board;
                 self.s.on_board -= 1;
                 let at = self.centre(self.s.at);
                 self.s.released.push(Released { drifter, at, t_s });

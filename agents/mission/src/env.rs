@@ -20,7 +20,9 @@ use crate::link::{Link, LinkReport};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
 use crate::report::{DrifterFixes, Report, cell, point, xy};
 use crate::streams::Stream;
-use crate::{MissionConfig, MissionError, Outage, PlannerSite, StageTimes, UpdateMetrics, decision_name, rmse_of};
+use crate::{
+    MissionConfig, MissionError, Outage, PlannerSite, StageTimes, UpdateMetrics, Vehicle, decision_name, rmse_of,
+};
 use driftfleet_wire::AgentId;
 
 /// A drifter's body in the water.
@@ -54,6 +56,7 @@ pub struct EnvAgent {
     cfg: MissionConfig,
     truth: Arc<FlowField>,
     drifters: Vec<u32>,
+    vehicles: Vec<Vehicle>,
     /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
     s: EnvState,
 }
@@ -100,22 +103,23 @@ struct AsvTruth {
 impl EnvAgent {
     pub fn new(truth: Arc<FlowField>, cfg: &MissionConfig) -> Self {
         let g = *truth.grid();
+        let vehicles = cfg.vehicles_on(&g);
         Self {
             cfg: cfg.clone(),
             drifters: cfg.drifter_ids(),
             s: EnvState {
                 links: BTreeMap::new(),
                 bodies: Vec::new(),
-                asvs: cfg
-                    .asv_ids()
-                    .map(|n| {
+                asvs: vehicles
+                    .iter()
+                    .map(|v| {
                         let truth = AsvTruth {
-                            cell: (0, 0),
+                            cell: v.start,
                             distance_m: 0.0,
-                            path: vec![g.cell_centre(0, 0)],
+                            path: vec![g.cell_centre(v.start.0, v.start.1)],
                             stopped: false,
                         };
-                        (n, truth)
+                        (v.index, truth)
                     })
                     .collect(),
                 lost: Vec::new(),
@@ -133,6 +137,7 @@ impl EnvAgent {
                 heard: BTreeMap::new(),
             },
             truth,
+            vehicles,
         }
     }
 
@@ -149,8 +154,14 @@ impl EnvAgent {
                 .bodies
                 .iter()
                 .find(|b| b.drifter == n)
-                // Not yet in the water: on board ASV 0, which carries every drifter.
-                .map_or_else(|| self.asv_position(0), |b| b.at),
+                // Not yet in the water: on board the ASV that carries it.
+                .map_or_else(
+                    || {
+                        let carrier = self.vehicles.iter().find(|v| v.carries(n)).map_or(0, |v| v.index);
+                        self.asv_position(carrier)
+                    },
+                    |b| b.at,
+                ),
             AgentId::Planner => match self.cfg.comms.planner_site {
                 PlannerSite::Asv => self.asv_position(0),
                 PlannerSite::Shore { x_m, y_m } => Point::new(x_m, y_m),
@@ -310,12 +321,12 @@ impl EnvAgent {
                     counters: l.counters,
                 })
                 .collect(),
-            asv_path: self
+            asv_paths: self
                 .s
                 .asvs
-                .get_mut(&0)
+                .values_mut()
                 .map(|a| std::mem::take(&mut a.path).into_iter().map(xy).collect())
-                .unwrap_or_default(),
+                .collect(),
             updates: std::mem::take(&mut self.s.updates),
             announced: std::mem::take(&mut self.s.announced).into_iter().collect(),
             lost: std::mem::take(&mut self.s.lost),
@@ -351,7 +362,9 @@ impl Agent for EnvAgent {
                 let AgentId::Asv(n) = msg.from else {
                     return;
                 };
-                let speed_mps = self.cfg.asv_speed_mps;
+                let Some(speed_mps) = self.vehicles.get(n as usize).map(|v| v.speed_mps) else {
+                    return;
+                };
                 let Some(asv) = self.s.asvs.get_mut(&n) else {
                     return;
                 };

@@ -20,8 +20,13 @@ use driftfleet_wire::AgentId;
 fn check(truth: &FlowField, cfg: &MissionConfig) -> Result<(), MissionError> {
     let g = *truth.grid();
     cfg.validate(&g)?;
-    if !truth.water()[g.index(0, 0)] {
-        return Err(MissionError::Stuck);
+    for v in cfg.vehicles_on(&g) {
+        if !truth.water()[g.index(v.start.0, v.start.1)] {
+            return Err(MissionError::Stuck {
+                asv: v.index,
+                cell: v.start,
+            });
+        }
     }
     Ok(())
 }
@@ -51,7 +56,7 @@ fn build(
         AgentId::Drifter(n) => Box::new(DrifterAgent::new(n, cfg)),
         AgentId::Driver => {
             return Err(MissionError::Config {
-                name: "agent",
+                name: "agent".into(),
                 value: id.key(),
                 expected: "an agent, not the driver".into(),
             });
@@ -88,17 +93,15 @@ pub fn build_agent(
     stopwatch: Stopwatch,
 ) -> Result<Box<dyn Agent>, MissionError> {
     if !agent_ids(&truth, cfg)?.contains(&id) {
+        let drifters = cfg.carried_drifters();
         return Err(MissionError::Config {
-            name: "agent",
+            name: "agent".into(),
             value: id.key(),
             expected: format!(
-                "env, planner, asv or drifter/0 … drifter/{} (this run carries {} drifters)",
-                cfg.drifters.saturating_sub(1),
-                if cfg.strategy.carries_drifters() {
-                    cfg.drifters
-                } else {
-                    0
-                }
+                "env, planner, asv/0 … asv/{}, or drifter/0 … drifter/{} (this run has {} ASVs carrying {drifters} drifters)",
+                cfg.asvs.saturating_sub(1),
+                drifters.saturating_sub(1),
+                cfg.asvs,
             ),
         });
     }

@@ -15,6 +15,7 @@ pub mod asv;
 pub mod drifter;
 pub mod env;
 pub mod external;
+pub mod fleet;
 pub mod in_memory;
 pub mod link;
 pub mod msg;
@@ -24,6 +25,7 @@ pub mod strategy;
 pub mod streams;
 
 pub use assembly::assemble;
+pub use fleet::{MAX_ASVS, Vehicle, VehicleSettings};
 pub use in_memory::{build_agents, run_mission, run_mission_with};
 pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
 pub use planner::Stopwatch;
@@ -88,10 +90,14 @@ pub struct MissionConfig {
     pub planner: LookAhead,
     pub f_n: usize,
     pub b_n: usize,
+    /// Drifters each ASV carries, unless its own settings say otherwise.
     pub drifters: usize,
-    /// ASVs in the fleet, `AgentId::Asv(0 … asvs − 1)`; one until the fleet issue builds
-    /// what several do.
+    /// ASVs in the fleet, `AgentId::Asv(0 … asvs − 1)`.
     pub asvs: usize,
+    /// Per-vehicle overrides of the fleet's defaults (speed, time, drifters, start), by
+    /// index; a vehicle beyond the list takes the defaults ([`MissionConfig::vehicle`]).
+    #[serde(default)]
+    pub vehicles: Vec<VehicleSettings>,
     pub deploy_time_s: f64,
     pub asv_speed_mps: f64,
     pub asv_time_s: f64,
@@ -147,6 +153,7 @@ impl MissionConfig {
             b_n: 90,
             drifters: 5,
             asvs: 1,
+            vehicles: Vec::new(),
             deploy_time_s: 10.0,
             asv_speed_mps: 1.0,
             asv_time_s: 2.0 * 3600.0,
@@ -183,12 +190,16 @@ pub enum MissionError {
     Noise(#[from] SampleError),
     #[error("invalid mission setting `{name}` = {value}: expected {expected}")]
     Config {
-        name: &'static str,
+        name: String,
         value: String,
         expected: String,
     },
-    #[error("the start cell (0, 0) is land or boxed in; the ASV cannot move")]
-    Stuck,
+    #[error(
+        "ASV {asv}'s start cell ({}, {}) is land or boxed in; the ASV cannot move (its start is fleet.asv[{asv}].start_cell)",
+        cell.0,
+        cell.1
+    )]
+    Stuck { asv: u32, cell: (usize, usize) },
     #[error("agent `{agent}` stopped the run: {reason}")]
     Agent { agent: String, reason: String },
     #[error("agent `{agent}` cannot take up its saved state: {reason}")]
@@ -258,7 +269,8 @@ fn decision_from<'de, D: serde::Deserializer<'de>>(de: D) -> Result<&'static str
 /// Who made a sample (the one name for it: the planner reports it so, the results keep it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub enum SampleSource {
-    Asv,
+    /// The ASV with this index.
+    Asv(u32),
     /// The drifter with this id.
     Drifter(u32),
 }
@@ -288,7 +300,8 @@ pub struct DrifterRun {
 pub struct MissionResult {
     pub strategy: &'static str,
     pub updates: Vec<UpdateMetrics>,
-    pub asv_path: Vec<Point>,
+    /// Each ASV's true path (cell centres entered), by index.
+    pub asv_paths: Vec<Vec<Point>>,
     /// Every sample in the order it reached the planner, with when and from whom.
     pub delivered: Vec<DeliveredSample>,
     pub drifters: Vec<DrifterRun>,
@@ -404,7 +417,7 @@ impl MissionResult {
                     && bits_eq(&self.final_posterior.variance, &other.final_posterior.variance),
             ),
             ("final reward", bits_eq(&self.final_reward, &other.final_reward)),
-            ("ASV path", self.asv_path == other.asv_path),
+            ("ASV paths", self.asv_paths == other.asv_paths),
             ("end time", self.end_s == other.end_s),
             ("link counters", self.links == other.links),
             ("drifter tallies", self.drifter_comms == other.drifter_comms),
@@ -497,9 +510,9 @@ pub const MAX_FIXES_PER_DRIFTER: f64 = 1_000_000.0;
 /// The most drifters a mission may carry.
 pub const MAX_DRIFTERS: usize = 10_000;
 
-fn setting(name: &'static str, value: impl ToString, expected: impl Into<String>) -> MissionError {
+pub(crate) fn setting(name: impl Into<String>, value: impl ToString, expected: impl Into<String>) -> MissionError {
     MissionError::Config {
-        name,
+        name: name.into(),
         value: value.to_string(),
         expected: expected.into(),
     }
@@ -511,14 +524,10 @@ impl MissionConfig {
         0..self.asvs as u32
     }
 
-    /// Every drifter of the run: those the strategy carries (0 … N_d − 1), then the real
-    /// ones not among them, in id order.
+    /// Every drifter of the run: those the fleet carries (0 … N − 1, ASV 0's first), then
+    /// the real ones not among them, in id order.
     pub fn drifter_ids(&self) -> Vec<u32> {
-        let carried = if self.strategy.carries_drifters() {
-            self.drifters as u32
-        } else {
-            0
-        };
+        let carried = self.carried_drifters();
         let mut ids: Vec<u32> = (0..carried).collect();
         ids.extend(self.external_drifters.iter().copied().filter(|&n| n >= carried));
         ids.sort_unstable();
@@ -533,13 +542,18 @@ impl MissionConfig {
     /// Whether `drifter` is one of the run's ([`MissionConfig::drifter_ids`]), without
     /// listing them.
     pub fn has_drifter(&self, drifter: u32) -> bool {
-        (self.strategy.carries_drifters() && (drifter as usize) < self.drifters) || self.is_external(drifter)
+        drifter < self.carried_drifters() || self.is_external(drifter)
     }
 
-    /// The bound on any path length the ASV is asked to plan (F_n, B_n): the moves it can
-    /// make in its mission time or the grid's cell count, whichever is larger.
+    /// The bound on any path length an ASV is asked to plan (F_n, B_n): the most moves a
+    /// vehicle can make in its mission time or the grid's cell count, whichever is larger.
     pub fn max_moves(&self, grid: &driftfleet_ocean::Grid) -> usize {
-        let moves = (self.asv_time_s * self.asv_speed_mps / grid.cell_size_m).ceil();
+        let reach_m = self
+            .vehicles_on(grid)
+            .iter()
+            .map(|v| v.time_s * v.speed_mps)
+            .fold(self.asv_time_s * self.asv_speed_mps, f64::max);
+        let moves = (reach_m / grid.cell_size_m).ceil();
         let moves = if moves.is_finite() { moves as usize } else { 0 };
         moves.max(grid.len())
     }
@@ -548,16 +562,10 @@ impl MissionConfig {
     /// setting (its field name here; the CLI reports its flag) and what was expected.
     pub fn validate(&self, grid: &driftfleet_ocean::Grid) -> Result<(), MissionError> {
         self.gp.validate()?;
-        if self.asvs != 1 {
-            return Err(MissionError::Config {
-                name: "fleet.asvs",
-                value: self.asvs.to_string(),
-                expected: "1 (the fleet's vehicles are typed by index; what several do is still to build)".into(),
-            });
-        }
+        self.validate_fleet(grid)?;
         if !self.external_drifters.is_empty() && self.frame.is_none() {
             return Err(MissionError::Config {
-                name: "external_drifters",
+                name: "external_drifters".into(),
                 value: format!("{:?}", self.external_drifters),
                 expected: "a geographic frame (origin latitude and longitude) for real drifters' fixes".into(),
             });
@@ -566,7 +574,7 @@ impl MissionConfig {
         ids.sort_unstable();
         if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
             return Err(MissionError::Config {
-                name: "external_drifters",
+                name: "external_drifters".into(),
                 value: format!("{:?}", self.external_drifters),
                 expected: format!("each id once (drifter {} is named twice)", w[0]),
             });
@@ -658,19 +666,37 @@ impl MissionConfig {
                 return Err(setting(name, n, moves_expected.clone()));
             }
         }
-        let deployments = if self.deploy_time_s > 0.0 {
-            ((self.asv_time_s / self.deploy_time_s).floor() as usize).min(MAX_DRIFTERS)
-        } else {
-            MAX_DRIFTERS
-        };
-        if self.strategy.carries_drifters() && self.drifters > deployments {
+        for v in self.vehicles_on(grid) {
+            let deployments = if self.deploy_time_s > 0.0 {
+                ((v.time_s / self.deploy_time_s).floor() as usize).min(MAX_DRIFTERS)
+            } else {
+                MAX_DRIFTERS
+            };
+            if v.drifters as usize > deployments {
+                let own = self
+                    .vehicles
+                    .get(v.index as usize)
+                    .is_some_and(|o| o.drifters.is_some());
+                let name = if own {
+                    format!("fleet.asv[{}].drifters", v.index)
+                } else {
+                    "drifters".to_string()
+                };
+                return Err(setting(
+                    name,
+                    v.drifters,
+                    format!(
+                        "0 to {deployments} (one deployment per {} s of the {} s of ASV time, at most {MAX_DRIFTERS})",
+                        self.deploy_time_s, v.time_s
+                    ),
+                ));
+            }
+        }
+        if self.carried_drifters() as usize > MAX_DRIFTERS {
             return Err(setting(
                 "drifters",
-                self.drifters,
-                format!(
-                    "0 to {deployments} (one deployment per {} s of the {} s of ASV time, at most {MAX_DRIFTERS})",
-                    self.deploy_time_s, self.asv_time_s
-                ),
+                self.carried_drifters(),
+                format!("at most {} drifters in the whole fleet", MAX_DRIFTERS),
             ));
         }
         finite_in(
@@ -744,7 +770,7 @@ impl MissionConfig {
         self.comms
             .validate()
             .map_err(|(name, value, expected)| MissionError::Config {
-                name,
+                name: name.into(),
                 value,
                 expected: expected.into(),
             })?;

@@ -19,7 +19,7 @@ use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
 use crate::report::{DecisionReport, DrifterTally, Report, cell, point, xy};
 use crate::strategy::{Survey, Update};
 use crate::streams::Stream;
-use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, SampleSource, predicted_track};
+use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, SampleSource, Vehicle, predicted_track};
 use driftfleet_wire::AgentId;
 
 /// The GP's posterior covariance, for the exact-drop planner.
@@ -53,7 +53,9 @@ pub struct PlannerAgent {
     grid: Grid,
     water: Vec<bool>,
     stopwatch: Stopwatch,
-    survey: Box<dyn Survey>,
+    /// Each vehicle's settings, and its strategy's state, by index.
+    fleet: Vec<Vehicle>,
+    surveys: Vec<Box<dyn Survey>>,
     /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
     s: PlannerState,
 }
@@ -63,7 +65,8 @@ pub struct PlannerAgent {
 pub struct PlannerState {
     gp: Gp,
     rng: ChaCha8Rng,
-    start_legs: Vec<Leg>,
+    /// Each vehicle's start legs, until sent.
+    start_legs: BTreeMap<u32, Vec<Leg>>,
     asv_pending: Vec<Sample>,
     drifter_pending: BTreeMap<(u32, u64), Sample>,
     delivered: Vec<(f64, SampleSource, SampleMsg)>,
@@ -71,7 +74,7 @@ pub struct PlannerState {
     estimate: Option<FlowField>,
     decisions: Vec<DecisionReport>,
     /// Each ASV of the fleet, by index.
-    vehicles: BTreeMap<u32, Vehicle>,
+    vehicles: BTreeMap<u32, VehicleView>,
     update_due: bool,
     last_update_s: Option<f64>,
     ended: bool,
@@ -86,10 +89,18 @@ pub struct PlannerState {
 
 /// What the planner knows of one ASV, and what it last told it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct Vehicle {
+struct VehicleView {
     at: Cell,
     on_board: u32,
     done: bool,
+    /// It has reported the plan last sent: the next update plans for it.
+    awaiting: bool,
+    /// The cells of its plan it has not been heard sampling yet: the other vehicles plan
+    /// around them.
+    claimed: Vec<Cell>,
+    /// Where its plan drops a drifter, until the drop is reported: the other vehicles'
+    /// reward counts that drifter's predicted coverage.
+    drop: Option<Cell>,
     /// The plan last sent, and the report it answered.
     plan: u64,
     last_plan: Option<Radio>,
@@ -102,26 +113,32 @@ impl PlannerAgent {
     pub fn new(grid: Grid, water: Vec<bool>, cfg: &MissionConfig, stopwatch: Stopwatch) -> Result<Self, MissionError> {
         // Kept batches: the planner's checkpoint saves its GP as them.
         let gp = Gp::new(grid, water.clone(), cfg.gp)?.keeping_batches();
-        let survey = (cfg.strategy.info().build)(&grid, &water, cfg)?;
-        let start_legs = survey.start_legs();
-        let on_board = if cfg.strategy.carries_drifters() {
-            cfg.drifters as u32
-        } else {
-            0
-        };
-        let vehicles = cfg
-            .asv_ids()
-            .map(|n| {
-                let vehicle = Vehicle {
-                    at: (0, 0),
-                    on_board,
+        let fleet = cfg.vehicles_on(&grid);
+        let surveys = fleet
+            .iter()
+            .map(|v| (cfg.strategy.info().build)(&grid, &water, cfg, v))
+            .collect::<Result<Vec<_>, _>>()?;
+        let start_legs = fleet
+            .iter()
+            .zip(&surveys)
+            .map(|(v, s)| (v.index, s.start_legs()))
+            .collect();
+        let vehicles = fleet
+            .iter()
+            .map(|v| {
+                let view = VehicleView {
+                    at: v.start,
+                    on_board: v.drifters,
                     done: false,
+                    awaiting: false,
+                    claimed: Vec::new(),
+                    drop: None,
                     plan: 0,
                     last_plan: None,
                     answered: 0,
                     resynced: false,
                 };
-                (n, vehicle)
+                (v.index, view)
             })
             .collect();
         Ok(Self {
@@ -129,7 +146,8 @@ impl PlannerAgent {
             grid,
             water,
             stopwatch,
-            survey,
+            fleet,
+            surveys,
             s: PlannerState {
                 gp,
                 rng: Stream::Planner.rng(cfg.seed),
@@ -177,10 +195,15 @@ impl PlannerAgent {
     }
 
     fn send_plan(&mut self, asv: u32, legs: Vec<Leg>, out: &mut Outbox) {
-        let idle_s = self.cfg.f_n as f64 * self.grid.cell_size_m / self.cfg.asv_speed_mps;
+        let Some(speed_mps) = self.fleet.get(asv as usize).map(|v| v.speed_mps) else {
+            return;
+        };
+        let idle_s = self.cfg.f_n as f64 * self.grid.cell_size_m / speed_mps;
         let Some(v) = self.s.vehicles.get_mut(&asv) else {
             return;
         };
+        (v.claimed, v.drop) = claims(v.at, v.on_board, &legs);
+        v.awaiting = false;
         v.plan += 1;
         let msg = Radio::Plan {
             plan: v.plan,
@@ -207,6 +230,14 @@ impl PlannerAgent {
                 })
             })
             .collect()
+    }
+
+    /// A drifter a vehicle is on its way to drop at `c`, as the reward map counts it.
+    fn planned_drop(&self, c: Cell) -> KnownDrifter {
+        KnownDrifter {
+            last_fix: self.grid.cell_centre(c.0, c.1),
+            remaining_life_s: self.cfg.drifter_life_s,
+        }
     }
 
     fn receive_drifter(&mut self, t_s: f64, msg: &Radio, out: &mut Outbox) {
@@ -304,8 +335,13 @@ impl PlannerAgent {
         v.at = cell(*c);
         v.on_board = *on_board;
         v.done = *done;
-        if self.s.rejoined_s.is_some() {
-            self.survey.resume_at(v.at);
+        v.awaiting = true;
+        v.claimed.clear();
+        v.drop = None;
+        if self.s.rejoined_s.is_some()
+            && let Some(survey) = self.surveys.get_mut(asv as usize)
+        {
+            survey.resume_at(v.at);
         }
         for r in released {
             let d = self.s.drifters.entry(r.drifter).or_default();
@@ -346,7 +382,7 @@ impl PlannerAgent {
         v.plan = v.plan.max(*plan);
         for m in samples {
             self.s.asv_pending.push(m.sample());
-            self.s.delivered.push((t_s, SampleSource::Asv, *m));
+            self.s.delivered.push((t_s, SampleSource::Asv(asv), *m));
         }
         for r in released {
             let d = self.s.drifters.entry(r.drifter).or_default();
@@ -379,24 +415,35 @@ impl PlannerAgent {
         let t1 = (self.stopwatch)();
         let mut wall = [Some(t1 - t0), None, None, None];
         let mut decision = "none";
-        let driving: Vec<u32> = self
+        // The vehicles that have reported their plan; the others drive theirs.
+        let to_plan: Vec<u32> = self
             .s
             .vehicles
             .iter()
-            .filter(|(_, v)| !v.done)
+            .filter(|(_, v)| !v.done && v.awaiting)
             .map(|(&n, _)| n)
             .collect();
-        if !driving.is_empty() {
+        let all_done = self.s.vehicles.values().all(|v| v.done);
+        if !to_plan.is_empty() {
             let prior_var = cfg.gp.kernel.variance;
             let estimate = post.mean_field();
             self.s.estimate = Some(estimate.clone());
-            let known = self.known_drifters(t_s);
-            let reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
+            // A fleet's vehicles plan around each other: the cells the others have yet to
+            // drive count as sampled, and a drop they are on the way to as deployed.
+            let fleet = self.fleet.len() > 1;
+            let mut known = self.known_drifters(t_s);
+            let mut claimed: Vec<Cell> = Vec::new();
+            if fleet {
+                for v in self.s.vehicles.values().filter(|v| !v.done && !v.awaiting) {
+                    claimed.extend(&v.claimed);
+                    known.extend(v.drop.map(|c| self.planned_drop(c)));
+                }
+            }
+            let mut reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
             let vi_params = ViParams {
                 discount_by_time: cfg.planner != LookAhead::Paper,
                 ..cfg.vi
             };
-            let mut vi = ValueIteration::new(g, &self.water, &reward, vi_params);
             let stand_in = VisitModel::VarianceDrop(VarianceDrop::new(
                 g,
                 &post.variance,
@@ -421,9 +468,14 @@ impl PlannerAgent {
                     5.0,
                 )),
             };
+            let mut fleet_visit = visit.clone();
+            for &c in &claimed {
+                fleet_visit.visit_map(&g, &mut reward, c);
+            }
+            let mut vi = ValueIteration::new(g, &self.water, &reward, vi_params);
             wall[1] = Some((self.stopwatch)() - t1);
             let mut plans = Vec::new();
-            for asv in driving {
+            for (k, &asv) in to_plan.iter().enumerate() {
                 let v = &self.s.vehicles[&asv];
                 let (at, on_board) = (v.at, v.on_board);
                 let mut u = Update {
@@ -437,7 +489,7 @@ impl PlannerAgent {
                     reward: &reward,
                     known: &known,
                     vi: &mut vi,
-                    visit: &visit,
+                    visit: &fleet_visit,
                     stand_in: &stand_in,
                     rng: &mut self.s.rng,
                     stopwatch: &self.stopwatch,
@@ -445,19 +497,41 @@ impl PlannerAgent {
                     decision_s: None,
                     decisions: &mut self.s.decisions,
                 };
-                let choice = self.survey.at_update(&mut u);
-                (wall[2], wall[3]) = (u.proposals_s, u.decision_s);
-                decision = choice.decision;
+                let choice = self.surveys[asv as usize].at_update(&mut u);
+                wall[2] = sum_stage(wall[2], u.proposals_s);
+                wall[3] = sum_stage(wall[3], u.decision_s);
+                if decision != "deploy" {
+                    decision = choice.decision;
+                }
                 let legs = choice.legs;
                 // A leg that moves nowhere and drops nothing (boxed in by land, or a
                 // pattern starting again) is an empty plan: wait one leg's time.
                 let idle = legs.iter().all(|l| l.cells.is_empty() && (!l.deploy || on_board == 0));
-                plans.push((asv, if idle { Vec::new() } else { legs }));
+                let legs = if idle { Vec::new() } else { legs };
+                if fleet && k + 1 < to_plan.len() {
+                    // The vehicles planned next plan around this one's leg.
+                    let (cells, drop) = claims(at, on_board, &legs);
+                    let fresh = if let Some(c) = drop {
+                        // A drop changes the coverage term: the map is made again.
+                        known.push(self.planned_drop(c));
+                        reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
+                        fleet_visit = visit.clone();
+                        &claimed[..]
+                    } else {
+                        &[][..]
+                    };
+                    for &c in fresh.iter().chain(&cells) {
+                        fleet_visit.visit_map(&g, &mut reward, c);
+                    }
+                    claimed.extend(cells);
+                    vi = ValueIteration::new(g, &self.water, &reward, vi_params);
+                }
+                plans.push((asv, legs));
             }
             for (asv, legs) in plans {
                 self.send_plan(asv, legs, out);
             }
-        } else if !self.s.ended {
+        } else if all_done && !self.s.ended {
             // The ASVs have stopped; drifters sample on until the run ends.
             self.s.wake = Some(t_s + cfg.tail_update_s);
         }
@@ -520,6 +594,32 @@ impl PlannerAgent {
     }
 }
 
+/// A stage's wall time over the vehicles planned at one update.
+fn sum_stage(total: Option<f64>, one: Option<f64>) -> Option<f64> {
+    match (total, one) {
+        (Some(a), Some(b)) => Some(a + b),
+        (a, b) => a.or(b),
+    }
+}
+
+/// What a plan of `legs` from `at` (with `on_board` drifters) claims: the cells it drives,
+/// and where it drops its first drifter.
+fn claims(at: Cell, on_board: u32, legs: &[Leg]) -> (Vec<Cell>, Option<Cell>) {
+    let mut cells = Vec::new();
+    let mut drop = None;
+    let mut here = at;
+    for l in legs {
+        for &c in &l.cells {
+            here = cell(c);
+            cells.push(here);
+        }
+        if l.deploy && on_board > 0 && drop.is_none() {
+            drop = Some(here);
+        }
+    }
+    (cells, drop)
+}
+
 impl Agent for PlannerAgent {
     fn id(&self) -> AgentId {
         AgentId::Planner
@@ -543,17 +643,24 @@ impl Agent for PlannerAgent {
     }
 
     fn start(&mut self, out: &mut Outbox) {
-        if self.s.start_legs.is_empty() {
-            // The lawnmower plans from the start cell's sample, at once.
+        let mut plan_now = false;
+        for n in self.cfg.asv_ids() {
+            let legs = self.s.start_legs.remove(&n).unwrap_or_default();
+            if legs.is_empty() {
+                // The lawnmower plans from the start cell's sample, at once.
+                if let Some(v) = self.s.vehicles.get_mut(&n) {
+                    v.awaiting = true;
+                }
+                plan_now = true;
+            } else {
+                // The start manoeuvre is planned without an update; its report is
+                // answered by the first one.
+                self.send_plan(n, legs, out);
+            }
+        }
+        if plan_now {
             self.s.update_due = true;
             out.settle();
-        } else {
-            let legs = std::mem::take(&mut self.s.start_legs);
-            // The start manoeuvre is planned without an update; its report is answered
-            // by the first one.
-            for n in self.cfg.asv_ids() {
-                self.send_plan(n, legs.clone(), out);
-            }
         }
     }
 
@@ -563,9 +670,16 @@ impl Agent for PlannerAgent {
         }
         match &msg.body {
             Body::Received { from, msg: radio } => match (from, radio) {
-                (AgentId::Asv(_), Radio::AsvSample { sample: m }) => {
+                (AgentId::Asv(n), Radio::AsvSample { sample: m }) => {
                     self.s.asv_pending.push(m.sample());
-                    self.s.delivered.push((t_s, SampleSource::Asv, *m));
+                    self.s.delivered.push((t_s, SampleSource::Asv(*n), *m));
+                    // Sampled: no longer a cell it has yet to drive.
+                    if let (Some(v), Some(c)) =
+                        (self.s.vehicles.get_mut(n), self.grid.cell_of(Point::new(m.x_m, m.y_m)))
+                        && let Some(k) = v.claimed.iter().position(|&x| x == c)
+                    {
+                        v.claimed.remove(k);
+                    }
                 }
                 (AgentId::Asv(n), Radio::LegDone { .. }) => self.leg_done(*n, radio, out),
                 (AgentId::Asv(n), Radio::AsvHistory { .. }) => self.asv_history(*n, t_s, radio),
@@ -620,18 +734,31 @@ impl Agent for PlannerAgent {
     fn save(&self) -> Saving<'_> {
         Saving::Planner {
             state: &self.s,
-            survey: self.survey.save(),
+            surveys: self.surveys.iter().map(|s| s.save()).collect(),
         }
     }
 
     fn load(&mut self, saved: Saved) -> Result<(), MissionError> {
-        let Saved::Planner { state, survey } = saved else {
+        let Saved::Planner { state, surveys } = saved else {
             return Err(saved.mismatch(self.id()));
         };
-        self.survey.load(&survey).map_err(|reason| MissionError::Load {
-            agent: self.id().key(),
-            reason: format!("its strategy's state: {reason}"),
-        })?;
+        if surveys.len() != self.surveys.len() {
+            return Err(MissionError::Load {
+                agent: self.id().key(),
+                reason: format!(
+                    "its strategy's state for {} vehicles, in a fleet of {}",
+                    surveys.len(),
+                    self.surveys.len()
+                ),
+            });
+        }
+        let agent = self.id().key();
+        for (k, (survey, saved)) in self.surveys.iter_mut().zip(&surveys).enumerate() {
+            survey.load(saved).map_err(|reason| MissionError::Load {
+                agent: agent.clone(),
+                reason: format!("its strategy's state for ASV {k}: {reason}"),
+            })?;
+        }
         self.s = *state;
         Ok(())
     }

@@ -67,8 +67,8 @@ pub enum Report {
         /// Each drifter that was in the water (simulated, or real and heard from), by id.
         runs: Vec<DrifterFixes>,
         links: Vec<LinkReport>,
-        /// ASV 0's true path (one ASV until the fleet issue).
-        asv_path: Vec<Xy>,
+        /// Each ASV's true path, by index.
+        asv_paths: Vec<Vec<Xy>>,
         /// Every estimate the planner made, scored against the truth.
         updates: Vec<UpdateMetrics>,
         /// The newest sample number each drifter put on the air (what is known of a

@@ -82,8 +82,8 @@ fn a_planner_started_again_takes_the_run_up_from_what_the_asv_and_drifters_hold(
         assert!(d.made > 50, "{d:?}");
         assert_eq!(d.received, d.made, "{d:?}");
     }
-    let asv = r.delivered.iter().filter(|d| d.source == SampleSource::Asv).count();
-    assert_eq!(asv, r.asv_path.len(), "one ASV sample per cell entered");
+    let asv = r.delivered.iter().filter(|d| d.source == SampleSource::Asv(0)).count();
+    assert_eq!(asv, r.asv_paths[0].len(), "one ASV sample per cell entered");
     let drifters = r.delivered.len() - asv;
     assert_eq!(drifters as u64, r.drifter_comms.iter().map(|d| d.made).sum::<u64>());
     assert_eq!(r.final_posterior.samples, r.delivered.len());

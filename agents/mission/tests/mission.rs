@@ -31,7 +31,7 @@ fn fingerprint(r: &MissionResult) -> Vec<String> {
                 u.t_s, u.rmse.vector_mps, u.samples, u.rows, u.drifters_deployed, u.decision
             )
         })
-        .chain(r.asv_path.iter().map(|p| format!("{} {}", p.x_m, p.y_m)))
+        .chain(r.asv_paths[0].iter().map(|p| format!("{} {}", p.x_m, p.y_m)))
         .chain(
             r.drifters
                 .iter()
@@ -265,7 +265,7 @@ fn asv_samples_carry_the_configured_sensor_noise() {
         let r = run(&cfg);
         r.delivered
             .iter()
-            .filter(|d| d.source == SampleSource::Asv)
+            .filter(|d| d.source == SampleSource::Asv(0))
             .flat_map(|d| {
                 let (i, j) = g.cell_of(d.sample.p).unwrap();
                 let k = g.index(i, j);

@@ -191,7 +191,7 @@ fn both_planners_keep_their_paths_on_the_grid_and_off_land() {
         cfg.asv_time_s = 1800.0;
         let r = run_mission(&truth, &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
         let mut prev: Option<(usize, usize)> = None;
-        for p in &r.asv_path {
+        for p in &r.asv_paths[0] {
             let (i, j) = g.cell_of(*p).expect("on the grid");
             assert!(truth.is_water(i, j), "{planner:?} entered land at ({i}, {j})");
             if let Some((a, b)) = prev {
@@ -202,7 +202,11 @@ fn both_planners_keep_their_paths_on_the_grid_and_off_land() {
             }
             prev = Some((i, j));
         }
-        assert!(r.asv_path.len() > 200, "{planner:?} sailed {} cells", r.asv_path.len());
+        assert!(
+            r.asv_paths[0].len() > 200,
+            "{planner:?} sailed {} cells",
+            r.asv_paths[0].len()
+        );
     }
     // The planner's own paths, long ones included, on the variance-drop model.
     let reward: Vec<f64> = (0..g.len()).map(|k| if land[k] { 0.0 } else { 1.0 }).collect();

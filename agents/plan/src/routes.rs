@@ -2,6 +2,7 @@
 //! manoeuvre and the lawnmower (boustrophedon) baseline.
 
 use std::collections::VecDeque;
+use std::ops::Range;
 
 use driftfleet_ocean::Grid;
 
@@ -70,37 +71,55 @@ pub fn straight_line(grid: &Grid, water: &[bool], from: Cell, to: Cell) -> Optio
 
 /// The paper's start: from cell (0, 0) drive 75 % of the way to the diagonal corner.
 pub fn start_manoeuvre(grid: &Grid, water: &[bool]) -> Option<Vec<Cell>> {
+    start_manoeuvre_in(grid, water, (0, 0), 0..grid.cols)
+}
+
+/// One vehicle's start in a fleet: from `start`, 75 % of the way across its strip of
+/// columns `strip` to the row 75 % of the way up (the paper's start for the whole width
+/// from (0, 0)).
+pub fn start_manoeuvre_in(grid: &Grid, water: &[bool], start: Cell, strip: Range<usize>) -> Option<Vec<Cell>> {
+    let width = strip.len().max(1);
     let target = (
-        (0.75 * (grid.cols - 1) as f64).round() as usize,
+        strip.start + (0.75 * (width - 1) as f64).round() as usize,
         (0.75 * (grid.rows - 1) as f64).round() as usize,
     );
-    straight_line(grid, water, (0, 0), target)
+    straight_line(grid, water, start, target)
 }
 
 /// Boustrophedon from cell (0, 0): lanes along x, `lane_spacing_cells` apart (the first
 /// at row 0), joined along y, as one path of moves over water (land detoured by shortest
 /// paths). Runs lanes until the grid is covered; callers cut it to their time budget.
 pub fn lawnmower(grid: &Grid, water: &[bool], lane_spacing_cells: usize) -> Vec<Cell> {
+    lawnmower_in(grid, water, (0, 0), 0..grid.cols, lane_spacing_cells)
+}
+
+/// One vehicle's lawnmower in a fleet: the boustrophedon of [`lawnmower`] over the columns
+/// `strip` only, driven from `start` (the first lane's first waypoint is reached from there).
+pub fn lawnmower_in(
+    grid: &Grid,
+    water: &[bool],
+    start: Cell,
+    strip: Range<usize>,
+    lane_spacing_cells: usize,
+) -> Vec<Cell> {
     let spacing = lane_spacing_cells.max(1);
+    let (lo, hi) = (strip.start.min(grid.cols - 1), strip.end.clamp(1, grid.cols) - 1);
+    let hi = hi.max(lo);
     let mut waypoints = Vec::new();
     let mut j = 0;
     let mut eastward = true;
     while j < grid.rows {
-        let (a, b) = if eastward {
-            (0, grid.cols - 1)
-        } else {
-            (grid.cols - 1, 0)
-        };
+        let (a, b) = if eastward { (lo, hi) } else { (hi, lo) };
         waypoints.push((a, j));
         waypoints.push((b, j));
         eastward = !eastward;
         j += spacing;
     }
     let mut path = Vec::new();
-    let mut at = (0, 0);
+    let mut at = start;
     for w in waypoints {
-        // A waypoint on land is replaced by the nearest water cell of its row.
-        let w = nearest_water_in_row(grid, water, w).unwrap_or(at);
+        // A waypoint on land is replaced by the nearest water cell of its row in the strip.
+        let w = nearest_water_in_row(grid, water, w, lo..hi + 1).unwrap_or(at);
         if let Some(leg) = straight_line(grid, water, at, w) {
             path.extend(leg);
             at = w;
@@ -109,8 +128,8 @@ pub fn lawnmower(grid: &Grid, water: &[bool], lane_spacing_cells: usize) -> Vec<
     path
 }
 
-fn nearest_water_in_row(grid: &Grid, water: &[bool], c: Cell) -> Option<Cell> {
-    (0..grid.cols)
+fn nearest_water_in_row(grid: &Grid, water: &[bool], c: Cell, strip: Range<usize>) -> Option<Cell> {
+    strip
         .filter(|&i| water[grid.index(i, c.1)])
         .min_by_key(|&i| i.abs_diff(c.0))
         .map(|i| (i, c.1))

@@ -59,6 +59,22 @@ impl VisitModel<'_> {
     }
 }
 
+impl VisitModel<'_> {
+    /// Applies a sample taken at `c` to a reward map itself (row-major over `grid`), before
+    /// any values are solved for it: how a fleet's planner counts the samples the other
+    /// vehicles have planned, with one solve after all of them instead of one per sample.
+    pub fn visit_map(&mut self, grid: &Grid, reward: &mut [f64], c: Cell) {
+        let changes = match self {
+            VisitModel::Negate => vec![(c, -reward[grid.index(c.0, c.1)].abs())],
+            VisitModel::VarianceDrop(d) => d.sample_at(c, |x| reward[grid.index(x.0, x.1)]),
+            VisitModel::Exact(d) => d.sample_at(c, |x| reward[grid.index(x.0, x.1)]),
+        };
+        for (x, r) in changes {
+            reward[grid.index(x.0, x.1)] = r;
+        }
+    }
+}
+
 /// The posterior covariance between grid cells, from the GP (this crate knows none).
 pub trait PosteriorCovariance: Sync {
     /// Σ(c, x) for every c of `cells` (grid indices; x a grid index too).

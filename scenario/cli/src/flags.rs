@@ -12,6 +12,7 @@ fn flag(setting: &str) -> Option<&'static str> {
         "b_n" => "--bn",
         "drifters" => "--drifters",
         "asv_time_s" => "--asv-time",
+        "fleet.asvs" => "--asvs",
         "drifter_life_s" => "--drifter-life",
         "diffusivity_m2ps" => "--diffusivity",
         "noise_var" => "--noise-var",
@@ -33,30 +34,30 @@ fn flag(setting: &str) -> Option<&'static str> {
 }
 
 /// The setting an error is about: (name, value, expected).
-fn setting_of(e: &(dyn std::error::Error + 'static)) -> Option<(&'static str, String, String)> {
+fn setting_of(e: &(dyn std::error::Error + 'static)) -> Option<(String, String, String)> {
     if let Some(e) = e.downcast_ref::<MissionError>() {
         return match e {
-            MissionError::Config { name, value, expected } => Some((name, value.clone(), expected.clone())),
+            MissionError::Config { name, value, expected } => Some((name.clone(), value.clone(), expected.clone())),
             MissionError::Gp(e) => setting_of(e),
             MissionError::Ocean(e) => setting_of(e),
             MissionError::Noise(SampleError::NoiseModel { name, value, expected }) => {
-                Some((name, value.to_string(), expected.to_string()))
+                Some((name.to_string(), value.to_string(), expected.to_string()))
             }
             _ => None,
         };
     }
     if let Some(GpError::Config { name, value, expected }) = e.downcast_ref::<GpError>() {
-        return Some((name, value.to_string(), expected.to_string()));
+        return Some((name.to_string(), value.to_string(), expected.to_string()));
     }
     if let Some(OceanError::Setting { name, value, expected }) = e.downcast_ref::<OceanError>() {
-        return Some((name, value.clone(), expected.to_string()));
+        return Some((name.to_string(), value.clone(), expected.to_string()));
     }
     None
 }
 
 /// `e`, with a setting the command line exposes reported as `--flag value: expected …`.
 pub fn by_flag<E: std::error::Error + Send + Sync + 'static>(e: E) -> anyhow::Error {
-    match setting_of(&e).and_then(|(name, value, expected)| Some((flag(name)?, name, value, expected))) {
+    match setting_of(&e).and_then(|(name, value, expected)| Some((flag(&name)?, name, value, expected))) {
         Some((flag, name, value, expected)) => {
             let unit = if name.ends_with("_s") && !value.contains(' ') {
                 " s"
@@ -76,6 +77,7 @@ fn scenario_key(setting: &str) -> Option<&'static str> {
         "b_n" => "strategy.b_n",
         "vi.gamma" => "strategy.gamma",
         "drifters" => "fleet.drifters",
+        "fleet.asvs" => "fleet.asvs",
         "asv_time_s" => "fleet.asv_time",
         "drifter_life_s" => "fleet.drifter_life",
         "diffusivity_m2ps" => "fleet.diffusivity_m2ps",
@@ -106,7 +108,7 @@ pub fn by_key_or_flag<E: std::error::Error + Send + Sync + 'static>(
     scenario: &driftfleet_scenario::Scenario,
 ) -> anyhow::Error {
     if let Some((name, value, expected)) = setting_of(&e)
-        && let Some(key) = scenario_key(name)
+        && let Some(key) = scenario_key(&name)
     {
         let origin = scenario.origin(key);
         if !origin.is_empty() {

@@ -190,7 +190,7 @@ pub fn write_run(
         &estimate,
         &result.final_reward,
         &error_map_mps(truth, &result.final_posterior),
-        &result.asv_path,
+        &result.asv_paths,
         &tracks,
         cfg.strategy.name(),
     )?;
@@ -307,7 +307,7 @@ fn delivered_rows(r: &MissionResult) -> Vec<run::DeliveredRow> {
         .map(|d| run::DeliveredRow {
             t_s: d.t_s,
             source: match d.source {
-                SampleSource::Asv => run::SourceName::Asv,
+                SampleSource::Asv(k) => run::SourceName::Asv(k as usize),
                 SampleSource::Drifter(n) => run::SourceName::Drifter(n as usize),
             },
             x_m: d.sample.p.x_m,

@@ -34,9 +34,13 @@ pub struct SettingsArgs {
     /// Decision-path length in steps (B_n) [strategy.b_n; 90].
     #[arg(long = "bn")]
     b_n: Option<usize>,
-    /// Drifters carried (N_d) [fleet.drifters; 5].
+    /// Drifters each ASV carries (N_d) [fleet.drifters; 5].
     #[arg(long)]
     drifters: Option<usize>,
+    /// ASVs in the fleet, their starts spread along row 0, one per strip of columns
+    /// [fleet.asvs; 1].
+    #[arg(long)]
+    asvs: Option<usize>,
     /// ASV mission time, e.g. 2h, 30min [fleet.asv_time; 2h].
     #[arg(long)]
     asv_time: Option<String>,
@@ -152,6 +156,7 @@ impl SettingsArgs {
             s.strategy.name = name.clone();
         }
         set(&mut s.fleet.drifters, &self.drifters);
+        set(&mut s.fleet.asvs, &self.asvs);
         set(&mut s.fleet.asv_time, &self.asv_time);
         set(&mut s.fleet.drifter_life, &self.drifter_life);
         set(&mut s.fleet.diffusivity_m2ps, &self.diffusivity);

@@ -404,7 +404,7 @@ pub(crate) fn legend<'a, 'b: 'a>(
         .map_err(|e| draw_err(path, e))
 }
 
-/// A mission's final state, as in the paper's Figure 4: the ASV path with its sample
+/// A mission's final state, as in the paper's Figure 4: each ASV's path with its sample
 /// points over the final reward map, the true field, the estimated field, and the error
 /// map `error_mps` (|V̂ − V|, m/s, computed by the caller).
 #[allow(clippy::too_many_arguments)]
@@ -414,7 +414,7 @@ pub fn final_state_png(
     estimate: &FlowField,
     reward: &[f64],
     error_mps: &[f64],
-    asv_path: &[Point],
+    asv_paths: &[Vec<Point>],
     drifter_tracks: &[Vec<Point>],
     title: &str,
 ) -> Result<(), FigureError> {
@@ -435,9 +435,12 @@ pub fn final_state_png(
         (&m, &b),
         truth,
         reward,
-        &format!("{title}: ASV path over the final reward map"),
+        &format!(
+            "{title}: {} over the final reward map",
+            if asv_paths.len() > 1 { "ASV paths" } else { "ASV path" }
+        ),
     )?;
-    overlay_tracks(path, &m, truth, asv_path, drifter_tracks)?;
+    overlay_tracks(path, &m, truth, asv_paths, drifter_tracks)?;
     // (b) true field, (c) estimate.
     let (m, b) = panels[1].split_horizontally(panel_w + 110);
     draw_field(
@@ -471,13 +474,13 @@ pub fn final_state_png(
     root.present().map_err(|e| draw_err(path, e))
 }
 
-/// The ASV path (black) with its sample points and drifter tracks (white) drawn over a
+/// Each ASV's path (black) with its sample points and drifter tracks (white) drawn over a
 /// panel already showing the grid.
 fn overlay_tracks(
     path: &Path,
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     field: &FlowField,
-    asv_path: &[Point],
+    asv_paths: &[Vec<Point>],
     drifter_tracks: &[Vec<Point>],
 ) -> Result<(), FigureError> {
     let mut chart = map_chart(path, area, field.grid(), "", false)?;
@@ -489,23 +492,25 @@ fn overlay_tracks(
             )))
             .map_err(|e| draw_err(path, e))?;
     }
-    chart
-        .draw_series(std::iter::once(PathElement::new(
-            asv_path.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
-            BLACK.stroke_width(1),
-        )))
-        .map_err(|e| draw_err(path, e))?;
-    chart
-        .draw_series(
-            asv_path
-                .iter()
-                .map(|p| Circle::new((p.x_m, p.y_m), 2, MAGENTA.filled())),
-        )
-        .map_err(|e| draw_err(path, e))?;
-    if let Some(p) = asv_path.last() {
+    for asv_path in asv_paths {
         chart
-            .draw_series(std::iter::once(Circle::new((p.x_m, p.y_m), 5, RED.filled())))
+            .draw_series(std::iter::once(PathElement::new(
+                asv_path.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+                BLACK.stroke_width(1),
+            )))
             .map_err(|e| draw_err(path, e))?;
+        chart
+            .draw_series(
+                asv_path
+                    .iter()
+                    .map(|p| Circle::new((p.x_m, p.y_m), 2, MAGENTA.filled())),
+            )
+            .map_err(|e| draw_err(path, e))?;
+        if let Some(p) = asv_path.last() {
+            chart
+                .draw_series(std::iter::once(Circle::new((p.x_m, p.y_m), 5, RED.filled())))
+                .map_err(|e| draw_err(path, e))?;
+        }
     }
     Ok(())
 }

@@ -524,17 +524,20 @@ pub fn read_metrics(path: &Path) -> Result<Vec<MetricsRow>, FormatError> {
         .collect()
 }
 
-/// Who made a delivered sample: `asv`, or `drifterN` (N in order of deployment).
+/// Who made a delivered sample: `asv` (ASV 0), `asvK` (ASV K ≥ 1 of a fleet), or
+/// `drifterN` (drifter id N). ASV 0 keeps the one-vehicle name, so a one-ASV run's
+/// samples.csv reads as it always has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum SourceName {
-    Asv,
+    Asv(usize),
     Drifter(usize),
 }
 
 impl std::fmt::Display for SourceName {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            SourceName::Asv => write!(f, "asv"),
+            SourceName::Asv(0) => write!(f, "asv"),
+            SourceName::Asv(k) => write!(f, "asv{k}"),
             SourceName::Drifter(n) => write!(f, "drifter{n}"),
         }
     }
@@ -543,8 +546,11 @@ impl std::fmt::Display for SourceName {
 impl SourceName {
     fn parse(text: &str) -> Option<SourceName> {
         match text {
-            "asv" => Some(SourceName::Asv),
-            t => t.strip_prefix("drifter")?.parse().ok().map(SourceName::Drifter),
+            "asv" => Some(SourceName::Asv(0)),
+            t => match t.strip_prefix("asv") {
+                Some(k) => k.parse().ok().filter(|&k| k > 0).map(SourceName::Asv),
+                None => t.strip_prefix("drifter")?.parse().ok().map(SourceName::Drifter),
+            },
         }
     }
 }
@@ -587,7 +593,11 @@ pub fn read_samples(path: &Path) -> Result<Vec<DeliveredRow>, FormatError> {
             Ok(DeliveredRow {
                 t_s: f.f64(l, r, c[0])?,
                 source: SourceName::parse(source).ok_or_else(|| {
-                    FormatError::line(&f.path, l, format!("`source` = {source:?}: expected asv or drifterN"))
+                    FormatError::line(
+                        &f.path,
+                        l,
+                        format!("`source` = {source:?}: expected asv, asvK or drifterN"),
+                    )
                 })?,
                 x_m: f.f64(l, r, c[2])?,
                 y_m: f.f64(l, r, c[3])?,
@@ -928,7 +938,7 @@ mod tests {
         let samples = vec![
             DeliveredRow {
                 t_s: 12.5,
-                source: SourceName::Asv,
+                source: SourceName::Asv(0),
                 x_m: 1.5,
                 y_m: 2.0,
                 u_mps: 0.1,
@@ -941,7 +951,7 @@ mod tests {
                 dt_s: 60.0,
                 ..DeliveredRow {
                     t_s: 70.0,
-                    source: SourceName::Asv,
+                    source: SourceName::Asv(0),
                     x_m: 3.0,
                     y_m: 4.0,
                     u_mps: 0.3,

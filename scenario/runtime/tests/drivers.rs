@@ -89,7 +89,7 @@ async fn the_realtime_clock_runs_the_mission_to_its_end() {
     let asv = |m: &driftfleet_mission::MissionResult| {
         m.delivered
             .iter()
-            .filter(|s| matches!(s.source, driftfleet_mission::SampleSource::Asv))
+            .filter(|s| matches!(s.source, driftfleet_mission::SampleSource::Asv(_)))
             .count() as f64
     };
     assert!(

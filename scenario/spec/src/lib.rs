@@ -10,7 +10,7 @@
 //! keys one by one; `driftfleet scenario show` prints the result.
 
 use driftfleet_estimate::{Family, Kernel, Mode, NoiseModel, PriorMean, Resolution};
-use driftfleet_mission::{LinkConfig, LookAhead, MissionConfig, PlannerSite, Strategy};
+use driftfleet_mission::{LinkConfig, LookAhead, MissionConfig, PlannerSite, Strategy, VehicleSettings};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -94,14 +94,15 @@ pub struct Frame {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Fleet {
-    /// ASVs in the fleet (agents `asv/0` …). One: the vehicles are typed by index, and
-    /// what several do is still to build.
+    /// ASVs in the fleet (agents `asv/0` …), each with the keys below unless its own
+    /// `[[fleet.asv]]` table says otherwise; their starts are spread along row 0, one per
+    /// strip of columns (docs/fleet.md).
     pub asvs: usize,
     /// ASV speed over ground (m/s).
     pub asv_speed_mps: f64,
     /// ASV mission time, e.g. "2h", "30min".
     pub asv_time: String,
-    /// Drifters carried (N_d).
+    /// Drifters each ASV carries (N_d).
     pub drifters: usize,
     /// A drifter's life in the water, e.g. "4h".
     pub drifter_life: String,
@@ -125,6 +126,28 @@ pub struct Fleet {
     /// ASV and dropped on its order (published on `…/drifter/{id}/deploy`); any other is
     /// in the water from its first fix. Needs `[frame]`.
     pub external_drifters: Vec<u32>,
+    /// One vehicle's own settings, one `[[fleet.asv]]` table per vehicle in index order
+    /// (the first is ASV 0); a key left out takes the fleet's.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub asv: Vec<AsvSpec>,
+}
+
+/// One vehicle's settings apart from the fleet's (`[[fleet.asv]]`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AsvSpec {
+    /// Its start cell, [column, row]; left out: its strip's first column on row 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_cell: Option<[usize; 2]>,
+    /// Its speed over ground (m/s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<f64>,
+    /// Its mission time, e.g. "90min".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time: Option<String>,
+    /// The drifters it carries.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drifters: Option<usize>,
 }
 
 /// The survey strategy and the planner's parameters.
@@ -269,6 +292,7 @@ impl Default for Fleet {
             slip_velocity_mps: p.physics.slip_velocity_mps,
             fix_period: human(p.fix_period_s),
             external_drifters: p.external_drifters,
+            asv: Vec::new(),
         }
     }
 }
@@ -531,6 +555,22 @@ impl Scenario {
         cfg.b_n = st.b_n;
         cfg.drifters = f.drifters;
         cfg.asvs = f.asvs;
+        cfg.vehicles = f
+            .asv
+            .iter()
+            .enumerate()
+            .map(|(k, a)| {
+                Ok(VehicleSettings {
+                    start_cell: a.start_cell.map(|[i, j]| (i, j)),
+                    speed_mps: a.speed_mps,
+                    time_s: match &a.time {
+                        Some(t) => Some(self.duration(&format!("fleet.asv[{k}].time"), t)?),
+                        None => None,
+                    },
+                    drifters: a.drifters,
+                })
+            })
+            .collect::<Result<_, ScenarioError>>()?;
         cfg.asv_speed_mps = f.asv_speed_mps;
         cfg.asv_time_s = self.duration("fleet.asv_time", &f.asv_time)?;
         cfg.drifter_life_s = self.duration("fleet.drifter_life", &f.drifter_life)?;

@@ -5,7 +5,7 @@ use driftfleet_ocean::Grid;
 
 use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, load_nothing, start_leg};
 use crate::msg::Leg;
-use crate::{MissionConfig, MissionError};
+use crate::{MissionConfig, MissionError, Vehicle};
 
 pub const INFO: StrategyInfo = StrategyInfo {
     name: "adaptive",
@@ -20,9 +20,9 @@ pub(super) struct Adaptive {
     pub(super) start: Vec<Leg>,
 }
 
-fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
+fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig, v: &Vehicle) -> Result<Box<dyn Survey>, MissionError> {
     Ok(Box::new(Adaptive {
-        start: start_leg(grid, water)?,
+        start: start_leg(grid, water, v)?,
     }))
 }
 

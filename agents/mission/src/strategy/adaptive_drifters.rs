@@ -10,7 +10,7 @@ use driftfleet_plan::proposals::propose;
 use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, load_nothing, start_leg};
 use crate::msg::Leg;
 use crate::report::{DecisionReport, ProposalReport, cell32, xy};
-use crate::{LookAhead, MissionConfig, MissionError, predicted_track};
+use crate::{LookAhead, MissionConfig, MissionError, Vehicle, predicted_track};
 
 pub const INFO: StrategyInfo = StrategyInfo {
     name: "adaptive-drifters",
@@ -24,9 +24,9 @@ struct AdaptiveDrifters {
     start: Vec<Leg>,
 }
 
-fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
+fn build(grid: &Grid, water: &[bool], _cfg: &MissionConfig, v: &Vehicle) -> Result<Box<dyn Survey>, MissionError> {
     Ok(Box::new(AdaptiveDrifters {
-        start: start_leg(grid, water)?,
+        start: start_leg(grid, water, v)?,
     }))
 }
 

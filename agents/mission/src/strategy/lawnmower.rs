@@ -1,13 +1,14 @@
-//! The lawnmower: boustrophedon lanes over the domain, F_n cells of them at each update,
-//! starting again when covered. No drifters.
+//! The lawnmower: boustrophedon lanes over the domain (in a fleet, over each vehicle's
+//! strip of columns), F_n cells of them at each update, starting again when covered. No
+//! drifters.
 
 use driftfleet_ocean::Grid;
 use driftfleet_plan::Cell;
-use driftfleet_plan::routes::lawnmower;
+use driftfleet_plan::routes::lawnmower_in;
 
 use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg};
 use crate::msg::Leg;
-use crate::{MissionConfig, MissionError};
+use crate::{MissionConfig, MissionError, Vehicle};
 
 pub const INFO: StrategyInfo = StrategyInfo {
     name: "lawnmower",
@@ -29,13 +30,13 @@ struct Lawnmower {
     resumed: bool,
 }
 
-fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
+fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig, v: &Vehicle) -> Result<Box<dyn Survey>, MissionError> {
     let spacing = match cfg.strategy {
         Strategy::Lawnmower { lane_spacing_cells } => lane_spacing_cells,
         _ => LANE_SPACING_CELLS,
     };
     Ok(Box::new(Lawnmower {
-        lanes: lawnmower(grid, water, spacing),
+        lanes: lawnmower_in(grid, water, v.start, v.strip.clone(), spacing),
         next: 0,
         resumed: false,
     }))

@@ -13,13 +13,13 @@ mod random_drifters;
 
 use driftfleet_ocean::{FlowField, Grid};
 use driftfleet_plan::reward::KnownDrifter;
-use driftfleet_plan::routes::start_manoeuvre;
+use driftfleet_plan::routes::start_manoeuvre_in;
 use driftfleet_plan::{Cell, ValueIteration, VisitModel};
 use rand_chacha::ChaCha8Rng;
 
 use crate::msg::Leg;
 use crate::report::{DecisionReport, cell32};
-use crate::{MissionConfig, MissionError, Stopwatch};
+use crate::{MissionConfig, MissionError, Stopwatch, Vehicle};
 
 /// Which survey to fly (with its parameters): the value a scenario and the settings digest
 /// carry. What it does is its [`Survey`], built from [`StrategyInfo::build`].
@@ -48,12 +48,13 @@ pub struct StrategyInfo {
     pub summary: &'static str,
     /// The value its name parses to.
     pub default: Strategy,
-    /// Its state for one planner.
+    /// Its state for one vehicle.
     pub build: Build,
 }
 
-/// A strategy's state for one planner, from the grid, its water mask and the settings.
-pub type Build = fn(&Grid, &[bool], &MissionConfig) -> Result<Box<dyn Survey>, MissionError>;
+/// A strategy's state for one vehicle of the fleet, from the grid, its water mask, the
+/// settings and the vehicle's own (its start, strip and drifters).
+pub type Build = fn(&Grid, &[bool], &MissionConfig, &Vehicle) -> Result<Box<dyn Survey>, MissionError>;
 
 /// Every strategy, in the order tables and `--strategy all` list them.
 pub const ALL: [&StrategyInfo; 5] = [
@@ -120,9 +121,14 @@ pub struct Update<'a> {
 }
 
 impl Update<'_> {
-    /// The value-iteration path of F_n moves from the ASV: an adaptive leg.
+    /// The value-iteration path of F_n moves from the ASV: an adaptive leg. Planned on a
+    /// copy: the planner applies the legs chosen to its own values, for the vehicles it
+    /// plans next.
     pub fn adapt(&mut self) -> Vec<Cell> {
-        self.vi.plan_path(self.at, self.cfg.f_n, &mut self.visit.clone()).0
+        self.vi
+            .clone()
+            .plan_path(self.at, self.cfg.f_n, &mut self.visit.clone())
+            .0
     }
 }
 
@@ -133,7 +139,7 @@ pub struct Choice {
     pub decision: &'static str,
 }
 
-/// One planner's strategy state.
+/// One vehicle's strategy state (a planner keeps one per vehicle it plans for).
 pub trait Survey: Send {
     /// The legs the ASV drives before the first update (empty: plan at once).
     fn start_legs(&self) -> Vec<Leg>;
@@ -170,15 +176,18 @@ pub fn leg(cells: &[Cell], deploy: bool) -> Leg {
     }
 }
 
-/// The start manoeuvre the adaptive strategies drive first.
-fn start_cells(grid: &Grid, water: &[bool]) -> Result<Vec<Cell>, MissionError> {
-    start_manoeuvre(grid, water).ok_or(MissionError::Stuck)
+/// The start manoeuvre the adaptive strategies drive first: across the vehicle's strip.
+fn start_cells(grid: &Grid, water: &[bool], v: &Vehicle) -> Result<Vec<Cell>, MissionError> {
+    start_manoeuvre_in(grid, water, v.start, v.strip.clone()).ok_or(MissionError::Stuck {
+        asv: v.index,
+        cell: v.start,
+    })
 }
 
 /// The start manoeuvre as one leg, no drop: what every adaptive strategy but drifters at
 /// the start drives first.
-fn start_leg(grid: &Grid, water: &[bool]) -> Result<Vec<Leg>, MissionError> {
-    Ok(vec![leg(&start_cells(grid, water)?, false)])
+fn start_leg(grid: &Grid, water: &[bool], v: &Vehicle) -> Result<Vec<Leg>, MissionError> {
+    Ok(vec![leg(&start_cells(grid, water, v)?, false)])
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@ use rand::Rng;
 
 use super::{Choice, Strategy, StrategyInfo, Survey, Update, leg, load_nothing, start_leg};
 use crate::msg::Leg;
-use crate::{MissionConfig, MissionError};
+use crate::{MissionConfig, MissionError, Vehicle};
 
 pub const INFO: StrategyInfo = StrategyInfo {
     name: "random-drifters",
@@ -25,10 +25,10 @@ struct RandomDrifters {
     buffered: Vec<usize>,
 }
 
-fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig) -> Result<Box<dyn Survey>, MissionError> {
+fn build(grid: &Grid, water: &[bool], cfg: &MissionConfig, v: &Vehicle) -> Result<Box<dyn Survey>, MissionError> {
     let buffer = safety_buffer(grid, water, cfg.proposals.margin_cells);
     Ok(Box::new(RandomDrifters {
-        start: start_leg(grid, water)?,
+        start: start_leg(grid, water, v)?,
         buffered: (0..grid.len()).filter(|&k| buffer[k]).collect(),
     }))
 }
