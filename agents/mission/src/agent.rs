@@ -271,9 +271,19 @@ impl Host {
         self.inbox.insert((Time(e.deliver_s), e.from, e.seq), e);
     }
 
-    /// Messages accepted so far (the lockstep barrier waits for the count it expects).
+    /// Messages accepted so far.
     pub fn received(&self) -> u64 {
         self.received
+    }
+
+    /// Messages accepted so far that were sent before step `n`: what a transport's
+    /// lockstep barrier for step n counts against the scheduler's expectation. An agent
+    /// stepped alongside may send in step n, and its message may arrive before one of step
+    /// n − 1 still on its way; counted, it would stand in for that one, and the step would
+    /// be taken without it. (Messages of step n or later are all still in the inbox: a
+    /// lockstep step handles only those of earlier steps.)
+    pub fn received_before(&self, n: u64) -> u64 {
+        self.received - self.inbox.values().filter(|e| e.step >= n).count() as u64
     }
 
     /// The earliest delivery time in the inbox (the realtime driver sleeps until it).
@@ -619,6 +629,9 @@ mod tests {
                 host.deliver(mail[k].clone());
             }
             assert_eq!(host.received(), 6);
+            // Step 5's barrier does not count what was sent in step 5 itself.
+            assert_eq!(host.received_before(5), 5);
+            assert_eq!(host.received_before(6), 6);
             host.step(2.0, Phase::Round, Round::Lockstep(5));
             orders.push(handled.lock().unwrap().clone());
             host.step(2.0, Phase::Round, Round::Lockstep(6));

@@ -252,7 +252,7 @@ impl Core {
         let Some((n, step, expected)) = &self.p.order else {
             return Ok(false);
         };
-        if self.host.received() < *expected {
+        if self.host.received_before(*n) < *expected {
             return Ok(false);
         }
         let (n, t_s, phase) = (*n, step.t_s, step.phase);
