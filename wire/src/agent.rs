@@ -10,19 +10,23 @@ pub enum AgentId {
     /// process gone or back) and the fixes that come from outside.
     Driver,
     Env,
-    Planner,
+    /// A planner: the fleet's (0), or, when every vehicle plans on board, ASV n's own (n).
+    Planner(u32),
     /// ASV n of the fleet (0 … asvs − 1).
     Asv(u32),
     Drifter(u32),
 }
 
 impl AgentId {
-    /// The name used in keys and logs: `driver`, `env`, `planner`, `asv/0`, `drifter/3`.
+    /// The name used in keys and logs: `driver`, `env`, `planner` (planner 0, the fleet's:
+    /// a one-planner run's keys are those it always had), `planner/1`, `asv/0`,
+    /// `drifter/3`.
     pub fn key(&self) -> String {
         match self {
             AgentId::Driver => "driver".into(),
             AgentId::Env => "env".into(),
-            AgentId::Planner => "planner".into(),
+            AgentId::Planner(0) => "planner".into(),
+            AgentId::Planner(n) => format!("planner/{n}"),
             AgentId::Asv(n) => format!("asv/{n}"),
             AgentId::Drifter(n) => format!("drifter/{n}"),
         }
@@ -33,9 +37,11 @@ impl AgentId {
         Some(match s {
             "driver" => AgentId::Driver,
             "env" => AgentId::Env,
-            "planner" => AgentId::Planner,
+            "planner" => AgentId::Planner(0),
             _ => match s.split_once('/')? {
                 ("asv", n) => AgentId::Asv(n.parse().ok()?),
+                // planner/0 is `planner`, its one name.
+                ("planner", n) => AgentId::Planner(n.parse().ok().filter(|&n| n > 0)?),
                 ("drifter", n) => AgentId::Drifter(n.parse().ok()?),
                 _ => return None,
             },
@@ -58,7 +64,8 @@ mod tests {
         for a in [
             AgentId::Driver,
             AgentId::Env,
-            AgentId::Planner,
+            AgentId::Planner(0),
+            AgentId::Planner(3),
             AgentId::Asv(0),
             AgentId::Asv(2),
             AgentId::Drifter(7),
@@ -69,5 +76,10 @@ mod tests {
         assert_eq!(AgentId::parse("intruder"), None);
         assert_eq!(AgentId::parse("asv"), None);
         assert_eq!(AgentId::Asv(1).key(), "asv/1");
+        assert_eq!(
+            (AgentId::Planner(0).key(), AgentId::Planner(2).key()),
+            ("planner".into(), "planner/2".into())
+        );
+        assert_eq!(AgentId::parse("planner/0"), None, "planner 0 has one name");
     }
 }

@@ -154,7 +154,7 @@ mod tests {
         let d2 = AgentId::Drifter(2);
         assert_eq!(k.inbox(d2, AgentId::Env), "driftfleet/v1/study-3.a/drifter/2/inbox/env");
         assert_eq!(
-            k.parse(&k.inbox(d2, AgentId::Planner)),
+            k.parse(&k.inbox(d2, AgentId::Planner(0))),
             Some(Key::Inbox {
                 to: d2,
                 from: "planner"

@@ -141,6 +141,45 @@ impl Information {
         self.paths
     }
 
+    /// A digest of the statistics (FNV-1a over the exact sums, the path Gram counted as
+    /// equality counts it): equal statistics give equal digests, so two vehicles can tell
+    /// that their models hold the same samples without sending them.
+    pub fn digest(&self) -> u64 {
+        const PRIME: u64 = 0x100_0000_01b3;
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |x: i128| {
+            for b in x.to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(PRIME);
+            }
+        };
+        let sums = [
+            self.sum_d,
+            self.sum_log_noise,
+            self.samples as i128,
+            self.paths as i128,
+            self.comps as i128,
+        ];
+        let gram = self.path_gram_or_empty().unwrap_or(&[]);
+        for &x in self
+            .table
+            .iter()
+            .chain(&self.path_ones)
+            .chain(&self.moments)
+            .chain(gram)
+        {
+            eat(x);
+        }
+        for x in sums
+            .into_iter()
+            .chain(self.sum_dy)
+            .chain(self.sum_dy2)
+            .chain(self.sum_y)
+        {
+            eat(x);
+        }
+        h
+    }
+
     /// Bytes of the statistics (what a vehicle would send to share them).
     pub fn bytes(&self) -> usize {
         16 * (self.table.len() + self.path_ones.len() + self.moments.len() + self.path_gram.len() + 11) + 16

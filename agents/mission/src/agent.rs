@@ -600,7 +600,7 @@ mod tests {
     fn envelope(from: AgentId, seq: u64, step: u64, deliver_s: f64) -> Envelope {
         Envelope {
             from,
-            to: AgentId::Planner,
+            to: AgentId::Planner(0),
             seq,
             step,
             sent_s: 0.0,
@@ -623,7 +623,7 @@ mod tests {
         ];
         let mut orders = Vec::new();
         for order in [[0, 1, 2, 3, 4, 5], [5, 4, 3, 2, 1, 0], [2, 5, 0, 4, 1, 3]] {
-            let (agent, handled) = Recorder::boxed(AgentId::Planner, None, None);
+            let (agent, handled) = Recorder::boxed(AgentId::Planner(0), None, None);
             let mut host = Host::new(agent);
             for k in order {
                 host.deliver(mail[k].clone());
@@ -656,7 +656,7 @@ mod tests {
     #[test]
     fn a_host_numbers_what_it_sends_and_never_delivers_in_the_past() {
         let mut host = Host::new(Recorder::boxed(AgentId::Asv(0), Some(1.0), Some(AgentId::Env)).0);
-        host.deliver(envelope(AgentId::Planner, 1, 0, 1.0));
+        host.deliver(envelope(AgentId::Planner(0), 1, 0, 1.0));
         let r = host.step(1.0, Phase::Round, Round::Lockstep(3));
         // The reply to the message, then the wake-up's delayed send.
         let seqs: Vec<(u64, u64, f64, f64)> = r.sent.iter().map(|e| (e.seq, e.step, e.sent_s, e.deliver_s)).collect();
@@ -668,7 +668,7 @@ mod tests {
 
     #[test]
     fn the_scheduler_runs_rounds_then_settles_then_skips_idle_time() {
-        let (a, b) = (AgentId::Planner, AgentId::Asv(0));
+        let (a, b) = (AgentId::Planner(0), AgentId::Asv(0));
         let mut s = Scheduler::new([a, b]);
         let start = s.next_step().unwrap();
         assert_eq!(

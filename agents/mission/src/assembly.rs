@@ -10,8 +10,11 @@ use driftfleet_ocean::{FlowField, Point};
 use driftfleet_wire::AgentId;
 
 use crate::msg::{Body, Envelope};
-use crate::report::{Report, point};
-use crate::{DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage};
+use crate::report::{PlannerScore, Report, point};
+use crate::{
+    DeliveredSample, DrifterComms, DrifterRun, MissionConfig, MissionError, MissionResult, Outage, PlannerSummary,
+    Planning,
+};
 
 /// The results of a run on `truth` with `cfg` from what was sent to the driver: one report
 /// from the environment, the planner and each drifter, each taken from its own sender (the
@@ -26,7 +29,7 @@ pub fn assemble(
     to_driver: Vec<Envelope>,
 ) -> Result<MissionResult, MissionError> {
     let mut env = None;
-    let mut planner = None;
+    let mut planner_reports: BTreeMap<u32, Report> = BTreeMap::new();
     let mut drifter_reports: BTreeMap<u32, Report> = BTreeMap::new();
     for e in to_driver {
         let Body::Report(r) = e.body else { continue };
@@ -34,8 +37,8 @@ pub fn assemble(
             (AgentId::Env, r @ Report::Env { .. }) => {
                 env.get_or_insert(r);
             }
-            (AgentId::Planner, r @ Report::Planner { .. }) => {
-                planner.get_or_insert(r);
+            (AgentId::Planner(k), r @ Report::Planner { .. }) => {
+                planner_reports.entry(k).or_insert(r);
             }
             (AgentId::Drifter(n), r @ Report::Drifter { drifter, .. }) if n == drifter => {
                 drifter_reports.entry(drifter).or_insert(r);
@@ -54,6 +57,7 @@ pub fn assemble(
         mut outages,
         end_s,
         failure,
+        planner_scores,
     }) = env
     else {
         return Err(MissionError::Agent {
@@ -81,24 +85,80 @@ pub fn assemble(
             });
         }
     }
-    let Some(Report::Planner {
-        delivered,
-        decisions,
-        final_mean_u,
-        final_mean_v,
-        final_variance,
-        final_reward,
-        samples,
-        rows,
-        predicted,
-        tallies,
-    }) = planner
-    else {
+    // Every planner's report (one for the fleet, or one per ASV on board); planner 0's
+    // model is the run's final estimate.
+    for p in cfg.planner_ids() {
+        let AgentId::Planner(k) = p else { continue };
+        if !planner_reports.contains_key(&k) {
+            return Err(MissionError::Agent {
+                agent: p.key(),
+                reason: "its report never reached the driver: its process was lost".into(),
+            });
+        }
+    }
+    let mut delivered = Vec::new();
+    let mut decisions = Vec::new();
+    let mut predicted: BTreeMap<u32, Vec<Point>> = BTreeMap::new();
+    let mut tallies = Vec::new();
+    let mut planners = Vec::new();
+    let mut finals = None;
+    for (k, r) in planner_reports {
+        let Report::Planner {
+            delivered: d,
+            decisions: ds,
+            final_mean_u,
+            final_mean_v,
+            final_variance,
+            final_reward,
+            samples,
+            rows,
+            predicted: p,
+            tallies: t,
+            statistics_digest,
+            increments_added,
+            increments_repeated,
+        } = r
+        else {
+            continue;
+        };
+        delivered.extend(d);
+        decisions.extend(ds);
+        predicted.extend(p.into_iter().map(|(n, t)| (n, t.into_iter().map(point).collect())));
+        tallies.extend(t);
+        let scores = if cfg.comms.planning == Planning::OnBoard {
+            planner_scores.iter().filter(|s| s.planner == k).copied().collect()
+        } else {
+            updates
+                .iter()
+                .map(|u| PlannerScore {
+                    planner: k,
+                    t_s: u.t_s,
+                    rmse: u.rmse,
+                    samples: u.samples as u64,
+                })
+                .collect()
+        };
+        planners.push(PlannerSummary {
+            planner: k,
+            samples,
+            statistics_digest,
+            increments_added,
+            increments_repeated,
+            scores,
+        });
+        if k == 0 {
+            finals = Some((final_mean_u, final_mean_v, final_variance, final_reward, samples, rows));
+        }
+    }
+    let Some((final_mean_u, final_mean_v, final_variance, final_reward, samples, rows)) = finals else {
         return Err(MissionError::Agent {
-            agent: AgentId::Planner.key(),
+            agent: AgentId::Planner(0).key(),
             reason: "its report never reached the driver: its process was lost".into(),
         });
     };
+    // In the order they reached a planner (one planner's are in order already).
+    delivered.sort_by(|a, b| a.0.total_cmp(&b.0));
+    decisions.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     let delivered = delivered
         .into_iter()
         .map(|(t_s, source, s)| DeliveredSample {
@@ -106,10 +166,6 @@ pub fn assemble(
             source,
             sample: s.sample(),
         })
-        .collect();
-    let mut predicted: BTreeMap<u32, Vec<Point>> = predicted
-        .into_iter()
-        .map(|(n, t)| (n, t.into_iter().map(point).collect()))
         .collect();
     let drifters = runs
         .into_iter()
@@ -182,5 +238,6 @@ pub fn assemble(
         drifter_comms,
         lost: lost.iter().map(|a| a.key()).collect(),
         outages,
+        planners,
     })
 }

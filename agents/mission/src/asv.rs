@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::msg::{Body, Envelope, Leg, Radio, Released, SampleMsg, Xy};
 use crate::streams::Stream;
-use crate::{MissionConfig, PlannerSite, normal};
+use crate::{MissionConfig, normal};
 use driftfleet_wire::AgentId;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -44,6 +44,8 @@ pub struct AsvAgent {
     time_s: f64,
     deploy_time_s: f64,
     retry_s: Option<f64>,
+    /// The planner it reports to.
+    planner: AgentId,
     /// The drifters it carries: ids `first_drifter …`, dropped in order.
     drifters: u32,
     first_drifter: u32,
@@ -88,12 +90,10 @@ impl AsvAgent {
             speed_mps: v.speed_mps,
             time_s: v.time_s,
             deploy_time_s: cfg.deploy_time_s,
-            // A planner on board rides ASV 0: a wire from it, a radio (which may lose a
-            // report, so it is said again) from the others.
-            retry_s: match cfg.comms.planner_site {
-                PlannerSite::Asv if index == 0 => None,
-                _ => Some(cfg.comms.retry_s),
-            },
+            // A planner it carries is on a wire; any other is reached by radio, which may
+            // lose a report, so it is said again.
+            retry_s: (!cfg.wired(index)).then_some(cfg.comms.retry_s),
+            planner: cfg.planner_of_asv(index),
             drifters: v.drifters,
             first_drifter: v.first_drifter,
             start: v.start,
@@ -127,19 +127,13 @@ impl AsvAgent {
         match self.retry_s {
             // On board: a wire, not a radio.
             None => out.send(
-                AgentId::Planner,
+                self.planner,
                 Body::Received {
                     from: AgentId::Asv(self.index),
                     msg,
                 },
             ),
-            Some(_) => out.send(
-                AgentId::Env,
-                Body::Transmit {
-                    to: AgentId::Planner,
-                    msg,
-                },
-            ),
+            Some(_) => out.send(AgentId::Env, Body::Transmit { to: self.planner, msg }),
         }
     }
 

@@ -32,6 +32,8 @@ pub struct DrifterAgent {
     fix_period_s: f64,
     /// Its fixes come from outside (a real drifter).
     external: bool,
+    /// The planner it reports to.
+    planner: AgentId,
     /// Everything else: what it was told made it so ([`Agent::save`] keeps it).
     s: DrifterState,
 }
@@ -70,6 +72,7 @@ impl DrifterAgent {
             max_batch: c.max_batch,
             fix_period_s: cfg.fix_period_s,
             external: cfg.is_external(id),
+            planner: cfg.planner_of_drifter(id),
             s: DrifterState {
                 gps: Stream::Gps(id).rng(cfg.seed),
                 sampler: FixSampler::new(cfg.noise, cfg.sample_window()),
@@ -123,7 +126,7 @@ impl DrifterAgent {
         out.send(
             AgentId::Env,
             Body::Transmit {
-                to: AgentId::Planner,
+                to: self.planner,
                 msg: Radio::DrifterSamples {
                     drifter: self.id,
                     samples,
@@ -181,7 +184,7 @@ impl Agent for DrifterAgent {
                     out.send(
                         AgentId::Env,
                         Body::Transmit {
-                            to: AgentId::Planner,
+                            to: self.planner,
                             msg: Radio::DrifterEnded { drifter: self.id, t_s },
                         },
                     );

@@ -18,10 +18,11 @@ use serde::{Deserialize, Serialize};
 use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::link::{Link, LinkReport};
 use crate::msg::{Body, Envelope, EstimateMsg, Radio, Xy};
-use crate::report::{DrifterFixes, Report, cell, point, xy};
+use crate::report::{DrifterFixes, PlannerScore, Report, cell, point, xy};
 use crate::streams::Stream;
 use crate::{
-    MissionConfig, MissionError, Outage, PlannerSite, StageTimes, UpdateMetrics, Vehicle, decision_name, rmse_of,
+    MissionConfig, MissionError, Outage, PlannerSite, Planning, StageTimes, UpdateMetrics, Vehicle, decision_name,
+    rmse_of,
 };
 use driftfleet_wire::AgentId;
 
@@ -76,12 +77,19 @@ pub struct EnvState {
     failure: Option<(AgentId, String)>,
     /// Drifters whose devices have said they hold nothing more to send.
     drained: BTreeSet<u32>,
+    /// Planners on board whose samples are all in the other planners' hands, as they last
+    /// said; and since when the survey's end has waited for the rest of them.
+    synced: BTreeSet<AgentId>,
+    sync_wait_s: Option<f64>,
     updates: Vec<UpdateMetrics>,
     end_at: Option<f64>,
     ended_s: Option<f64>,
     now_s: f64,
-    /// The planner has said `Reported` (or is lost): its last estimate is scored.
-    planner_done: bool,
+    /// The planners that have said `Reported` (or are lost): their last estimates are
+    /// scored.
+    planners_done: BTreeSet<AgentId>,
+    /// Every estimate of every planner, scored, when each vehicle plans on board.
+    planner_scores: Vec<PlannerScore>,
     /// The record has gone to the driver: the environment's part is done.
     reported: bool,
     /// The newest sample number each drifter has put on the air, delivered or not (the
@@ -127,11 +135,14 @@ impl EnvAgent {
                 planner_heard_s: None,
                 failure: None,
                 drained: BTreeSet::new(),
+                synced: BTreeSet::new(),
+                sync_wait_s: None,
                 updates: Vec::new(),
                 end_at: None,
                 ended_s: None,
                 now_s: 0.0,
-                planner_done: false,
+                planners_done: BTreeSet::new(),
+                planner_scores: Vec::new(),
                 reported: false,
                 announced: BTreeMap::new(),
                 heard: BTreeMap::new(),
@@ -162,12 +173,25 @@ impl EnvAgent {
                     },
                     |b| b.at,
                 ),
-            AgentId::Planner => match self.cfg.comms.planner_site {
-                PlannerSite::Asv => self.asv_position(0),
-                PlannerSite::Shore { x_m, y_m } => Point::new(x_m, y_m),
+            AgentId::Planner(k) => match (self.cfg.comms.planning, self.cfg.comms.planner_site) {
+                (Planning::OnBoard, _) => self.asv_position(k),
+                (Planning::Fleet, PlannerSite::Asv) => self.asv_position(0),
+                (Planning::Fleet, PlannerSite::Shore { x_m, y_m }) => Point::new(x_m, y_m),
             },
             AgentId::Asv(n) => self.asv_position(n),
             AgentId::Driver | AgentId::Env => self.asv_position(0),
+        }
+    }
+
+    /// Whether an agent's radio is on a vehicle (an ASV, or a planner on board one): a link
+    /// between two of them is a vehicle link.
+    fn is_vehicle(&self, a: AgentId) -> bool {
+        match a {
+            AgentId::Asv(_) => true,
+            AgentId::Planner(_) => {
+                self.cfg.comms.planning == Planning::OnBoard || self.cfg.comms.planner_site == PlannerSite::Asv
+            }
+            _ => false,
         }
     }
 
@@ -228,11 +252,9 @@ impl EnvAgent {
             return;
         }
         let failed = self.s.failure.is_some();
-        if self.s.end_at.is_none()
-            && (failed
-                || (self.s.asvs.values().all(|a| a.stopped)
-                    && self.s.bodies.iter().all(|b| b.ended && self.waited_for(b, t_s))))
-        {
+        let bodies_done =
+            self.s.asvs.values().all(|a| a.stopped) && self.s.bodies.iter().all(|b| b.ended && self.waited_for(b, t_s));
+        if self.s.end_at.is_none() && (failed || (bodies_done && self.planners_synced(t_s))) {
             let l = self.cfg.comms.link;
             let drain = if failed { 0.0 } else { l.latency_s + l.jitter_s };
             self.s.end_at = Some(t_s + drain);
@@ -240,6 +262,22 @@ impl EnvAgent {
         if self.s.end_at.is_some_and(|end| end <= t_s) {
             out.settle();
         }
+    }
+
+    /// Whether the end need wait no longer for the planners on board: each has said all it
+    /// made is in the others' hands, is lost, or they have had [`DRAIN_S`] since
+    /// everything else was over (a vehicle out of every other's range for good).
+    fn planners_synced(&mut self, t_s: f64) -> bool {
+        if self.cfg.comms.planning != Planning::OnBoard {
+            return true;
+        }
+        let from = *self.s.sync_wait_s.get_or_insert(t_s);
+        t_s >= from + DRAIN_S
+            || self
+                .cfg
+                .planner_ids()
+                .iter()
+                .all(|p| self.s.synced.contains(p) || self.s.lost.contains(p))
     }
 
     /// Whether the end need wait no longer for ended body `b`'s device: it has drained, it
@@ -251,7 +289,7 @@ impl EnvAgent {
     }
 
     fn live_agents(&self) -> Vec<AgentId> {
-        let mut all = vec![AgentId::Planner];
+        let mut all = self.cfg.planner_ids();
         all.extend(self.cfg.asv_ids().map(AgentId::Asv));
         all.extend(self.drifters.iter().map(|&n| AgentId::Drifter(n)));
         all.retain(|a| !self.s.lost.contains(a));
@@ -291,7 +329,11 @@ impl EnvAgent {
     /// `settle`, so that every message due at the instant is handled first (a planner's
     /// last estimate due beside the notice that its process went).
     fn try_report(&mut self, out: &mut Outbox) {
-        let planner_done = self.s.planner_done || self.s.lost.contains(&AgentId::Planner);
+        let planner_done = self
+            .cfg
+            .planner_ids()
+            .iter()
+            .all(|p| self.s.planners_done.contains(p) || self.s.lost.contains(p));
         if self.s.ended_s.is_none() || self.s.reported || !(planner_done || self.s.failure.is_some()) {
             return;
         }
@@ -333,6 +375,7 @@ impl EnvAgent {
             outages: std::mem::take(&mut self.s.outages),
             end_s: self.s.ended_s.unwrap_or(0.0),
             failure: self.s.failure.take(),
+            planner_scores: std::mem::take(&mut self.s.planner_scores),
         };
         out.send(AgentId::Driver, Body::Report(Box::new(report)));
     }
@@ -352,7 +395,7 @@ impl Agent for EnvAgent {
             return;
         }
         self.s.now_s = t_s;
-        if msg.from == AgentId::Planner && !matches!(msg.body, Body::AgentBack { .. }) {
+        if msg.from == AgentId::Planner(0) && !matches!(msg.body, Body::AgentBack { .. }) {
             self.s.planner_heard_s = Some(t_s);
         }
         match &msg.body {
@@ -436,7 +479,11 @@ impl Agent for EnvAgent {
                 }
                 let distance = self.position(from).distance_m(self.position(to));
                 let seed = self.cfg.seed;
-                let config = self.cfg.comms.link;
+                let config = if self.is_vehicle(from) && self.is_vehicle(to) {
+                    self.cfg.comms.vehicle_link()
+                } else {
+                    self.cfg.comms.link
+                };
                 let link = self
                     .s
                     .links
@@ -453,15 +500,37 @@ impl Agent for EnvAgent {
                     );
                 }
             }
-            Body::Estimate(e) => self.estimate(t_s, e),
+            Body::Estimate(e) => {
+                if self.cfg.comms.planning == Planning::OnBoard
+                    && let AgentId::Planner(k) = msg.from
+                {
+                    self.s.planner_scores.push(PlannerScore {
+                        planner: k,
+                        t_s,
+                        rmse: rmse_of(&self.truth, &e.mean_u, &e.mean_v),
+                        samples: e.samples,
+                    });
+                }
+                if msg.from == AgentId::Planner(0) {
+                    self.estimate(t_s, e);
+                }
+            }
+            Body::Synced { synced } => {
+                if *synced {
+                    self.s.synced.insert(msg.from);
+                } else {
+                    self.s.synced.remove(&msg.from);
+                }
+                self.check_end(t_s, out);
+            }
             Body::Drained => {
                 if let AgentId::Drifter(n) = msg.from {
                     self.s.drained.insert(n);
                     self.check_end(t_s, out);
                 }
             }
-            Body::Reported if msg.from == AgentId::Planner => {
-                self.s.planner_done = true;
+            Body::Reported if matches!(msg.from, AgentId::Planner(_)) => {
+                self.s.planners_done.insert(msg.from);
                 out.settle();
             }
             Body::Failed { reason } => {
@@ -491,7 +560,7 @@ impl Agent for EnvAgent {
                         lost_s: self
                             .s
                             .planner_heard_s
-                            .filter(|_| *agent == AgentId::Planner)
+                            .filter(|_| *agent == AgentId::Planner(0))
                             .unwrap_or(t_s),
                         back_s: Some(t_s),
                     }),
@@ -502,8 +571,8 @@ impl Agent for EnvAgent {
                 // driver to say: here a lost planner only ends the wait for its last
                 // estimate.
                 if self.s.ended_s.is_some() {
-                    if *agent == AgentId::Planner {
-                        self.s.planner_done = true;
+                    if matches!(agent, AgentId::Planner(_)) {
+                        self.s.planners_done.insert(*agent);
                         out.settle();
                     }
                     return;
@@ -579,6 +648,13 @@ impl Agent for EnvAgent {
             .chain(drain_ends)
             // An end due now waits for the settle, not a wake-up.
             .chain(self.s.end_at.filter(|&end| end > self.s.now_s))
+            // The bound on the wait for planners on board to be in sync.
+            .chain(
+                self.s
+                    .sync_wait_s
+                    .map(|s| s + DRAIN_S)
+                    .filter(|&w| self.s.end_at.is_none() && self.s.ended_s.is_none() && w > self.s.now_s),
+            )
             .reduce(f64::min)
     }
 

@@ -9,7 +9,11 @@ use std::ops::Range;
 use driftfleet_ocean::Grid;
 use driftfleet_plan::Cell;
 
-use crate::{MissionConfig, MissionError};
+use driftfleet_estimate::Gp;
+use driftfleet_ocean::FlowField;
+
+use crate::{MissionConfig, MissionError, MissionResult, PlannerSite, Planning, Rmse};
+use driftfleet_wire::AgentId;
 
 /// The most ASVs a fleet may have: beyond it the start edge has fewer than a cell per
 /// vehicle on the smallest grids the scenarios use, and every lockstep step waits for each.
@@ -62,24 +66,14 @@ impl MissionConfig {
         let k = index as usize;
         let own = self.vehicles.get(k).copied().unwrap_or_default();
         let strip = strip(grid.cols, self.asvs, k);
-        let carried = |v: &VehicleSettings| {
-            if self.strategy.carries_drifters() {
-                v.drifters.unwrap_or(self.drifters) as u32
-            } else {
-                0
-            }
-        };
-        let first_drifter = (0..k)
-            .map(|j| carried(&self.vehicles.get(j).copied().unwrap_or_default()))
-            .sum();
         Vehicle {
             index,
             start: own.start_cell.unwrap_or((strip.start, 0)),
             strip,
             speed_mps: own.speed_mps.unwrap_or(self.asv_speed_mps),
             time_s: own.time_s.unwrap_or(self.asv_time_s),
-            drifters: carried(&own),
-            first_drifter,
+            drifters: self.carried(k),
+            first_drifter: (0..k).map(|j| self.carried(j)).sum(),
         }
     }
 
@@ -88,20 +82,65 @@ impl MissionConfig {
         self.asv_ids().map(|n| self.vehicle(grid, n)).collect()
     }
 
-    /// The drifters the fleet carries, all vehicles together.
-    pub fn carried_drifters(&self) -> u32 {
+    /// The drifters vehicle `k` carries.
+    fn carried(&self, k: usize) -> u32 {
         if !self.strategy.carries_drifters() {
             return 0;
         }
-        (0..self.asvs)
-            .map(|k| self.vehicles.get(k).and_then(|v| v.drifters).unwrap_or(self.drifters) as u32)
-            .sum()
+        self.vehicles.get(k).and_then(|v| v.drifters).unwrap_or(self.drifters) as u32
+    }
+
+    /// The drifters the fleet carries, all vehicles together.
+    pub fn carried_drifters(&self) -> u32 {
+        (0..self.asvs).map(|k| self.carried(k)).sum()
+    }
+
+    /// Every planner of the run: the fleet's one, or one on board each ASV.
+    pub fn planner_ids(&self) -> Vec<AgentId> {
+        match self.comms.planning {
+            Planning::Fleet => vec![AgentId::Planner(0)],
+            Planning::OnBoard => self.asv_ids().map(AgentId::Planner).collect(),
+        }
+    }
+
+    /// The planner ASV `k` reports to.
+    pub fn planner_of_asv(&self, k: u32) -> AgentId {
+        match self.comms.planning {
+            Planning::Fleet => AgentId::Planner(0),
+            Planning::OnBoard => AgentId::Planner(k),
+        }
+    }
+
+    /// Whether ASV `k` and its planner share a wire (the planner rides it) rather than a
+    /// radio link.
+    pub fn wired(&self, k: u32) -> bool {
+        match self.comms.planning {
+            Planning::Fleet => k == 0 && self.comms.planner_site == PlannerSite::Asv,
+            Planning::OnBoard => true,
+        }
+    }
+
+    /// The planner drifter `n` reports to: the fleet's, or the one on board the vehicle
+    /// that dropped it (planner 0 for a real drifter no vehicle carries).
+    pub fn planner_of_drifter(&self, n: u32) -> AgentId {
+        match self.comms.planning {
+            Planning::Fleet => AgentId::Planner(0),
+            Planning::OnBoard => AgentId::Planner(self.carrier(n).unwrap_or(0)),
+        }
     }
 
     /// The vehicle that carries drifter `n` before its release (None for a real drifter
     /// that is not carried).
-    pub fn carrier(&self, grid: &Grid, n: u32) -> Option<u32> {
-        self.asv_ids().find(|&k| self.vehicle(grid, k).carries(n))
+    pub fn carrier(&self, n: u32) -> Option<u32> {
+        let mut first = 0;
+        for k in 0..self.asvs {
+            let carried = self.carried(k);
+            if (first..first + carried).contains(&n) {
+                return Some(k as u32);
+            }
+            first += carried;
+        }
+        None
     }
 
     /// The fleet's own settings: its size, each override's index and values, each start
@@ -150,6 +189,28 @@ impl MissionConfig {
     }
 }
 
+/// The fleet's model over time: one GP fed every sample delivered to any planner, in the
+/// order they arrived, scored against `truth` at each of planner 0's updates: what every
+/// planner's model would be had the links between vehicles been perfect. (t_s, RMSE,
+/// samples) per update.
+pub fn fleet_model_scores(
+    truth: &FlowField,
+    cfg: &MissionConfig,
+    r: &MissionResult,
+) -> Result<Vec<(f64, Rmse, u64)>, MissionError> {
+    let mut gp = Gp::new(*truth.grid(), truth.water().to_vec(), cfg.gp)?;
+    let mut next = 0;
+    let mut scores = Vec::with_capacity(r.updates.len());
+    for u in &r.updates {
+        let upto = r.delivered[next..].partition_point(|d| d.t_s <= u.t_s) + next;
+        let batch: Vec<_> = r.delivered[next..upto].iter().map(|d| d.sample).collect();
+        gp.add(&batch)?;
+        next = upto;
+        scores.push((u.t_s, crate::rmse(truth, &gp.posterior()), gp.samples() as u64));
+    }
+    Ok(scores)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,9 +240,9 @@ mod tests {
         let carried: Vec<_> = v.iter().map(|v| (v.first_drifter, v.drifters)).collect();
         assert_eq!(carried, vec![(0, 25), (25, 3), (28, 25), (53, 25)]);
         assert_eq!(cfg.carried_drifters(), 78);
-        assert_eq!(cfg.carrier(&g, 27), Some(1));
-        assert_eq!(cfg.carrier(&g, 28), Some(2));
-        assert_eq!(cfg.carrier(&g, 78), None);
+        assert_eq!(cfg.carrier(27), Some(1));
+        assert_eq!(cfg.carrier(28), Some(2));
+        assert_eq!(cfg.carrier(78), None);
         // One vehicle: the whole width from (0, 0), as the paper's.
         cfg.asvs = 1;
         cfg.vehicles.clear();

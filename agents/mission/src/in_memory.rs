@@ -35,7 +35,8 @@ fn check(truth: &FlowField, cfg: &MissionConfig) -> Result<(), MissionError> {
 /// built: a process that runs one agent, or the clock, needs only the list).
 pub fn agent_ids(truth: &FlowField, cfg: &MissionConfig) -> Result<Vec<AgentId>, MissionError> {
     check(truth, cfg)?;
-    let mut ids = vec![AgentId::Env, AgentId::Planner];
+    let mut ids = vec![AgentId::Env];
+    ids.extend(cfg.planner_ids());
     ids.extend(cfg.asv_ids().map(AgentId::Asv));
     ids.extend(cfg.drifter_ids().into_iter().map(AgentId::Drifter));
     Ok(ids)
@@ -51,7 +52,7 @@ fn build(
     let g = *truth.grid();
     Ok(match id {
         AgentId::Env => Box::new(EnvAgent::new(truth.clone(), cfg)),
-        AgentId::Planner => Box::new(PlannerAgent::new(g, truth.water().to_vec(), cfg, stopwatch)?),
+        AgentId::Planner(k) => Box::new(PlannerAgent::new(k, g, truth.water().to_vec(), cfg, stopwatch)?),
         AgentId::Asv(n) => Box::new(AsvAgent::new(n, g, cfg)),
         AgentId::Drifter(n) => Box::new(DrifterAgent::new(n, cfg)),
         AgentId::Driver => {
@@ -75,9 +76,9 @@ pub fn build_agents(
     agent_ids(&truth, cfg)?
         .into_iter()
         .map(|id| {
-            // Only the planner reads the stopwatch.
+            // Only planner 0 reads the stopwatch: the metrics' stage times are its.
             let watch = match id {
-                AgentId::Planner => stopwatch.take().expect("one planner"),
+                AgentId::Planner(0) => stopwatch.take().expect("one planner"),
                 _ => Box::new(|| 0.0),
             };
             build(&truth, cfg, id, watch)

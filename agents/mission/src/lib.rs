@@ -25,9 +25,9 @@ pub mod strategy;
 pub mod streams;
 
 pub use assembly::assemble;
-pub use fleet::{MAX_ASVS, Vehicle, VehicleSettings};
+pub use fleet::{MAX_ASVS, Vehicle, VehicleSettings, fleet_model_scores};
 pub use in_memory::{build_agents, run_mission, run_mission_with};
-pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, RangeModel};
+pub use link::{CommsConfig, GilbertElliott, LinkConfig, LinkCounters, LinkReport, PlannerSite, Planning, RangeModel};
 pub use planner::Stopwatch;
 pub use strategy::Strategy;
 
@@ -322,6 +322,21 @@ pub struct MissionResult {
     /// Every time an agent's process was gone: the planner's may end, when it started
     /// again and took the run up.
     pub outages: Vec<Outage>,
+    /// Each planner's model: the fleet's one, or one per ASV on board.
+    pub planners: Vec<PlannerSummary>,
+}
+
+/// One planner's model over the run: its estimates scored against the truth, its final
+/// statistics' digest (equal digests: the same samples' statistics, bit for bit), and the
+/// other planners' increments it added and the repeats it dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerSummary {
+    pub planner: u32,
+    pub samples: u64,
+    pub statistics_digest: Option<u64>,
+    pub increments_added: u64,
+    pub increments_repeated: u64,
+    pub scores: Vec<report::PlannerScore>,
 }
 
 /// An agent's process gone during a run, from `lost_s` until `back_s` (None: for good).
@@ -393,7 +408,7 @@ impl MissionResult {
         if let Some((k, (x, y))) = a.iter().zip(&b).enumerate().find(|(_, (x, y))| x != y) {
             return Some(format!("metrics row {k}: {x:?} against {y:?}"));
         }
-        let checks: [(&str, bool); 9] = [
+        let checks: [(&str, bool); 10] = [
             ("delivered samples", self.delivered == other.delivered),
             (
                 "drifter runs",
@@ -421,6 +436,7 @@ impl MissionResult {
             ("end time", self.end_s == other.end_s),
             ("link counters", self.links == other.links),
             ("drifter tallies", self.drifter_comms == other.drifter_comms),
+            ("planners' models", self.planners == other.planners),
         ];
         checks
             .iter()

@@ -318,12 +318,51 @@ pub enum PlannerSite {
     Shore { x_m: f64, y_m: f64 },
 }
 
+/// Where a fleet plans.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+pub enum Planning {
+    /// One planner for the whole fleet (`planner`), at the planner site: on ASV 0 or
+    /// ashore. The default: every vehicle plans on one model with every sample, and the
+    /// vehicles cannot plan over each other's water.
+    #[default]
+    Fleet,
+    /// A planner on board every ASV (`planner`, `planner/1`, …), each with its own model,
+    /// fed by its ASV, the drifters it dropped and what the other planners share over the
+    /// vehicle links (docs/fleet.md).
+    OnBoard,
+}
+
+impl Planning {
+    pub fn name(self) -> &'static str {
+        match self {
+            Planning::Fleet => "fleet",
+            Planning::OnBoard => "on-board",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        [Planning::Fleet, Planning::OnBoard].into_iter().find(|p| p.name() == s)
+    }
+}
+
 /// The communication settings of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CommsConfig {
-    /// Every radio link's model (drifter ↔ planner; ASV ↔ planner when it is ashore).
+    /// Every radio link's model between a drifter or the shore and a vehicle (drifter ↔
+    /// planner; ASV ↔ planner when it is ashore).
     pub link: LinkConfig,
+    /// The model of radio links between two vehicles (ASV ↔ a planner on another ASV,
+    /// planner ↔ planner); None: the same as `link`.
+    #[serde(default)]
+    pub vehicle_link: Option<LinkConfig>,
     pub planner_site: PlannerSite,
+    #[serde(default)]
+    pub planning: Planning,
+    /// How long a planner on board keeps planning around another vehicle's announced
+    /// plan without hearing from its planner (s); after that it plans as if that vehicle
+    /// were not there.
+    #[serde(default = "default_silence_s")]
+    pub silence_s: f64,
     /// Drifters re-send what the planner has not acknowledged; off, each sample is sent
     /// once and what the link loses stays lost.
     pub store_and_forward: bool,
@@ -336,11 +375,18 @@ pub struct CommsConfig {
     pub retry_s: f64,
 }
 
+fn default_silence_s() -> f64 {
+    300.0
+}
+
 impl Default for CommsConfig {
     fn default() -> Self {
         Self {
             link: LinkConfig::IDEAL,
+            vehicle_link: None,
             planner_site: PlannerSite::Asv,
+            planning: Planning::Fleet,
+            silence_s: default_silence_s(),
             store_and_forward: true,
             store_capacity: 100_000,
             max_batch: 256,
@@ -350,9 +396,27 @@ impl Default for CommsConfig {
 }
 
 impl CommsConfig {
+    /// The model of a link between two vehicles.
+    pub fn vehicle_link(&self) -> LinkConfig {
+        self.vehicle_link.unwrap_or(self.link)
+    }
+
     /// Every setting in range, named otherwise.
     pub fn validate(&self) -> Result<(), (&'static str, String, &'static str)> {
         self.link.validate().map_err(|(n, v, e)| (n, v.to_string(), e))?;
+        if let Some(l) = &self.vehicle_link {
+            l.validate().map_err(|(n, v, e)| (n, v.to_string(), e))?;
+        }
+        if self.planning == Planning::OnBoard && self.planner_site != PlannerSite::Asv {
+            return Err((
+                "planning",
+                "on-board with a shore planner".into(),
+                "planners on board (no shore site) or one fleet planner ashore",
+            ));
+        }
+        if !(self.silence_s.is_finite() && self.silence_s >= 1.0) {
+            return Err(("silence_s", self.silence_s.to_string(), "a period ≥ 1 s"));
+        }
         if let PlannerSite::Shore { x_m, y_m } = self.planner_site
             && !(x_m.is_finite() && y_m.is_finite())
         {
@@ -530,7 +594,7 @@ mod tests {
         };
         let seed = crate::streams::Stream::Link {
             from: AgentId::Drifter(2),
-            to: AgentId::Planner,
+            to: AgentId::Planner(0),
         }
         .seed(5);
         let (mut a, mut b) = (Link::new(cfg, seed), Link::new(cfg, seed));

@@ -135,6 +135,57 @@ pub enum Radio {
         plan: u64,
         released: Vec<Released>,
     },
+    /// Planner on board ASV `from` → another (docs/fleet.md): the increments of its own
+    /// samples the other has not acknowledged (store and forward, oldest first), the last
+    /// of the other's increments it holds without a gap, the plan its vehicle drives now,
+    /// and the drifters it hears.
+    Share(Box<ShareMsg>),
+}
+
+/// What one planner on board shares with another.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct ShareMsg {
+    pub from: u32,
+    pub increments: Vec<Increment>,
+    pub ack_through: u64,
+    pub plan: Announced,
+    pub drifters: Vec<HeardDrifter>,
+}
+
+/// A planner's own samples assimilated at one update, numbered from 1 per planner: a
+/// receiver adds each number once, whatever the radio repeats.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Increment {
+    pub seq: u64,
+    pub samples: Vec<SharedSample>,
+}
+
+/// A sample and who made it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct SharedSample {
+    pub source: crate::SampleSource,
+    pub sample: SampleMsg,
+}
+
+/// A vehicle's plan as its planner announces it: numbered (the newest counts), where the
+/// vehicle was, the cells it has yet to drive, where it will drop a drifter, and whether
+/// its time is over.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Announced {
+    pub plan: u64,
+    pub at: (u32, u32),
+    pub cells: Vec<(u32, u32)>,
+    pub drop: Option<(u32, u32)>,
+    pub done: bool,
+}
+
+/// A drifter a planner hears: its release and its latest fix.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct HeardDrifter {
+    pub drifter: u32,
+    pub released_s: f64,
+    pub fix_s: f64,
+    pub at: Xy,
 }
 
 /// The estimate at an update, for the metrics (instrumentation).
@@ -188,6 +239,10 @@ pub enum Body {
     /// Drifter → env: its body has stopped and it holds nothing unacknowledged (or keeps
     /// nothing: no store and forward), so the survey's end need not wait for it.
     Drained,
+    /// Planner on board → env: whether everything it has made is in every other planner's
+    /// hands (its vehicle's time is over, and every increment acknowledged); sent when
+    /// that changes. The survey's end waits for every planner's (bounded by `DRAIN_S`).
+    Synced { synced: bool },
     /// Env → everyone: the survey is over (the ASV has stopped, every drifter has ended
     /// and drained or had `DRAIN_S` to).
     EndRun,

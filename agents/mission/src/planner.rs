@@ -15,11 +15,13 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, Outbox, Saved, Saving};
-use crate::msg::{Body, Envelope, EstimateMsg, Leg, Radio, SampleMsg};
-use crate::report::{DecisionReport, DrifterTally, Report, cell, point, xy};
+use crate::msg::{
+    Announced, Body, Envelope, EstimateMsg, HeardDrifter, Increment, Leg, Radio, SampleMsg, ShareMsg, SharedSample,
+};
+use crate::report::{DecisionReport, DrifterTally, Report, cell, cell32, point, xy};
 use crate::strategy::{Survey, Update};
 use crate::streams::Stream;
-use crate::{LookAhead, MissionConfig, MissionError, PlannerSite, SampleSource, Vehicle, predicted_track};
+use crate::{LookAhead, MissionConfig, MissionError, Planning, SampleSource, Vehicle, predicted_track};
 use driftfleet_wire::AgentId;
 
 /// The GP's posterior covariance, for the exact-drop planner.
@@ -49,6 +51,11 @@ struct Known {
 }
 
 pub struct PlannerAgent {
+    /// Its id: planner 0 plans for the fleet; on board, planner k for ASV k alone.
+    me: AgentId,
+    /// On board: the vehicle it rides, and the other vehicles' planners it shares with.
+    own: Option<u32>,
+    peers: Vec<u32>,
     cfg: MissionConfig,
     grid: Grid,
     water: Vec<bool>,
@@ -85,7 +92,47 @@ pub struct PlannerState {
     rejoined_s: Option<f64>,
     /// Since rejoining: drifters yet to send their stores again.
     resyncing: BTreeSet<u32>,
+    /// On board: what it shares with the other planners and what they share with it.
+    sharing: Sharing,
 }
+
+/// A planner on board's part in sharing the fleet's samples (docs/fleet.md): its own
+/// samples as numbered increments, kept for every peer until it acknowledges them; what
+/// each peer has shared.
+#[derive(Debug, Default, Serialize, Deserialize)]
+struct Sharing {
+    /// Own samples received since the last update (the next increment).
+    fresh: Vec<SharedSample>,
+    /// Every increment it has made, by number (re-sent to a peer until acknowledged).
+    log: BTreeMap<u64, Vec<SharedSample>>,
+    /// Shared samples added at the next update.
+    pending: Vec<Sample>,
+    peers: BTreeMap<u32, Peer>,
+    added: u64,
+    repeated: u64,
+    /// When to say again what a peer has not acknowledged.
+    wake: Option<f64>,
+    /// A share is due at this instant's settle (to acknowledge what just came).
+    due: bool,
+    /// What it last told the environment ([`Body::Synced`]).
+    synced: bool,
+}
+
+/// What a planner on board knows of another.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct Peer {
+    /// Its own increments the peer has acknowledged, through this number.
+    acked: u64,
+    /// The peer's increments added: every number through `through`, and those beyond.
+    through: u64,
+    beyond: BTreeSet<u64>,
+    heard_s: Option<f64>,
+    plan: Option<Announced>,
+    drifters: BTreeMap<u32, HeardDrifter>,
+}
+
+/// Increments per share message, oldest first: the rest follow in the next.
+const INCREMENTS_PER_SHARE: usize = 16;
 
 /// What the planner knows of one ASV, and what it last told it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -110,21 +157,37 @@ struct VehicleView {
 }
 
 impl PlannerAgent {
-    pub fn new(grid: Grid, water: Vec<bool>, cfg: &MissionConfig, stopwatch: Stopwatch) -> Result<Self, MissionError> {
+    /// Planner `index`: the fleet's (0), or ASV `index`'s own when each plans on board.
+    pub fn new(
+        index: u32,
+        grid: Grid,
+        water: Vec<bool>,
+        cfg: &MissionConfig,
+        stopwatch: Stopwatch,
+    ) -> Result<Self, MissionError> {
         // Kept batches: the planner's checkpoint saves its GP as them.
         let gp = Gp::new(grid, water.clone(), cfg.gp)?.keeping_batches();
+        let own = (cfg.comms.planning == Planning::OnBoard).then_some(index);
+        let peers: Vec<u32> = match own {
+            Some(k) => cfg.asv_ids().filter(|&j| j != k).collect(),
+            None => Vec::new(),
+        };
         let fleet = cfg.vehicles_on(&grid);
         let surveys = fleet
             .iter()
             .map(|v| (cfg.strategy.info().build)(&grid, &water, cfg, v))
             .collect::<Result<Vec<_>, _>>()?;
+        // On board it plans for its own vehicle only.
+        let mine = |v: &&Vehicle| own.is_none_or(|k| v.index == k);
         let start_legs = fleet
             .iter()
             .zip(&surveys)
+            .filter(|(v, _)| mine(v))
             .map(|(v, s)| (v.index, s.start_legs()))
             .collect();
         let vehicles = fleet
             .iter()
+            .filter(mine)
             .map(|v| {
                 let view = VehicleView {
                     at: v.start,
@@ -142,6 +205,8 @@ impl PlannerAgent {
             })
             .collect();
         Ok(Self {
+            me: AgentId::Planner(index),
+            own,
             cfg: cfg.clone(),
             grid,
             water,
@@ -150,7 +215,7 @@ impl PlannerAgent {
             surveys,
             s: PlannerState {
                 gp,
-                rng: Stream::Planner.rng(cfg.seed),
+                rng: Stream::Planner(index).rng(cfg.seed),
                 start_legs,
                 asv_pending: Vec::new(),
                 drifter_pending: BTreeMap::new(),
@@ -167,7 +232,12 @@ impl PlannerAgent {
                 wake: None,
                 rejoined_s: None,
                 resyncing: BTreeSet::new(),
+                sharing: Sharing {
+                    peers: peers.iter().map(|&j| (j, Peer::default())).collect(),
+                    ..Sharing::default()
+                },
             },
+            peers,
         })
     }
 
@@ -179,16 +249,10 @@ impl PlannerAgent {
     }
 
     fn send_radio(&self, to: AgentId, msg: Radio, out: &mut Outbox) {
-        // A planner on board rides ASV 0 (one wire); every other link is radio.
-        let wired = to == AgentId::Asv(0) && self.cfg.comms.planner_site == PlannerSite::Asv;
+        // The ASV it rides is on a wire; every other link is radio.
+        let wired = matches!(to, AgentId::Asv(k) if self.cfg.wired(k) && self.cfg.planner_of_asv(k) == self.me);
         if wired {
-            out.send(
-                to,
-                Body::Received {
-                    from: AgentId::Planner,
-                    msg,
-                },
-            );
+            out.send(to, Body::Received { from: self.me, msg });
         } else {
             out.send(AgentId::Env, Body::Transmit { to, msg });
         }
@@ -217,7 +281,9 @@ impl PlannerAgent {
     /// What the planner knows of each deployed drifter still sampling: its last fix and
     /// the life it has left.
     fn known_drifters(&self, t_s: f64) -> Vec<KnownDrifter> {
-        self.s
+        let life = |released: f64| (released + self.cfg.drifter_life_s - t_s).max(0.0);
+        let mut known: Vec<KnownDrifter> = self
+            .s
             .drifters
             .values()
             .filter(|d| !d.ended)
@@ -226,10 +292,188 @@ impl PlannerAgent {
                 let released = d.released_s?;
                 Some(KnownDrifter {
                     last_fix: p,
-                    remaining_life_s: (released + self.cfg.drifter_life_s - t_s).max(0.0),
+                    remaining_life_s: life(released),
                 })
             })
-            .collect()
+            .collect();
+        // On board: the drifters the other planners hear, as they last said.
+        let mut heard: BTreeMap<u32, HeardDrifter> = BTreeMap::new();
+        for p in self.s.sharing.peers.values() {
+            for (&n, d) in &p.drifters {
+                if !self.s.drifters.contains_key(&n) && heard.get(&n).is_none_or(|h| h.fix_s < d.fix_s) {
+                    heard.insert(n, *d);
+                }
+            }
+        }
+        known.extend(
+            heard
+                .values()
+                .filter(|d| life(d.released_s) > 0.0)
+                .map(|d| KnownDrifter {
+                    last_fix: point(d.at),
+                    remaining_life_s: life(d.released_s),
+                }),
+        );
+        known
+    }
+
+    /// A sample its own vehicle took reached it: delivered, and on board the next
+    /// increment's.
+    fn own_sample(&mut self, t_s: f64, source: SampleSource, m: SampleMsg, out: &mut Outbox) {
+        if self.own.is_some() {
+            self.s.sharing.fresh.push(SharedSample { source, sample: m });
+            self.tell_synced(out);
+        }
+        self.s.delivered.push((t_s, source, m));
+    }
+
+    /// On board: tells the environment when whether all it has made is in every peer's
+    /// hands changes (the survey's end waits for it).
+    fn tell_synced(&mut self, out: &mut Outbox) {
+        let Some(k) = self.own else {
+            return;
+        };
+        let sh = &self.s.sharing;
+        let last = sh.log.keys().next_back().copied().unwrap_or(0);
+        let synced = self.s.vehicles.get(&k).is_some_and(|v| v.done)
+            && sh.fresh.is_empty()
+            && sh.peers.values().all(|p| p.acked >= last);
+        if synced != sh.synced {
+            self.s.sharing.synced = synced;
+            out.send(AgentId::Env, Body::Synced { synced });
+        }
+    }
+
+    /// Another planner's share: each increment it has not added goes to the next update
+    /// (a repeat is counted and dropped); its acknowledgement, plan and drifters are
+    /// taken as the newest it has said.
+    fn receive_share(&mut self, t_s: f64, m: &ShareMsg, out: &mut Outbox) {
+        let Some(peer) = self.s.sharing.peers.get_mut(&m.from) else {
+            return;
+        };
+        peer.heard_s = Some(t_s);
+        peer.acked = peer.acked.max(m.ack_through);
+        if peer.plan.as_ref().is_none_or(|p| m.plan.plan >= p.plan) {
+            peer.plan = Some(m.plan.clone());
+        }
+        for d in &m.drifters {
+            if peer.drifters.get(&d.drifter).is_none_or(|h| h.fix_s <= d.fix_s) {
+                peer.drifters.insert(d.drifter, *d);
+            }
+        }
+        for inc in &m.increments {
+            if inc.seq <= peer.through || !peer.beyond.insert(inc.seq) {
+                self.s.sharing.repeated += 1;
+                continue;
+            }
+            while peer.beyond.remove(&(peer.through + 1)) {
+                peer.through += 1;
+            }
+            self.s.sharing.added += 1;
+            self.s
+                .sharing
+                .pending
+                .extend(inc.samples.iter().map(|x| x.sample.sample()));
+        }
+        if !m.increments.is_empty() {
+            // Acknowledged at once, repeats too (the acknowledgement before may have been
+            // lost): the sender says it again until it hears.
+            self.s.sharing.due = true;
+            out.settle();
+        }
+        self.tell_synced(out);
+    }
+
+    /// After an update on board: its own new samples become the next increment, and every
+    /// peer is sent what it has not acknowledged, with this vehicle's plan and drifters.
+    fn share(&mut self, t_s: f64, out: &mut Outbox) {
+        let Some(k) = self.own else {
+            return;
+        };
+        self.s.sharing.due = false;
+        let fresh = std::mem::take(&mut self.s.sharing.fresh);
+        if !fresh.is_empty() {
+            let seq = self.s.sharing.log.keys().next_back().map_or(1, |s| s + 1);
+            self.s.sharing.log.insert(seq, fresh);
+        }
+        let Some(v) = self.s.vehicles.get(&k) else {
+            return;
+        };
+        let plan = Announced {
+            plan: v.plan,
+            at: cell32(v.at),
+            cells: v.claimed.iter().map(|&c| cell32(c)).collect(),
+            drop: v.drop.map(cell32),
+            done: v.done,
+        };
+        let drifters: Vec<HeardDrifter> = self
+            .s
+            .drifters
+            .iter()
+            .filter(|(_, d)| !d.ended)
+            .filter_map(|(&n, d)| {
+                let (fix_s, p) = d.last_fix?;
+                Some(HeardDrifter {
+                    drifter: n,
+                    released_s: d.released_s?,
+                    fix_s,
+                    at: xy(p),
+                })
+            })
+            .collect();
+        for &j in &self.peers {
+            let Some(peer) = self.s.sharing.peers.get(&j) else {
+                continue;
+            };
+            let increments = self
+                .s
+                .sharing
+                .log
+                .range(peer.acked + 1..)
+                .take(INCREMENTS_PER_SHARE)
+                .map(|(&seq, samples)| Increment {
+                    seq,
+                    samples: samples.clone(),
+                })
+                .collect();
+            let msg = ShareMsg {
+                from: k,
+                increments,
+                ack_through: peer.through,
+                plan: plan.clone(),
+                drifters: drifters.clone(),
+            };
+            out.send(
+                AgentId::Env,
+                Body::Transmit {
+                    to: AgentId::Planner(j),
+                    msg: Radio::Share(Box::new(msg)),
+                },
+            );
+        }
+        let last = self.s.sharing.log.keys().next_back().copied().unwrap_or(0);
+        let unacked = self.s.sharing.peers.values().any(|p| p.acked < last);
+        self.s.sharing.wake = unacked.then_some(t_s + self.cfg.comms.retry_s);
+        self.tell_synced(out);
+    }
+
+    /// On board: the cells the other vehicles have announced they will drive and the
+    /// drops they are on the way to, from planners heard within the silence limit (one
+    /// not heard for longer is planned as if its vehicle were not there).
+    fn peer_claims(&self, t_s: f64) -> (Vec<Cell>, Vec<KnownDrifter>) {
+        let mut cells = Vec::new();
+        let mut drops = Vec::new();
+        for p in self.s.sharing.peers.values() {
+            let (Some(heard), Some(plan)) = (p.heard_s, &p.plan) else {
+                continue;
+            };
+            if plan.done || t_s - heard > self.cfg.comms.silence_s {
+                continue;
+            }
+            cells.extend(plan.cells.iter().map(|&c| cell(c)));
+            drops.extend(plan.drop.map(|c| self.planned_drop(cell(c))));
+        }
+        (cells, drops)
     }
 
     /// A drifter a vehicle is on its way to drop at `c`, as the reward map counts it.
@@ -285,8 +529,15 @@ impl PlannerAgent {
             d.received += 1;
             let m = s.sample;
             self.s.drifter_pending.insert((*drifter, s.seq), m.sample());
+            if self.own.is_some() {
+                self.s.sharing.fresh.push(SharedSample {
+                    source: SampleSource::Drifter(*drifter),
+                    sample: m,
+                });
+            }
             self.s.delivered.push((t_s, SampleSource::Drifter(*drifter), m));
         }
+        self.tell_synced(out);
         if self.cfg.comms.store_and_forward && !samples.is_empty() {
             let through = self.s.drifters[drifter].through;
             self.send_radio(
@@ -383,6 +634,12 @@ impl PlannerAgent {
         for m in samples {
             self.s.asv_pending.push(m.sample());
             self.s.delivered.push((t_s, SampleSource::Asv(asv), *m));
+            if self.own.is_some() {
+                self.s.sharing.fresh.push(SharedSample {
+                    source: SampleSource::Asv(asv),
+                    sample: *m,
+                });
+            }
         }
         for r in released {
             let d = self.s.drifters.entry(r.drifter).or_default();
@@ -396,6 +653,7 @@ impl PlannerAgent {
     fn fail(&mut self, e: impl std::fmt::Display, out: &mut Outbox) {
         self.s.failed = true;
         self.s.wake = None;
+        self.s.sharing.wake = None;
         out.send(AgentId::Env, Body::Failed { reason: e.to_string() });
     }
 
@@ -408,6 +666,7 @@ impl PlannerAgent {
         let t0 = (self.stopwatch)();
         let mut batch = std::mem::take(&mut self.s.asv_pending);
         batch.extend(std::mem::take(&mut self.s.drifter_pending).into_values());
+        batch.extend(std::mem::take(&mut self.s.sharing.pending));
         if let Err(e) = self.s.gp.add(&batch) {
             return self.fail(e, out);
         }
@@ -438,6 +697,11 @@ impl PlannerAgent {
                     claimed.extend(&v.claimed);
                     known.extend(v.drop.map(|c| self.planned_drop(c)));
                 }
+            }
+            if self.own.is_some() {
+                let (cells, drops) = self.peer_claims(t_s);
+                claimed.extend(cells);
+                known.extend(drops);
             }
             let mut reward = reward_map(&estimate, &post.variance, prior_var, &known, &cfg.coverage);
             let vi_params = ViParams {
@@ -531,9 +795,13 @@ impl PlannerAgent {
             for (asv, legs) in plans {
                 self.send_plan(asv, legs, out);
             }
-        } else if all_done && !self.s.ended {
-            // The ASVs have stopped; drifters sample on until the run ends.
-            self.s.wake = Some(t_s + cfg.tail_update_s);
+            self.share(t_s, out);
+        } else {
+            self.share(t_s, out);
+            if all_done && !self.s.ended {
+                // The ASVs have stopped; drifters sample on until the run ends.
+                self.s.wake = Some(t_s + cfg.tail_update_s);
+            }
         }
         out.send(
             AgentId::Env,
@@ -555,6 +823,7 @@ impl PlannerAgent {
     fn report(&mut self, t_s: f64, post: &driftfleet_estimate::Posterior, out: &mut Outbox) {
         self.s.over = true;
         self.s.wake = None;
+        self.s.sharing.wake = None;
         let final_reward = reward_map(
             &post.mean_field(),
             &post.variance,
@@ -587,6 +856,9 @@ impl PlannerAgent {
                     newest: d.newest,
                 })
                 .collect(),
+            statistics_digest: self.s.gp.information().map(|i| i.digest()),
+            increments_added: self.s.sharing.added,
+            increments_repeated: self.s.sharing.repeated,
         };
         out.send(AgentId::Driver, Body::Report(Box::new(report)));
         // After its last estimate: the environment's record is complete.
@@ -622,7 +894,7 @@ fn claims(at: Cell, on_board: u32, legs: &[Leg]) -> (Vec<Cell>, Option<Cell>) {
 
 impl Agent for PlannerAgent {
     fn id(&self) -> AgentId {
-        AgentId::Planner
+        self.me
     }
 
     fn rejoin(&mut self, t_s: f64, out: &mut Outbox) {
@@ -631,11 +903,15 @@ impl Agent for PlannerAgent {
         // and from what the drifters still hold.
         self.s.start_legs.clear();
         self.s.rejoined_s = Some(t_s);
-        for n in self.cfg.asv_ids() {
+        let asvs: Vec<u32> = self.s.vehicles.keys().copied().collect();
+        for n in asvs {
             self.ask_resync(AgentId::Asv(n), out);
         }
         if self.cfg.comms.store_and_forward {
             for n in self.cfg.drifter_ids() {
+                if self.cfg.planner_of_drifter(n) != self.me {
+                    continue;
+                }
                 self.s.resyncing.insert(n);
                 self.ask_resync(AgentId::Drifter(n), out);
             }
@@ -644,7 +920,8 @@ impl Agent for PlannerAgent {
 
     fn start(&mut self, out: &mut Outbox) {
         let mut plan_now = false;
-        for n in self.cfg.asv_ids() {
+        let asvs: Vec<u32> = self.s.vehicles.keys().copied().collect();
+        for n in asvs {
             let legs = self.s.start_legs.remove(&n).unwrap_or_default();
             if legs.is_empty() {
                 // The lawnmower plans from the start cell's sample, at once.
@@ -672,7 +949,7 @@ impl Agent for PlannerAgent {
             Body::Received { from, msg: radio } => match (from, radio) {
                 (AgentId::Asv(n), Radio::AsvSample { sample: m }) => {
                     self.s.asv_pending.push(m.sample());
-                    self.s.delivered.push((t_s, SampleSource::Asv(*n), *m));
+                    self.own_sample(t_s, SampleSource::Asv(*n), *m, out);
                     // Sampled: no longer a cell it has yet to drive.
                     if let (Some(v), Some(c)) =
                         (self.s.vehicles.get_mut(n), self.grid.cell_of(Point::new(m.x_m, m.y_m)))
@@ -684,6 +961,7 @@ impl Agent for PlannerAgent {
                 (AgentId::Asv(n), Radio::LegDone { .. }) => self.leg_done(*n, radio, out),
                 (AgentId::Asv(n), Radio::AsvHistory { .. }) => self.asv_history(*n, t_s, radio),
                 (AgentId::Drifter(_), Radio::DrifterSamples { .. }) => self.receive_drifter(t_s, radio, out),
+                (AgentId::Planner(_), Radio::Share(share)) => self.receive_share(t_s, share, out),
                 (AgentId::Drifter(_), Radio::DrifterEnded { drifter, .. }) => {
                     self.s.drifters.entry(*drifter).or_default().ended = true;
                 }
@@ -699,10 +977,18 @@ impl Agent for PlannerAgent {
         }
     }
 
-    fn wake(&mut self, _t_s: f64, out: &mut Outbox) {
-        self.s.wake = None;
-        self.s.update_due = true;
-        out.settle();
+    fn wake(&mut self, t_s: f64, out: &mut Outbox) {
+        if self.s.wake.is_some_and(|w| w <= t_s) {
+            self.s.wake = None;
+            self.s.update_due = true;
+            out.settle();
+        }
+        if self.s.sharing.wake.is_some_and(|w| w <= t_s) {
+            // Say again what a peer has not acknowledged.
+            self.s.sharing.wake = None;
+            self.s.sharing.due = true;
+            out.settle();
+        }
     }
 
     fn settle(&mut self, t_s: f64, out: &mut Outbox) {
@@ -711,8 +997,10 @@ impl Agent for PlannerAgent {
         }
         // The end of the run right after an update at the same instant, with nothing new
         // since, adds no update of its own.
-        let nothing_new =
-            self.s.last_update_s == Some(t_s) && self.s.asv_pending.is_empty() && self.s.drifter_pending.is_empty();
+        let nothing_new = self.s.last_update_s == Some(t_s)
+            && self.s.asv_pending.is_empty()
+            && self.s.drifter_pending.is_empty()
+            && self.s.sharing.pending.is_empty();
         if self.s.update_due && !(self.s.ended && nothing_new) {
             self.s.update_due = false;
             self.update(t_s, out);
@@ -720,11 +1008,16 @@ impl Agent for PlannerAgent {
             self.s.update_due = false;
             let post = self.s.gp.posterior();
             self.report(t_s, &post, out);
+        } else if self.s.sharing.due {
+            self.share(t_s, out);
         }
     }
 
     fn next_wake(&self) -> Option<f64> {
-        self.s.wake
+        match (self.s.wake, self.s.sharing.wake) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
     }
 
     fn finished(&self) -> bool {

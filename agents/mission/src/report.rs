@@ -80,6 +80,9 @@ pub enum Report {
         end_s: f64,
         /// The agent that could not go on, and why: the run's error.
         failure: Option<(AgentId, String)>,
+        /// Every planner's estimates, scored, when each vehicle plans on board (empty
+        /// with one planner for the fleet: `updates` are its scores).
+        planner_scores: Vec<PlannerScore>,
     },
     Planner {
         /// Every sample the planner received, in order, with when and from whom.
@@ -103,6 +106,12 @@ pub enum Report {
         /// Each released drifter's track as the planner predicted it at release.
         predicted: Vec<(u32, Vec<Xy>)>,
         tallies: Vec<DrifterTally>,
+        /// A digest of its model's sufficient statistics (spectral mode; None in exact):
+        /// two planners with the same digest hold the same samples' statistics.
+        statistics_digest: Option<u64>,
+        /// Other planners' increments it added, and the repeats of ones it had (dropped).
+        increments_added: u64,
+        increments_repeated: u64,
     },
     Drifter {
         drifter: u32,
@@ -113,6 +122,15 @@ pub enum Report {
         /// A real drifter's fixes refused at the gate, by class.
         rejected: Vec<(String, u64)>,
     },
+}
+
+/// One planner's estimate at an update, scored against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct PlannerScore {
+    pub planner: u32,
+    pub t_s: f64,
+    pub rmse: crate::Rmse,
+    pub samples: u64,
 }
 
 pub(crate) fn xy(p: driftfleet_ocean::Point) -> Xy {

@@ -19,8 +19,8 @@ pub const MAX_INDEX: u32 = 1 << 24;
 /// One random stream of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Stream {
-    /// The planner's: proposals and random deployments.
-    Planner,
+    /// Planner k's: proposals and random deployments.
+    Planner(u32),
     /// Drifter `k`'s true body: its random walk (horizontal diffusion).
     Body(u32),
     /// Drifter `k`'s GPS noise.
@@ -53,13 +53,16 @@ impl Stream {
             match a {
                 AgentId::Driver => 0,
                 AgentId::Env => 1,
-                AgentId::Planner => 2,
+                // Planner 0 keeps the code of the one planner a run used to have.
+                AgentId::Planner(0) => 2,
+                AgentId::Planner(k) => 3 << 24 | index(k),
                 AgentId::Asv(k) => 1 << 24 | index(k),
                 AgentId::Drifter(k) => 2 << 24 | index(k),
             }
         };
         let (tag, rest): (u64, u64) = match self {
-            Stream::Planner => (1, 0),
+            // Planner 0 keeps the code of the one planner a run used to have.
+            Stream::Planner(k) => (1, index(k)),
             Stream::Body(k) => (2, index(k)),
             Stream::Gps(k) => (3, index(k)),
             Stream::Sensor(k) => (4, index(k)),
@@ -81,10 +84,11 @@ mod tests {
         // The largest fleet the settings allow (MAX_DRIFTERS drifters), and ASVs to spare.
         let drifters = MAX_DRIFTERS as u32;
         let asvs = 16u32;
-        let mut streams = vec![Stream::Planner];
+        let mut streams: Vec<Stream> = (0..asvs).map(Stream::Planner).collect();
         streams.extend((0..drifters).flat_map(|k| [Stream::Body(k), Stream::Gps(k)]));
         streams.extend((0..asvs).map(Stream::Sensor));
-        let mut agents = vec![AgentId::Driver, AgentId::Env, AgentId::Planner];
+        let mut agents = vec![AgentId::Driver, AgentId::Env];
+        agents.extend((0..asvs).map(AgentId::Planner));
         agents.extend((0..asvs).map(AgentId::Asv));
         let fixed = agents.len();
         agents.extend((0..drifters).map(AgentId::Drifter));
@@ -116,7 +120,7 @@ mod tests {
         assert_ne!(Stream::Body(3).seed(5), Stream::Gps(3).seed(5));
         // The old hand-made offsets had drifter 1000's body on drifter 0's GPS stream.
         assert_ne!(Stream::Body(1000).seed(5), Stream::Gps(0).seed(5));
-        let (d, p) = (AgentId::Drifter(2), AgentId::Planner);
+        let (d, p) = (AgentId::Drifter(2), AgentId::Planner(0));
         assert_ne!(
             Stream::Link { from: d, to: p }.seed(5),
             Stream::Link { from: p, to: d }.seed(5)

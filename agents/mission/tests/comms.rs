@@ -52,7 +52,7 @@ fn run(cfg: &MissionConfig) -> MissionResult {
 fn drifter_uplink(r: &MissionResult) -> (u64, u64, u64) {
     r.links
         .iter()
-        .filter(|l| matches!(l.from, AgentId::Drifter(_)) && l.to == AgentId::Planner)
+        .filter(|l| matches!(l.from, AgentId::Drifter(_)) && l.to == AgentId::Planner(0))
         .fold((0, 0, 0), |(s, b, g), l| {
             (
                 s + l.counters.sent,

@@ -38,11 +38,11 @@ const LOST_S: f64 = 900.0;
 const BACK_S: f64 = 1500.0;
 
 fn faulted(cfg: &MissionConfig) -> MissionResult {
-    let planner = build_agent(truth(), cfg, AgentId::Planner, Box::new(|| 0.0)).unwrap();
+    let planner = build_agent(truth(), cfg, AgentId::Planner(0), Box::new(|| 0.0)).unwrap();
     run(
         cfg,
         &[Kill {
-            agent: AgentId::Planner,
+            agent: AgentId::Planner(0),
             at_s: LOST_S,
         }],
         vec![Restart {
@@ -141,7 +141,7 @@ fn a_planner_lost_for_good_leaves_the_run_without_results_and_says_so() {
     let cfg = config(Strategy::DriftersAtStart);
     let agents = build_agents(truth(), &cfg, Box::new(|| 0.0)).unwrap();
     let kill = Kill {
-        agent: AgentId::Planner,
+        agent: AgentId::Planner(0),
         at_s: LOST_S,
     };
     let sent = run_agents(agents, &[kill], Vec::new(), Vec::new(), &mut |_| {});
@@ -159,7 +159,7 @@ fn the_driver_makes_the_results_of_the_reports_it_received_and_says_what_is_miss
     // One report each from the environment, the planner and every drifter, nothing else.
     let mut from: Vec<AgentId> = sent.iter().map(|e| e.from).collect();
     from.sort();
-    let mut expected = vec![AgentId::Env, AgentId::Planner];
+    let mut expected = vec![AgentId::Env, AgentId::Planner(0)];
     expected.extend((0..cfg.drifters as u32).map(AgentId::Drifter));
     expected.sort();
     assert_eq!(from, expected);
@@ -212,7 +212,7 @@ fn the_driver_makes_the_results_of_the_reports_it_received_and_says_what_is_miss
     assert_eq!(r.outages[0].lost_s, whole.end_s);
     // Without the environment's or the planner's report there are no results, and the
     // error names whose is missing.
-    for gone in [AgentId::Env, AgentId::Planner] {
+    for gone in [AgentId::Env, AgentId::Planner(0)] {
         let e = assemble(&truth(), &cfg, without(gone)).unwrap_err().to_string();
         assert!(e.contains(&gone.key()), "{e}");
     }
@@ -222,7 +222,7 @@ fn the_driver_makes_the_results_of_the_reports_it_received_and_says_what_is_miss
         if let Body::Report(r) = &mut e.body
             && let Report::Env { failure, .. } = r.as_mut()
         {
-            *failure = Some((AgentId::Planner, "the GP failed".into()));
+            *failure = Some((AgentId::Planner(0), "the GP failed".into()));
         }
     }
     let e = assemble(&truth(), &cfg, failed).unwrap_err().to_string();

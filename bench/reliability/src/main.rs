@@ -69,7 +69,7 @@ const TICK: Duration = Duration::from_millis(20);
 
 const RUN: &str = "reliability-bench";
 const A: AgentId = AgentId::Env;
-const B: AgentId = AgentId::Planner;
+const B: AgentId = AgentId::Planner(0);
 const EXT_KEY: &str = "reliability-bench/stream";
 
 /// One clock for send and receive stamps: both ends live in this process.

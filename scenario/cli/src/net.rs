@@ -530,14 +530,15 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
     let (truth, cfg, clock, keys) = (net.truth.clone(), net.cfg.clone(), net.clock, net.keys.clone());
     let id = match (a.role.as_str(), a.id) {
         ("environment" | "env", None) => Some(AgentId::Env),
-        ("planner", None) => Some(AgentId::Planner),
-        // One ASV today: `asv` is ASV 0.
+        // `planner` is the fleet's (or ASV 0's on board); --id K is ASV K's own.
+        ("planner", id) => Some(AgentId::Planner(id.unwrap_or(0))),
+        // `asv` alone is ASV 0.
         ("asv", id) => Some(AgentId::Asv(id.unwrap_or(0))),
         ("drifter", Some(n)) => Some(AgentId::Drifter(n)),
         ("drifter", None) => bail!("agent drifter: expected --id N"),
         ("clock", None) => None,
-        (role @ ("environment" | "env" | "planner" | "clock"), Some(_)) => {
-            bail!("agent {role}: --id is for drifters and ASVs only")
+        (role @ ("environment" | "env" | "clock"), Some(_)) => {
+            bail!("agent {role}: --id is for drifters, ASVs and planners on board only")
         }
         (other, _) => bail!("agent {other:?}: expected environment, planner, asv, drifter or clock"),
     };
@@ -745,6 +746,8 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             AgentId::Env => ("env".into(), vec!["environment".into()]),
             AgentId::Drifter(n) => (id.key(), vec!["drifter".into(), "--id".into(), n.to_string()]),
             AgentId::Asv(n) => (id.key(), vec!["asv".into(), "--id".into(), n.to_string()]),
+            AgentId::Planner(0) => (id.key(), vec!["planner".into()]),
+            AgentId::Planner(n) => (id.key(), vec!["planner".into(), "--id".into(), n.to_string()]),
             other => (other.key(), vec![other.key()]),
         });
     }
@@ -793,13 +796,15 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
         let stop = stop.clone();
         let _ = ctrlc_flag(stop);
     }
-    let essential = |role: &str| matches!(role, "clock" | "env" | "planner");
+    let essential = |role: &str| matches!(role, "clock" | "env") || role.starts_with("planner");
     let mut failure: Option<String> = None;
     let mut lost = Vec::new();
     let mut restarts: std::collections::BTreeMap<String, usize> = Default::default();
     let mut router_restarts = 0;
     let restartable = |role: &str| match role {
         "planner" => a.restart_planner,
+        // A planner on board other than ASV 0's takes up only its own vehicle's samples
+        // again (docs/fleet.md): not restarted.
         r if r.starts_with("asv/") => a.restart_asv,
         r if r.starts_with("drifter/") => a.restart_drifters,
         _ => false,

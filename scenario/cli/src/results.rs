@@ -77,6 +77,9 @@ pub fn write_run(
     run::write_samples(&dir.join(run::SAMPLES), &delivered_rows(result))?;
     run::write_links(&dir.join(run::LINKS), &links_table(result))?;
     run::write_drifters(&dir.join(run::DRIFTERS), &drifter_rows(result))?;
+    if result.planners.len() > 1 {
+        run::write_planners(&dir.join(run::PLANNERS), &planner_rows(truth, cfg, result)?)?;
+    }
     let last = result.updates.last().context("a mission has at least one update")?;
     // Only times the mission reached have an RMSE (null in the summary otherwise).
     let at = |minutes: f64| result.rmse_at(minutes * 60.0);
@@ -298,6 +301,29 @@ fn metrics_rows(r: &MissionResult) -> Vec<run::MetricsRow> {
             decision_s: u.wall.decision_s,
         })
         .collect()
+}
+
+/// Each planner's model over time, then the fleet's (every sample, one model).
+fn planner_rows(truth: &FlowField, cfg: &MissionConfig, r: &MissionResult) -> anyhow::Result<Vec<run::PlannerRow>> {
+    let mut rows: Vec<run::PlannerRow> = r
+        .planners
+        .iter()
+        .flat_map(|p| &p.scores)
+        .map(|s| run::PlannerRow {
+            t_s: s.t_s,
+            model: s.planner.to_string(),
+            rmse_mps: s.rmse.vector_mps,
+            samples: s.samples,
+        })
+        .collect();
+    let fleet = driftfleet_mission::fleet_model_scores(truth, cfg, r).context("the fleet's model")?;
+    rows.extend(fleet.into_iter().map(|(t_s, rmse, samples)| run::PlannerRow {
+        t_s,
+        model: "fleet".into(),
+        rmse_mps: rmse.vector_mps,
+        samples,
+    }));
+    Ok(rows)
 }
 
 /// Every delivered sample, with when and from whom it came.

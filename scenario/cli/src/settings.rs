@@ -107,6 +107,14 @@ pub struct SettingsArgs {
     /// latency=0.5,jitter=1,loss=0.1,burst=0.05/0.2/0/1,range=400/150 [comms.links; ideal].
     #[arg(long)]
     links: Option<String>,
+    /// Links between two vehicles (ASV ↔ a planner on another ASV, planner ↔ planner),
+    /// with the syntax of --links [comms.vehicle_links; as --links].
+    #[arg(long)]
+    vehicle_links: Option<String>,
+    /// Where a fleet plans: fleet (one planner) or on-board (one per ASV, sharing
+    /// samples) [comms.planning; fleet].
+    #[arg(long)]
+    planning: Option<String>,
     /// Run the planner at a shore station at X,Y (m) instead of on the ASV [comms.shore].
     #[arg(long, value_name = "X,Y")]
     shore: Option<String>,
@@ -189,6 +197,10 @@ impl SettingsArgs {
         }
         set(&mut s.seed, &self.seed);
         set(&mut s.comms.links, &self.links);
+        if self.vehicle_links.is_some() {
+            s.comms.vehicle_links = self.vehicle_links.clone();
+        }
+        set(&mut s.comms.planning, &self.planning);
         if let Some(shore) = &self.shore {
             let xy: Vec<f64> = shore.split(',').filter_map(|x| x.trim().parse().ok()).collect();
             let [x_m, y_m] = xy[..] else {
@@ -221,6 +233,8 @@ fn flag_of(key: &str) -> Option<&'static str> {
         "estimate.tile_l" => "--tile-l",
         "estimate.halo_l" => "--halo-l",
         "comms.links" => "--links",
+        "comms.vehicle_links" => "--vehicle-links",
+        "comms.planning" => "--planning",
         "clock.mode" => "--clock",
         "clock.speed" => "--speed",
         _ => return None,

@@ -269,11 +269,34 @@ fn mission_writes_metrics_summary_and_figures() {
         &driftfleet(&["mission", "--fn", "0", "--out", "x"], dir.path()),
         "--fn 0: expected 1 to 15500",
     );
-    // The fleet's vehicles are typed by index; several are refused until they do something.
-    std::fs::write(dir.path().join("two.toml"), "[fleet]\nasvs = 2\n").unwrap();
+    // A fleet's settings are named by the key or flag that set them, a vehicle's with its
+    // index.
+    fails_with(
+        &driftfleet(&["mission", "--asvs", "0", "--out", "x"], dir.path()),
+        "--asvs 0: expected 1 to 64 vehicles",
+    );
+    std::fs::write(
+        dir.path().join("two.toml"),
+        "[fleet]\nasvs = 2\n\n[[fleet.asv]]\n\n[[fleet.asv]]\nstart_cell = [155, 3]\n",
+    )
+    .unwrap();
     fails_with(
         &driftfleet(&["mission", "--scenario", "two.toml", "--out", "x"], dir.path()),
-        "`fleet.asvs` = 2: expected 1",
+        "`fleet.asv[1].start_cell` = [155, 3]: expected a cell of the 155 × 100 grid",
+    );
+    std::fs::write(
+        dir.path().join("three.toml"),
+        "[fleet]\n[[fleet.asv]]\n[[fleet.asv]]\n[[fleet.asv]]\n",
+    )
+    .unwrap();
+    fails_with(
+        &driftfleet(&["mission", "--scenario", "three.toml", "--out", "x"], dir.path()),
+        "at most fleet.asvs = 1",
+    );
+    std::fs::write(dir.path().join("oops.toml"), "[[fleet.asv]]\nspeed = 2.0\n").unwrap();
+    fails_with(
+        &driftfleet(&["mission", "--scenario", "oops.toml", "--out", "x"], dir.path()),
+        "speed",
     );
 }
 

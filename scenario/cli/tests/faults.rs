@@ -110,7 +110,7 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
     // replayed: a restart after the first checkpoint has only the journal after the
     // latest to read, so the outputs above being equal shows the checkpoints load).
     let state = out.join("state");
-    for agent in [AgentId::Planner, AgentId::Asv(0), AgentId::Drifter(1), AgentId::Env] {
+    for agent in [AgentId::Planner(0), AgentId::Asv(0), AgentId::Drifter(1), AgentId::Env] {
         let role = agent.key();
         assert!(
             journal::checkpoint_path_of(&state, agent).exists(),

@@ -86,7 +86,7 @@ fn forge(from: &std::path::Path, to: &std::path::Path) {
             .is_some_and(|s| s.name == "driftfleet.Envelope");
         if is_envelope && !done {
             let mut v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-            if v["from"] == "Planner"
+            if v["from"] == serde_json::json!({"Planner": 0})
                 && let Some(n) = v["body"]["Estimate"]["samples"].as_u64()
             {
                 v["body"]["Estimate"]["samples"] = (n + 1).into();

@@ -24,6 +24,8 @@ pub const SAMPLES: &str = "samples.csv";
 pub const DRIFTERS: &str = "drifters.csv";
 pub const LINKS: &str = "links.csv";
 pub const BUS: &str = "bus.json";
+/// Written when every ASV plans on board: each planner's model over time, and the fleet's.
+pub const PLANNERS: &str = "planners.csv";
 
 /// A key whose value may be null but must be there (serde would default a missing
 /// `Option` to None, which is the silent zero this schema exists to refuse).
@@ -706,6 +708,43 @@ pub struct LinkRow {
     /// Delivered messages per delay bin: ≤ each of the table's bins, then > the last.
     pub delay_histogram: Vec<u64>,
     pub longest_silence_s: f64,
+}
+
+/// One row of planners.csv: a model's estimate at one update, scored against the truth.
+/// `model` is a planner's index (`0`, `1`, …) or `fleet`: every sample any planner had by
+/// then, in one model (what perfect links would give each).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerRow {
+    pub t_s: f64,
+    pub model: String,
+    pub rmse_mps: f64,
+    pub samples: u64,
+}
+
+const PLANNERS_COLUMNS: [&str; 4] = ["t_s", "model", "rmse_mps", "samples"];
+
+pub fn write_planners(path: &Path, rows: &[PlannerRow]) -> Result<(), FormatError> {
+    let mut w = CsvOut::create(path, &PLANNERS_COLUMNS.join(","))?;
+    for r in rows {
+        w.line(&format!("{:.3},{},{},{}", r.t_s, r.model, r.rmse_mps, r.samples))?;
+    }
+    w.finish()
+}
+
+pub fn read_planners(path: &Path) -> Result<Vec<PlannerRow>, FormatError> {
+    let f = CsvIn::read(path)?;
+    let c = f.columns(&PLANNERS_COLUMNS)?;
+    f.rows
+        .iter()
+        .map(|(l, r)| {
+            Ok(PlannerRow {
+                t_s: f.f64(*l, r, c[0])?,
+                model: f.text(r, c[1]).to_string(),
+                rmse_mps: f.f64(*l, r, c[2])?,
+                samples: f.u64(*l, r, c[3])?,
+            })
+        })
+        .collect()
 }
 
 /// links.csv: its delay bins (s) and its rows.

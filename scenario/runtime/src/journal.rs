@@ -341,7 +341,7 @@ mod tests {
     #[test]
     fn a_checkpoint_bounds_the_journal_and_survives_a_kill_between_its_two_steps() {
         let dir = tempfile::tempdir().unwrap();
-        let me = AgentId::Planner;
+        let me = AgentId::Planner(0);
         let (mut j, _) = Journal::open(dir.path(), me, "r", 7).unwrap();
         for k in 0..5 {
             j.append(&local(k as f64)).unwrap();

@@ -18,7 +18,7 @@ use driftfleet_wire::KeySpace;
 fn batch() -> Vec<Envelope> {
     vec![Envelope {
         from: AgentId::Drifter(0),
-        to: AgentId::Planner,
+        to: AgentId::Planner(0),
         seq: 1,
         step: 0,
         sent_s: 0.0,
@@ -66,12 +66,12 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
     while !stop.load(Ordering::Relaxed) {
         let puts = [
             (
-                keys.inbox(AgentId::Planner, AgentId::Drifter(0)),
+                keys.inbox(AgentId::Planner(0), AgentId::Drifter(0)),
                 vec![0xff, 0x13, 0x37, 0x00],
                 Format::Postcard,
             ),
             (
-                keys.inbox(AgentId::Planner, AgentId::Drifter(0)),
+                keys.inbox(AgentId::Planner(0), AgentId::Drifter(0)),
                 b"{not json".to_vec(),
                 Format::Json,
             ),
@@ -81,7 +81,7 @@ async fn inject(endpoint: String, run: String, stop: Arc<AtomicBool>) -> u64 {
                 Format::Json,
             ),
             (
-                keys.inbox(AgentId::Planner, AgentId::Drifter(0)),
+                keys.inbox(AgentId::Planner(0), AgentId::Drifter(0)),
                 foreign.clone(),
                 Format::Postcard,
             ),

@@ -4,7 +4,7 @@ mod common;
 
 use std::sync::Arc;
 
-use driftfleet_mission::{LinkConfig, MissionConfig, Strategy, run_mission_with};
+use driftfleet_mission::{LinkConfig, MissionConfig, Planning, Strategy, run_mission_with};
 use driftfleet_runtime::{ClockOptions, Topology, run_in_process};
 
 fn short_mission() -> (Arc<driftfleet_ocean::FlowField>, MissionConfig) {
@@ -45,6 +45,33 @@ async fn one_process_over_zenoh_equals_in_memory_with_ideal_and_lossy_links() {
             assert!(dropped > 0, "the lossy links dropped nothing");
         }
         eprintln!("{name}: {} steps, {:?}", zenoh.steps, zenoh.stats);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fleet_over_zenoh_equals_in_memory_with_one_planner_and_with_planners_on_board() {
+    // Three ASVs stepping in lockstep side by side (their messages race each other to the
+    // environment), and planners on board sharing over a lossy vehicle link.
+    for planning in [Planning::Fleet, Planning::OnBoard] {
+        let (truth, mut cfg) = common::short_mission(15.0, 20.0, 2);
+        cfg.strategy = Strategy::DriftersAtStart;
+        cfg.asvs = 3;
+        cfg.comms.planning = planning;
+        cfg.comms.vehicle_link = Some(LinkConfig::parse("latency=0.5,jitter=1.5,burst=0.05/0.2/0/1").unwrap());
+        let memory = run_mission_with(truth.clone(), &cfg, Box::new(|| 0.0), &mut |_| {}).unwrap();
+        let zenoh = run_in_process(
+            truth,
+            &cfg,
+            &format!("test-fleet-{}", planning.name()),
+            &ClockOptions::default(),
+            &Topology::Shared,
+            Box::new(|| 0.0),
+        )
+        .await
+        .unwrap();
+        assert_eq!(memory.first_difference(&zenoh.result), None, "{}", planning.name());
+        assert_eq!((memory.asv_paths.len(), memory.drifters.len()), (3, 6));
+        assert_eq!(memory.planners.len(), if planning == Planning::OnBoard { 3 } else { 1 });
     }
 }
 

@@ -10,7 +10,7 @@
 //! keys one by one; `driftfleet scenario show` prints the result.
 
 use driftfleet_estimate::{Family, Kernel, Mode, NoiseModel, PriorMean, Resolution};
-use driftfleet_mission::{LinkConfig, LookAhead, MissionConfig, PlannerSite, Strategy, VehicleSettings};
+use driftfleet_mission::{LinkConfig, LookAhead, MissionConfig, PlannerSite, Planning, Strategy, VehicleSettings};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -222,6 +222,16 @@ pub struct CommsSpec {
     pub shore: Option<[f64; 2]>,
     /// Drifters re-send what the planner has not acknowledged.
     pub store_and_forward: bool,
+    /// Links between two vehicles (an ASV and a planner on another ASV, two planners on
+    /// board), with the syntax of `links`; left out: the same as `links`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle_links: Option<String>,
+    /// "fleet" (one planner for every vehicle, at the planner site) or "on-board" (a
+    /// planner on every ASV, sharing their samples over the vehicle links; docs/fleet.md).
+    pub planning: String,
+    /// On board: how long a planner keeps planning around another vehicle's announced
+    /// plan without hearing from it, e.g. "5min".
+    pub silence: String,
 }
 
 /// How simulated time advances under `run`, `agent` and `launch`.
@@ -344,6 +354,9 @@ impl Default for CommsSpec {
             links: "ideal".into(),
             shore: None,
             store_and_forward: true,
+            vehicle_links: None,
+            planning: paper().comms.planning.name().into(),
+            silence: human(paper().comms.silence_s),
         }
     }
 }
@@ -655,6 +668,22 @@ impl Scenario {
             why,
         };
         cfg.comms.link = LinkConfig::parse(&c.links).map_err(invalid)?;
+        if let Some(v) = &c.vehicle_links {
+            cfg.comms.vehicle_link = Some(LinkConfig::parse(v).map_err(|why| ScenarioError::Invalid {
+                origin: self.origin("comms.vehicle_links"),
+                key: "comms.vehicle_links".into(),
+                value: format!("{v:?}"),
+                why,
+            })?);
+        }
+        cfg.comms.planning = Planning::parse(&c.planning).ok_or_else(|| {
+            self.bad(
+                "comms.planning",
+                format!("{:?}", c.planning),
+                "\"fleet\" (one planner) or \"on-board\" (one per ASV)",
+            )
+        })?;
+        cfg.comms.silence_s = self.duration("comms.silence", &c.silence)?;
         if let Some([x_m, y_m]) = c.shore {
             if !(x_m.is_finite() && y_m.is_finite()) {
                 return Err(self.bad("comms.shore", format!("[{x_m}, {y_m}]"), "[x_m, y_m], finite metres"));
