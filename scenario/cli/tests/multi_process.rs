@@ -166,3 +166,46 @@ fn a_scenario_file_gives_identical_results_from_mission_run_and_launch() {
     assert!(results[1] == results[0], "run differs from mission");
     assert!(results[2] == results[0], "launch differs from mission");
 }
+
+#[test]
+fn a_fleet_with_planners_on_board_gives_identical_results_from_mission_run_and_launch() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("fleet.toml");
+    // Two ASVs, each with its own planner; ASV 1 carries one drifter of its own, and the
+    // planners share over a link that loses in bursts.
+    std::fs::write(
+        &scenario,
+        "field = \"norkyst:2\"\nseed = 4\n[fleet]\nasvs = 2\nasv_time = \"15min\"\ndrifters = 2\ndrifter_life = \"20min\"\n\
+         [[fleet.asv]]\n[[fleet.asv]]\ndrifters = 1\n\
+         [strategy]\nname = \"drifters-at-start\"\n\
+         [comms]\nplanning = \"on-board\"\nvehicle_links = \"latency=0.5,jitter=1.5,burst=0.1/0.1/0/1\"\n",
+    )
+    .unwrap();
+    let mut results = Vec::new();
+    for (name, head) in [
+        ("mission", &["mission"][..]),
+        ("run", &["run"][..]),
+        ("launch", &["launch", "--processes"][..]),
+    ] {
+        let out = dir.path().join(name);
+        let tail = [
+            "--scenario".as_ref(),
+            scenario.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ];
+        EXE.ok(name, head.iter().map(|a| a.as_ref()).chain(tail));
+        let planners = std::fs::read_to_string(out.join("planners.csv")).unwrap();
+        results.push((deterministic_outputs(&out), planners));
+    }
+    let (reference, planners) = &results[0];
+    // Both planners and the fleet model are scored; ASV 1's samples are named by it.
+    let models: std::collections::BTreeSet<&str> =
+        planners.lines().skip(1).filter_map(|l| l.split(',').nth(1)).collect();
+    assert_eq!(models, ["0", "1", "fleet"].into_iter().collect(), "{planners}");
+    assert!(reference[1].contains(",asv1,"), "samples.csv names ASV 1's samples");
+    assert_eq!(reference[2].lines().count(), 1 + 3, "three drifters: {}", reference[2]);
+    assert!(reference[3].contains("planner/1,planner"), "{}", reference[3]);
+    assert!(results[1] == results[0], "run differs from mission");
+    assert!(results[2] == results[0], "launch differs from mission");
+}

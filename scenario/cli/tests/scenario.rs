@@ -51,7 +51,12 @@ fn show_prints_every_key_and_what_it_prints_reads_back() {
 
 #[test]
 fn the_example_scenarios_check() {
-    for file in ["paper-default.toml", "comms-loss.toml", "multi-process.toml"] {
+    for file in [
+        "paper-default.toml",
+        "comms-loss.toml",
+        "multi-process.toml",
+        "fleet.toml",
+    ] {
         let path = repo().join("scenario").join(file);
         let out = driftfleet(&["scenario", "check", path.to_str().unwrap()], &repo());
         assert!(out.status.success(), "{file}: {}", String::from_utf8_lossy(&out.stderr));
