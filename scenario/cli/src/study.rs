@@ -33,6 +33,13 @@ pub enum StudyCommand {
     /// and of samples lost against each parameter, and the threshold per strategy beyond
     /// which drifters stop paying off.
     Comms(CommsArgs),
+    /// What a fleet buys (docs/fleet.md): the embedded fields × ASVs (1, 2, 4) × drifters
+    /// in all (0, 5, 20, 100, dropped at the start) × the link between vehicles (ideal, 30 %
+    /// loss, 30 % in bursts of 10) × planning (one planner for the fleet, or one on board
+    /// each ASV), at the base scenario's mission time. Outputs in the study format, with a
+    /// table of RMSE per configuration, a figure of RMSE against drifters per fleet, and
+    /// where adding a vehicle stops paying off.
+    Fleet(FleetArgs),
     /// Combine the folders of shards (or of interrupted studies) into one study folder,
     /// whose tables and figures are those of the whole study run at once.
     Merge {
@@ -104,6 +111,34 @@ pub struct CommsArgs {
     out: PathBuf,
 }
 
+#[derive(Args)]
+pub struct FleetArgs {
+    /// Fields to run, e.g. 0,8,16 or 0-4 [default: 0,8,16].
+    #[arg(long)]
+    fields: Option<String>,
+    /// ASV counts [default: 1,2,4].
+    #[arg(long)]
+    asvs: Option<String>,
+    /// Drifters in the whole fleet [default: 0,5,20,100].
+    #[arg(long)]
+    drifters: Option<String>,
+    /// Links between vehicles: ideal, loss30, bursts10 [default: all three].
+    #[arg(long)]
+    vehicle_links: Option<String>,
+    /// Planning: fleet, on-board [default: both].
+    #[arg(long)]
+    planning: Option<String>,
+    /// A subset to try things: field 0, 1 and 2 ASVs, 0 and 20 drifters, ideal and
+    /// bursts10 (10 missions).
+    #[arg(long)]
+    quick: bool,
+    #[command(flatten)]
+    how: HowArgs,
+    /// The study folder: runs/ and the tables and figures.
+    #[arg(long, default_value = "runs/study-fleet")]
+    out: PathBuf,
+}
+
 /// How a study runs, whatever its matrix.
 #[derive(Args)]
 pub struct HowArgs {
@@ -157,6 +192,7 @@ pub fn run(c: StudyCommand) -> anyhow::Result<()> {
     match c {
         StudyCommand::Paper(a) => paper(a),
         StudyCommand::Comms(a) => comms(a),
+        StudyCommand::Fleet(a) => fleet(a),
         StudyCommand::Merge { out, dirs } => {
             let n = driftfleet_study::merge(&out, &dirs)?;
             println!("merged {n} runs into {}", out.display());
@@ -302,6 +338,50 @@ fn comms(a: CommsArgs) -> anyhow::Result<()> {
         ),
     ];
     let runs = driftfleet_study::comms_runs(&fields, &labels, &f_ns, &sweep)?;
+    execute(runs, &base, &a.out, &a.how)
+}
+
+fn fleet(a: FleetArgs) -> anyhow::Result<()> {
+    use driftfleet_study::FleetLink;
+    let base = base_scenario(&a.how)?;
+    let fields = fields_flag(&a.fields, if a.quick { vec![0] } else { vec![0, 8, 16] })?;
+    let counts = |flag: &str, text: &Option<String>, default: Vec<usize>| -> anyhow::Result<Vec<usize>> {
+        Ok(match text {
+            Some(t) => numbers(flag, t)?.into_iter().map(|x| x as usize).collect(),
+            None => default,
+        })
+    };
+    let asvs = counts("--asvs", &a.asvs, if a.quick { vec![1, 2] } else { vec![1, 2, 4] })?;
+    let drifters = counts(
+        "--drifters",
+        &a.drifters,
+        if a.quick { vec![0, 20] } else { vec![0, 5, 20, 100] },
+    )?;
+    let links = match &a.vehicle_links {
+        Some(t) => t
+            .split(',')
+            .map(str::trim)
+            .map(|l| {
+                FleetLink::parse(l)
+                    .with_context(|| format!("--vehicle-links {t:?}: `{l}` is not ideal, loss30 or bursts10"))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?,
+        None if a.quick => vec![FleetLink::Ideal, FleetLink::Bursts10],
+        None => FleetLink::ALL.to_vec(),
+    };
+    let on_board = match &a.planning {
+        Some(t) => t
+            .split(',')
+            .map(str::trim)
+            .map(|p| match p {
+                "fleet" => Ok(false),
+                "on-board" => Ok(true),
+                other => Err(anyhow::anyhow!("--planning {t:?}: `{other}` is not fleet or on-board")),
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?,
+        None => vec![false, true],
+    };
+    let runs = driftfleet_study::fleet_runs(&fields, &asvs, &drifters, &links, &on_board)?;
     execute(runs, &base, &a.out, &a.how)
 }
 
@@ -555,6 +635,12 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
     if all.iter().any(|r| r.link.is_some()) {
         md += &comms_report(dir, &all, &f_ns)?;
     }
+    if all
+        .iter()
+        .any(|r| driftfleet_study::FleetPoint::parse(&r.label).is_some())
+    {
+        md += &fleet_report(dir, &all)?;
+    }
     std::fs::write(dir.join("report.md"), md)
         .with_context(|| format!("writing {}", dir.join("report.md").display()))?;
     println!(
@@ -562,6 +648,173 @@ pub fn report(dir: &Path) -> anyhow::Result<()> {
         dir.display()
     );
     Ok(())
+}
+
+/// A fleet study's part of the report: per link between vehicles, a figure of RMSE at 60
+/// min (or the final one, when the missions were shorter) against the drifters, one
+/// series per fleet (mean over fields with a bootstrapped 95 % band, every run a dot);
+/// `fleet.csv` (those means); and a table of what each added vehicle buys: the mean RMSE
+/// with 1, 2 and 4 ASVs and the relative drop of each step, a step that drops it by less
+/// than 5 % being where adding a vehicle stops paying off.
+fn fleet_report(dir: &Path, runs: &[driftfleet_study::RunRecord]) -> anyhow::Result<String> {
+    use driftfleet_figures::SweepPanel;
+    use driftfleet_study::{FleetLink, FleetPoint, mean_band};
+    let fleet: Vec<(FleetPoint, &driftfleet_study::RunRecord)> = runs
+        .iter()
+        .filter_map(|r| FleetPoint::parse(&r.label).map(|p| (p, r)))
+        .collect();
+    let at_60 = fleet.iter().any(|(_, r)| r.rmse_at[2].is_some());
+    type Measure = (&'static str, Box<dyn Fn(&driftfleet_study::RunRecord) -> Option<f64>>);
+    let (measure, get): Measure = if at_60 {
+        ("RMSE at 60 min (m/s)", Box::new(|r| r.rmse_at[2]))
+    } else {
+        (
+            "final RMSE (m/s; no run reached 60 min)",
+            Box::new(|r| Some(r.final_rmse)),
+        )
+    };
+    let mut md = format!(
+        "
+## The fleet
+
+Mean {measure} over the fields, per configuration.
+"
+    );
+    let mut csv = String::from(
+        "asvs,drifters,vehicle_link,planning,runs,mean,low_95,high_95
+",
+    );
+    let mean_of = |pred: &dyn Fn(&FleetPoint) -> bool| -> Option<((f64, f64, f64), Vec<f64>)> {
+        let v: Vec<f64> = fleet
+            .iter()
+            .filter(|(p, _)| pred(p))
+            .filter_map(|(_, r)| get(r))
+            .collect();
+        mean_band(&v, 1000, 1).map(|b| (b, v))
+    };
+    let mut asvs: Vec<usize> = fleet.iter().map(|(p, _)| p.asvs).collect();
+    asvs.sort_unstable();
+    asvs.dedup();
+    let mut drifters: Vec<usize> = fleet.iter().map(|(p, _)| p.drifters).collect();
+    drifters.sort_unstable();
+    drifters.dedup();
+    let mut links: Vec<FleetLink> = fleet
+        .iter()
+        .filter(|(p, _)| p.asvs > 1)
+        .map(|(p, _)| p.vehicle_link)
+        .collect();
+    links.sort();
+    links.dedup();
+    if links.is_empty() {
+        links.push(FleetLink::Ideal);
+    }
+    // One ASV has no link between vehicles and one planner: it is every panel's reference.
+    let same = |p: &FleetPoint, n: usize, d: usize, l: FleetLink, on: bool| {
+        p.asvs == n && p.drifters == d && (n == 1 || (p.vehicle_link == l && p.on_board == on))
+    };
+    let mut panels = Vec::new();
+    md += &format!(
+        "
+| drifters | link between vehicles | planning | {} | what each added vehicle buys |
+|---|---|---|{}---|
+",
+        asvs.iter()
+            .map(|n| format!("{n} ASV{}", if *n > 1 { "s" } else { "" }))
+            .collect::<Vec<_>>()
+            .join(" | "),
+        "---|".repeat(asvs.len())
+    );
+    for &l in &links {
+        let mut series = Vec::new();
+        for &n in &asvs {
+            for on in if n > 1 { vec![false, true] } else { vec![false] } {
+                let mut band = Vec::new();
+                let mut dots = Vec::new();
+                for &d in &drifters {
+                    if let Some(((m, lo, hi), v)) = mean_of(&|p| same(p, n, d, l, on)) {
+                        band.push((d as f64, m, lo, hi));
+                        dots.extend(v.iter().map(|y| (d as f64, *y)));
+                        if n > 1 || l == links[0] {
+                            csv += &format!(
+                                "{n},{d},{},{},{},{m:.6},{lo:.6},{hi:.6}\n",
+                                if n > 1 { l.name() } else { "none" },
+                                if on { "on-board" } else { "fleet" },
+                                v.len()
+                            );
+                        }
+                    }
+                }
+                if !band.is_empty() {
+                    series.push(driftfleet_figures::BandSeries {
+                        name: match (n, on) {
+                            (1, _) => "1 ASV".to_string(),
+                            (n, false) => format!("{n} ASVs, one planner"),
+                            (n, true) => format!("{n} ASVs, planners on board"),
+                        },
+                        points: dots,
+                        band,
+                    });
+                }
+            }
+        }
+        panels.push(SweepPanel {
+            title: format!("link between vehicles: {}", l.name()),
+            x_desc: "drifters in the fleet".into(),
+            y_desc: measure.into(),
+            series,
+        });
+        for &d in &drifters {
+            for on in [false, true] {
+                let cells: Vec<Option<f64>> = asvs
+                    .iter()
+                    .map(|&n| mean_of(&|p| same(p, n, d, l, on)).map(|b| b.0.0))
+                    .collect();
+                if cells.iter().skip(1).all(Option::is_none) {
+                    continue;
+                }
+                let steps: Vec<String> = asvs
+                    .windows(2)
+                    .zip(cells.windows(2))
+                    .filter_map(|(n, c)| {
+                        let (a, b) = (c[0]?, c[1]?);
+                        let drop = 1.0 - b / a;
+                        Some(format!(
+                            "{} → {}: {:+.0} %{}",
+                            n[0],
+                            n[1],
+                            -100.0 * drop,
+                            if drop < 0.05 { " (stops paying off)" } else { "" }
+                        ))
+                    })
+                    .collect();
+                md += &format!(
+                    "| {d} | {} | {} | {} | {} |\n",
+                    l.name(),
+                    if on { "on board" } else { "one planner" },
+                    cells
+                        .iter()
+                        .map(|c| c.map_or("–".to_string(), |m| format!("{m:.3}")))
+                        .collect::<Vec<_>>()
+                        .join(" | "),
+                    steps.join("; ")
+                );
+            }
+        }
+    }
+    let fig = "fleet_rmse_drifters.png";
+    driftfleet_figures::sweep_png(
+        &dir.join(fig),
+        &format!("{measure} against drifters, per fleet"),
+        &panels,
+    )?;
+    std::fs::write(dir.join("fleet.csv"), csv)
+        .with_context(|| format!("writing {}", dir.join("fleet.csv").display()))?;
+    md += &format!(
+        "
+![{measure} against drifters]({fig})
+"
+    );
+    Ok(md)
 }
 
 /// A comms study's part of the report: per swept parameter, a figure of RMSE at 30 and

@@ -305,3 +305,54 @@ fn a_comms_study_sweeps_links_and_counts_what_store_and_forward_saves() {
     // Missions this short reach no 30 min: the final RMSE and samples lost, side by side.
     assert!((w, h) == (1240, 620) && colours > 20, "{w}×{h}, {colours} colours");
 }
+
+#[test]
+fn a_fleet_study_runs_each_configuration_once_and_says_what_a_vehicle_buys() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fleet");
+    let o = Command::new(EXE)
+        .args(["study", "fleet", "--fields", "0", "--asvs", "1,2", "--drifters", "4"])
+        .args([
+            "--vehicle-links",
+            "bursts10",
+            "--planning",
+            "fleet,on-board",
+            "--jobs",
+            "2",
+            "--scenario",
+        ])
+        .arg(base(dir.path()))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, summary) = tables(&out);
+    let ids: Vec<&str> = summary.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+    // One ASV runs once (no link between vehicles, one planner); two run each way.
+    assert_eq!(
+        ids,
+        [
+            "f00-asvs1-d004-ideal-fleet-fn15",
+            "f00-asvs2-d004-bursts10-fleet-fn15",
+            "f00-asvs2-d004-bursts10-on-board-fn15",
+        ]
+    );
+    // Two ASVs carry two drifters each, and the on-board run has two planners.
+    let two = out.join("runs/f00-asvs2-d004-bursts10-on-board-fn15");
+    let drifters = std::fs::read_to_string(two.join("drifters.csv")).unwrap();
+    assert_eq!(drifters.lines().count(), 1 + 4, "{drifters}");
+    assert!(two.join("planners.csv").is_file());
+    let fleet = std::fs::read_to_string(out.join("fleet.csv")).unwrap();
+    assert!(
+        fleet.starts_with("asvs,drifters,vehicle_link,planning,runs,mean,low_95,high_95\n"),
+        "{fleet}"
+    );
+    assert!(fleet.contains("\n1,4,none,fleet,1,"), "{fleet}");
+    assert!(fleet.contains("\n2,4,bursts10,on-board,1,"), "{fleet}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| 4 | bursts10 | on board |"), "{report}");
+    assert!(report.contains("1 → 2: "), "{report}");
+    let (w, _, colours) = figure(&out.join("fleet_rmse_drifters.png"));
+    assert!(w == 620 && colours > 20, "{w}, {colours} colours");
+}

@@ -71,6 +71,93 @@ pub struct StudyRun {
     pub b_n: usize,
     /// A comms study's link for this run; `None`: the base scenario's links.
     pub link: Option<LinkPoint>,
+    /// A fleet study's vehicles, drifters, link between vehicles and planning; `None`: the
+    /// base scenario's fleet.
+    pub fleet: Option<FleetPoint>,
+}
+
+/// The link between vehicles a fleet study runs with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum FleetLink {
+    Ideal,
+    /// 30 % independent loss.
+    Loss30,
+    /// 30 % long-run loss in bursts of 10 messages on average.
+    Bursts10,
+}
+
+impl FleetLink {
+    pub const ALL: [FleetLink; 3] = [FleetLink::Ideal, FleetLink::Loss30, FleetLink::Bursts10];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            FleetLink::Ideal => "ideal",
+            FleetLink::Loss30 => "loss30",
+            FleetLink::Bursts10 => "bursts10",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.name() == s)
+    }
+
+    /// The link spec (`[comms] vehicle_links`).
+    pub fn links(self) -> String {
+        match self {
+            FleetLink::Ideal => "ideal".into(),
+            FleetLink::Loss30 => "loss=0.3".into(),
+            FleetLink::Bursts10 => LinkPoint {
+                swept: Swept::Burst,
+                value: 10.0,
+                store_and_forward: true,
+            }
+            .links(),
+        }
+    }
+}
+
+/// One configuration of a fleet study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FleetPoint {
+    pub asvs: usize,
+    /// Drifters in the whole fleet, shared out as evenly as whole drifters allow (the
+    /// first vehicles carry one more).
+    pub drifters: usize,
+    pub vehicle_link: FleetLink,
+    /// Planners on board each ASV (else one planner for the fleet, on ASV 0).
+    pub on_board: bool,
+}
+
+impl FleetPoint {
+    /// Its label in the study's tables and run ids: `asvs2-d020-bursts10-on-board`.
+    pub fn label(&self) -> String {
+        format!(
+            "asvs{}-d{:03}-{}-{}",
+            self.asvs,
+            self.drifters,
+            self.vehicle_link.name(),
+            if self.on_board { "on-board" } else { "fleet" }
+        )
+    }
+
+    /// The inverse of [`FleetPoint::label`].
+    pub fn parse(label: &str) -> Option<Self> {
+        let mut parts = label.splitn(4, '-');
+        let asvs = parts.next()?.strip_prefix("asvs")?.parse().ok()?;
+        let drifters = parts.next()?.strip_prefix('d')?.parse().ok()?;
+        let vehicle_link = FleetLink::parse(parts.next()?)?;
+        let on_board = match parts.next()? {
+            "on-board" => true,
+            "fleet" => false,
+            _ => return None,
+        };
+        Some(FleetPoint {
+            asvs,
+            drifters,
+            vehicle_link,
+            on_board,
+        })
+    }
 }
 
 impl StudyRun {
@@ -84,7 +171,7 @@ impl StudyRun {
         }
     }
 
-    /// The base scenario with this run's field, strategy, F_n and B_n (and link).
+    /// The base scenario with this run's field, strategy, F_n and B_n (and link, and fleet).
     pub fn scenario(&self, base: &Scenario) -> Scenario {
         let mut s = base.clone();
         s.source = None;
@@ -95,6 +182,19 @@ impl StudyRun {
         if let Some(l) = &self.link {
             s.comms.links = l.links();
             s.comms.store_and_forward = l.store_and_forward;
+        }
+        if let Some(p) = &self.fleet {
+            let asvs = p.asvs.max(1);
+            s.fleet.asvs = asvs;
+            s.fleet.drifters = p.drifters / asvs;
+            s.fleet.asv = (0..asvs)
+                .map(|k| driftfleet_scenario::AsvSpec {
+                    drifters: Some(p.drifters / asvs + usize::from(k < p.drifters % asvs)),
+                    ..driftfleet_scenario::AsvSpec::default()
+                })
+                .collect();
+            s.comms.vehicle_links = Some(p.vehicle_link.links());
+            s.comms.planning = if p.on_board { "on-board" } else { "fleet" }.into();
         }
         s
     }
@@ -181,7 +281,59 @@ pub fn paper_runs(fields: &[u32], labels: &[String], f_ns: &[usize]) -> Result<V
                     f_n,
                     b_n,
                     link: None,
+                    fleet: None,
                 });
+            }
+        }
+    }
+    runs.sort_by_key(StudyRun::id);
+    runs.dedup();
+    Ok(runs)
+}
+
+/// A fleet study's runs: every field × ASV count × drifter count, and for more than one
+/// ASV every link between vehicles × planning (with one ASV neither applies: it runs once,
+/// ideal, one planner), in id order. Drifters are dropped at the start (every drifter in
+/// the water early, so that their number is what differs); with none, the ASVs are
+/// adaptive.
+pub fn fleet_runs(
+    fields: &[u32],
+    asvs: &[usize],
+    drifters: &[usize],
+    links: &[FleetLink],
+    on_board: &[bool],
+) -> Result<Vec<StudyRun>, StudyError> {
+    if let Some(&f) = fields.iter().find(|&&f| f >= FIELDS) {
+        return Err(StudyError::Field(f));
+    }
+    let mut runs = Vec::new();
+    for &field in fields {
+        for &n in asvs {
+            for &d in drifters {
+                let (ls, ps): (&[FleetLink], &[bool]) = if n > 1 {
+                    (links, on_board)
+                } else {
+                    (&[FleetLink::Ideal], &[false])
+                };
+                for &vehicle_link in ls {
+                    for &on_board in ps {
+                        let p = FleetPoint {
+                            asvs: n,
+                            drifters: d,
+                            vehicle_link,
+                            on_board,
+                        };
+                        runs.push(StudyRun {
+                            field,
+                            label: p.label(),
+                            strategy: if d > 0 { "drifters-at-start" } else { "adaptive" }.into(),
+                            f_n: 15,
+                            b_n: 90,
+                            link: None,
+                            fleet: Some(p),
+                        });
+                    }
+                }
             }
         }
     }
