@@ -166,13 +166,7 @@ impl EnvAgent {
                 .iter()
                 .find(|b| b.drifter == n)
                 // Not yet in the water: on board the ASV that carries it.
-                .map_or_else(
-                    || {
-                        let carrier = self.vehicles.iter().find(|v| v.carries(n)).map_or(0, |v| v.index);
-                        self.asv_position(carrier)
-                    },
-                    |b| b.at,
-                ),
+                .map_or_else(|| self.asv_position(self.cfg.carrier(n).unwrap_or(0)), |b| b.at),
             AgentId::Planner(k) => match (self.cfg.comms.planning, self.cfg.comms.planner_site) {
                 (Planning::OnBoard, _) => self.asv_position(k),
                 (Planning::Fleet, PlannerSite::Asv) => self.asv_position(0),

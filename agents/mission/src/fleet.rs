@@ -47,13 +47,6 @@ pub struct Vehicle {
     pub first_drifter: u32,
 }
 
-impl Vehicle {
-    /// Whether drifter `n` is one it carries.
-    pub fn carries(&self, n: u32) -> bool {
-        (self.first_drifter..self.first_drifter + self.drifters).contains(&n)
-    }
-}
-
 /// Vehicle `k` of `n`'s band of columns: `cols` split as evenly as whole columns allow.
 pub fn strip(cols: usize, n: usize, k: usize) -> Range<usize> {
     let n = n.max(1);
