@@ -137,6 +137,19 @@ pub(crate) fn add_into(a: &mut [i128], b: &[i128]) {
     }
 }
 
+/// a += b term by term for sums from outside (another vehicle's statistics), which no
+/// check bounds: false, with `a` partly added, where a sum would overflow.
+#[must_use]
+pub(crate) fn checked_add_into(a: &mut [i128], b: &[i128]) -> bool {
+    for (x, y) in a.iter_mut().zip(b) {
+        match x.checked_add(*y) {
+            Some(s) => *x = s,
+            None => return false,
+        }
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,7 +9,7 @@ use faer::{MatRef, Par};
 use crate::basis::Basis;
 use crate::engine::Engine;
 use crate::spectral::Spectral;
-use crate::{GpConfig, GpError, Information, Mode, Posterior, PriorMean, Sample, SampleError};
+use crate::{GpConfig, GpError, Information, Mode, Posterior, PriorMean, Sample, SampleError, Statistics};
 
 #[derive(Clone)]
 enum Engines {
@@ -26,13 +26,18 @@ pub struct Gp {
     engines: Engines,
     samples: usize,
     value_sum: [f64; 3],
-    /// Every batch added, in order, when it keeps them ([`Gp::keeping_batches`]): the
-    /// GP's state is a function of them, so they are what it saves (its m × m factors
-    /// would be tens of MB a snapshot). None: it keeps none, and its memory does not grow
-    /// with the samples (spectral).
-    batches: Option<Vec<Vec<Sample>>>,
-    /// It has merged another's statistics: its state is no longer its batches.
-    merged: bool,
+    /// Everything it was fed, in order, when it keeps it ([`Gp::keeping_batches`]): the
+    /// GP's state is a function of it, so it is what the GP saves (its m × m factors
+    /// would be tens of MB a snapshot). None: it keeps nothing, and its memory does not
+    /// grow with the samples (spectral).
+    fed: Option<Vec<Fed>>,
+}
+
+/// One thing a GP was fed: a batch of samples, or another's statistics merged.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+enum Fed {
+    Batch(Vec<Sample>),
+    Merged(Box<Statistics>),
 }
 
 impl Gp {
@@ -88,8 +93,7 @@ impl Gp {
             engines,
             samples: 0,
             value_sum: [0.0; 3],
-            batches: None,
-            merged: false,
+            fed: None,
         })
     }
 
@@ -97,7 +101,7 @@ impl Gp {
     /// for an owner that checkpoints (the planner agent). Call it before the first batch.
     pub fn keeping_batches(mut self) -> Self {
         debug_assert_eq!(self.samples, 0, "batches kept from the first");
-        self.batches = Some(Vec::new());
+        self.fed = Some(Vec::new());
         self
     }
 
@@ -155,7 +159,8 @@ impl Gp {
     }
 
     /// Adds another set's statistics to this GP's (spectral mode; the union of the two
-    /// sets of samples, bit for bit in either order) and rebuilds the posterior.
+    /// sets of samples, bit for bit in either order) and rebuilds the posterior. On an
+    /// error nothing is added.
     pub fn merge(&mut self, other: &Information) -> Result<(), GpError> {
         let Engines::Spectral(s) = &mut self.engines else {
             return Err(GpError::BasisMismatch);
@@ -164,8 +169,28 @@ impl Gp {
         info.merge(other)?;
         s.set_information(info)?;
         self.samples += other.samples() as usize;
-        self.merged = true;
+        if let Some(fed) = self.fed.as_mut() {
+            fed.push(Fed::Merged(Box::new(other.statistics())));
+        }
         Ok(())
+    }
+
+    /// [`Gp::merge`] of statistics sent as plain sums (another planner's), put on this
+    /// GP's basis; refused with [`GpError::BasisMismatch`] when they are not of its size.
+    pub fn merge_statistics(&mut self, other: &Statistics) -> Result<(), GpError> {
+        let basis = self.basis().ok_or(GpError::BasisMismatch)?.clone();
+        self.merge(&Information::from_statistics(basis, other)?)
+    }
+
+    /// The statistics of `batch` alone on this GP's basis (spectral mode; None in exact
+    /// mode): what a planner sends in place of the samples when they are the fewer bytes.
+    pub fn statistics_of(&self, batch: &[Sample]) -> Result<Option<Statistics>, GpError> {
+        let (Some(basis), Some(info)) = (self.basis(), self.information()) else {
+            return Ok(None);
+        };
+        let mut alone = Information::new(basis.clone(), info.components());
+        alone.add(batch)?;
+        Ok(Some(alone.statistics()))
     }
 
     /// Xᵀ Σ for X (m × r) given as Xᵀ (r × m), Σ the posterior covariance of the spectral
@@ -217,8 +242,8 @@ impl Gp {
             self.value_sum[2] += s.scalar.unwrap_or(0.0);
         }
         self.samples += batch.len();
-        if let Some(kept) = self.batches.as_mut() {
-            kept.push(batch.to_vec());
+        if let Some(fed) = self.fed.as_mut() {
+            fed.push(Fed::Batch(batch.to_vec()));
         }
         Ok(())
     }
@@ -279,24 +304,20 @@ impl Gp {
 }
 
 /// A GP saved as what it was built from and fed, in order: loading builds it again and
-/// adds the same batches, so the loaded GP is the saved one bit for bit (each engine is a
-/// deterministic function of its batches), at the cost of assimilating them again.
+/// adds the same batches and merges the same statistics, so the loaded GP is the saved one
+/// bit for bit (each engine is a deterministic function of what it was fed), at the cost
+/// of assimilating it again.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct SavedGp {
     cfg: GpConfig,
     grid: Grid,
     water: Vec<bool>,
-    batches: Vec<Vec<Sample>>,
+    fed: Vec<Fed>,
 }
 
 impl serde::Serialize for Gp {
     fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
-        if self.merged {
-            return Err(serde::ser::Error::custom(
-                "a GP that merged another's statistics cannot be saved as its batches",
-            ));
-        }
-        let Some(batches) = &self.batches else {
+        let Some(fed) = &self.fed else {
             return Err(serde::ser::Error::custom(
                 "a GP that keeps no batches cannot be saved (build it with Gp::keeping_batches)",
             ));
@@ -307,13 +328,13 @@ impl serde::Serialize for Gp {
             cfg: &'a GpConfig,
             grid: &'a Grid,
             water: &'a [bool],
-            batches: &'a [Vec<Sample>],
+            fed: &'a [Fed],
         }
         Borrowed {
             cfg: &self.cfg,
             grid: &self.grid,
             water: &self.water,
-            batches,
+            fed,
         }
         .serialize(ser)
     }
@@ -325,8 +346,12 @@ impl<'de> serde::Deserialize<'de> for Gp {
         let mut gp = Gp::new(saved.grid, saved.water, saved.cfg)
             .map_err(serde::de::Error::custom)?
             .keeping_batches();
-        for b in &saved.batches {
-            gp.add(b).map_err(serde::de::Error::custom)?;
+        for f in &saved.fed {
+            match f {
+                Fed::Batch(b) => gp.add(b),
+                Fed::Merged(s) => gp.merge_statistics(s),
+            }
+            .map_err(serde::de::Error::custom)?;
         }
         Ok(gp)
     }
@@ -483,18 +508,54 @@ mod tests {
             back.add(&s[100..]).unwrap();
             assert!(same_bits(&back.posterior(), &gp.posterior()), "{:?} after", cfg.mode);
         }
-        // One that keeps no batches cannot be saved, nor one that merged another's
-        // statistics (it is not its batches any more).
+        // One that keeps no batches cannot be saved.
         let mut plain = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
         plain.add(&s[..10]).unwrap();
         let e = serde_json::to_string(&plain).unwrap_err().to_string();
         assert!(e.contains("keeps no batches"), "{e}");
-        let mut merged = Gp::new(g, water.clone(), spectral(5.0)).unwrap().keeping_batches();
-        let mut other = Gp::new(g, water.clone(), spectral(5.0)).unwrap();
-        other.add(&s[..10]).unwrap();
-        merged.merge(other.information().unwrap()).unwrap();
-        let e = serde_json::to_string(&merged).unwrap_err().to_string();
-        assert!(e.contains("merged"), "{e}");
+    }
+
+    #[test]
+    fn statistics_sent_in_place_of_samples_make_the_same_model_and_save_with_it() {
+        // A planner on board is sent another's samples either as they are or as their
+        // statistics: the same sums either way, and a saved GP keeps the merge.
+        let (g, water) = small();
+        let s = spread(120);
+        let cfg = spectral(5.0);
+        let mut by_samples = Gp::new(g, water.clone(), cfg).unwrap();
+        by_samples.add(&s).unwrap();
+        let sender = Gp::new(g, water.clone(), cfg).unwrap();
+        let sent = sender.statistics_of(&s[40..]).unwrap().unwrap();
+        assert_eq!(sent.samples, 80);
+        // Over the wire and back (the statistics carry no basis, only its size).
+        let sent: Statistics = serde_json::from_str(&serde_json::to_string(&sent).unwrap()).unwrap();
+        let mut by_statistics = Gp::new(g, water.clone(), cfg).unwrap().keeping_batches();
+        by_statistics.add(&s[..40]).unwrap();
+        by_statistics.merge_statistics(&sent).unwrap();
+        let (a, b) = (by_samples.information().unwrap(), by_statistics.information().unwrap());
+        assert_eq!(a, b);
+        let digest = b.digest();
+        assert_eq!(a.digest(), digest);
+        assert_eq!(by_statistics.samples(), 120);
+        close(&by_statistics.posterior(), &by_samples.posterior(), 1e-9);
+        let json = serde_json::to_string(&by_statistics).unwrap();
+        let back: Gp = serde_json::from_str(&json).unwrap();
+        assert!(same_bits(&back.posterior(), &by_statistics.posterior()));
+        assert_eq!(back.information().unwrap().digest(), digest);
+
+        // Statistics of another size, or that would overflow the exact sums, are refused
+        // and leave the model as it was.
+        let other = Gp::new(g, water.clone(), spectral(3.0)).unwrap();
+        let wrong = other.statistics_of(&s[..5]).unwrap().unwrap();
+        assert_eq!(by_statistics.merge_statistics(&wrong), Err(GpError::BasisMismatch));
+        let mut huge = sent.clone();
+        huge.table[0] = i128::MAX;
+        let e = by_statistics.merge_statistics(&huge).unwrap_err();
+        assert!(e.to_string().contains("overflow"), "{e}");
+        assert_eq!(by_statistics.information().unwrap().digest(), digest);
+        assert_eq!(by_statistics.samples(), 120);
+        // Exact mode has no statistics to send.
+        assert_eq!(Gp::new(g, water, unit()).unwrap().statistics_of(&s).unwrap(), None);
     }
 
     #[test]

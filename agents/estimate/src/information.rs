@@ -97,6 +97,29 @@ impl PartialEq for Information {
     }
 }
 
+/// [`Information`] as plain exact sums, without its basis: what one planner sends another
+/// to share a set of samples (docs/fleet.md), and what a saved [`crate::Gp`] keeps of a
+/// merge. Read back with [`Information::from_statistics`] on the receiver's own basis.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct Statistics {
+    /// The basis's size (m): checked against the receiver's.
+    pub functions: u32,
+    /// 2 (u, v) or 3 (with the scalar).
+    pub components: u8,
+    /// T(p, q) over point samples, row-major by p (the basis's product-to-sum table).
+    pub table: Vec<i128>,
+    /// Σ d ψ over path samples.
+    pub path_ones: Vec<i128>,
+    /// Σ d y_c ψ, component-major.
+    pub moments: Vec<i128>,
+    /// Σ d ψ ψᵀ over path samples, packed lower triangle by column; empty without any.
+    pub path_gram: Vec<i128>,
+    /// Σ d, Σ d y (u, v, scalar), Σ d y², Σ y, Σ log σn².
+    pub sums: [i128; 11],
+    pub samples: u64,
+    pub paths: u64,
+}
+
 /// Samples per chunk when a batch's point samples are summed in parallel.
 const CHUNK: usize = 256;
 /// Path samples whose rows are held at once while their Gram is summed.
@@ -398,30 +421,107 @@ impl Information {
     }
 
     /// Adds another set's statistics (the union of the two sets of samples). Both must be
-    /// on the same basis with the same components.
+    /// on the same basis with the same components. Sums that would overflow (statistics
+    /// from outside that no real samples make) are refused and nothing is added.
     pub fn merge(&mut self, other: &Information) -> Result<(), GpError> {
         if self.basis.id() != other.basis.id() || self.comps != other.comps {
             return Err(GpError::BasisMismatch);
         }
-        fixed::add_into(&mut self.table, &other.table);
-        fixed::add_into(&mut self.path_ones, &other.path_ones);
-        fixed::add_into(&mut self.moments, &other.moments);
+        let overflow = GpError::Spectral {
+            why: "merged statistics overflow the exact sums",
+        };
+        let mut sum = self.clone();
+        let mut ok = fixed::checked_add_into(&mut sum.table, &other.table)
+            && fixed::checked_add_into(&mut sum.path_ones, &other.path_ones)
+            && fixed::checked_add_into(&mut sum.moments, &other.moments);
         if !other.path_gram.is_empty() {
-            if self.path_gram.is_empty() {
-                self.path_gram = vec![0; other.path_gram.len()];
+            if sum.path_gram.is_empty() {
+                sum.path_gram = vec![0; other.path_gram.len()];
             }
-            fixed::add_into(&mut self.path_gram, &other.path_gram);
+            ok = ok && fixed::checked_add_into(&mut sum.path_gram, &other.path_gram);
         }
-        self.sum_d += other.sum_d;
-        for c in 0..3 {
-            self.sum_dy[c] += other.sum_dy[c];
-            self.sum_dy2[c] += other.sum_dy2[c];
-            self.sum_y[c] += other.sum_y[c];
+        let mut scalars = sum.scalar_sums();
+        ok = ok && fixed::checked_add_into(&mut scalars, &other.scalar_sums());
+        if !ok {
+            return Err(overflow);
         }
-        self.sum_log_noise += other.sum_log_noise;
-        self.samples += other.samples;
-        self.paths += other.paths;
+        sum.set_scalar_sums(scalars);
+        sum.samples = sum.samples.checked_add(other.samples).ok_or(overflow.clone())?;
+        sum.paths = sum.paths.checked_add(other.paths).ok_or(overflow)?;
+        *self = sum;
         Ok(())
+    }
+
+    /// Σ d, Σ d y_c, Σ d y_c², Σ y_c, Σ log σn², in [`Statistics::sums`]' order.
+    fn scalar_sums(&self) -> [i128; 11] {
+        let mut out = [0; 11];
+        out[0] = self.sum_d;
+        out[1..4].copy_from_slice(&self.sum_dy);
+        out[4..7].copy_from_slice(&self.sum_dy2);
+        out[7..10].copy_from_slice(&self.sum_y);
+        out[10] = self.sum_log_noise;
+        out
+    }
+
+    fn set_scalar_sums(&mut self, s: [i128; 11]) {
+        self.sum_d = s[0];
+        self.sum_dy.copy_from_slice(&s[1..4]);
+        self.sum_dy2.copy_from_slice(&s[4..7]);
+        self.sum_y.copy_from_slice(&s[7..10]);
+        self.sum_log_noise = s[10];
+    }
+
+    /// How many sums the statistics of `batch` alone would hold: the table, the moments and
+    /// the scalars, and with any path observation among them the packed path Gram too
+    /// (m(m+1)/2, by far the largest part). Each takes at least a byte on any wire.
+    pub fn sums_for(&self, batch: &[Sample]) -> usize {
+        let m = self.basis.len();
+        let path_min = self.basis.id().path_min_m;
+        let paths = batch.iter().any(|s| matches!(support(s, path_min), Support::Path(..)));
+        self.table.len() + m + self.comps * m + 11 + if paths { m * (m + 1) / 2 } else { 0 }
+    }
+
+    /// These statistics as plain sums, to send or save ([`Statistics`]).
+    pub fn statistics(&self) -> Statistics {
+        Statistics {
+            functions: self.basis.len() as u32,
+            components: self.comps as u8,
+            table: self.table.clone(),
+            path_ones: self.path_ones.clone(),
+            moments: self.moments.clone(),
+            // A path Gram of zeros is no path Gram (equality counts it so too).
+            path_gram: self.path_gram_or_empty().map(<[i128]>::to_vec).unwrap_or_default(),
+            sums: self.scalar_sums(),
+            samples: self.samples,
+            paths: self.paths,
+        }
+    }
+
+    /// Sums made on a basis of `basis`'s size, put on `basis` (the receiver's own: the
+    /// statistics do not say which basis they were made on, only its size, so both ends
+    /// must build it from the same settings, as the planners of one run do).
+    pub fn from_statistics(basis: Arc<Basis>, s: &Statistics) -> Result<Self, GpError> {
+        let m = basis.len();
+        let comps = usize::from(s.components);
+        let sizes_match = s.functions as usize == m
+            && (2..=3).contains(&comps)
+            && s.table.len() == basis.table_len()
+            && s.path_ones.len() == m
+            && s.moments.len() == comps * m
+            && (s.path_gram.is_empty() || s.path_gram.len() == m * (m + 1) / 2)
+            && s.paths <= s.samples;
+        if !sizes_match {
+            return Err(GpError::BasisMismatch);
+        }
+        let mut info = Information::new(basis, comps);
+        info.table.clone_from(&s.table);
+        info.path_ones.clone_from(&s.path_ones);
+        info.moments.clone_from(&s.moments);
+        info.path_gram.clone_from(&s.path_gram);
+        info.set_scalar_sums(s.sums);
+        info.samples = s.samples;
+        info.paths = s.paths;
+        Ok(info)
     }
 
     /// Φᵀ D⁻¹ Φ into the lower triangle of `out` (m × m).

@@ -37,7 +37,7 @@ pub use fit::{
     FitResult, KernelFit, SpectralLikelihood, fit_hyperparameters, fit_kernel, negative_log_likelihood_own_noise,
 };
 pub use gp::Gp;
-pub use information::{Information, MAX_PRECISION};
+pub use information::{Information, MAX_PRECISION, Statistics};
 pub use kernel::{Family, Kernel};
 pub use sample::{
     DrifterSample, Fix, FixSampler, NoiseModel, RejectPolicy, Sample, SampleError, SampleReport, SampleWindow,

@@ -117,6 +117,7 @@ pub fn assemble(
             statistics_digest,
             increments_added,
             increments_repeated,
+            increments_as_statistics,
         } = r
         else {
             continue;
@@ -144,6 +145,7 @@ pub fn assemble(
             statistics_digest,
             increments_added,
             increments_repeated,
+            increments_as_statistics,
             scores,
         });
         if k == 0 {

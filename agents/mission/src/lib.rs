@@ -336,6 +336,8 @@ pub struct PlannerSummary {
     pub statistics_digest: Option<u64>,
     pub increments_added: u64,
     pub increments_repeated: u64,
+    /// Of its own increments, those it sent as statistics rather than samples.
+    pub increments_as_statistics: u64,
     pub scores: Vec<report::PlannerScore>,
 }
 

@@ -157,7 +157,59 @@ pub struct ShareMsg {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Increment {
     pub seq: u64,
-    pub samples: Vec<SharedSample>,
+    pub payload: Payload,
+}
+
+/// An increment's samples as they are, or as their statistics on the spectral basis:
+/// whichever is the fewer bytes (docs/fleet.md gives the rule).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub enum Payload {
+    Samples(Vec<SharedSample>),
+    Statistics(Box<driftfleet_estimate::Statistics>),
+}
+
+impl Payload {
+    /// Its size as the bus encodes it (postcard: an enum's variant and every integer as a
+    /// varint, zigzag for signed ones, an f64 as 8 bytes), without encoding it; the
+    /// runtime's tests check it against the encoding. It is how a planner chooses between
+    /// samples and statistics while the science stays free of the codec.
+    pub fn wire_bytes(&self) -> usize {
+        match self {
+            Payload::Samples(samples) => {
+                let source = |s: &SharedSample| match s.source {
+                    crate::SampleSource::Asv(k) => 1 + varint_bytes(u128::from(k)),
+                    crate::SampleSource::Drifter(n) => 1 + varint_bytes(u128::from(n)),
+                };
+                1 + varint_bytes(samples.len() as u128) + samples.iter().map(|s| source(s) + 7 * 8).sum::<usize>()
+            }
+            Payload::Statistics(st) => {
+                let signed = |v: &i128| varint_bytes(((v << 1) ^ (v >> 127)) as u128);
+                let list = |vs: &[i128]| varint_bytes(vs.len() as u128) + vs.iter().map(signed).sum::<usize>();
+                1 + varint_bytes(u128::from(st.functions))
+                    + varint_bytes(u128::from(st.components))
+                    + list(&st.table)
+                    + list(&st.path_ones)
+                    + list(&st.moments)
+                    + list(&st.path_gram)
+                    + st.sums.iter().map(signed).sum::<usize>()
+                    + varint_bytes(u128::from(st.samples))
+                    + varint_bytes(u128::from(st.paths))
+            }
+        }
+    }
+
+    /// Samples it stands for.
+    pub fn samples(&self) -> u64 {
+        match self {
+            Payload::Samples(s) => s.len() as u64,
+            Payload::Statistics(st) => st.samples,
+        }
+    }
+}
+
+/// Bytes of `v` as a varint: 7 bits a byte.
+fn varint_bytes(v: u128) -> usize {
+    (128 - v.leading_zeros() as usize).div_ceil(7).max(1)
 }
 
 /// A sample and who made it.

@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use driftfleet_estimate::{Gp, Sample};
+use driftfleet_estimate::{Gp, Sample, Statistics};
 use driftfleet_ocean::{FlowField, Grid, Point};
 use driftfleet_plan::reward::{KnownDrifter, reward_map};
 use driftfleet_plan::{Cell, ExactDrop, PosteriorCovariance, ValueIteration, VarianceDrop, ViParams, VisitModel};
@@ -16,7 +16,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, Outbox, Saved, Saving};
 use crate::msg::{
-    Announced, Body, Envelope, EstimateMsg, HeardDrifter, Increment, Leg, Radio, SampleMsg, ShareMsg, SharedSample,
+    Announced, Body, Envelope, EstimateMsg, HeardDrifter, Increment, Leg, Payload, Radio, SampleMsg, ShareMsg,
+    SharedSample,
 };
 use crate::report::{DecisionReport, DrifterTally, Report, cell, cell32, point, xy};
 use crate::strategy::{Survey, Update};
@@ -104,12 +105,15 @@ struct Sharing {
     /// Own samples received since the last update (the next increment).
     fresh: Vec<SharedSample>,
     /// Every increment it has made, by number (re-sent to a peer until acknowledged).
-    log: BTreeMap<u64, Vec<SharedSample>>,
-    /// Shared samples added at the next update.
+    log: BTreeMap<u64, Payload>,
+    /// Shared samples, and shared statistics, added at the next update.
     pending: Vec<Sample>,
+    pending_statistics: Vec<Statistics>,
     peers: BTreeMap<u32, Peer>,
     added: u64,
     repeated: u64,
+    /// Of its own increments, those it made as statistics (the fewer bytes).
+    as_statistics: u64,
     /// When to say again what a peer has not acknowledged.
     wake: Option<f64>,
     /// A share is due at this instant's settle (to acknowledge what just came).
@@ -370,10 +374,10 @@ impl PlannerAgent {
                 peer.through += 1;
             }
             self.s.sharing.added += 1;
-            self.s
-                .sharing
-                .pending
-                .extend(inc.samples.iter().map(|x| x.sample.sample()));
+            match &inc.payload {
+                Payload::Samples(samples) => self.s.sharing.pending.extend(samples.iter().map(|x| x.sample.sample())),
+                Payload::Statistics(st) => self.s.sharing.pending_statistics.push((**st).clone()),
+            }
         }
         if !m.increments.is_empty() {
             // Acknowledged at once, repeats too (the acknowledgement before may have been
@@ -384,17 +388,25 @@ impl PlannerAgent {
         self.tell_synced(out);
     }
 
-    /// After an update on board: its own new samples become the next increment, and every
-    /// peer is sent what it has not acknowledged, with this vehicle's plan and drifters.
-    fn share(&mut self, t_s: f64, out: &mut Outbox) {
+    /// On board: every peer is sent what it has not acknowledged, with this vehicle's plan
+    /// and drifters; at an update (`at_update`) its own samples since the last one become
+    /// the next increment first. Increments are cut at updates only, so that one holds an
+    /// update's samples and can go as their statistics when those are the fewer bytes.
+    fn share(&mut self, t_s: f64, at_update: bool, out: &mut Outbox) {
         let Some(k) = self.own else {
             return;
         };
         self.s.sharing.due = false;
-        let fresh = std::mem::take(&mut self.s.sharing.fresh);
+        let fresh = if at_update {
+            std::mem::take(&mut self.s.sharing.fresh)
+        } else {
+            Vec::new()
+        };
         if !fresh.is_empty() {
             let seq = self.s.sharing.log.keys().next_back().map_or(1, |s| s + 1);
-            self.s.sharing.log.insert(seq, fresh);
+            let payload = self.fewer_bytes(fresh);
+            self.s.sharing.as_statistics += u64::from(matches!(payload, Payload::Statistics(_)));
+            self.s.sharing.log.insert(seq, payload);
         }
         let Some(v) = self.s.vehicles.get(&k) else {
             return;
@@ -431,9 +443,9 @@ impl PlannerAgent {
                 .log
                 .range(peer.acked + 1..)
                 .take(INCREMENTS_PER_SHARE)
-                .map(|(&seq, samples)| Increment {
+                .map(|(&seq, payload)| Increment {
                     seq,
-                    samples: samples.clone(),
+                    payload: payload.clone(),
                 })
                 .collect();
             let msg = ShareMsg {
@@ -455,6 +467,36 @@ impl PlannerAgent {
         let unacked = self.s.sharing.peers.values().any(|p| p.acked < last);
         self.s.sharing.wake = unacked.then_some(t_s + self.cfg.comms.retry_s);
         self.tell_synced(out);
+    }
+
+    /// An increment of `fresh` samples as whichever is the fewer bytes on the radio: the
+    /// samples, or their statistics on the spectral basis (docs/fleet.md: the statistics
+    /// pay from a few thousand samples; either way the receiver rebuilds its posterior).
+    fn fewer_bytes(&self, fresh: Vec<SharedSample>) -> Payload {
+        let batch: Vec<Sample> = fresh.iter().map(|x| x.sample.sample()).collect();
+        let samples = Payload::Samples(fresh);
+        // Every sum of the statistics takes at least a byte: below that many bytes the
+        // samples win without the statistics being made (with any path observation among
+        // them, always: the path Gram alone is m(m+1)/2 sums).
+        let Some(floor) = self.s.gp.information().map(|i| i.sums_for(&batch)) else {
+            return samples;
+        };
+        if samples.wire_bytes() <= floor {
+            return samples;
+        }
+        match self.s.gp.statistics_of(&batch) {
+            Ok(Some(st)) => {
+                let statistics = Payload::Statistics(Box::new(st));
+                if statistics.wire_bytes() < samples.wire_bytes() {
+                    statistics
+                } else {
+                    samples
+                }
+            }
+            // A sample the statistics cannot hold travels as it is (the receiver's model
+            // refuses it as this one's did).
+            _ => samples,
+        }
     }
 
     /// On board: the cells the other vehicles have announced they will drive and the
@@ -667,6 +709,11 @@ impl PlannerAgent {
         let mut batch = std::mem::take(&mut self.s.asv_pending);
         batch.extend(std::mem::take(&mut self.s.drifter_pending).into_values());
         batch.extend(std::mem::take(&mut self.s.sharing.pending));
+        for st in std::mem::take(&mut self.s.sharing.pending_statistics) {
+            if let Err(e) = self.s.gp.merge_statistics(&st) {
+                return self.fail(format!("statistics another planner shared: {e}"), out);
+            }
+        }
         if let Err(e) = self.s.gp.add(&batch) {
             return self.fail(e, out);
         }
@@ -795,9 +842,9 @@ impl PlannerAgent {
             for (asv, legs) in plans {
                 self.send_plan(asv, legs, out);
             }
-            self.share(t_s, out);
+            self.share(t_s, true, out);
         } else {
-            self.share(t_s, out);
+            self.share(t_s, true, out);
             if all_done && !self.s.ended {
                 // The ASVs have stopped; drifters sample on until the run ends.
                 self.s.wake = Some(t_s + cfg.tail_update_s);
@@ -859,6 +906,7 @@ impl PlannerAgent {
             statistics_digest: self.s.gp.information().map(|i| i.digest()),
             increments_added: self.s.sharing.added,
             increments_repeated: self.s.sharing.repeated,
+            increments_as_statistics: self.s.sharing.as_statistics,
         };
         out.send(AgentId::Driver, Body::Report(Box::new(report)));
         // After its last estimate: the environment's record is complete.
@@ -1000,7 +1048,8 @@ impl Agent for PlannerAgent {
         let nothing_new = self.s.last_update_s == Some(t_s)
             && self.s.asv_pending.is_empty()
             && self.s.drifter_pending.is_empty()
-            && self.s.sharing.pending.is_empty();
+            && self.s.sharing.pending.is_empty()
+            && self.s.sharing.pending_statistics.is_empty();
         if self.s.update_due && !(self.s.ended && nothing_new) {
             self.s.update_due = false;
             self.update(t_s, out);
@@ -1009,7 +1058,7 @@ impl Agent for PlannerAgent {
             let post = self.s.gp.posterior();
             self.report(t_s, &post, out);
         } else if self.s.sharing.due {
-            self.share(t_s, out);
+            self.share(t_s, false, out);
         }
     }
 

@@ -112,6 +112,8 @@ pub enum Report {
         /// Other planners' increments it added, and the repeats of ones it had (dropped).
         increments_added: u64,
         increments_repeated: u64,
+        /// Of its own increments, those it sent as statistics (the fewer bytes).
+        increments_as_statistics: u64,
     },
     Drifter {
         drifter: u32,

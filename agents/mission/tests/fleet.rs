@@ -143,3 +143,32 @@ fn planners_on_board_share_every_sample_once_and_end_with_the_fleets_model() {
         .any(|(a, b)| a.samples != b.samples);
     assert!(differ, "the planners' models differed along the way");
 }
+
+#[test]
+fn updates_of_thousands_of_samples_travel_as_statistics_and_the_models_still_meet() {
+    // Forty drifters a vehicle, all dropped at the start: the first updates assimilate
+    // thousands of point samples, whose statistics are the fewer bytes; the later ones a
+    // few hundred, which travel as they are.
+    let t = truth();
+    let mut cfg = fleet(Strategy::DriftersAtStart, 2, 15.0);
+    cfg.drifters = 40;
+    cfg.comms.planning = Planning::OnBoard;
+    cfg.comms.vehicle_link = Some(LinkConfig::parse("burst=0.1/0.1/0/1").unwrap());
+    let r = run(&cfg);
+    let all: Vec<_> = r.delivered.iter().map(|d| d.sample).collect();
+    let mut gp = Gp::new(*t.grid(), t.water().to_vec(), cfg.gp).unwrap();
+    gp.add(&all).unwrap();
+    let fleet_digest = gp.information().map(|i| i.digest());
+    let as_statistics: u64 = r.planners.iter().map(|p| p.increments_as_statistics).sum();
+    let added: u64 = r.planners.iter().map(|p| p.increments_added).sum();
+    println!(
+        "{} samples; {added} increments added, {as_statistics} made as statistics",
+        all.len()
+    );
+    assert!(as_statistics > 0, "no update was large enough for statistics");
+    assert!(added > as_statistics, "and the smaller ones went as samples");
+    for p in &r.planners {
+        assert_eq!(p.samples as usize, all.len(), "planner {}", p.planner);
+        assert_eq!(p.statistics_digest, fleet_digest, "planner {}", p.planner);
+    }
+}
