@@ -802,9 +802,9 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let mut restarts: std::collections::BTreeMap<String, usize> = Default::default();
     let mut router_restarts = 0;
     let restartable = |role: &str| match role {
-        "planner" => a.restart_planner,
-        // A planner on board other than ASV 0's takes up only its own vehicle's samples
-        // again (docs/fleet.md): not restarted.
+        // Every planner, on board too: it takes the run up from its journal, sharing
+        // included (what it made, acknowledged and was sent).
+        r if r == "planner" || r.starts_with("planner/") => a.restart_planner,
         r if r.starts_with("asv/") => a.restart_asv,
         r if r.starts_with("drifter/") => a.restart_drifters,
         _ => false,

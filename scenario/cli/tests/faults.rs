@@ -122,6 +122,53 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
 }
 
 #[test]
+fn planners_on_board_killed_and_started_again_leave_a_fleets_outputs_unchanged() {
+    // Two ASVs, each with its planner on board sharing over a lossy vehicle link: either
+    // planner killed mid-run takes the run up from its journal (its increments, what its
+    // peer acknowledged and what it was sent), so the outputs are the in-memory run's.
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    let scenario: Vec<&str> = SCENARIO
+        .iter()
+        .copied()
+        .map(|a| if a == "45min" { "60min" } else { a })
+        .chain(["--asvs", "2", "--planning", "on-board", "--vehicle-links", "lossy"])
+        .collect();
+    let args = ["mission"].iter().chain(&scenario).map(|a| a.as_ref());
+    EXE.ok("mission", args.chain(["--out".as_ref(), whole.as_os_str()]));
+    let out = dir.path().join("faulted");
+    let args: Vec<&str> = scenario
+        .iter()
+        .copied()
+        .chain(["--restart-planner", "--checkpoint-every", "256"])
+        .collect();
+    let mut launch = EXE.launch(&args, &out);
+    launch.wait_for_line("drifter/7: in the water");
+    let plan = [
+        ("planner/1", 300),
+        ("planner", 500),
+        ("planner/1", 500),
+        ("planner", 500),
+    ];
+    let killed = kill_by_plan(&launch, &plan);
+    let (status, log) = launch.finish(Duration::from_secs(600));
+    assert!(status.success(), "launch failed: {status}; {log:#?}");
+    assert_eq!(killed.len(), plan.len(), "the run ended before every kill: {killed:?}");
+    let (a, b) = (deterministic_outputs(&whole), deterministic_outputs(&out));
+    for (k, file) in ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"]
+        .iter()
+        .enumerate()
+    {
+        assert!(
+            a[k] == b[k],
+            "{file} differs from the run without the faults ({killed:?})"
+        );
+    }
+    let planners = |d: &std::path::Path| std::fs::read_to_string(d.join("planners.csv")).unwrap();
+    assert_eq!(planners(&whole), planners(&out), "each planner's model over time");
+}
+
+#[test]
 fn a_realtime_run_completes_and_loses_nothing_under_kills_of_every_process() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("faulted");
