@@ -155,6 +155,22 @@ pub fn write_run(
                     gone_s: o.gone_s(result.end_s),
                 })
                 .collect(),
+            sharing: if cfg.comms.planning == driftfleet_mission::Planning::OnBoard {
+                result
+                    .planners
+                    .iter()
+                    .map(|p| run::SharingRow {
+                        planner: p.planner,
+                        samples: p.samples,
+                        increments_added: p.increments_added,
+                        increments_repeated: p.increments_repeated,
+                        increments_as_statistics: p.increments_as_statistics,
+                        statistics_digest: p.statistics_digest.map(|d| format!("{d:016x}")),
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
         },
     };
     run::write_summary(&dir.join(run::SUMMARY), &summary)?;

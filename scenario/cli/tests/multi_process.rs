@@ -196,9 +196,11 @@ fn a_fleet_with_planners_on_board_gives_identical_results_from_mission_run_and_l
         ];
         EXE.ok(name, head.iter().map(|a| a.as_ref()).chain(tail));
         let planners = std::fs::read_to_string(out.join("planners.csv")).unwrap();
-        results.push((deterministic_outputs(&out), planners));
+        // summary.json says what each planner shared (the same from every driver).
+        let sharing = summary(&out).comms.sharing;
+        results.push((deterministic_outputs(&out), planners, sharing));
     }
-    let (reference, planners) = &results[0];
+    let (reference, planners, _) = &results[0];
     // Both planners and the fleet model are scored; ASV 1's samples are named by it.
     let models: std::collections::BTreeSet<&str> =
         planners.lines().skip(1).filter_map(|l| l.split(',').nth(1)).collect();
@@ -206,6 +208,17 @@ fn a_fleet_with_planners_on_board_gives_identical_results_from_mission_run_and_l
     assert!(reference[1].contains(",asv1,"), "samples.csv names ASV 1's samples");
     assert_eq!(reference[2].lines().count(), 1 + 3, "three drifters: {}", reference[2]);
     assert!(reference[3].contains("planner/1,planner"), "{}", reference[3]);
+    let sharing = summary(&dir.path().join("mission")).comms.sharing;
+    assert_eq!(
+        sharing.iter().map(|p| p.planner).collect::<Vec<_>>(),
+        [0, 1],
+        "{sharing:?}"
+    );
+    assert!(sharing.iter().all(|p| p.increments_added > 0), "{sharing:?}");
+    assert_eq!(
+        sharing[0].statistics_digest, sharing[1].statistics_digest,
+        "{sharing:?}"
+    );
     assert!(results[1] == results[0], "run differs from mission");
     assert!(results[2] == results[0], "launch differs from mission");
 }

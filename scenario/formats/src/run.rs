@@ -252,6 +252,25 @@ pub struct CommsSummary {
     pub lost_agents: Vec<String>,
     /// Each time an agent's process was gone.
     pub outages: Vec<OutageRow>,
+    /// With planners on board, what each shared: absent otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sharing: Vec<SharingRow>,
+}
+
+/// One planner on board's sharing over the run (docs/fleet.md): the samples its model
+/// ended with, the other planners' increments it added and the repeats it dropped, its own
+/// increments sent as statistics rather than samples, and its final statistics' digest
+/// (hex; equal digests: the same samples' statistics, bit for bit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SharingRow {
+    pub planner: u32,
+    pub samples: u64,
+    pub increments_added: u64,
+    pub increments_repeated: u64,
+    pub increments_as_statistics: u64,
+    #[serde(deserialize_with = "present")]
+    pub statistics_digest: Option<String>,
 }
 
 /// An agent's process gone from `lost_s` until `back_s` (null: never came back), `gone_s`
@@ -909,6 +928,14 @@ mod tests {
                     lost_s: 100.0,
                     back_s: None,
                     gone_s: 7100.0,
+                }],
+                sharing: vec![SharingRow {
+                    planner: 1,
+                    samples: 3000,
+                    increments_added: 12,
+                    increments_repeated: 3,
+                    increments_as_statistics: 1,
+                    statistics_digest: Some("00ff".into()),
                 }],
             },
         }
