@@ -324,8 +324,14 @@ impl PlannerAgent {
     /// A sample its own vehicle took reached it: delivered, and on board the next
     /// increment's.
     fn own_sample(&mut self, t_s: f64, source: SampleSource, m: SampleMsg, out: &mut Outbox) {
-        if self.own.is_some() {
+        if let Some(k) = self.own {
             self.s.sharing.fresh.push(SharedSample { source, sample: m });
+            // Once its vehicle is done, updates come only every `tail_update_s`: the
+            // drifters' last samples are shared within `retry_s` instead, so that they
+            // reach the others before the survey's end stops waiting (DRAIN_S).
+            if self.s.vehicles.get(&k).is_some_and(|v| v.done) && self.s.sharing.wake.is_none() {
+                self.s.sharing.wake = Some(t_s + self.cfg.comms.retry_s);
+            }
             self.tell_synced(out);
         }
         self.s.delivered.push((t_s, source, m));
@@ -390,14 +396,16 @@ impl PlannerAgent {
 
     /// On board: every peer is sent what it has not acknowledged, with this vehicle's plan
     /// and drifters; at an update (`at_update`) its own samples since the last one become
-    /// the next increment first. Increments are cut at updates only, so that one holds an
-    /// update's samples and can go as their statistics when those are the fewer bytes.
+    /// the next increment first. While its vehicle drives, increments are cut at updates
+    /// only, so that one holds an update's samples and can go as their statistics when
+    /// those are the fewer bytes; once it is done, at every share (the drifters' tail).
     fn share(&mut self, t_s: f64, at_update: bool, out: &mut Outbox) {
         let Some(k) = self.own else {
             return;
         };
         self.s.sharing.due = false;
-        let fresh = if at_update {
+        let done = self.s.vehicles.get(&k).is_some_and(|v| v.done);
+        let fresh = if at_update || done {
             std::mem::take(&mut self.s.sharing.fresh)
         } else {
             Vec::new()
@@ -561,6 +569,7 @@ impl PlannerAgent {
         if d.last_fix.is_none_or(|(t, _)| *fix_s > t) {
             d.last_fix = Some((*fix_s, point(*last_fix)));
         }
+        let mut new = Vec::new();
         for s in samples {
             if s.seq <= d.through || !d.beyond.insert(s.seq) {
                 continue;
@@ -569,15 +578,11 @@ impl PlannerAgent {
                 d.through += 1;
             }
             d.received += 1;
-            let m = s.sample;
-            self.s.drifter_pending.insert((*drifter, s.seq), m.sample());
-            if self.own.is_some() {
-                self.s.sharing.fresh.push(SharedSample {
-                    source: SampleSource::Drifter(*drifter),
-                    sample: m,
-                });
-            }
-            self.s.delivered.push((t_s, SampleSource::Drifter(*drifter), m));
+            self.s.drifter_pending.insert((*drifter, s.seq), s.sample.sample());
+            new.push(s.sample);
+        }
+        for m in new {
+            self.own_sample(t_s, SampleSource::Drifter(*drifter), m, out);
         }
         self.tell_synced(out);
         if self.cfg.comms.store_and_forward && !samples.is_empty() {
