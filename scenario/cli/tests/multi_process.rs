@@ -215,10 +215,9 @@ fn a_fleet_with_planners_on_board_gives_identical_results_from_mission_run_and_l
         "{sharing:?}"
     );
     assert!(sharing.iter().all(|p| p.increments_added > 0), "{sharing:?}");
-    assert_eq!(
-        sharing[0].statistics_digest, sharing[1].statistics_digest,
-        "{sharing:?}"
-    );
+    // Not that the two models end equal: on this seed a long burst at the end keeps
+    // planner 0's last increment from planner 1 past the survey's end (DRAIN_S), as
+    // docs/fleet.md says it can; agents/mission/tests/fleet.rs shows convergence.
     assert!(results[1] == results[0], "run differs from mission");
     assert!(results[2] == results[0], "launch differs from mission");
 }
