@@ -102,7 +102,7 @@ pub struct PlannerState {
 /// each peer has shared.
 #[derive(Debug, Default, Serialize, Deserialize)]
 struct Sharing {
-    /// Own samples received since the last update (the next increment).
+    /// Own samples received since the last increment was cut (the next increment).
     fresh: Vec<SharedSample>,
     /// Every increment it has made, by number (re-sent to a peer until acknowledged).
     log: BTreeMap<u64, Payload>,
