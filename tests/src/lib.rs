@@ -130,6 +130,19 @@ pub fn deterministic_outputs(dir: &std::path::Path) -> Vec<String> {
     ]
 }
 
+/// The files [`deterministic_outputs`] reads, in its order.
+pub const DETERMINISTIC_FILES: [&str; 4] = ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"];
+
+/// The first of [`DETERMINISTIC_FILES`] whose outputs differ between two runs' folders'
+/// [`deterministic_outputs`]; None when they agree.
+pub fn first_differing_output(a: &[String], b: &[String]) -> Option<&'static str> {
+    DETERMINISTIC_FILES
+        .into_iter()
+        .zip(a.iter().zip(b))
+        .find(|(_, (x, y))| x != y)
+        .map(|(f, _)| f)
+}
+
 /// A `driftfleet launch --processes …` under watch: its output read line by line (so a
 /// test can act when something happens), its processes by role from processes.json.
 pub struct Launch {

@@ -203,7 +203,8 @@ impl Information {
         h
     }
 
-    /// Bytes of the statistics (what a vehicle would send to share them).
+    /// Bytes the statistics hold in memory (16 a sum). What they take on the radio is
+    /// less, each sum a varint (`driftfleet_mission::msg::Payload::wire_bytes`).
     pub fn bytes(&self) -> usize {
         16 * (self.table.len() + self.path_ones.len() + self.moments.len() + self.path_gram.len() + 11) + 16
     }

@@ -97,16 +97,7 @@ impl DrifterAgent {
         self.s.released_s.get_or_insert(t_s);
         self.s.last_fix = Some((t_s, Xy { x_m: p.x_m, y_m: p.y_m }));
         if let Some(d) = self.s.sampler.push(Fix { t_s, p, sd_m }) {
-            let s = d.sample;
-            self.keep(SampleMsg {
-                x_m: s.p.x_m,
-                y_m: s.p.y_m,
-                u_mps: s.u_mps,
-                v_mps: s.v_mps,
-                noise_var: s.noise_var,
-                dt_s: s.dt_s,
-                t_s: d.known_s,
-            });
+            self.keep(SampleMsg::from_sample(&d.sample, d.known_s));
         }
         self.transmit(out);
     }

@@ -51,6 +51,19 @@ pub struct SampleMsg {
 }
 
 impl SampleMsg {
+    /// A sample as it travels, complete at `t_s` (the inverse of [`SampleMsg::sample`]).
+    pub fn from_sample(s: &driftfleet_estimate::Sample, t_s: f64) -> Self {
+        SampleMsg {
+            x_m: s.p.x_m,
+            y_m: s.p.y_m,
+            u_mps: s.u_mps,
+            v_mps: s.v_mps,
+            noise_var: s.noise_var,
+            dt_s: s.dt_s,
+            t_s,
+        }
+    }
+
     /// The sample the GP takes.
     pub fn sample(&self) -> driftfleet_estimate::Sample {
         driftfleet_estimate::Sample::displacement(self.x_m, self.y_m, self.u_mps, self.v_mps, self.noise_var, self.dt_s)
@@ -195,14 +208,6 @@ impl Payload {
                     + varint_bytes(u128::from(st.samples))
                     + varint_bytes(u128::from(st.paths))
             }
-        }
-    }
-
-    /// Samples it stands for.
-    pub fn samples(&self) -> u64 {
-        match self {
-            Payload::Samples(s) => s.len() as u64,
-            Payload::Statistics(st) => st.samples,
         }
     }
 }

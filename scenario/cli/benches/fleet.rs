@@ -280,15 +280,7 @@ fn sharing_cost(dir: &Path, batches: &[u64]) {
                     run::SourceName::Asv(k) => driftfleet_mission::SampleSource::Asv(*k as u32),
                     run::SourceName::Drifter(k) => driftfleet_mission::SampleSource::Drifter(*k as u32),
                 },
-                sample: SampleMsg {
-                    x_m: s.p.x_m,
-                    y_m: s.p.y_m,
-                    u_mps: s.u_mps,
-                    v_mps: s.v_mps,
-                    noise_var: s.noise_var,
-                    dt_s: s.dt_s,
-                    t_s: 600.0,
-                },
+                sample: SampleMsg::from_sample(s, 600.0),
             })
             .collect();
         let plain: Vec<_> = batch.iter().map(|(_, s)| *s).collect();

@@ -11,7 +11,7 @@
 use std::time::Duration;
 
 use driftfleet_runtime::journal;
-use driftfleet_test_support::{Exe, Launch, deterministic_outputs, drifters, summary};
+use driftfleet_test_support::{Exe, Launch, deterministic_outputs, drifters, first_differing_output, summary};
 use driftfleet_wire::AgentId;
 
 const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
@@ -95,15 +95,11 @@ fn lockstep_outputs_equal_the_in_memory_run_under_five_kills_of_every_process() 
     assert!(status.success(), "launch failed: {status}; {log:#?}");
     assert_eq!(killed.len(), plan.len(), "the run ended before every kill: {killed:?}");
     let (a, b) = (deterministic_outputs(&whole), deterministic_outputs(&out));
-    for (k, file) in ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"]
-        .iter()
-        .enumerate()
-    {
-        assert!(
-            a[k] == b[k],
-            "{file} differs from the run without the faults ({killed:?})"
-        );
-    }
+    let differs = first_differing_output(&a, &b);
+    assert!(
+        differs.is_none(),
+        "{differs:?} differs from the run without the faults ({killed:?})"
+    );
     let comms = summary(&out).comms;
     assert!(comms.lost_agents.is_empty() && comms.outages.is_empty(), "{comms:?}");
     // Every journal stayed within the checkpoint interval (and so did what each restart
@@ -155,15 +151,11 @@ fn planners_on_board_killed_and_started_again_leave_a_fleets_outputs_unchanged()
     assert!(status.success(), "launch failed: {status}; {log:#?}");
     assert_eq!(killed.len(), plan.len(), "the run ended before every kill: {killed:?}");
     let (a, b) = (deterministic_outputs(&whole), deterministic_outputs(&out));
-    for (k, file) in ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"]
-        .iter()
-        .enumerate()
-    {
-        assert!(
-            a[k] == b[k],
-            "{file} differs from the run without the faults ({killed:?})"
-        );
-    }
+    let differs = first_differing_output(&a, &b);
+    assert!(
+        differs.is_none(),
+        "{differs:?} differs from the run without the faults ({killed:?})"
+    );
     let planners = |d: &std::path::Path| std::fs::read_to_string(d.join("planners.csv")).unwrap();
     assert_eq!(planners(&whole), planners(&out), "each planner's model over time");
 }

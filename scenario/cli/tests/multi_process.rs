@@ -4,7 +4,7 @@
 use std::process::Stdio;
 use std::time::Duration;
 
-use driftfleet_test_support::{DrifterRow, Exe, deterministic_outputs, drifters, summary};
+use driftfleet_test_support::{DrifterRow, Exe, deterministic_outputs, drifters, first_differing_output, summary};
 
 const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
@@ -121,15 +121,11 @@ fn mission_run_and_launch_give_identical_results_with_ideal_and_lossy_links() {
             assert!(reference[3].contains("drifter/0,planner"), "{}", reference[3]);
         }
         for (name, r) in &results[1..] {
-            for (k, file) in ["metrics.csv", "samples.csv", "drifters.csv", "links.csv"]
-                .iter()
-                .enumerate()
-            {
-                assert!(
-                    r[k] == reference[k],
-                    "{name} with {links}: {file} differs from mission's"
-                );
-            }
+            let differs = first_differing_output(r, reference);
+            assert!(
+                differs.is_none(),
+                "{name} with {links}: {differs:?} differs from mission's"
+            );
         }
     }
 }

@@ -61,6 +61,27 @@ fn study_on(dir: &Path, fields: &str, extra: &[&str], out: &Path) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// A study of another kind than the paper's (`comms`, `fleet`): `driftfleet study ARGS
+/// --jobs 2 --scenario BASE --out OUT`, which must succeed; its summary.csv.
+fn study_of(args: &[&str], dir: &Path, out: &Path) -> String {
+    let o = Command::new(EXE)
+        .arg("study")
+        .args(args)
+        .args(["--jobs", "2", "--scenario"])
+        .arg(base(dir))
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    tables(out).1
+}
+
+/// The run ids of a study's summary.csv, in its order.
+fn run_ids(summary: &str) -> Vec<&str> {
+    summary.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect()
+}
+
 fn tables(out: &Path) -> (String, String) {
     (
         std::fs::read_to_string(out.join("metrics.csv")).unwrap(),
@@ -231,9 +252,8 @@ fn the_zenoh_driver_gives_the_same_study() {
 fn a_comms_study_sweeps_links_and_counts_what_store_and_forward_saves() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("comms");
-    let o = Command::new(EXE)
-        .args([
-            "study",
+    let summary = study_of(
+        &[
             "comms",
             "--fields",
             "0",
@@ -243,24 +263,15 @@ fn a_comms_study_sweeps_links_and_counts_what_store_and_forward_saves() {
             "none",
             "--latency",
             "none",
-        ])
-        .args([
             "--range",
             "none",
             "--strategies",
             "drifters-at-start,adaptive",
-            "--jobs",
-            "2",
-            "--scenario",
-        ])
-        .arg(base(dir.path()))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (_, summary) = tables(&out);
-    let ids: Vec<&str> = summary.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        ],
+        dir.path(),
+        &out,
+    );
+    let ids = run_ids(&summary);
     assert_eq!(
         ids,
         [
@@ -310,26 +321,25 @@ fn a_comms_study_sweeps_links_and_counts_what_store_and_forward_saves() {
 fn a_fleet_study_runs_each_configuration_once_and_says_what_a_vehicle_buys() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fleet");
-    let o = Command::new(EXE)
-        .args(["study", "fleet", "--fields", "0", "--asvs", "1,2", "--drifters", "4"])
-        .args([
+    let summary = study_of(
+        &[
+            "fleet",
+            "--fields",
+            "0",
+            "--asvs",
+            "1,2",
+            "--drifters",
+            "4",
             "--vehicle-links",
             "bursts10",
             "--planning",
             "fleet,on-board",
-            "--jobs",
-            "2",
-            "--scenario",
-        ])
-        .arg(base(dir.path()))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (_, summary) = tables(&out);
-    let ids: Vec<&str> = summary.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        ],
+        dir.path(),
+        &out,
+    );
     // One ASV runs once (no link between vehicles, one planner); two run each way.
+    let ids = run_ids(&summary);
     assert_eq!(
         ids,
         [
