@@ -93,6 +93,10 @@ pub struct Advection {
     pub duration_s: f64,
 }
 
+/// The most trajectory points one call that keeps every point (`driftfleet advect`, the
+/// Python `advect`) computes: ≈ 3 GB in memory, 5 GB of CSV.
+pub const MAX_KEPT_POINTS: f64 = 1e8;
+
 impl Advection {
     /// The most steps one trajectory may take (duration / dt): 579 days at 5 s. Bounding
     /// it keeps the step counter exact and a stored trajectory allocatable.

@@ -15,8 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::flags::by_flag;
 use crate::{ensure_parent, load_field};
 
-/// The most trajectory points one `advect` writes (≈ 3 GB in memory, 5 GB of CSV).
-const MAX_POINTS: f64 = 1e8;
+use driftfleet_ocean::advect::MAX_KEPT_POINTS as MAX_POINTS;
 
 #[derive(Args)]
 pub struct AdvectArgs {

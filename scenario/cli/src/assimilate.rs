@@ -71,7 +71,9 @@ pub struct AssimilateArgs {
     /// Leave out bad samples (NaN, outside the grid, on land) and count them, instead of failing.
     #[arg(long)]
     skip_bad: bool,
-    /// Output `i,j,x_m,y_m,u_mean,v_mean,variance`, one row per water cell.
+    /// Output `i,j,x_m,y_m,u_mean,v_mean,variance`, one row per water cell; a name
+    /// ending in `.nc` writes the estimate as CF-1.8 netCDF instead (xarray and OpenDrift's
+    /// generic reader open it; needs the `netcdf` build).
     #[arg(long, default_value = "posterior.csv")]
     out: PathBuf,
     /// Also draw the mean field and the variance side by side.
@@ -232,7 +234,11 @@ pub fn run(a: AssimilateArgs) -> anyhow::Result<()> {
     let post = gp.posterior();
     pb.finish_and_clear();
     ensure_parent(&a.out)?;
-    driftfleet_formats::posterior_csv::write(&a.out, &post)?;
+    if a.out.to_string_lossy().to_ascii_lowercase().ends_with(".nc") {
+        crate::write_estimate_nc(&a.out, &post, 0.0, None)?;
+    } else {
+        driftfleet_formats::posterior_csv::write(&a.out, &post)?;
+    }
     println!(
         "wrote {}: {} water cells from {} samples ({} rows); skipped {} non-finite, {} outside the grid, {} on land, {} with a bad noise_var",
         a.out.display(),

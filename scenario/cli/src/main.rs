@@ -98,18 +98,34 @@ pub(crate) fn ensure_parent(path: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// An estimate as CF-1.8 netCDF (`driftfleet_formats::estimate_nc`).
+#[cfg(feature = "netcdf")]
+pub(crate) fn write_estimate_nc(
+    path: &std::path::Path,
+    post: &driftfleet_estimate::Posterior,
+    t_s: f64,
+    frame: Option<&driftfleet_ocean::GeoFrame>,
+) -> anyhow::Result<()> {
+    ensure_parent(path)?;
+    Ok(driftfleet_formats::estimate_nc::write(path, post, t_s, frame)?)
+}
+
+#[cfg(not(feature = "netcdf"))]
+pub(crate) fn write_estimate_nc(
+    path: &std::path::Path,
+    _post: &driftfleet_estimate::Posterior,
+    _t_s: f64,
+    _frame: Option<&driftfleet_ocean::GeoFrame>,
+) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "{}: this driftfleet was built without netCDF support; install libnetcdf-dev and rebuild with `cargo build --release --features netcdf`, or write the estimate as CSV (a name ending in .csv)",
+        path.display()
+    )
+}
+
 /// A field named on the command line: a `.csv` file or a catalog spec.
 pub(crate) fn load_field(spec: &str) -> anyhow::Result<driftfleet_ocean::FlowField> {
-    let lower = spec.to_ascii_lowercase();
-    if lower.ends_with(".csv") {
-        return Ok(driftfleet_formats::field_csv::read(&PathBuf::from(spec))?);
-    }
-    if lower.ends_with(".nc") {
-        anyhow::bail!(
-            "{spec}: netCDF files are read with `driftfleet field import {spec} --out field.csv` (choose time, window and cell size there), then use the CSV"
-        );
-    }
-    Ok(driftfleet_ocean::catalog::build(spec)?)
+    Ok(driftfleet_session::load_field(spec)?)
 }
 
 /// A scenario's field: its netCDF import when it has one, else its `field`.

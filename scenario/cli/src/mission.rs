@@ -2,7 +2,6 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
@@ -27,6 +26,11 @@ pub struct MissionArgs {
     /// fleet.external_drifters. Needs the scenario's [frame]. Repeat for more drifters.
     #[arg(long = "track", value_name = "ID=FILE[@START_S]")]
     tracks: Vec<String>,
+    /// Also write the final estimate (the last update's posterior mean and standard
+    /// deviation) as CF-1.8 netCDF; with `--strategy all`, one per strategy's folder under
+    /// this file name. Needs the `netcdf` build.
+    #[arg(long, value_name = "FILE")]
+    estimate_nc: Option<PathBuf>,
 }
 
 /// A `--track ID=FILE[@START_S]` flag, read.
@@ -145,6 +149,15 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
         let feed = track_feeds(&mut cfg, &tracks)?;
         let dir = if names.len() > 1 { out.join(name) } else { out.clone() };
         let result = run_one(&truth, &cfg, feed, &dir, &scenario.field_name())?;
+        if let Some(nc) = &a.estimate_nc {
+            let path = match (names.len() > 1, nc.file_name()) {
+                (true, Some(file)) => dir.join(file),
+                _ => nc.clone(),
+            };
+            let t_s = result.updates.last().map_or(result.end_s, |u| u.t_s);
+            crate::write_estimate_nc(&path, &result.final_posterior, t_s, cfg.frame.as_ref())?;
+            println!("wrote {}", path.display());
+        }
         series.push((
             name.to_string(),
             result
@@ -190,13 +203,9 @@ pub fn run_one(
 ) -> anyhow::Result<MissionResult> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let pb = progress_bar(cfg);
-    let clock = Instant::now();
-    let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || clock.elapsed().as_secs_f64());
     let mut progress = |t: f64| pb.set_position(((t / 60.0).round() as u64).min(pb.length().unwrap_or(0)));
-    let agents = driftfleet_mission::build_agents(truth.clone(), cfg, stopwatch).map_err(by_flag)?;
-    let sent = driftfleet_mission::in_memory::run_agents(agents, &[], Vec::new(), feed, &mut progress);
-    let result = driftfleet_mission::assemble(truth, cfg, sent).map_err(by_flag)?;
-    let wall = clock.elapsed().as_secs_f64();
+    let driftfleet_session::Finished { result, wall_s: wall } =
+        driftfleet_session::run_in_memory(truth, cfg, feed, &mut progress).map_err(by_flag)?;
     pb.finish_and_clear();
     let line = crate::results::write_results(dir, truth, cfg, field, &result, wall, "in-memory")?;
     println!("{line}");

@@ -268,8 +268,8 @@ pub fn by_flag_if_set(e: driftfleet_scenario::ScenarioError) -> anyhow::Error {
 
 /// The mission `scenario` describes on `truth`, bounded against its grid.
 pub fn mission_config(scenario: &Scenario, truth: &FlowField) -> anyhow::Result<MissionConfig> {
-    let cfg = scenario.mission_config(truth.grid().cell_size_m)?;
-    cfg.validate(truth.grid())
-        .map_err(|e| crate::flags::by_key_or_flag(e, scenario))?;
-    Ok(cfg)
+    driftfleet_session::mission_config(scenario, truth).map_err(|e| match e {
+        driftfleet_session::SessionError::Scenario(e) => e.into(),
+        e => crate::flags::by_key_or_flag(e, scenario),
+    })
 }

@@ -17,8 +17,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::flags::by_flag;
 use crate::load_scenario_field;
-use crate::results::{Figures, RunTag, write_run};
+use crate::results::{Figures, write_run};
 use crate::settings::{SettingsArgs, mission_config};
+use driftfleet_session::RunTag;
 
 #[derive(Subcommand)]
 pub enum StudyCommand {

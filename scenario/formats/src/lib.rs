@@ -3,7 +3,7 @@
 //! (`id,t_seconds,x_m,y_m,inside`, OpenDrift's reference layout), real drifters' tracks
 //! (`t,lat,lon[,accuracy_m]`) and, behind the
 //! `netcdf` feature, CF/ROMS netCDF surface currents and CF trajectory files (OpenDrift's
-//! output) as tracks. Every error names the file and the
+//! output) as tracks, and estimates as CF-1.8 netCDF (`estimate_nc`). Every error names the file and the
 //! line, field or variable. Samples (`x_m,y_m,u_mps,v_mps[,scalar]`) and posteriors
 //! (`i,j,x_m,y_m,u_mean,v_mean,variance`) too, and a finished run's folder (`run`: summary,
 //! metrics, delivered samples, drifters, links, bus report), written and read through
@@ -12,6 +12,8 @@
 #[cfg(feature = "netcdf")]
 mod cf;
 mod error;
+#[cfg(feature = "netcdf")]
+pub mod estimate_nc;
 pub mod field_csv;
 pub mod posterior_csv;
 #[cfg(feature = "netcdf")]

@@ -773,7 +773,8 @@ pub struct LinksTable {
     pub rows: Vec<LinkRow>,
 }
 
-fn delay_columns(bins: &[f64]) -> Vec<String> {
+/// links.csv's delay histogram columns for `bins` (s).
+pub fn delay_columns(bins: &[f64]) -> Vec<String> {
     bins.iter()
         .map(|b| format!("delay_le_{b}s"))
         .chain(bins.last().map(|b| format!("delay_gt_{b}s")))

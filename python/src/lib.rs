@@ -1,0 +1,1030 @@
+//! `driftfleet._native`: the library crates behind Python. Thin on purpose: each function
+//! converts numpy arrays and keyword arguments to the library's types, calls the one
+//! library function that does the work (the same the CLI calls), and converts back. The
+//! Python layer (`driftfleet/__init__.py`) turns the columns into pandas and xarray.
+//!
+//! Long calls (advection, assimilation, missions) release the GIL and take it back only
+//! to report progress.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use driftfleet_estimate::{
+    Family, Gp, GpConfig, GpError, Kernel, Mode, NoiseModel, Posterior, PriorMean, RejectPolicy, Resolution, Sample,
+    validate_samples,
+};
+use driftfleet_formats::run;
+use driftfleet_ocean::advect::advect_batch_into;
+use driftfleet_ocean::{
+    Advection, Collect, DrifterPhysics, FlowField, GeoFrame, Grid, Point, Scheme, Track, TrackEnd, TrackPoint,
+    TrackSink, Trajectory,
+};
+use driftfleet_scenario::{Scenario as Spec, ScenarioError};
+use driftfleet_session::{RunTables, RunTag, SessionError};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyKeyError, PyOSError, PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+/// The most trajectory points one `advect` keeps (≈ 3 GB as float64 x, y and t), as the CLI.
+const MAX_POINTS: f64 = driftfleet_ocean::advect::MAX_KEPT_POINTS;
+
+/// A library error as the Python exception a user expects: files that are not there as
+/// `OSError`, a value that means nothing as `ValueError`, the rest as `RuntimeError`. The
+/// message is the CLI's.
+fn py_err(e: impl std::error::Error + 'static) -> PyErr {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        let more = s.to_string();
+        if !text.contains(&more) {
+            text = format!("{text}: {more}");
+        }
+        source = s.source();
+    }
+    let any: &(dyn std::error::Error + 'static) = &e;
+    if let Some(driftfleet_formats::FormatError::Io { .. }) = any.downcast_ref::<driftfleet_formats::FormatError>() {
+        return PyOSError::new_err(text);
+    }
+    if let Some(SessionError::Format(driftfleet_formats::FormatError::Io { .. })) = any.downcast_ref::<SessionError>() {
+        return PyOSError::new_err(text);
+    }
+    PyValueError::new_err(text)
+}
+
+/// A progress callback from Python, called with (done, total) at most every `every`.
+struct Progress {
+    callback: Option<Py<PyAny>>,
+    error: std::sync::Mutex<Option<PyErr>>,
+}
+
+impl Progress {
+    fn new(callback: Option<Py<PyAny>>) -> Self {
+        Self {
+            callback,
+            error: std::sync::Mutex::new(None),
+        }
+    }
+
+    fn report(&self, done: f64, total: f64) {
+        let Some(cb) = &self.callback else { return };
+        Python::attach(|py| {
+            if let Err(e) = cb.call1(py, (done, total)) {
+                let mut slot = self.error.lock().unwrap_or_else(|p| p.into_inner());
+                slot.get_or_insert(e);
+            }
+        });
+    }
+
+    /// The first error the callback raised, raised again once the call is done.
+    fn finish(self) -> PyResult<()> {
+        match self.error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+/// A flow field on a regular grid (rows along y, columns along x), land masked.
+#[pyclass(frozen, module = "driftfleet._native")]
+struct Field {
+    inner: Arc<FlowField>,
+    name: String,
+}
+
+fn grid_array<'py, T: Copy + numpy::Element>(py: Python<'py>, g: &Grid, values: Vec<T>) -> Bound<'py, PyArray2<T>> {
+    Array2::from_shape_vec((g.rows, g.cols), values)
+        .expect("grid-sized values")
+        .into_pyarray(py)
+}
+
+/// Land cells as NaN, the way xarray and plots expect a masked value.
+fn on_water(values: &[f64], water: &[bool]) -> Vec<f64> {
+    values
+        .iter()
+        .zip(water)
+        .map(|(&x, &w)| if w { x } else { f64::NAN })
+        .collect()
+}
+
+#[pymethods]
+impl Field {
+    /// A field from numpy arrays of shape (rows, cols): u and v (m/s, along x and y),
+    /// mask (True where water), the cell size (m) and the lower-left corner of cell (0, 0).
+    #[staticmethod]
+    #[pyo3(signature = (u, v, mask, cell_m, origin = (0.0, 0.0), name = None))]
+    fn from_arrays(
+        u: PyReadonlyArray2<'_, f64>,
+        v: PyReadonlyArray2<'_, f64>,
+        mask: PyReadonlyArray2<'_, bool>,
+        cell_m: f64,
+        origin: (f64, f64),
+        name: Option<String>,
+    ) -> PyResult<Field> {
+        let shape = |a: &[usize]| (a[0], a[1]);
+        let (rows, cols) = shape(u.shape());
+        for (arg, s) in [("v", shape(v.shape())), ("mask", shape(mask.shape()))] {
+            if s != (rows, cols) {
+                return Err(PyValueError::new_err(format!(
+                    "{arg}: shape {s:?}, but u has shape {:?}; u, v and mask must have one shape (rows, cols)",
+                    (rows, cols)
+                )));
+            }
+        }
+        if !(cell_m.is_finite() && cell_m > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "cell_m={cell_m}: expected a positive cell size in metres"
+            )));
+        }
+        if !(origin.0.is_finite() && origin.1.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "origin={origin:?}: expected finite (x_m, y_m) of the lower-left corner of cell (0, 0)"
+            )));
+        }
+        let grid = Grid::new(cols, rows, cell_m, Point::new(origin.0, origin.1)).map_err(py_err)?;
+        let (u, v, mask) = (u.as_array(), v.as_array(), mask.as_array());
+        let mut water = Vec::with_capacity(grid.len());
+        let (mut us, mut vs) = (Vec::with_capacity(grid.len()), Vec::with_capacity(grid.len()));
+        for j in 0..rows {
+            for i in 0..cols {
+                let w = mask[[j, i]];
+                for (arg, x) in [("u", u[[j, i]]), ("v", v[[j, i]])] {
+                    if w && !x.is_finite() {
+                        return Err(PyValueError::new_err(format!(
+                            "{arg}: {x} at row {j}, column {i}, a water cell (mask True); expected a finite velocity in m/s (or mask the cell as land)"
+                        )));
+                    }
+                }
+                water.push(w);
+                us.push(if w { u[[j, i]] } else { 0.0 });
+                vs.push(if w { v[[j, i]] } else { 0.0 });
+            }
+        }
+        let inner = FlowField::new(grid, us, vs, water).map_err(py_err)?;
+        Ok(Field {
+            inner: Arc::new(inner),
+            name: name.unwrap_or_else(|| "from_arrays".into()),
+        })
+    }
+
+    /// u (m/s, along x), shape (rows, cols), NaN on land.
+    #[getter]
+    fn u<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let f = &self.inner;
+        grid_array(py, f.grid(), on_water(f.u_mps(), f.water()))
+    }
+
+    /// v (m/s, along y), shape (rows, cols), NaN on land.
+    #[getter]
+    fn v<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let f = &self.inner;
+        grid_array(py, f.grid(), on_water(f.v_mps(), f.water()))
+    }
+
+    /// True where water, shape (rows, cols).
+    #[getter]
+    fn mask<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<bool>> {
+        grid_array(py, self.inner.grid(), self.inner.water().to_vec())
+    }
+
+    #[getter]
+    fn cell_m(&self) -> f64 {
+        self.inner.grid().cell_size_m
+    }
+
+    /// (x_m, y_m) of the lower-left corner of cell (0, 0).
+    #[getter]
+    fn origin(&self) -> (f64, f64) {
+        let o = self.inner.grid().origin;
+        (o.x_m, o.y_m)
+    }
+
+    /// (rows, cols).
+    #[getter]
+    fn shape(&self) -> (usize, usize) {
+        let g = self.inner.grid();
+        (g.rows, g.cols)
+    }
+
+    /// Cell centres along x (m), one per column.
+    #[getter]
+    fn x(&self) -> Vec<f64> {
+        let g = self.inner.grid();
+        (0..g.cols).map(|i| g.cell_centre(i, 0).x_m).collect()
+    }
+
+    /// Cell centres along y (m), one per row.
+    #[getter]
+    fn y(&self) -> Vec<f64> {
+        let g = self.inner.grid();
+        (0..g.rows).map(|j| g.cell_centre(0, j).y_m).collect()
+    }
+
+    #[getter]
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    /// (slowest, fastest) speed over water (m/s).
+    fn speed_range(&self) -> (f64, f64) {
+        self.inner.speed_range_mps()
+    }
+
+    fn __repr__(&self) -> String {
+        let g = self.inner.grid();
+        format!(
+            "Field({:?}: {} rows × {} cols of {} m cells, {} water cells)",
+            self.name,
+            g.rows,
+            g.cols,
+            g.cell_size_m,
+            self.inner.water().iter().filter(|w| **w).count()
+        )
+    }
+}
+
+/// A field by its spec (`norkyst:3`, `double-gyre`, …; `driftfleet field list`) or a field CSV.
+#[pyfunction]
+fn field(spec: &str) -> PyResult<Field> {
+    let inner = driftfleet_session::load_field(spec).map_err(py_err)?;
+    Ok(Field {
+        inner: Arc::new(inner),
+        name: spec.to_string(),
+    })
+}
+
+/// Counts finished tracks for the progress callback.
+struct Counted<'a> {
+    inner: Collect,
+    done: &'a AtomicUsize,
+}
+
+impl TrackSink for Counted<'_> {
+    type Output = Trajectory;
+
+    fn point(&mut self, point: TrackPoint) {
+        self.inner.point(point);
+    }
+
+    fn finish(self, end: TrackEnd) -> Trajectory {
+        self.done.fetch_add(1, Ordering::Relaxed);
+        self.inner.finish(end)
+    }
+}
+
+type AdvectOut<'py> = (
+    Vec<f64>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<bool>>,
+    Vec<&'static str>,
+);
+
+/// Advects particles from `seeds` (an (n, 2) array of x_m, y_m); returns the times (s),
+/// x and y (n, steps + 1; NaN after a track ended), inside, and each track's end.
+#[pyfunction]
+#[pyo3(signature = (field, seeds, scheme, dt_s, duration_s, diffusivity_m2ps, slip_factor, seed, progress = None))]
+#[allow(clippy::too_many_arguments)]
+fn advect<'py>(
+    py: Python<'py>,
+    field: &Field,
+    seeds: PyReadonlyArray2<'py, f64>,
+    scheme: &str,
+    dt_s: f64,
+    duration_s: f64,
+    diffusivity_m2ps: f64,
+    slip_factor: f64,
+    seed: u64,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<AdvectOut<'py>> {
+    let scheme = Scheme::parse(scheme).map_err(|e| PyValueError::new_err(format!("scheme={scheme:?}: {e}")))?;
+    let cfg = Advection::new(scheme, dt_s, duration_s).map_err(|e| by_keyword(&e, py_err(e.clone())))?;
+    if seeds.shape().len() != 2 || seeds.shape()[1] != 2 {
+        return Err(PyValueError::new_err(format!(
+            "seeds: shape ({}); expected (n, 2): one (x_m, y_m) per particle",
+            seeds
+                .shape()
+                .iter()
+                .map(|n| n.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    let seeds = seeds.as_array();
+    let starts: Vec<Point> = seeds.rows().into_iter().map(|r| Point::new(r[0], r[1])).collect();
+    if let Some(k) = starts.iter().position(|p| !(p.x_m.is_finite() && p.y_m.is_finite())) {
+        return Err(PyValueError::new_err(format!(
+            "seeds: row {k} is ({}, {}); expected finite x_m, y_m",
+            starts[k].x_m, starts[k].y_m
+        )));
+    }
+    let points = starts.len() as f64 * (cfg.steps() as f64 + 1.0);
+    if points > MAX_POINTS {
+        return Err(PyValueError::new_err(format!(
+            "duration_s={duration_s} at dt_s={dt_s} for {} seeds is {points:.3e} trajectory points; at most {MAX_POINTS:e} are kept (shorten the duration, lengthen dt or use fewer seeds)",
+            starts.len()
+        )));
+    }
+    let physics = DrifterPhysics {
+        slip_factor,
+        slip_velocity_mps: [0.0, 0.0],
+        diffusivity_m2ps,
+    };
+    physics.validate().map_err(|e| by_keyword(&e, py_err(e.clone())))?;
+    let f = field.inner.clone();
+    let report = Progress::new(progress);
+    let total = starts.len();
+    let done = AtomicUsize::new(0);
+    let tracks: Vec<Trajectory> = py.detach(|| {
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| {
+                if physics == DrifterPhysics::NONE {
+                    advect_batch_into(&f, &starts, cfg, |_| Counted {
+                        inner: Collect::default(),
+                        done: &done,
+                    })
+                } else {
+                    physics.drift_batch_with(&f, &starts, cfg, seed, |_, t: Track<'_>| {
+                        let traj = t.collect_trajectory();
+                        done.fetch_add(1, Ordering::Relaxed);
+                        traj
+                    })
+                }
+            });
+            if report.callback.is_some() {
+                while !worker.is_finished() {
+                    report.report(done.load(Ordering::Relaxed) as f64, total as f64);
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+                report.report(total as f64, total as f64);
+            }
+            worker.join().expect("advection does not panic")
+        })
+    });
+    report.finish()?;
+    let steps = cfg.steps() as usize + 1;
+    let n = tracks.len();
+    let mut x = vec![f64::NAN; n * steps];
+    let mut y = vec![f64::NAN; n * steps];
+    let mut inside = vec![false; n * steps];
+    for (k, t) in tracks.iter().enumerate() {
+        for (s, p) in t.points.iter().enumerate().take(steps) {
+            x[k * steps + s] = p.p.x_m;
+            y[k * steps + s] = p.p.y_m;
+            inside[k * steps + s] = p.inside;
+        }
+    }
+    let times: Vec<f64> = (0..steps).map(|s| s as f64 * cfg.dt_s).collect();
+    let arr = |v: Vec<f64>| Array2::from_shape_vec((n, steps), v).expect("sized").into_pyarray(py);
+    let ends = tracks.iter().map(|t| t.end.name()).collect();
+    let inside = Array2::from_shape_vec((n, steps), inside)
+        .expect("sized")
+        .into_pyarray(py);
+    Ok((times, arr(x), arr(y), inside, ends))
+}
+
+/// An error about a library setting, told by the Python keyword that sets it.
+fn by_keyword(e: &(dyn std::error::Error + 'static), fallback: PyErr) -> PyErr {
+    let keyword = |name: &str| -> Option<&'static str> {
+        Some(match name {
+            "dt_s" => "dt_s",
+            "duration_s" => "duration_s",
+            "diffusivity_m2ps" => "diffusivity_m2ps",
+            "slip_factor" => "slip_factor",
+            _ => return None,
+        })
+    };
+    match driftfleet_session::setting_of(e) {
+        Some((name, value, expected)) => match keyword(&name) {
+            Some(k) => PyValueError::new_err(format!("{k}={value}: expected {expected}")),
+            None => fallback,
+        },
+        None => fallback,
+    }
+}
+
+/// A posterior: mean and variance per cell, on its grid.
+#[pyclass(frozen, module = "driftfleet._native")]
+struct Estimate {
+    post: Posterior,
+    t_s: f64,
+    frame: Option<GeoFrame>,
+}
+
+#[pymethods]
+impl Estimate {
+    /// Posterior mean of u (m/s), shape (rows, cols), NaN on land.
+    #[getter]
+    fn u_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        grid_array(py, &self.post.grid, on_water(&self.post.mean_u, &self.post.water))
+    }
+
+    /// Posterior mean of v (m/s), shape (rows, cols), NaN on land.
+    #[getter]
+    fn v_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        grid_array(py, &self.post.grid, on_water(&self.post.mean_v, &self.post.water))
+    }
+
+    /// Posterior variance of each component ((m/s)²), shape (rows, cols), NaN on land.
+    #[getter]
+    fn variance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        grid_array(py, &self.post.grid, on_water(&self.post.variance, &self.post.water))
+    }
+
+    #[getter]
+    fn mask<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<bool>> {
+        grid_array(py, &self.post.grid, self.post.water.clone())
+    }
+
+    #[getter]
+    fn x(&self) -> Vec<f64> {
+        let g = self.post.grid;
+        (0..g.cols).map(|i| g.cell_centre(i, 0).x_m).collect()
+    }
+
+    #[getter]
+    fn y(&self) -> Vec<f64> {
+        let g = self.post.grid;
+        (0..g.rows).map(|j| g.cell_centre(0, j).y_m).collect()
+    }
+
+    #[getter]
+    fn cell_m(&self) -> f64 {
+        self.post.grid.cell_size_m
+    }
+
+    /// Mission time of the update (s).
+    #[getter]
+    fn t_s(&self) -> f64 {
+        self.t_s
+    }
+
+    /// Samples behind it.
+    #[getter]
+    fn samples(&self) -> usize {
+        self.post.samples
+    }
+
+    /// The mean as a field (to advect through).
+    fn to_field(&self) -> Field {
+        Field {
+            inner: Arc::new(self.post.mean_field()),
+            name: "estimate".into(),
+        }
+    }
+
+    /// Writes the estimate as CF-1.8 netCDF (`driftfleet_formats::estimate_nc`).
+    fn to_netcdf(&self, path: PathBuf) -> PyResult<()> {
+        write_nc(&path, &self.post, self.t_s, self.frame.as_ref())
+    }
+}
+
+#[cfg(feature = "netcdf")]
+fn write_nc(path: &Path, post: &Posterior, t_s: f64, frame: Option<&GeoFrame>) -> PyResult<()> {
+    driftfleet_formats::estimate_nc::write(path, post, t_s, frame).map_err(py_err)
+}
+
+#[cfg(not(feature = "netcdf"))]
+fn write_nc(path: &Path, _post: &Posterior, _t_s: f64, _frame: Option<&GeoFrame>) -> PyResult<()> {
+    Err(PyRuntimeError::new_err(format!(
+        "{}: this driftfleet wheel was built without netCDF support; build it with libnetcdf installed and `maturin build --release --features netcdf` (python/README in the repository), or write the estimate with the CLI: `driftfleet assimilate … --out FILE.nc`",
+        path.display()
+    )))
+}
+
+/// Assimilates samples (columns as arrays; noise_var and dt_s may be NaN for "none given")
+/// on the grid and water of `grid`.
+#[pyfunction]
+#[pyo3(signature = (grid, x_m, y_m, u_mps, v_mps, noise_var, dt_s, kernel, length_scale_cells, kernel_variance, default_noise_var, prior_mean, exact, omega_l, pad_l, skip_bad, progress = None))]
+#[allow(clippy::too_many_arguments)]
+fn assimilate(
+    py: Python<'_>,
+    grid: &Field,
+    x_m: PyReadonlyArray1<'_, f64>,
+    y_m: PyReadonlyArray1<'_, f64>,
+    u_mps: PyReadonlyArray1<'_, f64>,
+    v_mps: PyReadonlyArray1<'_, f64>,
+    noise_var: PyReadonlyArray1<'_, f64>,
+    dt_s: PyReadonlyArray1<'_, f64>,
+    kernel: &str,
+    length_scale_cells: f64,
+    kernel_variance: f64,
+    default_noise_var: f64,
+    prior_mean: &str,
+    exact: bool,
+    omega_l: f64,
+    pad_l: f64,
+    skip_bad: bool,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<(Estimate, usize)> {
+    let family = Family::parse(kernel)
+        .ok_or_else(|| PyValueError::new_err(format!("kernel={kernel:?}: expected se, matern32 or matern52")))?;
+    let prior = PriorMean::parse(prior_mean)
+        .ok_or_else(|| PyValueError::new_err(format!("prior_mean={prior_mean:?}: expected sample-mean or zero")))?;
+    if !(default_noise_var.is_finite() && default_noise_var > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "noise_var={default_noise_var}: expected a positive variance in (m/s)²"
+        )));
+    }
+    let g = *grid.inner.grid();
+    let cols = [
+        x_m.as_array(),
+        y_m.as_array(),
+        u_mps.as_array(),
+        v_mps.as_array(),
+        noise_var.as_array(),
+        dt_s.as_array(),
+    ];
+    let n = cols[0].len();
+    let samples: Vec<Sample> = (0..n)
+        .map(|k| Sample {
+            p: Point::new(cols[0][k], cols[1][k]),
+            u_mps: cols[2][k],
+            v_mps: cols[3][k],
+            scalar: None,
+            noise_var: if cols[4][k].is_nan() {
+                default_noise_var
+            } else {
+                cols[4][k]
+            },
+            dt_s: if cols[5][k].is_nan() { 0.0 } else { cols[5][k] },
+        })
+        .collect();
+    let policy = if skip_bad {
+        RejectPolicy::Skip
+    } else {
+        RejectPolicy::Error
+    };
+    let (samples, report) = validate_samples(&samples, &g, grid.inner.water(), false, policy).map_err(|e| {
+        let row = e.row().map_or(String::new(), |r| format!("samples row {r}: "));
+        PyValueError::new_err(format!("{row}{e} (skip_bad=True leaves such samples out)"))
+    })?;
+    let cfg = GpConfig {
+        kernel: Kernel {
+            family,
+            variance: kernel_variance,
+            length_scale_m: length_scale_cells * g.cell_size_m,
+        },
+        prior_mean: prior,
+        mode: if exact {
+            Mode::Exact
+        } else {
+            Mode::Spectral(Resolution { omega_l, pad_l })
+        },
+        with_scalar: false,
+        path_min_l: GpConfig::new(5.0).path_min_l,
+    };
+    let water = grid.inner.water().to_vec();
+    let report_progress = Progress::new(progress);
+    report_progress.report(0.0, 1.0);
+    let post = py
+        .detach(|| -> Result<Posterior, GpError> {
+            let mut gp = Gp::new(g, water, cfg)?;
+            gp.add(&samples)?;
+            Ok(gp.posterior())
+        })
+        .map_err(|e| match e {
+            GpError::Config { name, value, expected } => {
+                let k = match name {
+                    "kernel.variance" => "kernel_variance",
+                    "kernel.length_scale_m" => "length_scale_cells",
+                    "omega_l" => "omega_l",
+                    "pad_l" => "pad_l",
+                    other => other,
+                };
+                PyValueError::new_err(format!("{k}={value}: expected {expected}"))
+            }
+            GpError::OutOfRange { sample, noise_var } => PyValueError::new_err(format!(
+                "samples row {}: noise_var {noise_var:e} is below what the spectral statistics' exact sums hold (1e-9 (m/s)², and |value|/noise_var under 2^30); raise its noise_var or use exact=True",
+                report.kept_rows[sample]
+            )),
+            e => py_err(e),
+        })?;
+    report_progress.report(1.0, 1.0);
+    report_progress.finish()?;
+    let skipped = n - report.accepted;
+    Ok((
+        Estimate {
+            post,
+            t_s: 0.0,
+            frame: None,
+        },
+        skipped,
+    ))
+}
+
+/// The default noise variance of a sample without its own ((m/s)²): a drifter sample from
+/// fixes 5 s apart under the default noise model, as the CLI's `assimilate`.
+#[pyfunction]
+fn default_noise_var() -> f64 {
+    NoiseModel::default().drifter_var(5.0, 0.0, 0.0)
+}
+
+/// The spectral GP's default resolution: (omega_l, pad_l).
+#[pyfunction]
+fn default_resolution() -> (f64, f64) {
+    (Resolution::DEFAULT.omega_l, Resolution::DEFAULT.pad_l)
+}
+
+/// A scenario: every key of `driftfleet scenario show`.
+#[pyclass(module = "driftfleet._native")]
+#[derive(Clone)]
+struct Scenario {
+    spec: Spec,
+    /// Python keyword of each scenario key set by keyword (for errors).
+    keywords: Vec<(String, String)>,
+}
+
+fn scenario_error(e: ScenarioError, keywords: &[(String, String)]) -> PyErr {
+    let kw = |key: &str| keywords.iter().find(|(k, _)| k == key).map(|(_, w)| w.clone());
+    match &e {
+        ScenarioError::Value {
+            origin,
+            key,
+            value,
+            expected,
+        } if origin.is_empty() => match kw(key) {
+            Some(w) => PyValueError::new_err(format!("{w}={value}: expected {expected}")),
+            None => PyValueError::new_err(format!("scenario key `{key}` = {value}: expected {expected}")),
+        },
+        ScenarioError::Invalid {
+            origin,
+            key,
+            value,
+            why,
+        } if origin.is_empty() => match kw(key) {
+            Some(w) => PyValueError::new_err(format!("{w}={value}: {why}")),
+            None => PyValueError::new_err(format!("scenario key `{key}` = {value}: {why}")),
+        },
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+/// A Python value as TOML, for a scenario key.
+fn toml_of(key: &str, keyword: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    use pyo3::types::{PyBool, PyFloat, PyInt, PyString, PyTuple};
+    if v.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(toml::Value::Integer(v.extract()?));
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(toml::Value::String(v.extract()?));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let items: Vec<Bound<'_, PyAny>> = v.try_iter()?.collect::<PyResult<_>>()?;
+        return Ok(toml::Value::Array(
+            items
+                .iter()
+                .map(|x| toml_of(key, keyword, x))
+                .collect::<PyResult<_>>()?,
+        ));
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let mut t = toml::Table::new();
+        for (k, x) in d.iter() {
+            let k: String = k.extract()?;
+            t.insert(k.clone(), toml_of(&format!("{key}.{k}"), keyword, &x)?);
+        }
+        return Ok(toml::Value::Table(t));
+    }
+    Err(PyTypeError::new_err(format!(
+        "{keyword}=: a {} cannot be a scenario value (scenario key `{key}`); expected a bool, int, float, str, list or dict",
+        v.get_type().name()?
+    )))
+}
+
+#[pymethods]
+impl Scenario {
+    /// The paper's defaults with `keys` (scenario key path → value) set: `keywords` names
+    /// each key by the Python keyword that set it.
+    #[staticmethod]
+    fn from_keys(keys: Vec<(String, Bound<'_, PyAny>)>, keywords: Vec<(String, String)>) -> PyResult<Scenario> {
+        let mut doc = toml::Value::try_from(Spec::default()).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        for (path, value) in &keys {
+            let keyword = keywords
+                .iter()
+                .find(|(k, _)| k == path)
+                .map_or(path.as_str(), |(_, w)| w.as_str());
+            let value = toml_of(path, keyword, value)?;
+            let mut slot = &mut doc;
+            let parts: Vec<&str> = path.split('.').collect();
+            for (n, part) in parts.iter().enumerate() {
+                let table = slot
+                    .as_table_mut()
+                    .ok_or_else(|| PyKeyError::new_err(format!("{keyword}=: scenario key `{path}` is not a table")))?;
+                if n + 1 == parts.len() {
+                    table.insert(part.to_string(), value.clone());
+                    break;
+                }
+                slot = table
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            }
+        }
+        let spec: Spec = doc.try_into().map_err(|e: toml::de::Error| {
+            PyValueError::new_err(format!("scenario keywords: {}", e.message().trim()))
+        })?;
+        spec.check().map_err(|e| scenario_error(e, &keywords))?;
+        Ok(Scenario { spec, keywords })
+    }
+
+    /// A scenario file (TOML), errors naming its line and key as the CLI's.
+    #[staticmethod]
+    fn from_toml(path: PathBuf) -> PyResult<Scenario> {
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| PyOSError::new_err(format!("reading scenario {}: {e}", path.display())))?;
+        let spec = Spec::parse(&path.display().to_string(), &text).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(Scenario {
+            spec,
+            keywords: Vec::new(),
+        })
+    }
+
+    /// Every key, resolved, as TOML (what `driftfleet scenario show` prints).
+    fn to_toml(&self) -> String {
+        self.spec.to_toml()
+    }
+
+    #[getter]
+    fn field(&self) -> String {
+        self.spec.field_name()
+    }
+
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.spec.seed
+    }
+
+    #[getter]
+    fn strategy(&self) -> String {
+        self.spec.strategy.name.clone()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Scenario(field={:?}, strategy={:?}, f_n={}, b_n={}, seed={})",
+            self.spec.field_name(),
+            self.spec.strategy.name,
+            self.spec.strategy.f_n,
+            self.spec.strategy.b_n,
+            self.spec.seed
+        )
+    }
+}
+
+/// A finished run: its tables as columns (the Python layer makes DataFrames of them).
+#[pyclass(frozen, module = "driftfleet._native")]
+struct Run {
+    tables: RunTables,
+    estimate: Option<Py<Estimate>>,
+}
+
+/// Columns of `rows` as a dict of lists, one `name => |row| value` per column.
+macro_rules! table {
+    ($py:expr, $rows:expr, $ty:ty, { $($name:literal => |$r:ident| $e:expr),* $(,)? }) => {{
+        let d = PyDict::new($py);
+        $( d.set_item($name, PyList::new($py, $rows.iter().map(|$r: &$ty| $e))?)?; )*
+        Ok::<_, PyErr>(d)
+    }};
+}
+
+#[pymethods]
+impl Run {
+    /// metrics.csv's columns.
+    fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let rows: &[run::MetricsRow] = &self.tables.metrics;
+        table!(py, rows, run::MetricsRow, {
+            "t_s" => |r| r.t_s,
+            "rmse_mps" => |r| r.rmse_mps,
+            "rmse_u_mps" => |r| r.rmse_u_mps,
+            "rmse_v_mps" => |r| r.rmse_v_mps,
+            "rmse_speed_mps" => |r| r.rmse_speed_mps,
+            "samples" => |r| r.samples,
+            "gp_rows" => |r| r.gp_rows,
+            "drifters_deployed" => |r| r.drifters_deployed,
+            "drifters_active" => |r| r.drifters_active,
+            "asv_distance_m" => |r| r.asv_distance_m,
+            "decision" => |r| r.decision.clone(),
+            "assimilate_s" => |r| r.assimilate_s,
+            "reward_s" => |r| r.reward_s,
+            "proposals_s" => |r| r.proposals_s,
+            "decision_s" => |r| r.decision_s,
+        })
+    }
+
+    /// samples.csv's columns.
+    fn samples<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let rows: &[run::DeliveredRow] = &self.tables.samples;
+        table!(py, rows, run::DeliveredRow, {
+            "t_s" => |r| r.t_s,
+            "source" => |r| r.source.to_string(),
+            "x_m" => |r| r.x_m,
+            "y_m" => |r| r.y_m,
+            "u_mps" => |r| r.u_mps,
+            "v_mps" => |r| r.v_mps,
+            "noise_var" => |r| r.noise_var,
+            "dt_s" => |r| r.dt_s,
+        })
+    }
+
+    /// drifters.csv's columns (`fixes_rejected` as a dict of class → count).
+    fn drifters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let rows: &[run::DrifterRow] = &self.tables.drifters;
+        table!(py, rows, run::DrifterRow, {
+            "drifter" => |r| r.drifter,
+            "released_s" => |r| r.released_s,
+            "made" => |r| r.made,
+            "received" => |r| r.received,
+            "unsent" => |r| r.unsent,
+            "overflowed" => |r| r.overflowed,
+            "lost" => |r| r.lost,
+            "fixes_rejected" => |r| r
+                .fixes_rejected
+                .iter()
+                .cloned()
+                .collect::<std::collections::BTreeMap<String, u64>>(),
+        })
+    }
+
+    /// links.csv's columns, the delay histogram one column per bin as in the file.
+    fn links<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let t = &self.tables.links;
+        let rows: &[run::LinkRow] = &t.rows;
+        let d = table!(py, rows, run::LinkRow, {
+            "from" => |r| r.from.clone(),
+            "to" => |r| r.to.clone(),
+            "sent" => |r| r.sent,
+            "delivered" => |r| r.delivered,
+            "dropped_loss" => |r| r.dropped_loss,
+            "dropped_burst" => |r| r.dropped_burst,
+            "dropped_range" => |r| r.dropped_range,
+        })?;
+        for (b, name) in run::delay_columns(&t.delay_bins_s).iter().enumerate() {
+            d.set_item(
+                name,
+                PyList::new(py, rows.iter().map(|r| r.delay_histogram.get(b).copied().unwrap_or(0)))?,
+            )?;
+        }
+        d.set_item(
+            "longest_silence_s",
+            PyList::new(py, rows.iter().map(|r| r.longest_silence_s))?,
+        )?;
+        Ok(d)
+    }
+
+    /// planners.csv's columns, for a fleet of planners (None otherwise).
+    fn planners<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(rows) = &self.tables.planners else {
+            return Ok(None);
+        };
+        let rows: &[run::PlannerRow] = rows;
+        table!(py, rows, run::PlannerRow, {
+            "t_s" => |r| r.t_s,
+            "model" => |r| r.model.clone(),
+            "rmse_mps" => |r| r.rmse_mps,
+            "samples" => |r| r.samples,
+        })
+        .map(Some)
+    }
+
+    /// summary.json, as JSON text.
+    fn summary_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.tables.summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// The final estimate (a mission run from Python; None for a folder read back).
+    #[getter]
+    fn estimate(&self, py: Python<'_>) -> Option<Py<Estimate>> {
+        self.estimate.as_ref().map(|e| e.clone_ref(py))
+    }
+}
+
+/// Runs `scenario` with the in-memory driver, as `driftfleet mission` does.
+#[pyfunction]
+#[pyo3(signature = (scenario, progress = None))]
+fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>) -> PyResult<Run> {
+    let spec = &scenario.spec;
+    if let Some(i) = &spec.import {
+        return Err(PyValueError::new_err(format!(
+            "scenario [import] of {}: the Python package reads no netCDF; import it once with `driftfleet field import` and name the CSV in field=",
+            i.file
+        )));
+    }
+    let truth = Arc::new(driftfleet_session::load_field(&spec.field).map_err(py_err)?);
+    let cfg = driftfleet_session::mission_config(spec, &truth).map_err(|e| match e {
+        SessionError::Scenario(e) => scenario_error(e, &scenario.keywords),
+        e => mission_setting_error(&e, &scenario.keywords).unwrap_or_else(|| py_err(e)),
+    })?;
+    let report = Progress::new(progress);
+    let total_s = cfg.asv_time_s;
+    let mut last_minute = -1.0;
+    let finished = py
+        .detach(|| {
+            let mut tick = |t_s: f64| {
+                let minute = (t_s / 60.0).floor();
+                if minute > last_minute {
+                    last_minute = minute;
+                    report.report(t_s.min(total_s), total_s);
+                }
+            };
+            driftfleet_session::run_in_memory(&truth, &cfg, Vec::new(), &mut tick)
+        })
+        .map_err(py_err)?;
+    report.finish()?;
+    let tables = driftfleet_session::tables(
+        &truth,
+        &cfg,
+        &spec.field_name(),
+        &finished.result,
+        finished.wall_s,
+        "in-memory",
+        &RunTag::single(&cfg),
+    )
+    .map_err(py_err)?;
+    let t_s = finished.result.updates.last().map_or(finished.result.end_s, |u| u.t_s);
+    let estimate = Py::new(
+        py,
+        Estimate {
+            post: finished.result.final_posterior,
+            t_s,
+            frame: cfg.frame,
+        },
+    )?;
+    Ok(Run {
+        tables,
+        estimate: Some(estimate),
+    })
+}
+
+/// A mission setting's error by the keyword that set it (or its scenario key).
+fn mission_setting_error(e: &SessionError, keywords: &[(String, String)]) -> Option<PyErr> {
+    let (name, value, expected) = driftfleet_session::setting_of(e)?;
+    let key = driftfleet_session::scenario_key(&name)?;
+    let word = keywords
+        .iter()
+        .find(|(k, _)| k == key)
+        .map_or(format!("scenario key `{key}`"), |(_, w)| format!("{w}="));
+    Some(PyValueError::new_err(format!("{word}{value}: expected {expected}")))
+}
+
+/// A run folder the CLI wrote (`mission`, `run`, `launch`, a study's `runs/ID`).
+#[pyfunction]
+fn read_run(folder: PathBuf) -> PyResult<Run> {
+    if !folder.is_dir() {
+        return Err(PyOSError::new_err(format!(
+            "{}: no such run folder (expected the folder a mission wrote: summary.json, metrics.csv, …)",
+            folder.display()
+        )));
+    }
+    let planners = folder.join(run::PLANNERS);
+    let tables = RunTables {
+        metrics: run::read_metrics(&folder.join(run::METRICS)).map_err(py_err)?,
+        samples: run::read_samples(&folder.join(run::SAMPLES)).map_err(py_err)?,
+        links: run::read_links(&folder.join(run::LINKS)).map_err(py_err)?,
+        drifters: run::read_drifters(&folder.join(run::DRIFTERS)).map_err(py_err)?,
+        planners: if planners.is_file() {
+            Some(run::read_planners(&planners).map_err(py_err)?)
+        } else {
+            None
+        },
+        summary: run::read_summary(&folder.join(run::SUMMARY)).map_err(py_err)?,
+    };
+    Ok(Run { tables, estimate: None })
+}
+
+/// The finished runs' ids of a study folder, in id order (each checked readable).
+#[pyfunction]
+fn study_run_ids(folder: PathBuf) -> PyResult<Vec<String>> {
+    let runs = driftfleet_study::read_runs(&folder).map_err(|e| match e {
+        driftfleet_study::StudyError::File { path, reason } => {
+            PyOSError::new_err(format!("{path}: {reason} (expected a study folder with runs/)"))
+        }
+        e => py_err(e),
+    })?;
+    Ok(runs.into_iter().map(|r| r.id).collect())
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Field>()?;
+    m.add_class::<Estimate>()?;
+    m.add_class::<Scenario>()?;
+    m.add_class::<Run>()?;
+    m.add_function(wrap_pyfunction!(field, m)?)?;
+    m.add_function(wrap_pyfunction!(advect, m)?)?;
+    m.add_function(wrap_pyfunction!(assimilate, m)?)?;
+    m.add_function(wrap_pyfunction!(default_noise_var, m)?)?;
+    m.add_function(wrap_pyfunction!(default_resolution, m)?)?;
+    m.add_function(wrap_pyfunction!(run_mission, m)?)?;
+    m.add_function(wrap_pyfunction!(read_run, m)?)?;
+    m.add_function(wrap_pyfunction!(study_run_ids, m)?)?;
+    m.add("NETCDF", cfg!(feature = "netcdf"))?;
+    Ok(())
+}
