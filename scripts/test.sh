@@ -19,3 +19,5 @@ else
     cargo test --workspace --all-features -- --ignored
   fi
 fi
+# The Python package: its wheel in fresh virtual environments, its tests, OpenDrift's reader.
+bash scripts/test-python.sh

@@ -18,7 +18,7 @@ use driftfleet_formats::run;
 use driftfleet_ocean::advect::advect_batch_into;
 use driftfleet_ocean::{
     Advection, Collect, DrifterPhysics, FlowField, GeoFrame, Grid, Point, Scheme, Track, TrackEnd, TrackPoint,
-    TrackSink, Trajectory,
+    TrackSink,
 };
 use driftfleet_scenario::{Scenario as Spec, ScenarioError};
 use driftfleet_session::{RunTables, RunTag, SessionError};
@@ -255,24 +255,40 @@ fn field(spec: &str) -> PyResult<Field> {
     })
 }
 
-/// Counts finished tracks for the progress callback.
-struct Counted<'a> {
-    inner: Collect,
+/// One track's row of the output arrays, filled as the track is computed (no copy of
+/// the points, which would cost as much as the advection), counted when it ends.
+struct IntoRow<'a> {
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    inside: &'a mut [bool],
+    n: usize,
     done: &'a AtomicUsize,
 }
 
-impl TrackSink for Counted<'_> {
-    type Output = Trajectory;
+impl TrackSink for IntoRow<'_> {
+    type Output = TrackEnd;
 
-    fn point(&mut self, point: TrackPoint) {
-        self.inner.point(point);
+    fn point(&mut self, p: TrackPoint) {
+        if self.n < self.x.len() {
+            self.x[self.n] = p.p.x_m;
+            self.y[self.n] = p.p.y_m;
+            self.inside[self.n] = p.inside;
+        }
+        self.n += 1;
     }
 
-    fn finish(self, end: TrackEnd) -> Trajectory {
+    fn finish(self, end: TrackEnd) -> TrackEnd {
+        // The rows start as zeros (calloc: pages the kernel maps lazily, no writes): after a
+        // track ends its row says NaN.
+        let n = self.n.min(self.x.len());
+        self.x[n..].fill(f64::NAN);
+        self.y[n..].fill(f64::NAN);
         self.done.fetch_add(1, Ordering::Relaxed);
-        self.inner.finish(end)
+        end
     }
 }
+
+type Row<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [bool]);
 
 type AdvectOut<'py> = (
     Vec<f64>,
@@ -337,19 +353,52 @@ fn advect<'py>(
     let report = Progress::new(progress);
     let total = starts.len();
     let done = AtomicUsize::new(0);
-    let tracks: Vec<Trajectory> = py.detach(|| {
+    let steps = cfg.steps() as usize + 1;
+    let n = starts.len();
+    let mut x = vec![0.0; n * steps];
+    let mut y = vec![0.0; n * steps];
+    let mut inside = vec![false; n * steps];
+    let ends: Vec<TrackEnd> = py.detach(|| {
+        // Each seed's sink is made once (`advect_batch_into`): it takes its row.
+        let rows: Vec<std::sync::Mutex<Option<Row<'_>>>> = x
+            .chunks_mut(steps)
+            .zip(y.chunks_mut(steps))
+            .zip(inside.chunks_mut(steps))
+            .map(|((x, y), i)| std::sync::Mutex::new(Some((x, y, i))))
+            .collect();
         std::thread::scope(|scope| {
             let worker = scope.spawn(|| {
                 if physics == DrifterPhysics::NONE {
-                    advect_batch_into(&f, &starts, cfg, |_| Counted {
-                        inner: Collect::default(),
-                        done: &done,
+                    advect_batch_into(&f, &starts, cfg, |k| {
+                        let (x, y, inside) = rows[k]
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .take()
+                            .expect("one sink per seed");
+                        IntoRow {
+                            x,
+                            y,
+                            inside,
+                            n: 0,
+                            done: &done,
+                        }
                     })
                 } else {
-                    physics.drift_batch_with(&f, &starts, cfg, seed, |_, t: Track<'_>| {
+                    physics.drift_batch_with(&f, &starts, cfg, seed, |k, t: Track<'_>| {
                         let traj = t.collect_trajectory();
+                        let (x, y, inside) = rows[k]
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .take()
+                            .expect("one track per seed");
+                        let kept = traj.points.len().min(x.len());
+                        for (s, p) in traj.points.iter().enumerate().take(kept) {
+                            (x[s], y[s], inside[s]) = (p.p.x_m, p.p.y_m, p.inside);
+                        }
+                        x[kept..].fill(f64::NAN);
+                        y[kept..].fill(f64::NAN);
                         done.fetch_add(1, Ordering::Relaxed);
-                        traj
+                        traj.end
                     })
                 }
             });
@@ -364,24 +413,12 @@ fn advect<'py>(
         })
     });
     report.finish()?;
-    let steps = cfg.steps() as usize + 1;
-    let n = tracks.len();
-    let mut x = vec![f64::NAN; n * steps];
-    let mut y = vec![f64::NAN; n * steps];
-    let mut inside = vec![false; n * steps];
-    for (k, t) in tracks.iter().enumerate() {
-        for (s, p) in t.points.iter().enumerate().take(steps) {
-            x[k * steps + s] = p.p.x_m;
-            y[k * steps + s] = p.p.y_m;
-            inside[k * steps + s] = p.inside;
-        }
-    }
     let times: Vec<f64> = (0..steps).map(|s| s as f64 * cfg.dt_s).collect();
     let arr = |v: Vec<f64>| Array2::from_shape_vec((n, steps), v).expect("sized").into_pyarray(py);
-    let ends = tracks.iter().map(|t| t.end.name()).collect();
     let inside = Array2::from_shape_vec((n, steps), inside)
         .expect("sized")
         .into_pyarray(py);
+    let ends = ends.iter().map(|e| e.name()).collect();
     Ok((times, arr(x), arr(y), inside, ends))
 }
 
@@ -1011,6 +1048,66 @@ fn study_run_ids(folder: PathBuf) -> PyResult<Vec<String>> {
     Ok(runs.into_iter().map(|r| r.id).collect())
 }
 
+/// The bench's Rust side: the library call `advect` makes, timed in Rust without the
+/// bindings (seconds of the fastest of `repeats`).
+#[pyfunction]
+fn bench_advect_rust(
+    py: Python<'_>,
+    field: &Field,
+    seeds: PyReadonlyArray2<'_, f64>,
+    dt_s: f64,
+    duration_s: f64,
+    repeats: usize,
+) -> PyResult<f64> {
+    let starts: Vec<Point> = seeds
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| Point::new(r[0], r[1]))
+        .collect();
+    let cfg = Advection::new(Scheme::Rk4, dt_s, duration_s).map_err(py_err)?;
+    let f = field.inner.clone();
+    Ok(py.detach(|| {
+        (0..repeats.max(1))
+            .map(|_| {
+                let t = std::time::Instant::now();
+                let tracks = advect_batch_into(&f, &starts, cfg, |_| Collect::default());
+                std::hint::black_box(tracks);
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }))
+}
+
+/// The bench's Rust side: the mission `run_mission` runs and its tables, timed in Rust
+/// (seconds of the fastest of `repeats`).
+#[pyfunction]
+fn bench_mission_rust(py: Python<'_>, scenario: &Scenario, repeats: usize) -> PyResult<f64> {
+    let spec = scenario.spec.clone();
+    let truth = Arc::new(driftfleet_session::load_field(&spec.field).map_err(py_err)?);
+    let cfg = driftfleet_session::mission_config(&spec, &truth).map_err(py_err)?;
+    py.detach(|| {
+        let mut best = f64::INFINITY;
+        for _ in 0..repeats.max(1) {
+            let t = std::time::Instant::now();
+            let done = driftfleet_session::run_in_memory(&truth, &cfg, Vec::new(), &mut |_| {})?;
+            let tables = driftfleet_session::tables(
+                &truth,
+                &cfg,
+                &spec.field_name(),
+                &done.result,
+                done.wall_s,
+                "in-memory",
+                &RunTag::single(&cfg),
+            )?;
+            std::hint::black_box(tables);
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        Ok::<f64, SessionError>(best)
+    })
+    .map_err(py_err)
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Field>()?;
@@ -1025,6 +1122,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_mission, m)?)?;
     m.add_function(wrap_pyfunction!(read_run, m)?)?;
     m.add_function(wrap_pyfunction!(study_run_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_advect_rust, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_mission_rust, m)?)?;
     m.add("NETCDF", cfg!(feature = "netcdf"))?;
     Ok(())
 }
