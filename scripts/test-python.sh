@@ -3,7 +3,7 @@
 # environment with numpy and pandas only and run python/tests against the CLI; then, in an
 # environment of its own with OpenDrift (and so xarray and matplotlib), read an estimate's
 # netCDF with OpenDrift and run docs/python.md's examples. The CLI they compare against is
-# the netCDF build (`--features netcdf`; scripts/install-test-deps.sh installs libnetcdf).
+# the netCDF build (`--all-features`; scripts/install-test-deps.sh installs libnetcdf).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -15,20 +15,23 @@ mkdir -p "$work"
 # Debian's python3 makes virtual environments only with python3-venv.
 if ! python3 -c "import ensurepip" >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then
-    apt-get update -qq && apt-get install -y -qq python3-venv
+    apt-get -o DPkg::Lock::Timeout=300 update -qq && DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=300 install -y -qq python3-venv
   else
     echo "python3 cannot make virtual environments: install python3-venv (apt-get install python3-venv)" >&2
     exit 1
   fi
 fi
 
-cargo build -p driftfleet --features netcdf
+# The command line as the workspace's tests build it (a no-op after them: the same features).
+cargo test --workspace --all-features --no-run -q
 export DRIFTFLEET_BIN=$target/debug/driftfleet
 
 # The wheel, built once with maturin from a throwaway environment.
 rm -rf "$work/build" "$work/dist" "$work/py" "$work/od"
 python3 -m venv "$work/build"
 "$work/build/bin/pip" install -q "maturin>=1.7,<2"
+# The bindings' lints, as the workspace's (the crate is outside it).
+PYO3_PYTHON="$work/build/bin/python" cargo clippy --manifest-path python/Cargo.toml --release -- -D warnings
 "$work/build/bin/maturin" build --release -m python/Cargo.toml -i "$work/build/bin/python" -o "$work/dist"
 wheel=$(ls "$work"/dist/driftfleet-*.whl)
 

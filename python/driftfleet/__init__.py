@@ -67,6 +67,17 @@ def _progress(progress: Progress, what: str):
     return progress, lambda: None
 
 
+def _grid_dataset(grid, variables: dict, attrs: dict):
+    """An xarray Dataset of (rows, cols) arrays on ``grid``'s cell centres (m)."""
+    import xarray as xr
+
+    return xr.Dataset(
+        {name: (("y", "x"), values, meta) for name, (values, meta) in variables.items()},
+        coords={"x": ("x", grid.x, {"units": "m"}), "y": ("y", grid.y, {"units": "m"})},
+        attrs=attrs,
+    )
+
+
 class Field:
     """A flow field on a regular grid: ``u``, ``v`` (m/s along x and y) and ``mask`` (True
     where water) of shape (rows, cols), cell centres ``x`` and ``y`` (m), ``cell_m`` (m)."""
@@ -108,16 +119,14 @@ class Field:
 
     def to_xarray(self):
         """The field as an xarray Dataset on (y, x)."""
-        import xarray as xr
-
-        return xr.Dataset(
+        return _grid_dataset(
+            self,
             {
-                "u_mps": (("y", "x"), self.u, {"units": "m s-1", "long_name": "velocity along x"}),
-                "v_mps": (("y", "x"), self.v, {"units": "m s-1", "long_name": "velocity along y"}),
-                "water": (("y", "x"), self.mask),
+                "u_mps": (self.u, {"units": "m s-1", "long_name": "velocity along x"}),
+                "v_mps": (self.v, {"units": "m s-1", "long_name": "velocity along y"}),
+                "water": (self.mask, {}),
             },
-            coords={"x": ("x", self.x, {"units": "m"}), "y": ("y", self.y, {"units": "m"})},
-            attrs={"name": self.name, "cell_m": self.cell_m},
+            {"name": self.name, "cell_m": self.cell_m},
         )
 
     def __repr__(self):
@@ -158,17 +167,14 @@ class Estimate:
 
     def to_xarray(self):
         """The posterior as an xarray Dataset: mean u, v and their standard deviation on (y, x)."""
-        import xarray as xr
-
-        sd = np.sqrt(self.variance)
-        return xr.Dataset(
+        return _grid_dataset(
+            self,
             {
-                "u_mean_mps": (("y", "x"), self.u_mean, {"units": "m s-1", "long_name": "posterior mean of u (along x)"}),
-                "v_mean_mps": (("y", "x"), self.v_mean, {"units": "m s-1", "long_name": "posterior mean of v (along y)"}),
-                "sd_mps": (("y", "x"), sd, {"units": "m s-1", "long_name": "posterior standard deviation of each component"}),
+                "u_mean_mps": (self.u_mean, {"units": "m s-1", "long_name": "posterior mean of u (along x)"}),
+                "v_mean_mps": (self.v_mean, {"units": "m s-1", "long_name": "posterior mean of v (along y)"}),
+                "sd_mps": (np.sqrt(self.variance), {"units": "m s-1", "long_name": "posterior standard deviation of each component"}),
             },
-            coords={"x": ("x", self.x, {"units": "m"}), "y": ("y", self.y, {"units": "m"})},
-            attrs={"t_s": self.t_s, "samples": self.samples},
+            {"t_s": self.t_s, "samples": self.samples, "cell_m": self.cell_m},
         )
 
     def __repr__(self):

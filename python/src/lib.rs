@@ -288,6 +288,29 @@ impl TrackSink for IntoRow<'_> {
     }
 }
 
+/// `len` zeros whose memory the kernel may back with 2 MiB pages: `advect`'s output is
+/// new memory on every call, and touching it page by page (4 KiB) costs as much as an
+/// eighth of the advection (as `driftfleet-estimate`'s `Square` explains for its
+/// matrices). A memory hint: the contents are the same either way.
+fn fresh_zeros<T: Clone + Default>(len: usize) -> Vec<T> {
+    let v = vec![T::default(); len];
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let start = v.as_ptr() as usize;
+        let end = start + len * std::mem::size_of::<T>();
+        let (from, to) = (start.next_multiple_of(HUGE), end / HUGE * HUGE);
+        if to > from {
+            // SAFETY: [from, to) lies inside `v`'s allocation; the advice changes how its
+            // pages are backed, not their contents.
+            unsafe {
+                libc::madvise(from as *mut libc::c_void, to - from, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    v
+}
+
 type Row<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [bool]);
 
 type AdvectOut<'py> = (
@@ -355,9 +378,9 @@ fn advect<'py>(
     let done = AtomicUsize::new(0);
     let steps = cfg.steps() as usize + 1;
     let n = starts.len();
-    let mut x = vec![0.0; n * steps];
-    let mut y = vec![0.0; n * steps];
-    let mut inside = vec![false; n * steps];
+    let mut x = fresh_zeros::<f64>(n * steps);
+    let mut y = fresh_zeros::<f64>(n * steps);
+    let mut inside = fresh_zeros::<bool>(n * steps);
     let ends: Vec<TrackEnd> = py.detach(|| {
         // Each seed's sink is made once (`advect_batch_into`): it takes its row.
         let rows: Vec<std::sync::Mutex<Option<Row<'_>>>> = x
@@ -1048,6 +1071,47 @@ fn study_run_ids(folder: PathBuf) -> PyResult<Vec<String>> {
     Ok(runs.into_iter().map(|r| r.id).collect())
 }
 
+type XyArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// The library's own trajectories for `seeds` (pure advection), collected as the CLI's
+/// `advect` collects them (`Collect`), as (n, steps + 1) arrays: what the tests hold
+/// `advect`'s arrays to, bit for bit.
+#[pyfunction]
+fn advect_collected<'py>(
+    py: Python<'py>,
+    field: &Field,
+    seeds: PyReadonlyArray2<'py, f64>,
+    scheme: &str,
+    dt_s: f64,
+    duration_s: f64,
+) -> PyResult<XyArrays<'py>> {
+    let starts: Vec<Point> = seeds
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| Point::new(r[0], r[1]))
+        .collect();
+    let scheme = Scheme::parse(scheme).map_err(py_err)?;
+    let cfg = Advection::new(scheme, dt_s, duration_s).map_err(py_err)?;
+    let tracks = advect_batch_into(&field.inner, &starts, cfg, |_| Collect::default());
+    let steps = cfg.steps() as usize + 1;
+    let (mut x, mut y) = (
+        vec![f64::NAN; starts.len() * steps],
+        vec![f64::NAN; starts.len() * steps],
+    );
+    for (k, t) in tracks.iter().enumerate() {
+        for (s, p) in t.points.iter().enumerate().take(steps) {
+            (x[k * steps + s], y[k * steps + s]) = (p.p.x_m, p.p.y_m);
+        }
+    }
+    let arr = |v: Vec<f64>| {
+        Array2::from_shape_vec((starts.len(), steps), v)
+            .expect("sized")
+            .into_pyarray(py)
+    };
+    Ok((arr(x), arr(y)))
+}
+
 /// The bench's Rust side: the library call `advect` makes, timed in Rust without the
 /// bindings (seconds of the fastest of `repeats`).
 #[pyfunction]
@@ -1122,6 +1186,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_mission, m)?)?;
     m.add_function(wrap_pyfunction!(read_run, m)?)?;
     m.add_function(wrap_pyfunction!(study_run_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(advect_collected, m)?)?;
     m.add_function(wrap_pyfunction!(bench_advect_rust, m)?)?;
     m.add_function(wrap_pyfunction!(bench_mission_rust, m)?)?;
     m.add("NETCDF", cfg!(feature = "netcdf"))?;

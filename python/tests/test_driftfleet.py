@@ -98,12 +98,45 @@ def test_advect_gives_the_cli_trajectories(cli, tmp_path):
         for col, fmt in (("t_seconds", "{:.3f}"), ("x_m", "{:.6f}"), ("y_m", "{:.6f}")):
             assert fmt.format(table[col].iloc[k]) == row[col], f"row {k} {col}"
     assert tracks.end == ["duration"] * 3
+    # To the bit: the arrays are the library's trajectories as the CLI collects them.
+    x, y = driftfleet._native.advect_collected(driftfleet.field("norkyst:0")._native, seeds[["x_m", "y_m"]].to_numpy(), "opendrift-rk4", 5.0, 1800.0)
+    np.testing.assert_array_equal(tracks.x, x)
+    np.testing.assert_array_equal(tracks.y, y)
+    # A track that leaves the domain ends there: NaN after, as in the library's.
+    out = driftfleet.advect(driftfleet.field("uniform:u=0.5"), [[700.0, 250.0]], duration=600)
+    assert out.end == ["left-domain"] and np.isnan(out.x[0, -1])
+    xo, _ = driftfleet._native.advect_collected(driftfleet.field("uniform:u=0.5")._native, np.array([[700.0, 250.0]]), "rk4", 5.0, 600.0)
+    np.testing.assert_array_equal(out.x, xo)
     # The same call twice gives the same bits; a random walk is seeded.
     again = driftfleet.advect(driftfleet.field("norkyst:0"), seeds, scheme="opendrift-rk4", duration="30min")
     np.testing.assert_array_equal(tracks.x, again.x)
     walk = [driftfleet.advect(driftfleet.field("norkyst:0"), seeds, duration=600, diffusivity=0.01, seed=s).x for s in (1, 1, 2)]
     np.testing.assert_array_equal(walk[0], walk[1])
     assert not np.array_equal(walk[0], walk[2])
+
+
+def test_long_calls_release_the_gil():
+    import threading
+
+    ticks = []
+    stop = threading.Event()
+
+    def count():
+        while not stop.is_set():
+            ticks.append(1)
+            stop.wait(0.001)
+
+    t = threading.Thread(target=count)
+    f = driftfleet.field("norkyst:0")
+    seeds = np.column_stack([np.linspace(50, 700, 5000), np.full(5000, 250.0)])
+    t.start()
+    before = len(ticks)
+    driftfleet.advect(f, seeds, duration=3600)
+    during = len(ticks) - before
+    stop.set()
+    t.join()
+    # With the GIL held for the whole call the other thread could not have run at all.
+    assert during > 10, during
 
 
 def test_advect_reports_progress_and_refuses_bad_settings():

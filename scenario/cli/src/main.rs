@@ -117,6 +117,15 @@ pub(crate) fn write_estimate_nc(
     _t_s: f64,
     _frame: Option<&driftfleet_ocean::GeoFrame>,
 ) -> anyhow::Result<()> {
+    can_write_estimate_nc(path)
+}
+
+/// Whether this build can write an estimate as netCDF: asked before a mission runs, so
+/// that a build without it says so before the work, not after.
+pub(crate) fn can_write_estimate_nc(path: &std::path::Path) -> anyhow::Result<()> {
+    if cfg!(feature = "netcdf") {
+        return Ok(());
+    }
     anyhow::bail!(
         "{}: this driftfleet was built without netCDF support; install libnetcdf-dev and rebuild with `cargo build --release --features netcdf`, or write the estimate as CSV (a name ending in .csv)",
         path.display()

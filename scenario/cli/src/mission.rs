@@ -125,6 +125,9 @@ pub fn track_feeds(
 }
 
 pub fn run(a: MissionArgs) -> anyhow::Result<()> {
+    if let Some(nc) = &a.estimate_nc {
+        crate::can_write_estimate_nc(nc)?;
+    }
     let scenario = a.settings.scenario()?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(&scenario.outputs.dir));
     let truth = Arc::new(load_scenario_field(&scenario)?);

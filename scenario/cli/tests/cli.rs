@@ -498,3 +498,67 @@ fn a_netcdf_track_is_refused_by_a_build_without_netcdf() {
     let run = |track: &str, out: &str| mission_with_track(&dir, track, out);
     fails_with(&run(&nc, "nc"), "built without netCDF support");
 }
+
+/// A netCDF file's first bytes: classic (`CDF`) or netCDF-4 (HDF5).
+#[cfg(feature = "netcdf")]
+fn is_netcdf(path: &Path) -> bool {
+    let bytes = std::fs::read(path).unwrap_or_default();
+    bytes.starts_with(b"CDF") || bytes.starts_with(b"\x89HDF")
+}
+
+#[cfg(feature = "netcdf")]
+#[test]
+fn the_estimate_is_written_as_netcdf_by_assimilate_and_by_a_mission() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("s.csv"),
+        "x_m,y_m,u_mps,v_mps\n100,100,0.2,0.1\n400,250,-0.1,0.3\n",
+    )
+    .unwrap();
+    let text = ok(&driftfleet(
+        &["assimilate", "--samples", "s.csv", "--out", "est/p.nc"],
+        dir.path(),
+    ));
+    assert!(text.contains("wrote est/p.nc"), "{text}");
+    assert!(is_netcdf(&dir.path().join("est/p.nc")));
+    let text = ok(&driftfleet(
+        &[
+            "mission",
+            "--strategy",
+            "lawnmower",
+            "--asv-time",
+            "5min",
+            "--out",
+            "run",
+            "--estimate-nc",
+            "run/final.nc",
+        ],
+        dir.path(),
+    ));
+    assert!(text.contains("wrote run/final.nc"), "{text}");
+    assert!(is_netcdf(&dir.path().join("run/final.nc")));
+}
+
+#[cfg(not(feature = "netcdf"))]
+#[test]
+fn the_estimate_as_netcdf_is_refused_by_a_build_without_netcdf() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.csv"), "x_m,y_m,u_mps,v_mps\n100,100,0.2,0.1\n").unwrap();
+    let out = driftfleet(&["assimilate", "--samples", "s.csv", "--out", "p.nc"], dir.path());
+    fails_with(&out, "p.nc: this driftfleet was built without netCDF support");
+    let out = driftfleet(
+        &[
+            "mission",
+            "--asv-time",
+            "5min",
+            "--out",
+            "run",
+            "--estimate-nc",
+            "run/final.nc",
+        ],
+        dir.path(),
+    );
+    fails_with(&out, "run/final.nc: this driftfleet was built without netCDF support");
+    // Said before the mission, not after its work.
+    assert!(!dir.path().join("run").exists());
+}
