@@ -12,7 +12,7 @@ Long calls release the GIL and take ``progress=``: a callable ``progress(done, t
 from __future__ import annotations
 
 import json
-import math
+import numbers
 import os
 from dataclasses import dataclass, field as _dataclass_field
 from typing import Any, Callable, Optional, Union
@@ -37,12 +37,59 @@ __all__ = [
     "read_run",
     "read_study",
     "NETCDF",
+    "KEYWORDS",
 ]
 
 #: Whether this build writes netCDF (`Estimate.to_netcdf`); the default wheel does not.
 NETCDF: bool = _native.NETCDF
 
 Progress = Union[None, bool, Callable[[float, float], Any]]
+
+# Scenario keys that hold a duration ("2h"): a number there is seconds, as in advect.
+_DURATION_KEYS = {
+    "fleet.asv_time",
+    "fleet.drifter_life",
+    "fleet.deploy_time",
+    "fleet.fix_period",
+    "estimate.sample_window",
+    "comms.silence",
+    "clock.run",
+    "clock.lost_after",
+}
+
+
+def _plain(value):
+    """numpy scalars and arrays as the Python numbers and lists they hold."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _number(value, keyword: str, what: str) -> float:
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        return float(value)
+    raise TypeError(f"{keyword}={value!r}: expected {what}")
+
+
+def _as_field(grid, keyword: str):
+    """A Field, or a field named by its spec or its CSV's path."""
+    if isinstance(grid, Field):
+        return grid
+    if isinstance(grid, (str, os.PathLike)):
+        return field(grid)
+    raise TypeError(f"{keyword}: a {type(grid).__name__}; expected a driftfleet.Field, a field spec or a field CSV's path")
+
+
+def _read_only(a):
+    # Each access returns a new array: a write into it would change nothing, so refuse it.
+    a.flags.writeable = False
+    return a
 
 
 def _progress(progress: Progress, what: str):
@@ -91,21 +138,23 @@ class Field:
         land values are ignored), ``mask`` (True where water), the cell size ``cell_m``
         (m) and the lower-left corner of cell (0, 0) (m). ValueError names the argument
         that is wrong."""
-        u = np.ascontiguousarray(u, dtype=np.float64)
-        v = np.ascontiguousarray(v, dtype=np.float64)
+        # A masked array's masked cells are missing values (netCDF fill values): NaN, so
+        # that a masked cell the mask calls water is refused by name, not read as 1e20.
+        u = np.ascontiguousarray(np.ma.filled(np.ma.asarray(u, dtype=np.float64), np.nan) if np.ma.isMaskedArray(u) else u, dtype=np.float64)
+        v = np.ascontiguousarray(np.ma.filled(np.ma.asarray(v, dtype=np.float64), np.nan) if np.ma.isMaskedArray(v) else v, dtype=np.float64)
         mask = np.asarray(mask)
         for arg, a in (("u", u), ("v", v), ("mask", mask)):
             if a.ndim != 2:
                 raise ValueError(f"{arg}: {a.ndim}-dimensional; expected a 2-D array of shape (rows, cols)")
         if mask.dtype != np.bool_:
             raise ValueError(f"mask: dtype {mask.dtype}; expected booleans (True where water)")
-        if not isinstance(cell_m, (int, float)) or isinstance(cell_m, bool):
-            raise TypeError(f"cell_m={cell_m!r}: expected a number of metres")
-        return Field(_native.Field.from_arrays(u, v, np.ascontiguousarray(mask), float(cell_m), tuple(map(float, origin)), name))
+        cell_m = _number(cell_m, "cell_m", "a number of metres")
+        origin = tuple(_number(o, "origin", "(x_m, y_m) in metres") for o in origin)
+        return Field(_native.Field.from_arrays(u, v, np.ascontiguousarray(mask), cell_m, origin, name))
 
-    u = property(lambda self: self._native.u, doc="u (m/s, along x), shape (rows, cols), NaN on land")
-    v = property(lambda self: self._native.v, doc="v (m/s, along y), shape (rows, cols), NaN on land")
-    mask = property(lambda self: self._native.mask, doc="True where water, shape (rows, cols)")
+    u = property(lambda self: _read_only(self._native.u), doc="u (m/s, along x), shape (rows, cols), NaN on land (a read-only copy)")
+    v = property(lambda self: _read_only(self._native.v), doc="v (m/s, along y), shape (rows, cols), NaN on land (a read-only copy)")
+    mask = property(lambda self: _read_only(self._native.mask), doc="True where water, shape (rows, cols) (a read-only copy)")
     x = property(lambda self: np.asarray(self._native.x), doc="cell centres along x (m), one per column")
     y = property(lambda self: np.asarray(self._native.y), doc="cell centres along y (m), one per row")
     cell_m = property(lambda self: self._native.cell_m, doc="cell size (m)")
@@ -147,10 +196,10 @@ class Estimate:
     def __init__(self, native):
         self._native = native
 
-    u_mean = property(lambda self: self._native.u_mean, doc="posterior mean of u (m/s), (rows, cols)")
-    v_mean = property(lambda self: self._native.v_mean, doc="posterior mean of v (m/s), (rows, cols)")
-    variance = property(lambda self: self._native.variance, doc="posterior variance ((m/s)²), (rows, cols)")
-    mask = property(lambda self: self._native.mask, doc="True where water")
+    u_mean = property(lambda self: _read_only(self._native.u_mean), doc="posterior mean of u (m/s), (rows, cols)")
+    v_mean = property(lambda self: _read_only(self._native.v_mean), doc="posterior mean of v (m/s), (rows, cols)")
+    variance = property(lambda self: _read_only(self._native.variance), doc="posterior variance ((m/s)²), (rows, cols)")
+    mask = property(lambda self: _read_only(self._native.mask), doc="True where water")
     x = property(lambda self: np.asarray(self._native.x), doc="cell centres along x (m)")
     y = property(lambda self: np.asarray(self._native.y), doc="cell centres along y (m)")
     cell_m = property(lambda self: self._native.cell_m, doc="cell size (m)")
@@ -209,19 +258,15 @@ class Trajectories:
 
     def to_dataframe(self) -> pd.DataFrame:
         """The CLI's trajectory table: ``id,t_seconds,x_m,y_m,inside``, one row per point."""
-        rows = []
-        for k in range(self.x.shape[0]):
-            n = int(np.sum(~np.isnan(self.x[k])))
-            rows.append(
-                pd.DataFrame(
-                    {"id": k, "t_seconds": self.t_s[:n], "x_m": self.x[k, :n], "y_m": self.y[k, :n], "inside": self.inside[k, :n]}
-                )
-            )
-        return pd.concat(rows, ignore_index=True)
+        kept = ~np.isnan(self.x)
+        ids, steps = np.nonzero(kept)
+        return pd.DataFrame(
+            {"id": ids, "t_seconds": self.t_s[steps], "x_m": self.x[kept], "y_m": self.y[kept], "inside": self.inside[kept]}
+        )
 
 
 def _seconds(value, keyword: str) -> float:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
         return float(value)
     if isinstance(value, str):
         units = {"s": 1, "sec": 1, "min": 60, "m": 60, "h": 3600, "hr": 3600, "d": 86400}
@@ -250,9 +295,15 @@ def advect(
     """Advects particles through ``field`` from ``seeds`` (an (n, 2) array of x_m, y_m, or
     a DataFrame with columns x_m, y_m), as ``driftfleet advect`` does.
 
-    ``scheme``: euler, midpoint, opendrift-rk4 (OpenDrift's variant) or rk4 (classic).
-    ``dt`` (s), ``duration`` (s, or '4h'), ``diffusivity`` (m²/s, a random walk seeded
-    by ``seed``), ``slip_factor`` (drifter velocity = (1 + slip) × water velocity)."""
+    ``field``: a Field, or a field spec or CSV path. ``scheme``: euler, midpoint,
+    opendrift-rk4 (OpenDrift's variant) or rk4 (classic). ``dt`` (s, or '5s'),
+    ``duration`` (s, or '4h'; whole steps of dt, the last may pass it), ``diffusivity``
+    (m²/s, a random walk seeded by ``seed``), ``slip_factor`` (drifter velocity = (1 +
+    slip) × water velocity). The domain is the hull of the cell centres (OpenDrift's): a
+    track that leaves it ends there ("left-domain"), one that reaches land "stranded"."""
+    field = _as_field(field, "field")
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) or not 0 <= int(seed) < 2**64:
+        raise ValueError(f"seed={seed!r}: expected a whole number from 0 to 2^64 − 1")
     if isinstance(seeds, pd.DataFrame):
         missing = [c for c in ("x_m", "y_m") if c not in seeds.columns]
         if missing:
@@ -265,10 +316,10 @@ def advect(
             field._native,
             seeds,
             scheme,
-            float(dt),
+            _seconds(dt, "dt"),
             _seconds(duration, "duration"),
-            float(diffusivity),
-            float(slip_factor),
+            _number(diffusivity, "diffusivity", "a diffusivity in m²/s"),
+            _number(slip_factor, "slip_factor", "a number"),
             int(seed),
             callback,
         )
@@ -301,8 +352,7 @@ def assimilate(
     for c in ("x_m", "y_m", "u_mps", "v_mps"):
         if c not in samples.columns:
             raise ValueError(f"samples: no column {c!r}; expected x_m, y_m, u_mps, v_mps[, noise_var][, dt_s]")
-    if isinstance(grid, str):
-        grid = field(grid)
+    grid = _as_field(grid, "grid")
 
     def column(name):
         if name in samples.columns:
@@ -321,19 +371,26 @@ def assimilate(
             column("noise_var"),
             column("dt_s"),
             kernel,
-            float(length_scale_cells),
-            float(kernel_variance),
-            _native.default_noise_var() if noise_var is None else float(noise_var),
+            _number(length_scale_cells, "length_scale_cells", "a length scale in cells"),
+            _number(kernel_variance, "kernel_variance", "a variance in (m/s)²"),
+            _native.default_noise_var() if noise_var is None else _number(noise_var, "noise_var", "a variance in (m/s)²"),
             prior_mean,
             bool(exact),
-            default_omega if omega_l is None else float(omega_l),
-            default_pad if pad_l is None else float(pad_l),
+            default_omega if omega_l is None else _number(omega_l, "omega_l", "a number"),
+            default_pad if pad_l is None else _number(pad_l, "pad_l", "a number of length scales"),
             bool(skip_bad),
             callback,
         )
     finally:
         close()
     return Estimate(estimate)
+
+
+def _duration_text(path: str, value):
+    """A number of seconds where the scenario holds a duration, as the duration text."""
+    if path in _DURATION_KEYS and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{value}s"
+    return value
 
 
 class Scenario:
@@ -343,22 +400,29 @@ class Scenario:
     scenario file. Errors name the keyword (or the file's line and key)."""
 
     def __init__(self, **keys):
-        pairs = []
-        words = []
+        tables = []
+        leaves = []
         for word, value in keys.items():
-            if word in TABLES and isinstance(value, dict):
-                path = word
-            elif word in KEYWORDS:
-                path = KEYWORDS[word]
-            else:
+            is_table = word in TABLES and not (word == "strategy" and isinstance(value, str))
+            if not is_table and word not in KEYWORDS:
                 raise TypeError(
                     f"Scenario(): no keyword {word!r}; expected one of {', '.join(sorted(KEYWORDS))}, or a table as a dict ({', '.join(TABLES)})"
                 )
             if value is None:
-                continue
-            pairs.append((path, value))
-            words.append((path, word))
-        self._native = _native.Scenario.from_keys(pairs, words)
+                continue  # the default
+            value = _plain(value)
+            if is_table:
+                if not isinstance(value, dict):
+                    raise TypeError(f"{word}={value!r}: a table takes a dict of its keys, e.g. {word}={{...}}")
+                for key, inner in value.items():
+                    path = f"{word}.{key}"
+                    tables.append((path, _duration_text(path, inner), f"{word}['{key}']"))
+            else:
+                path = KEYWORDS[word]
+                leaves.append((path, _duration_text(path, value), word))
+        # A keyword says more than its table's dict: it is applied last, whatever the order.
+        pairs = tables + leaves
+        self._native = _native.Scenario.from_keys([(p, v) for p, v, _ in pairs], [(p, w) for p, _, w in pairs])
 
     @classmethod
     def from_toml(cls, path) -> "Scenario":
@@ -402,12 +466,20 @@ class MissionRun:
     estimate: Optional[Estimate] = None
 
 
+def _frame(columns: dict, floats=()) -> pd.DataFrame:
+    frame = pd.DataFrame(columns)
+    for c in floats:
+        # None where a stage did not run, or a drifter was never released: NaN, as read_csv gives.
+        frame[c] = pd.to_numeric(frame[c]).astype(float)
+    return frame
+
+
 def _run(native) -> MissionRun:
     planners = native.planners()
     return MissionRun(
-        metrics=pd.DataFrame(native.metrics()),
+        metrics=_frame(native.metrics(), floats=("reward_s", "proposals_s", "decision_s")),
         samples=pd.DataFrame(native.samples()),
-        drifters=pd.DataFrame(native.drifters()),
+        drifters=_frame(native.drifters(), floats=("released_s",)),
         links=pd.DataFrame(native.links()),
         summary=json.loads(native.summary_json()),
         planners=None if planners is None else pd.DataFrame(planners),
@@ -416,9 +488,10 @@ def _run(native) -> MissionRun:
 
 
 def run_mission(scenario: Optional[Scenario] = None, driver: str = "memory", progress: Progress = None) -> MissionRun:
-    """Runs ``scenario`` (default: ``Scenario()``) as ``driftfleet mission`` does. Only the
-    in-memory driver runs inside Python (``driver="memory"``); the bus drivers are the
-    CLI's ``run`` and ``launch``, whose folders ``read_run`` reads."""
+    """Runs ``scenario`` (default: ``Scenario()``) as ``driftfleet mission`` does, and writes
+    no file (``out_dir`` is the CLI's). Only the in-memory driver runs inside Python
+    (``driver="memory"``); the bus drivers are the CLI's ``run`` and ``launch``, whose
+    folders ``read_run`` reads."""
     if driver != "memory":
         raise ValueError(
             f"driver={driver!r}: expected 'memory'; run the bus drivers with the CLI (`driftfleet run`, `driftfleet launch`) and read their folder with read_run"
@@ -435,7 +508,10 @@ def run_mission(scenario: Optional[Scenario] = None, driver: str = "memory", pro
 
 def read_run(folder) -> MissionRun:
     """A run folder the CLI wrote (``mission``, ``run``, ``launch``, a study's runs/ID)."""
-    return _run(_native.read_run(os.fspath(folder)))
+    folder = os.fspath(folder)
+    if os.path.isdir(os.path.join(folder, "runs")) and not os.path.isfile(os.path.join(folder, "summary.json")):
+        raise ValueError(f"{folder}: a study folder (it holds runs/); read it with read_study, or one run with read_run('{folder}/runs/ID')")
+    return _run(_native.read_run(folder))
 
 
 @dataclass

@@ -338,7 +338,10 @@ fn advect<'py>(
     seed: u64,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<AdvectOut<'py>> {
-    let scheme = Scheme::parse(scheme).map_err(|e| PyValueError::new_err(format!("scheme={scheme:?}: {e}")))?;
+    let scheme = Scheme::parse(scheme).map_err(|_| {
+        let names: Vec<&str> = Scheme::ALL.iter().map(|s| s.name()).collect();
+        PyValueError::new_err(format!("scheme={scheme:?}: expected one of {}", names.join(", ")))
+    })?;
     let cfg = Advection::new(scheme, dt_s, duration_s).map_err(|e| by_keyword(&e, py_err(e.clone())))?;
     if seeds.shape().len() != 2 || seeds.shape()[1] != 2 {
         return Err(PyValueError::new_err(format!(
@@ -449,9 +452,9 @@ fn advect<'py>(
 fn by_keyword(e: &(dyn std::error::Error + 'static), fallback: PyErr) -> PyErr {
     let keyword = |name: &str| -> Option<&'static str> {
         Some(match name {
-            "dt_s" => "dt_s",
-            "duration_s" => "duration_s",
-            "diffusivity_m2ps" => "diffusivity_m2ps",
+            "dt_s" => "dt",
+            "duration_s" => "duration",
+            "diffusivity_m2ps" => "diffusivity",
             "slip_factor" => "slip_factor",
             _ => return None,
         })
@@ -549,7 +552,7 @@ fn write_nc(path: &Path, post: &Posterior, t_s: f64, frame: Option<&GeoFrame>) -
 #[cfg(not(feature = "netcdf"))]
 fn write_nc(path: &Path, _post: &Posterior, _t_s: f64, _frame: Option<&GeoFrame>) -> PyResult<()> {
     Err(PyRuntimeError::new_err(format!(
-        "{}: this driftfleet wheel was built without netCDF support; build it with libnetcdf installed and `maturin build --release --features netcdf` (python/README in the repository), or write the estimate with the CLI: `driftfleet assimilate … --out FILE.nc`",
+        "{}: this driftfleet wheel was built without netCDF support; build it with libnetcdf installed and `maturin build --release --features netcdf` (docs/python.md), or write the estimate with the CLI: `driftfleet assimilate … --out FILE.nc`",
         path.display()
     )))
 }
@@ -618,8 +621,8 @@ fn assimilate(
         RejectPolicy::Error
     };
     let (samples, report) = validate_samples(&samples, &g, grid.inner.water(), false, policy).map_err(|e| {
-        let row = e.row().map_or(String::new(), |r| format!("samples row {r}: "));
-        PyValueError::new_err(format!("{row}{e} (skip_bad=True leaves such samples out)"))
+        // The error names the sample's row (the DataFrame's position) itself.
+        PyValueError::new_err(format!("samples: {e} (skip_bad=True leaves such samples out)"))
     })?;
     let cfg = GpConfig {
         kernel: Kernel {
@@ -647,14 +650,15 @@ fn assimilate(
         })
         .map_err(|e| match e {
             GpError::Config { name, value, expected } => {
-                let k = match name {
-                    "kernel.variance" => "kernel_variance",
-                    "kernel.length_scale_m" => "length_scale_cells",
-                    "omega_l" => "omega_l",
-                    "pad_l" => "pad_l",
-                    other => other,
+                // The keyword and the value as given (the library holds l in metres).
+                let (k, given) = match name {
+                    "kernel.variance" => ("kernel_variance", kernel_variance.to_string()),
+                    "kernel.length_scale_m" => ("length_scale_cells", length_scale_cells.to_string()),
+                    "omega_l" => ("omega_l", omega_l.to_string()),
+                    "pad_l" => ("pad_l", pad_l.to_string()),
+                    other => (other, value.to_string()),
                 };
-                PyValueError::new_err(format!("{k}={value}: expected {expected}"))
+                PyValueError::new_err(format!("{k}={given}: expected {expected}"))
             }
             GpError::OutOfRange { sample, noise_var } => PyValueError::new_err(format!(
                 "samples row {}: noise_var {noise_var:e} is below what the spectral statistics' exact sums hold (1e-9 (m/s)², and |value|/noise_var under 2^30); raise its noise_var or use exact=True",
@@ -688,36 +692,74 @@ fn default_resolution() -> (f64, f64) {
     (Resolution::DEFAULT.omega_l, Resolution::DEFAULT.pad_l)
 }
 
+/// A scenario key set by a Python keyword: what errors about it say.
+#[derive(Clone, Debug)]
+struct Keyword {
+    /// The scenario key (`strategy.f_n`).
+    path: String,
+    /// The keyword (`f_n`, or `fleet['drifters']` for a table's dict).
+    word: String,
+    /// The value as the user wrote it (`repr`).
+    given: String,
+}
+
 /// A scenario: every key of `driftfleet scenario show`.
 #[pyclass(module = "driftfleet._native")]
 #[derive(Clone)]
 struct Scenario {
     spec: Spec,
-    /// Python keyword of each scenario key set by keyword (for errors).
-    keywords: Vec<(String, String)>,
+    /// The keys set by keyword (for errors).
+    keywords: Vec<Keyword>,
 }
 
-fn scenario_error(e: ScenarioError, keywords: &[(String, String)]) -> PyErr {
-    let kw = |key: &str| keywords.iter().find(|(k, _)| k == key).map(|(_, w)| w.clone());
+/// `word=given`, the way a Python user wrote the setting.
+fn keyword_of<'a>(keywords: &'a [Keyword], key: &str) -> Option<&'a Keyword> {
+    keywords.iter().rev().find(|k| k.path == key)
+}
+
+/// The same setting in the user's words: a keyword they set; else, for a key nobody set that
+/// follows one they did (the planner's assumed noise is the true noise unless set), that
+/// one; else the file's line; else the key.
+/// `shown` is how the value reads after the key when no keyword set it (` = 0`, or the
+/// library's name and value in its own units, ` (kernel.length_scale_m = -5)`).
+fn setting_words(spec: &Spec, keywords: &[Keyword], key: &str, shown: &str) -> String {
+    const FOLLOWS: [(&str, &str); 3] = [
+        ("estimate.assumed_diffusivity_m2ps", "fleet.diffusivity_m2ps"),
+        ("estimate.assumed_gps_noise_m", "fleet.gps_noise_m"),
+        ("estimate.assumed_asv_noise_mps", "fleet.asv_noise_mps"),
+    ];
+    if let Some(k) = keyword_of(keywords, key) {
+        return format!("{}={}", k.word, k.given);
+    }
+    if let Some((_, leader)) = FOLLOWS.iter().find(|(follower, _)| *follower == key)
+        && let Some(k) = keyword_of(keywords, leader)
+    {
+        return format!("{}={} (and {key}, which follows it)", k.word, k.given);
+    }
+    let origin = spec.origin(key);
+    format!("{origin}scenario key `{key}`{shown}")
+}
+
+fn scenario_error(e: ScenarioError, spec: &Spec, keywords: &[Keyword]) -> PyErr {
     match &e {
         ScenarioError::Value {
             origin,
             key,
             value,
             expected,
-        } if origin.is_empty() => match kw(key) {
-            Some(w) => PyValueError::new_err(format!("{w}={value}: expected {expected}")),
-            None => PyValueError::new_err(format!("scenario key `{key}` = {value}: expected {expected}")),
-        },
+        } if origin.is_empty() => PyValueError::new_err(format!(
+            "{}: expected {expected}",
+            setting_words(spec, keywords, key, &format!(" = {value}"))
+        )),
         ScenarioError::Invalid {
             origin,
             key,
             value,
             why,
-        } if origin.is_empty() => match kw(key) {
-            Some(w) => PyValueError::new_err(format!("{w}={value}: {why}")),
-            None => PyValueError::new_err(format!("scenario key `{key}` = {value}: {why}")),
-        },
+        } if origin.is_empty() => PyValueError::new_err(format!(
+            "{}: {why}",
+            setting_words(spec, keywords, key, &format!(" = {value}"))
+        )),
         _ => PyValueError::new_err(e.to_string()),
     }
 }
@@ -729,7 +771,12 @@ fn toml_of(key: &str, keyword: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Val
         return Ok(toml::Value::Boolean(v.extract()?));
     }
     if v.is_instance_of::<PyInt>() {
-        return Ok(toml::Value::Integer(v.extract()?));
+        return v.extract::<i64>().map(toml::Value::Integer).map_err(|_| {
+            PyValueError::new_err(format!(
+                "{keyword}={}: too large for a scenario value (at most 2^63 − 1)",
+                v.repr().map_or_else(|_| "?".into(), |r| r.to_string())
+            ))
+        });
     }
     if v.is_instance_of::<PyFloat>() {
         return Ok(toml::Value::Float(v.extract()?));
@@ -760,39 +807,70 @@ fn toml_of(key: &str, keyword: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Val
     )))
 }
 
+/// The default scenario as TOML, with `values` (key path → value) set.
+fn scenario_doc(values: &[(String, toml::Value, String)]) -> PyResult<toml::Value> {
+    let mut doc = toml::Value::try_from(Spec::default()).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    for (path, value, word) in values {
+        let mut slot = &mut doc;
+        let parts: Vec<&str> = path.split('.').collect();
+        for (n, part) in parts.iter().enumerate() {
+            let table = slot
+                .as_table_mut()
+                .ok_or_else(|| PyKeyError::new_err(format!("{word}=: scenario key `{path}` is not a table")))?;
+            if n + 1 == parts.len() {
+                table.insert(part.to_string(), value.clone());
+                break;
+            }
+            slot = table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        }
+    }
+    Ok(doc)
+}
+
 #[pymethods]
 impl Scenario {
-    /// The paper's defaults with `keys` (scenario key path → value) set: `keywords` names
-    /// each key by the Python keyword that set it.
+    /// The paper's defaults with `keys` (scenario key path → value) set in order:
+    /// `keywords` names each key by the Python keyword that set it.
     #[staticmethod]
     fn from_keys(keys: Vec<(String, Bound<'_, PyAny>)>, keywords: Vec<(String, String)>) -> PyResult<Scenario> {
-        let mut doc = toml::Value::try_from(Spec::default()).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        for (path, value) in &keys {
-            let keyword = keywords
-                .iter()
-                .find(|(k, _)| k == path)
-                .map_or(path.as_str(), |(_, w)| w.as_str());
-            let value = toml_of(path, keyword, value)?;
-            let mut slot = &mut doc;
-            let parts: Vec<&str> = path.split('.').collect();
-            for (n, part) in parts.iter().enumerate() {
-                let table = slot
-                    .as_table_mut()
-                    .ok_or_else(|| PyKeyError::new_err(format!("{keyword}=: scenario key `{path}` is not a table")))?;
-                if n + 1 == parts.len() {
-                    table.insert(part.to_string(), value.clone());
-                    break;
-                }
-                slot = table
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            }
+        let mut set = Vec::with_capacity(keys.len());
+        let mut said = Vec::with_capacity(keys.len());
+        for (n, (path, value)) in keys.iter().enumerate() {
+            let word = keywords.get(n).map_or(path.clone(), |(_, w)| w.clone());
+            let given = value.repr().map_or_else(|_| "?".into(), |r| r.to_string());
+            set.push((path.clone(), toml_of(path, &word, value)?, word.clone()));
+            said.push(Keyword {
+                path: path.clone(),
+                word,
+                given,
+            });
         }
-        let spec: Spec = doc.try_into().map_err(|e: toml::de::Error| {
-            PyValueError::new_err(format!("scenario keywords: {}", e.message().trim()))
-        })?;
-        spec.check().map_err(|e| scenario_error(e, &keywords))?;
-        Ok(Scenario { spec, keywords })
+        let spec: Spec = match scenario_doc(&set)?.try_into() {
+            Ok(spec) => spec,
+            Err(e) => {
+                let e: toml::de::Error = e;
+                // Which keyword the type is wrong for: the first that fails on its own.
+                for ((path, value, _), k) in set.iter().zip(&said) {
+                    let one = scenario_doc(&[(path.clone(), value.clone(), k.word.clone())])?;
+                    if let Err(e) = one.try_into::<Spec>() {
+                        return Err(PyValueError::new_err(format!(
+                            "{}={}: {}",
+                            k.word,
+                            k.given,
+                            e.message().trim()
+                        )));
+                    }
+                }
+                return Err(PyValueError::new_err(format!(
+                    "scenario keywords: {}",
+                    e.message().trim()
+                )));
+            }
+        };
+        spec.check().map_err(|e| scenario_error(e, &spec, &said))?;
+        Ok(Scenario { spec, keywords: said })
     }
 
     /// A scenario file (TOML), errors naming its line and key as the CLI's.
@@ -979,8 +1057,8 @@ fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>)
     }
     let truth = Arc::new(driftfleet_session::load_field(&spec.field).map_err(py_err)?);
     let cfg = driftfleet_session::mission_config(spec, &truth).map_err(|e| match e {
-        SessionError::Scenario(e) => scenario_error(e, &scenario.keywords),
-        e => mission_setting_error(&e, &scenario.keywords).unwrap_or_else(|| py_err(e)),
+        SessionError::Scenario(e) => scenario_error(e, &scenario.spec, &scenario.keywords),
+        e => mission_setting_error(&e, scenario).unwrap_or_else(|| py_err(e)),
     })?;
     let report = Progress::new(progress);
     let total_s = cfg.asv_time_s;
@@ -994,7 +1072,10 @@ fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>)
                     report.report(t_s.min(total_s), total_s);
                 }
             };
-            driftfleet_session::run_in_memory(&truth, &cfg, Vec::new(), &mut tick)
+            let done = driftfleet_session::run_in_memory(&truth, &cfg, Vec::new(), &mut tick);
+            // The mission can end short of the ASV's time (a pattern done): a bar ends full.
+            report.report(total_s, total_s);
+            done
         })
         .map_err(py_err)?;
     report.finish()?;
@@ -1023,15 +1104,14 @@ fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>)
     })
 }
 
-/// A mission setting's error by the keyword that set it (or its scenario key).
-fn mission_setting_error(e: &SessionError, keywords: &[(String, String)]) -> Option<PyErr> {
+/// A mission setting's error in the user's words (`setting_words`).
+fn mission_setting_error(e: &SessionError, scenario: &Scenario) -> Option<PyErr> {
     let (name, value, expected) = driftfleet_session::setting_of(e)?;
     let key = driftfleet_session::scenario_key(&name)?;
-    let word = keywords
-        .iter()
-        .find(|(k, _)| k == key)
-        .map_or(format!("scenario key `{key}`"), |(_, w)| format!("{w}="));
-    Some(PyValueError::new_err(format!("{word}{value}: expected {expected}")))
+    Some(PyValueError::new_err(format!(
+        "{}: expected {expected}",
+        setting_words(&scenario.spec, &scenario.keywords, key, &format!(" ({name} = {value})"))
+    )))
 }
 
 /// A run folder the CLI wrote (`mission`, `run`, `launch`, a study's `runs/ID`).
@@ -1041,6 +1121,13 @@ fn read_run(folder: PathBuf) -> PyResult<Run> {
         return Err(PyOSError::new_err(format!(
             "{}: no such run folder (expected the folder a mission wrote: summary.json, metrics.csv, …)",
             folder.display()
+        )));
+    }
+    if !folder.join(run::SUMMARY).is_file() {
+        return Err(PyOSError::new_err(format!(
+            "{}: no {}; expected the folder a mission wrote (summary.json, metrics.csv, samples.csv, …)",
+            folder.display(),
+            run::SUMMARY
         )));
     }
     let planners = folder.join(run::PLANNERS);

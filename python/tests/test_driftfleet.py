@@ -84,6 +84,11 @@ def test_a_study_folder_reads_its_tables_and_runs(cli, tmp_path):
         study.run("no-such-run")
     with pytest.raises(OSError, match="runs"):
         driftfleet.read_study(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match="a study folder .* read it with read_study"):
+        driftfleet.read_run(tmp_path / "study")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(OSError, match="no summary.json; expected the folder a mission wrote"):
+        driftfleet.read_run(tmp_path / "empty")
 
 
 def test_advect_gives_the_cli_trajectories(cli, tmp_path):
@@ -144,7 +149,7 @@ def test_advect_reports_progress_and_refuses_bad_settings():
     seen = []
     driftfleet.advect(f, np.full((50, 2), 300.0), duration="10min", progress=lambda done, total: seen.append((done, total)))
     assert seen and seen[-1] == (50, 50)
-    with pytest.raises(ValueError, match="dt_s=-1"):
+    with pytest.raises(ValueError, match="dt=-1"):
         driftfleet.advect(f, [[300, 250]], dt=-1)
     with pytest.raises(ValueError, match="scheme="):
         driftfleet.advect(f, [[300, 250]], scheme="rk5")
@@ -152,6 +157,17 @@ def test_advect_reports_progress_and_refuses_bad_settings():
         driftfleet.advect(f, [[300, 250, 1]])
     with pytest.raises(ValueError, match="duration="):
         driftfleet.advect(f, [[300, 250]], duration="forever")
+    with pytest.raises(ValueError, match="duration=-60"):
+        driftfleet.advect(f, [[300, 250]], duration=-60)
+    with pytest.raises(ValueError, match="diffusivity=-0.1"):
+        driftfleet.advect(f, [[300, 250]], diffusivity=-0.1)
+    with pytest.raises(ValueError, match=r'scheme="RK4": expected one of euler, midpoint, opendrift-rk4, rk4'):
+        driftfleet.advect(f, [[300, 250]], scheme="RK4")
+    with pytest.raises(ValueError, match="seed=-1"):
+        driftfleet.advect(f, [[300, 250]], seed=-1)
+    # A spec names the field, a string of seconds the step, numpy numbers are numbers.
+    by_spec = driftfleet.advect("norkyst:0", [[300, 250]], dt="5s", duration=np.int64(60))
+    np.testing.assert_array_equal(by_spec.x, driftfleet.advect(f, [[300, 250]], duration=60).x)
 
 
 def test_a_numpy_field_round_trips_and_bad_arrays_are_named():
@@ -178,6 +194,15 @@ def test_a_numpy_field_round_trips_and_bad_arrays_are_named():
     assert math.isnan(driftfleet.Field.from_arrays(bad, u, land, 5.0).u[2, 3])
     with pytest.raises(ValueError, match="cell_m=-5"):
         driftfleet.Field.from_arrays(u, u, mask, -5.0)
+    # numpy's own scalars are numbers; a masked array's masked cells are missing values.
+    assert driftfleet.Field.from_arrays(u, u, mask, np.float32(5)).cell_m == 5.0
+    masked = np.ma.masked_array(np.full((4, 5), 0.1), mask=~land)
+    with pytest.raises(ValueError, match="u: NaN at row 2, column 3, a water cell"):
+        driftfleet.Field.from_arrays(masked, u, mask, 5.0)
+    assert driftfleet.Field.from_arrays(masked, u, land, 5.0).speed_range() == (0.1, 0.1)
+    # Each access is a copy: writing into it would be lost, so it is refused.
+    with pytest.raises(ValueError, match="read-only"):
+        back.u[0, 0] = 99.0
     with pytest.raises(ValueError, match="mask: dtype"):
         driftfleet.Field.from_arrays(u, u, np.ones((4, 5)), 5.0)
     with pytest.raises(ValueError, match="u: 1-dimensional"):
@@ -204,12 +229,14 @@ def test_assimilate_gives_the_cli_posterior_to_the_bit(cli, tmp_path):
 def test_assimilate_names_the_bad_sample_and_setting():
     grid = driftfleet.field("norkyst:0")
     bad = pd.DataFrame({"x_m": [10.0, 1e6], "y_m": [10.0, 10.0], "u_mps": [0.1, 0.1], "v_mps": [0.0, 0.0]})
-    with pytest.raises(ValueError, match="samples row 1"):
+    with pytest.raises(ValueError, match=r"^samples: sample row 1"):
         driftfleet.assimilate(bad, grid)
     est = driftfleet.assimilate(bad, grid, skip_bad=True)
     assert est.samples == 1
     with pytest.raises(ValueError, match="kernel="):
         driftfleet.assimilate(bad, grid, kernel="rbf")
+    with pytest.raises(ValueError, match="length_scale_cells=-1: expected"):
+        driftfleet.assimilate(bad, grid, length_scale_cells=-1, skip_bad=True)
     with pytest.raises(ValueError, match="no column 'u_mps'"):
         driftfleet.assimilate(pd.DataFrame({"x_m": [1.0], "y_m": [1.0]}), grid)
 
@@ -221,16 +248,40 @@ def test_scenario_keywords_and_files_and_their_errors(tmp_path):
     # A value only the field's grid can judge is refused when the mission is built.
     with pytest.raises(ValueError, match=r"^f_n=0: expected"):
         driftfleet.run_mission(driftfleet.Scenario(f_n=0))
-    with pytest.raises(ValueError, match=r"^strategy=\"zigzag\""):
+    with pytest.raises(ValueError, match=r"^strategy='zigzag': expected one of lawnmower"):
         driftfleet.Scenario(strategy="zigzag")
     with pytest.raises(TypeError, match="no keyword 'fn'"):
         driftfleet.Scenario(fn=5)
     with pytest.raises(ValueError, match="asv_time="):
         driftfleet.Scenario(asv_time="soon")
+    # A wrong type is told by its keyword and the value as given.
+    with pytest.raises(ValueError, match=r"^f_n='five': invalid type"):
+        driftfleet.Scenario(f_n="five", seed=2)
+    with pytest.raises(ValueError, match=r"^fleet\['drifters'\]='three': invalid type"):
+        driftfleet.Scenario(fleet={"drifters": "three"})
+    with pytest.raises(ValueError, match=r"^drifters=100000000000000000000: too large"):
+        driftfleet.Scenario(drifters=10**20)
+    with pytest.raises(TypeError, match="fleet=\\[1, 2\\]: a table takes a dict"):
+        driftfleet.Scenario(fleet=[1, 2])
+    # None is the default, for a table too; seconds are a duration; numpy numbers are numbers.
+    assert driftfleet.Scenario(fleet=None, f_n=None).to_toml() == driftfleet.Scenario().to_toml()
+    assert 'asv_time = "600s"' in driftfleet.Scenario(asv_time=600).to_toml()
+    assert "f_n = 5" in driftfleet.Scenario(f_n=np.int64(5)).to_toml()
+    # A keyword wins over its table's dict, whatever the order.
+    for s in (driftfleet.Scenario(fleet={"drifters": 3}, drifters=4), driftfleet.Scenario(drifters=4, fleet={"drifters": 3})):
+        assert "drifters = 4" in s.to_toml()
+    with pytest.raises(ValueError, match=r"^length_scale_cells=-1: expected"):
+        driftfleet.run_mission(driftfleet.Scenario(length_scale_cells=-1, **SHORT))
+    with pytest.raises(ValueError, match=r"^diffusivity_m2ps=-1.0 \(and estimate.assumed_diffusivity_m2ps, which follows it\)"):
+        driftfleet.run_mission(driftfleet.Scenario(diffusivity_m2ps=-1.0, **SHORT))
     path = tmp_path / "s.toml"
     path.write_text('seed = 3\n[strategy]\nf_n = "five"\n')
     with pytest.raises(ValueError, match=r"s\.toml:3: `f_n`"):
         driftfleet.Scenario.from_toml(path)
+    # A value only the field can judge, set in a file: told by the file's line.
+    path.write_text('seed = 3\n[strategy]\nf_n = 0\n')
+    with pytest.raises(ValueError, match=r"s\.toml:3: scenario key `strategy.f_n` \(f_n = 0\): expected"):
+        driftfleet.run_mission(driftfleet.Scenario.from_toml(path))
     with pytest.raises(OSError, match="reading scenario"):
         driftfleet.Scenario.from_toml(tmp_path / "none.toml")
     with pytest.raises(ValueError, match="driver="):
@@ -245,7 +296,9 @@ def test_missions_are_deterministic_and_report_progress():
     b = driftfleet.run_mission(driftfleet.Scenario(**SHORT, seed=4))
     deterministic = [c for c, _ in METRICS_FORMATS]
     pd.testing.assert_frame_equal(a.metrics[deterministic], b.metrics[deterministic])
-    assert seen and seen[-1][1] == 1200.0 and seen[-1][0] <= 1200.0
+    assert seen and seen[-1] == (1200.0, 1200.0), "a bar ends full"
+    # Optional times are floats (NaN where a stage did not run), as read_csv gives them.
+    assert a.metrics["reward_s"].dtype == float and a.drifters["released_s"].dtype == float
 
 
 def test_netcdf_output_says_which_build_has_it(tmp_path):
