@@ -157,6 +157,29 @@ fn the_dependency_rules_it_states_hold() {
             broken.push(format!("{p} depends on the CLI"));
         }
     }
+    // The session is what the CLI and the Python package share: no transport, no figures.
+    for d in [
+        "driftfleet-bus",
+        "driftfleet-runtime",
+        "driftfleet-figures",
+        "zenoh",
+        "tokio",
+    ] {
+        if has("driftfleet-session", d) {
+            broken.push(format!(
+                "driftfleet-session depends on {d}: it runs missions in memory and makes rows, for Python too"
+            ));
+        }
+    }
+    for (p, set) in &deps {
+        for d in ["pyo3", "numpy"] {
+            if set.contains(d) {
+                broken.push(format!(
+                    "{p} depends on {d}: only python/ (outside the workspace) knows Python"
+                ));
+            }
+        }
+    }
     assert!(
         broken.is_empty(),
         "ARCHITECTURE.md's rules broken:\n{}",
