@@ -9,8 +9,14 @@ cd "$(dirname "$0")/.."
 root=$(pwd)
 target=${CARGO_TARGET_DIR:-$root/target}
 export CARGO_TARGET_DIR=$target
-work=${DRIFTFLEET_PY_WORK:-$(mktemp -d)}
-mkdir -p "$work"
+if [ -n "${DRIFTFLEET_PY_WORK:-}" ]; then
+  work=$DRIFTFLEET_PY_WORK
+  mkdir -p "$work"
+else
+  # The environments (OpenDrift's is ≈ 1 GB) go when the script ends, pass or fail.
+  work=$(mktemp -d)
+  trap 'rm -rf "$work"' EXIT
+fi
 
 # Debian's python3 makes virtual environments only with python3-venv.
 if ! python3 -c "import ensurepip" >/dev/null 2>&1; then

@@ -18,13 +18,13 @@ from driftfleet import _native
 def side_by_side(python_call, rust_call, repeats):
     """The fastest of `repeats` of each, the two taken in turn so that the machine's drift
     (other work, the clock's frequency) falls on both alike."""
-    py_best = rs_best = float("inf")
+    py, rs = [], []
     for _ in range(repeats):
         t = time.perf_counter()
         python_call()
-        py_best = min(py_best, time.perf_counter() - t)
-        rs_best = min(rs_best, rust_call())
-    return py_best, rs_best
+        py.append(time.perf_counter() - t)
+        rs.append(rust_call())
+    return py, rs
 
 
 def main():
@@ -38,25 +38,28 @@ def main():
     field = driftfleet.field("norkyst:0")
     rng = np.random.default_rng(1)
     seeds = np.column_stack([rng.uniform(50, 720, a.particles), rng.uniform(50, 450, a.particles)])
-    py_advect, rs_advect = side_by_side(
+    advect_times = side_by_side(
         lambda: driftfleet.advect(field, seeds, scheme="rk4", dt=5.0, duration=a.duration_s),
         lambda: _native.bench_advect_rust(field._native, seeds, 5.0, a.duration_s, 1),
         a.repeats,
     )
 
     scenario = driftfleet.Scenario(asv_time=a.asv_time)
-    py_mission, rs_mission = side_by_side(
+    mission_times = side_by_side(
         lambda: driftfleet.run_mission(scenario),
         lambda: _native.bench_mission_rust(scenario._native, 1),
         a.repeats,
     )
 
     steps = int(a.duration_s / 5.0)
-    print(f"| call | Python (s) | Rust (s) | Python / Rust |")
-    print(f"|---|---|---|---|")
-    print(f"| advect {a.particles:,} particles × {steps} steps (rk4, dt 5 s) | {py_advect:.4f} | {rs_advect:.4f} | {py_advect / rs_advect:.3f} |")
-    print(f"| run_mission (default scenario, asv_time {a.asv_time}) | {py_mission:.4f} | {rs_mission:.4f} | {py_mission / rs_mission:.3f} |")
-    print(f"(fastest of {a.repeats} each, Python and Rust in turn)")
+    print("| call | Python (s) | Rust (s) | Python / Rust | slowest: Python, Rust (s) |")
+    print("|---|---|---|---|---|")
+    for name, (py, rs) in (
+        (f"advect {a.particles:,} particles × {steps} steps (rk4, dt 5 s)", advect_times),
+        (f"run_mission (default scenario, asv_time {a.asv_time})", mission_times),
+    ):
+        print(f"| {name} | {min(py):.4f} | {min(rs):.4f} | {min(py) / min(rs):.3f} | {max(py):.4f}, {max(rs):.4f} |")
+    print(f"(fastest of {a.repeats} each, Python and Rust in turn; the slowest shows the machine's noise)")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import numbers
 import os
-from dataclasses import dataclass, field as _dataclass_field
+from dataclasses import dataclass
 from typing import Any, Callable, Optional, Union
 
 import numpy as np

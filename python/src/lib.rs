@@ -15,9 +15,10 @@ use driftfleet_estimate::{
     validate_samples,
 };
 use driftfleet_formats::run;
+use driftfleet_mission::MissionConfig;
 use driftfleet_ocean::advect::advect_batch_into;
 use driftfleet_ocean::{
-    Advection, Collect, DrifterPhysics, FlowField, GeoFrame, Grid, Point, Scheme, Track, TrackEnd, TrackPoint,
+    Advection, Collect, DrifterPhysics, FlowField, GeoFrame, Grid, OceanError, Point, Scheme, TrackEnd, TrackPoint,
     TrackSink,
 };
 use driftfleet_scenario::{Scenario as Spec, ScenarioError};
@@ -31,9 +32,10 @@ use pyo3::types::{PyDict, PyList};
 /// The most trajectory points one `advect` keeps (≈ 3 GB as float64 x, y and t), as the CLI.
 const MAX_POINTS: f64 = driftfleet_ocean::advect::MAX_KEPT_POINTS;
 
-/// A library error as the Python exception a user expects: files that are not there as
-/// `OSError`, a value that means nothing as `ValueError`, the rest as `RuntimeError`. The
-/// message is the CLI's.
+/// A library error as the Python exception a user expects: a file that cannot be read as
+/// `OSError`, anything else (a value that means nothing, a file's bad content) as
+/// `ValueError`. The message is the CLI's. (A build without netCDF raises `RuntimeError`,
+/// in `write_nc`.)
 fn py_err(e: impl std::error::Error + 'static) -> PyErr {
     let mut text = e.to_string();
     let mut source = e.source();
@@ -54,7 +56,8 @@ fn py_err(e: impl std::error::Error + 'static) -> PyErr {
     PyValueError::new_err(text)
 }
 
-/// A progress callback from Python, called with (done, total) at most every `every`.
+/// A progress callback from Python, called with (done, total); its first error is kept and
+/// raised once the call is done.
 struct Progress {
     callback: Option<Py<PyAny>>,
     error: std::sync::Mutex<Option<PyErr>>,
@@ -100,15 +103,6 @@ fn grid_array<'py, T: Copy + numpy::Element>(py: Python<'py>, g: &Grid, values: 
         .into_pyarray(py)
 }
 
-/// Land cells as NaN, the way xarray and plots expect a masked value.
-fn on_water(values: &[f64], water: &[bool]) -> Vec<f64> {
-    values
-        .iter()
-        .zip(water)
-        .map(|(&x, &w)| if w { x } else { f64::NAN })
-        .collect()
-}
-
 #[pymethods]
 impl Field {
     /// A field from numpy arrays of shape (rows, cols): u and v (m/s, along x and y),
@@ -144,25 +138,18 @@ impl Field {
             )));
         }
         let grid = Grid::new(cols, rows, cell_m, Point::new(origin.0, origin.1)).map_err(py_err)?;
-        let (u, v, mask) = (u.as_array(), v.as_array(), mask.as_array());
-        let mut water = Vec::with_capacity(grid.len());
-        let (mut us, mut vs) = (Vec::with_capacity(grid.len()), Vec::with_capacity(grid.len()));
-        for j in 0..rows {
-            for i in 0..cols {
-                let w = mask[[j, i]];
-                for (arg, x) in [("u", u[[j, i]]), ("v", v[[j, i]])] {
-                    if w && !x.is_finite() {
-                        return Err(PyValueError::new_err(format!(
-                            "{arg}: {x} at row {j}, column {i}, a water cell (mask True); expected a finite velocity in m/s (or mask the cell as land)"
-                        )));
-                    }
-                }
-                water.push(w);
-                us.push(if w { u[[j, i]] } else { 0.0 });
-                vs.push(if w { v[[j, i]] } else { 0.0 });
-            }
-        }
-        let inner = FlowField::new(grid, us, vs, water).map_err(py_err)?;
+        // Row-major, as the grid indexes cells (an ndarray iterates in logical order
+        // whatever the memory layout). The field refuses a non-finite value in water and
+        // ignores land's: its error, told by the array, row and column.
+        let row_major = |a: numpy::ndarray::ArrayView2<'_, f64>| a.iter().copied().collect::<Vec<f64>>();
+        let water: Vec<bool> = mask.as_array().iter().copied().collect();
+        let inner = FlowField::new(grid, row_major(u.as_array()), row_major(v.as_array()), water).map_err(|e| match e {
+            OceanError::NonFinite { name, i, j, value } => PyValueError::new_err(format!(
+                "{}: {value} at row {j}, column {i}, a water cell (mask True); expected a finite velocity in m/s (or mask the cell as land)",
+                name.trim_end_matches("_mps")
+            )),
+            e => py_err(e),
+        })?;
         Ok(Field {
             inner: Arc::new(inner),
             name: name.unwrap_or_else(|| "from_arrays".into()),
@@ -173,14 +160,14 @@ impl Field {
     #[getter]
     fn u<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         let f = &self.inner;
-        grid_array(py, f.grid(), on_water(f.u_mps(), f.water()))
+        grid_array(py, f.grid(), FlowField::nan_on_land(f.u_mps(), f.water()))
     }
 
     /// v (m/s, along y), shape (rows, cols), NaN on land.
     #[getter]
     fn v<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         let f = &self.inner;
-        grid_array(py, f.grid(), on_water(f.v_mps(), f.water()))
+        grid_array(py, f.grid(), FlowField::nan_on_land(f.v_mps(), f.water()))
     }
 
     /// True where water, shape (rows, cols).
@@ -211,15 +198,13 @@ impl Field {
     /// Cell centres along x (m), one per column.
     #[getter]
     fn x(&self) -> Vec<f64> {
-        let g = self.inner.grid();
-        (0..g.cols).map(|i| g.cell_centre(i, 0).x_m).collect()
+        self.inner.grid().centres_x_m()
     }
 
     /// Cell centres along y (m), one per row.
     #[getter]
     fn y(&self) -> Vec<f64> {
-        let g = self.inner.grid();
-        (0..g.rows).map(|j| g.cell_centre(0, j).y_m).collect()
+        self.inner.grid().centres_y_m()
     }
 
     #[getter]
@@ -311,6 +296,30 @@ fn fresh_zeros<T: Clone + Default>(len: usize) -> Vec<T> {
     v
 }
 
+/// Seeds as points: an (n, 2) array of x_m, y_m, every value finite.
+fn seeds_of(seeds: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Point>> {
+    if seeds.shape()[1] != 2 {
+        return Err(PyValueError::new_err(format!(
+            "seeds: shape ({}, {}); expected (n, 2): one (x_m, y_m) per particle",
+            seeds.shape()[0],
+            seeds.shape()[1]
+        )));
+    }
+    let starts: Vec<Point> = seeds
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| Point::new(r[0], r[1]))
+        .collect();
+    if let Some(k) = starts.iter().position(|p| !(p.x_m.is_finite() && p.y_m.is_finite())) {
+        return Err(PyValueError::new_err(format!(
+            "seeds: row {k} is ({}, {}); expected finite x_m, y_m",
+            starts[k].x_m, starts[k].y_m
+        )));
+    }
+    Ok(starts)
+}
+
 type Row<'a> = (&'a mut [f64], &'a mut [f64], &'a mut [bool]);
 
 type AdvectOut<'py> = (
@@ -343,29 +352,11 @@ fn advect<'py>(
         PyValueError::new_err(format!("scheme={scheme:?}: expected one of {}", names.join(", ")))
     })?;
     let cfg = Advection::new(scheme, dt_s, duration_s).map_err(|e| by_keyword(&e, py_err(e.clone())))?;
-    if seeds.shape().len() != 2 || seeds.shape()[1] != 2 {
-        return Err(PyValueError::new_err(format!(
-            "seeds: shape ({}); expected (n, 2): one (x_m, y_m) per particle",
-            seeds
-                .shape()
-                .iter()
-                .map(|n| n.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    let seeds = seeds.as_array();
-    let starts: Vec<Point> = seeds.rows().into_iter().map(|r| Point::new(r[0], r[1])).collect();
-    if let Some(k) = starts.iter().position(|p| !(p.x_m.is_finite() && p.y_m.is_finite())) {
-        return Err(PyValueError::new_err(format!(
-            "seeds: row {k} is ({}, {}); expected finite x_m, y_m",
-            starts[k].x_m, starts[k].y_m
-        )));
-    }
+    let starts = seeds_of(&seeds)?;
     let points = starts.len() as f64 * (cfg.steps() as f64 + 1.0);
     if points > MAX_POINTS {
         return Err(PyValueError::new_err(format!(
-            "duration_s={duration_s} at dt_s={dt_s} for {} seeds is {points:.3e} trajectory points; at most {MAX_POINTS:e} are kept (shorten the duration, lengthen dt or use fewer seeds)",
+            "duration={duration_s} at dt={dt_s} for {} seeds is {points:.3e} trajectory points; at most {MAX_POINTS:e} are kept (shorten the duration, lengthen dt or use fewer seeds)",
             starts.len()
         )));
     }
@@ -377,10 +368,9 @@ fn advect<'py>(
     physics.validate().map_err(|e| by_keyword(&e, py_err(e.clone())))?;
     let f = field.inner.clone();
     let report = Progress::new(progress);
-    let total = starts.len();
+    let n = starts.len();
     let done = AtomicUsize::new(0);
     let steps = cfg.steps() as usize + 1;
-    let n = starts.len();
     let mut x = fresh_zeros::<f64>(n * steps);
     let mut y = fresh_zeros::<f64>(n * steps);
     let mut inside = fresh_zeros::<bool>(n * steps);
@@ -392,48 +382,41 @@ fn advect<'py>(
             .zip(inside.chunks_mut(steps))
             .map(|((x, y), i)| std::sync::Mutex::new(Some((x, y, i))))
             .collect();
+        let sink = |k: usize| {
+            let (x, y, inside) = rows[k]
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .take()
+                .expect("one track per seed");
+            IntoRow {
+                x,
+                y,
+                inside,
+                n: 0,
+                done: &done,
+            }
+        };
         std::thread::scope(|scope| {
             let worker = scope.spawn(|| {
                 if physics == DrifterPhysics::NONE {
-                    advect_batch_into(&f, &starts, cfg, |k| {
-                        let (x, y, inside) = rows[k]
-                            .lock()
-                            .unwrap_or_else(|p| p.into_inner())
-                            .take()
-                            .expect("one sink per seed");
-                        IntoRow {
-                            x,
-                            y,
-                            inside,
-                            n: 0,
-                            done: &done,
-                        }
-                    })
+                    advect_batch_into(&f, &starts, cfg, &sink)
                 } else {
-                    physics.drift_batch_with(&f, &starts, cfg, seed, |k, t: Track<'_>| {
-                        let traj = t.collect_trajectory();
-                        let (x, y, inside) = rows[k]
-                            .lock()
-                            .unwrap_or_else(|p| p.into_inner())
-                            .take()
-                            .expect("one track per seed");
-                        let kept = traj.points.len().min(x.len());
-                        for (s, p) in traj.points.iter().enumerate().take(kept) {
-                            (x[s], y[s], inside[s]) = (p.p.x_m, p.p.y_m, p.inside);
+                    // A drifter's track is lazy: its points go to the same rows as they come.
+                    physics.drift_batch_with(&f, &starts, cfg, seed, |k, mut track| {
+                        let mut row = sink(k);
+                        for point in track.by_ref() {
+                            row.point(point);
                         }
-                        x[kept..].fill(f64::NAN);
-                        y[kept..].fill(f64::NAN);
-                        done.fetch_add(1, Ordering::Relaxed);
-                        traj.end
+                        row.finish(track.end().unwrap_or(TrackEnd::Duration))
                     })
                 }
             });
             if report.callback.is_some() {
                 while !worker.is_finished() {
-                    report.report(done.load(Ordering::Relaxed) as f64, total as f64);
+                    report.report(done.load(Ordering::Relaxed) as f64, n as f64);
                     std::thread::sleep(std::time::Duration::from_millis(100));
                 }
-                report.report(total as f64, total as f64);
+                report.report(n as f64, n as f64);
             }
             worker.join().expect("advection does not panic")
         })
@@ -481,19 +464,31 @@ impl Estimate {
     /// Posterior mean of u (m/s), shape (rows, cols), NaN on land.
     #[getter]
     fn u_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        grid_array(py, &self.post.grid, on_water(&self.post.mean_u, &self.post.water))
+        grid_array(
+            py,
+            &self.post.grid,
+            FlowField::nan_on_land(&self.post.mean_u, &self.post.water),
+        )
     }
 
     /// Posterior mean of v (m/s), shape (rows, cols), NaN on land.
     #[getter]
     fn v_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        grid_array(py, &self.post.grid, on_water(&self.post.mean_v, &self.post.water))
+        grid_array(
+            py,
+            &self.post.grid,
+            FlowField::nan_on_land(&self.post.mean_v, &self.post.water),
+        )
     }
 
     /// Posterior variance of each component ((m/s)²), shape (rows, cols), NaN on land.
     #[getter]
     fn variance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        grid_array(py, &self.post.grid, on_water(&self.post.variance, &self.post.water))
+        grid_array(
+            py,
+            &self.post.grid,
+            FlowField::nan_on_land(&self.post.variance, &self.post.water),
+        )
     }
 
     #[getter]
@@ -503,14 +498,12 @@ impl Estimate {
 
     #[getter]
     fn x(&self) -> Vec<f64> {
-        let g = self.post.grid;
-        (0..g.cols).map(|i| g.cell_centre(i, 0).x_m).collect()
+        self.post.grid.centres_x_m()
     }
 
     #[getter]
     fn y(&self) -> Vec<f64> {
-        let g = self.post.grid;
-        (0..g.rows).map(|j| g.cell_centre(0, j).y_m).collect()
+        self.post.grid.centres_y_m()
     }
 
     #[getter]
@@ -602,17 +595,16 @@ fn assimilate(
     ];
     let n = cols[0].len();
     let samples: Vec<Sample> = (0..n)
-        .map(|k| Sample {
-            p: Point::new(cols[0][k], cols[1][k]),
-            u_mps: cols[2][k],
-            v_mps: cols[3][k],
-            scalar: None,
-            noise_var: if cols[4][k].is_nan() {
-                default_noise_var
-            } else {
-                cols[4][k]
-            },
-            dt_s: if cols[5][k].is_nan() { 0.0 } else { cols[5][k] },
+        .map(|k| {
+            let given = |c: usize, none: f64| if cols[c][k].is_nan() { none } else { cols[c][k] };
+            Sample::displacement(
+                cols[0][k],
+                cols[1][k],
+                cols[2][k],
+                cols[3][k],
+                given(4, default_noise_var),
+                given(5, 0.0),
+            )
         })
         .collect();
     let policy = if skip_bad {
@@ -1044,10 +1036,8 @@ impl Run {
     }
 }
 
-/// Runs `scenario` with the in-memory driver, as `driftfleet mission` does.
-#[pyfunction]
-#[pyo3(signature = (scenario, progress = None))]
-fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>) -> PyResult<Run> {
+/// A scenario's truth and mission, its errors in the user's words.
+fn mission_of(scenario: &Scenario) -> PyResult<(Arc<FlowField>, MissionConfig)> {
     let spec = &scenario.spec;
     if let Some(i) = &spec.import {
         return Err(PyValueError::new_err(format!(
@@ -1057,9 +1047,36 @@ fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>)
     }
     let truth = Arc::new(driftfleet_session::load_field(&spec.field).map_err(py_err)?);
     let cfg = driftfleet_session::mission_config(spec, &truth).map_err(|e| match e {
-        SessionError::Scenario(e) => scenario_error(e, &scenario.spec, &scenario.keywords),
+        SessionError::Scenario(e) => scenario_error(e, spec, &scenario.keywords),
         e => mission_setting_error(&e, scenario).unwrap_or_else(|| py_err(e)),
     })?;
+    Ok((truth, cfg))
+}
+
+/// The run folder's rows of a mission run in memory (`driftfleet mission`'s).
+fn tables_of(
+    truth: &FlowField,
+    cfg: &MissionConfig,
+    spec: &Spec,
+    done: &driftfleet_session::Finished,
+) -> Result<RunTables, SessionError> {
+    let tag = RunTag::single(cfg);
+    driftfleet_session::tables(
+        truth,
+        cfg,
+        &spec.field_name(),
+        &done.result,
+        done.wall_s,
+        "in-memory",
+        &tag,
+    )
+}
+
+/// Runs `scenario` with the in-memory driver, as `driftfleet mission` does.
+#[pyfunction]
+#[pyo3(signature = (scenario, progress = None))]
+fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>) -> PyResult<Run> {
+    let (truth, cfg) = mission_of(scenario)?;
     let report = Progress::new(progress);
     let total_s = cfg.asv_time_s;
     let mut last_minute = -1.0;
@@ -1079,17 +1096,8 @@ fn run_mission(py: Python<'_>, scenario: &Scenario, progress: Option<Py<PyAny>>)
         })
         .map_err(py_err)?;
     report.finish()?;
-    let tables = driftfleet_session::tables(
-        &truth,
-        &cfg,
-        &spec.field_name(),
-        &finished.result,
-        finished.wall_s,
-        "in-memory",
-        &RunTag::single(&cfg),
-    )
-    .map_err(py_err)?;
-    let t_s = finished.result.updates.last().map_or(finished.result.end_s, |u| u.t_s);
+    let tables = tables_of(&truth, &cfg, &scenario.spec, &finished).map_err(py_err)?;
+    let t_s = finished.result.final_posterior_s();
     let estimate = Py::new(
         py,
         Estimate {
@@ -1172,12 +1180,7 @@ fn advect_collected<'py>(
     dt_s: f64,
     duration_s: f64,
 ) -> PyResult<XyArrays<'py>> {
-    let starts: Vec<Point> = seeds
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| Point::new(r[0], r[1]))
-        .collect();
+    let starts = seeds_of(&seeds)?;
     let scheme = Scheme::parse(scheme).map_err(py_err)?;
     let cfg = Advection::new(scheme, dt_s, duration_s).map_err(py_err)?;
     let tracks = advect_batch_into(&field.inner, &starts, cfg, |_| Collect::default());
@@ -1210,12 +1213,7 @@ fn bench_advect_rust(
     duration_s: f64,
     repeats: usize,
 ) -> PyResult<f64> {
-    let starts: Vec<Point> = seeds
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| Point::new(r[0], r[1]))
-        .collect();
+    let starts = seeds_of(&seeds)?;
     let cfg = Advection::new(Scheme::Rk4, dt_s, duration_s).map_err(py_err)?;
     let f = field.inner.clone();
     Ok(py.detach(|| {
@@ -1234,24 +1232,14 @@ fn bench_advect_rust(
 /// (seconds of the fastest of `repeats`).
 #[pyfunction]
 fn bench_mission_rust(py: Python<'_>, scenario: &Scenario, repeats: usize) -> PyResult<f64> {
-    let spec = scenario.spec.clone();
-    let truth = Arc::new(driftfleet_session::load_field(&spec.field).map_err(py_err)?);
-    let cfg = driftfleet_session::mission_config(&spec, &truth).map_err(py_err)?;
+    let (truth, cfg) = mission_of(scenario)?;
+    let spec = &scenario.spec;
     py.detach(|| {
         let mut best = f64::INFINITY;
         for _ in 0..repeats.max(1) {
             let t = std::time::Instant::now();
             let done = driftfleet_session::run_in_memory(&truth, &cfg, Vec::new(), &mut |_| {})?;
-            let tables = driftfleet_session::tables(
-                &truth,
-                &cfg,
-                &spec.field_name(),
-                &done.result,
-                done.wall_s,
-                "in-memory",
-                &RunTag::single(&cfg),
-            )?;
-            std::hint::black_box(tables);
+            std::hint::black_box(tables_of(&truth, &cfg, spec, &done)?);
             best = best.min(t.elapsed().as_secs_f64());
         }
         Ok::<f64, SessionError>(best)

@@ -112,7 +112,7 @@ pub fn drifters(dir: &std::path::Path) -> Vec<DrifterRow> {
 /// columns (assimilate_s and after), then samples.csv, drifters.csv and links.csv whole.
 pub fn deterministic_outputs(dir: &std::path::Path) -> Vec<String> {
     let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{}/{f}: {e}", dir.display()));
-    let metrics = read("metrics.csv");
+    let metrics = read(DETERMINISTIC_FILES[0]);
     let keep = metrics
         .lines()
         .next()
@@ -122,12 +122,11 @@ pub fn deterministic_outputs(dir: &std::path::Path) -> Vec<String> {
         .lines()
         .map(|l| l.split(',').take(keep).collect::<Vec<_>>().join(","))
         .collect();
-    vec![
-        metrics.join("\n"),
-        read("samples.csv"),
-        read("drifters.csv"),
-        read("links.csv"),
-    ]
+    let metrics = metrics.join("\n");
+    DETERMINISTIC_FILES
+        .iter()
+        .map(|&f| if f == "metrics.csv" { metrics.clone() } else { read(f) })
+        .collect()
 }
 
 /// The files [`deterministic_outputs`] reads, in its order.

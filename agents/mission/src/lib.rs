@@ -446,6 +446,11 @@ impl MissionResult {
             .map(|(what, _)| format!("the {what} differ"))
     }
 
+    /// The mission time of `final_posterior`: its last update's (the end, without one).
+    pub fn final_posterior_s(&self) -> f64 {
+        self.updates.last().map_or(self.end_s, |u| u.t_s)
+    }
+
     /// The RMSE of the posterior in force at `t_s`: the last update at or before it. None
     /// when the mission had not made its first update by then or had ended before it.
     pub fn rmse_at(&self, t_s: f64) -> Option<f64> {

@@ -191,6 +191,16 @@ impl FlowField {
         &self.v_mps
     }
 
+    /// Water cells' values as they are, land cells' as NaN: how a file or an array of
+    /// a gridded quantity (this field's, or an estimate's) says a cell has no value.
+    pub fn nan_on_land(values: &[f64], water: &[bool]) -> Vec<f64> {
+        values
+            .iter()
+            .zip(water)
+            .map(|(&x, &w)| if w { x } else { f64::NAN })
+            .collect()
+    }
+
     pub fn water(&self) -> &[bool] {
         &self.water
     }

@@ -103,6 +103,16 @@ impl Grid {
         )
     }
 
+    /// The cell centres along x (m), one per column: a grid's x coordinate.
+    pub fn centres_x_m(&self) -> Vec<f64> {
+        (0..self.cols).map(|i| self.cell_centre(i, 0).x_m).collect()
+    }
+
+    /// The cell centres along y (m), one per row: a grid's y coordinate.
+    pub fn centres_y_m(&self) -> Vec<f64> {
+        (0..self.rows).map(|j| self.cell_centre(0, j).y_m).collect()
+    }
+
     pub fn width_m(&self) -> f64 {
         self.cols as f64 * self.cell_size_m
     }

@@ -157,8 +157,12 @@ pub fn run(a: MissionArgs) -> anyhow::Result<()> {
                 (true, Some(file)) => dir.join(file),
                 _ => nc.clone(),
             };
-            let t_s = result.updates.last().map_or(result.end_s, |u| u.t_s);
-            crate::write_estimate_nc(&path, &result.final_posterior, t_s, cfg.frame.as_ref())?;
+            crate::write_estimate_nc(
+                &path,
+                &result.final_posterior,
+                result.final_posterior_s(),
+                cfg.frame.as_ref(),
+            )?;
             println!("wrote {}", path.display());
         }
         series.push((

@@ -64,30 +64,29 @@ pub fn write_run(
         run::write_planners(&dir.join(run::PLANNERS), planners)?;
     }
     let summary = t.summary;
-    let last = result.updates.last().context("a mission has at least one update")?;
-    let at = |minutes: f64| result.rmse_at(minutes * 60.0);
+    run::write_summary(&dir.join(run::SUMMARY), &summary)?;
     let [true_lo, true_hi] = summary.true_speed_range_mps;
     let [est_lo, est_hi] = summary.estimated_speed_range_mps;
-    let estimate = result.final_posterior.mean_field();
-    run::write_summary(&dir.join(run::SUMMARY), &summary)?;
-    let at_30 = match at(30.0) {
+    let at_30 = match summary.rmse_at_30_min_mps {
         Some(r) => format!("RMSE {r:.3} m/s at 30 min, "),
         None => "no RMSE at 30 min (the mission ended before), ".to_string(),
     };
     let line = format!(
         "{}: {} updates, {} samples, {} drifters deployed, {at_30}{:.3} m/s at the end ({:.0} min); estimated speeds {est_lo:.2}–{est_hi:.2} m/s (truth {true_lo:.2}–{true_hi:.2}); {:.1} s wall; wrote {}",
         cfg.strategy.name(),
-        result.updates.len(),
-        last.samples,
-        last.drifters_deployed,
-        last.rmse.vector_mps,
-        result.end_s / 60.0,
+        summary.updates,
+        summary.samples,
+        summary.drifters_deployed,
+        summary.final_rmse_mps,
+        summary.end_s / 60.0,
         wall,
         dir.display()
     );
     if figures == Figures::None {
         return Ok(line);
     }
+    // Only the figures draw the final estimate as a field.
+    let estimate = result.final_posterior.mean_field();
     let g = *truth.grid();
     use driftfleet_mission::report::{cell, point};
     let cell_pt = |c: (u32, u32)| {

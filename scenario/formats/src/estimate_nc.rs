@@ -15,7 +15,7 @@
 use std::path::Path;
 
 use driftfleet_estimate::Posterior;
-use driftfleet_ocean::{GeoFrame, Point};
+use driftfleet_ocean::{FlowField, GeoFrame, Point};
 
 use crate::FormatError;
 use crate::cf::nc_err;
@@ -84,19 +84,7 @@ pub fn write(path: &Path, post: &Posterior, t_s: f64, frame: Option<&GeoFrame>) 
             .map_err(|e| err("time", e))?;
         t.put_values(&[t_s], ..).map_err(|e| err("time", e))?;
     }
-    let centres = |n: usize, along_x: bool| -> Vec<f64> {
-        (0..n)
-            .map(|k| {
-                let c = if along_x {
-                    g.cell_centre(k, 0)
-                } else {
-                    g.cell_centre(0, k)
-                };
-                if along_x { c.x_m } else { c.y_m }
-            })
-            .collect()
-    };
-    for (name, axis, n) in [("x", "X", g.cols), ("y", "Y", g.rows)] {
+    for (name, axis, centres) in [("x", "X", g.centres_x_m()), ("y", "Y", g.centres_y_m())] {
         let mut v = f.add_variable::<f64>(name, &[name]).map_err(|e| err("coordinate", e))?;
         if rotated {
             v.put_attribute(
@@ -110,7 +98,7 @@ pub fn write(path: &Path, post: &Posterior, t_s: f64, frame: Option<&GeoFrame>) 
         }
         v.put_attribute("units", "m").map_err(|e| err(name, e))?;
         v.put_attribute("axis", axis).map_err(|e| err(name, e))?;
-        v.put_values(&centres(n, name == "x"), ..).map_err(|e| err(name, e))?;
+        v.put_values(&centres, ..).map_err(|e| err(name, e))?;
     }
     let mut names = ["x_sea_water_velocity", "y_sea_water_velocity"];
     let (mut u, mut v) = (post.mean_u.clone(), post.mean_v.clone());
@@ -136,44 +124,34 @@ pub fn write(path: &Path, post: &Posterior, t_s: f64, frame: Option<&GeoFrame>) 
             var.put_values(values, ..).map_err(|e| err(name, e))?;
         }
     }
-    let land = |values: &[f64]| -> Vec<f64> {
-        values
-            .iter()
-            .zip(&post.water)
-            .map(|(&x, &w)| if w { x } else { f64::NAN })
-            .collect()
-    };
     let sd: Vec<f64> = post.variance.iter().map(|v| v.max(0.0).sqrt()).collect();
-    for (name, values, sd_of) in [(names[0], &u, false), (names[1], &v, false), (names[0], &sd, true)] {
-        let var_name = if sd_of {
-            "sea_water_velocity_standard_error".to_string()
-        } else {
-            name.to_string()
-        };
+    // (variable, CF standard name, long name, values): the two components, then their
+    // standard deviation (the GP's variance is shared by both), which has no standard name.
+    let sd_name = "posterior standard deviation of each velocity component (the GP's variance is shared by both)";
+    for (var_name, standard_name, long_name, values) in [
+        (names[0], Some(names[0]), None, &u),
+        (names[1], Some(names[1]), None, &v),
+        ("sea_water_velocity_standard_error", None, Some(sd_name), &sd),
+    ] {
         let mut var = f
-            .add_variable::<f64>(&var_name, &["time", "y", "x"])
-            .map_err(|e| err(&var_name, e))?;
-        var.set_fill_value(f64::NAN).map_err(|e| err(&var_name, e))?;
-        if sd_of {
-            var.put_attribute(
-                "long_name",
-                "posterior standard deviation of each velocity component (the GP's variance is shared by both)",
-            )
-            .map_err(|e| err(&var_name, e))?;
-        } else {
-            var.put_attribute("standard_name", name)
-                .map_err(|e| err(&var_name, e))?;
+            .add_variable::<f64>(var_name, &["time", "y", "x"])
+            .map_err(|e| err(var_name, e))?;
+        var.set_fill_value(f64::NAN).map_err(|e| err(var_name, e))?;
+        for (attr, text) in [("standard_name", standard_name), ("long_name", long_name)] {
+            if let Some(text) = text {
+                var.put_attribute(attr, text).map_err(|e| err(var_name, e))?;
+            }
         }
-        var.put_attribute("units", "m s-1").map_err(|e| err(&var_name, e))?;
+        var.put_attribute("units", "m s-1").map_err(|e| err(var_name, e))?;
         if frame.is_some() {
             var.put_attribute("coordinates", "lat lon")
-                .map_err(|e| err(&var_name, e))?;
+                .map_err(|e| err(var_name, e))?;
         }
         if !rotated {
-            var.put_attribute("grid_mapping", "crs")
-                .map_err(|e| err(&var_name, e))?;
+            var.put_attribute("grid_mapping", "crs").map_err(|e| err(var_name, e))?;
         }
-        var.put_values(&land(values), ..).map_err(|e| err(&var_name, e))?;
+        var.put_values(&FlowField::nan_on_land(values, &post.water), ..)
+            .map_err(|e| err(var_name, e))?;
     }
     Ok(())
 }
