@@ -1,9 +1,11 @@
 //! A node: one Zenoh session, opened from a [`NodeConfig`] that says everything explicitly
 //! (mode, endpoints to connect to, endpoints to listen on, multicast scouting off unless
-//! asked), with puts that block rather than drop under congestion (Zenoh drops silently
-//! otherwise), subscribers that hand raw samples to a channel, and liveliness tokens for
-//! presence.
+//! asked, mutual TLS when given a fleet's certificates), with puts that block rather than
+//! drop under congestion (Zenoh drops silently otherwise), subscribers that hand raw
+//! samples to a channel (those above the subscriber's size cap refused before they are
+//! copied or decoded), and liveliness tokens for presence.
 
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use thiserror::Error;
@@ -56,6 +58,49 @@ pub struct NodeConfig {
     /// router configuration (deploy/zenoh/). The mode is this config's; endpoints given
     /// here replace the file's; scouting is the file's.
     pub file: Option<std::path::PathBuf>,
+    /// Mutual TLS: this node's certificate and key and the fleet's CA. Every endpoint is
+    /// then `tls/…`; a peer without a certificate the CA signed cannot open a session.
+    pub tls: Option<TlsFiles>,
+    /// A router's access-control rules and filters (JSON5, as `driftfleet deploy acl`
+    /// writes: `access_control`, `low_pass_filter`), merged into its configuration.
+    pub acl: Option<std::path::PathBuf>,
+}
+
+/// One device's TLS identity: its certificate and private key (PEM), and the CA that
+/// signed every certificate of the fleet (deploy/certs/make-certs.sh makes them).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TlsFiles {
+    pub ca: PathBuf,
+    pub cert: PathBuf,
+    pub key: PathBuf,
+}
+
+impl TlsFiles {
+    /// `identity`'s files in a fleet's certificate folder: `ca.pem`, `{identity}.pem` and
+    /// `{identity}.key`, each checked to exist.
+    pub fn in_folder(dir: &Path, identity: &str) -> Result<Self, BusError> {
+        let f = Self {
+            ca: dir.join("ca.pem"),
+            cert: dir.join(format!("{identity}.pem")),
+            key: dir.join(format!("{identity}.key")),
+        };
+        for (what, path) in [
+            ("the fleet's CA", &f.ca),
+            ("the certificate", &f.cert),
+            ("the key", &f.key),
+        ] {
+            if !path.is_file() {
+                return Err(BusError::Tls {
+                    path: path.display().to_string(),
+                    reason: format!(
+                        "no such file: {what} of `{identity}` (deploy/certs/make-certs.sh {} {identity} makes it)",
+                        dir.display()
+                    ),
+                });
+            }
+        }
+        Ok(f)
+    }
 }
 
 impl NodeConfig {
@@ -70,6 +115,8 @@ impl NodeConfig {
             wait_for_router: false,
             gossip: false,
             file: None,
+            tls: None,
+            acl: None,
         }
     }
 
@@ -119,9 +166,21 @@ impl NodeConfig {
         }
     }
 
+    /// The same session over mutual TLS with `tls`: each endpoint's `tcp/` becomes `tls/`
+    /// (a configuration file's too).
+    pub fn with_tls(self, tls: TlsFiles) -> Self {
+        let to_tls = |v: Vec<String>| v.iter().map(|e| tls_endpoint(e)).collect();
+        Self {
+            connect: to_tls(self.connect),
+            listen: to_tls(self.listen),
+            tls: Some(tls),
+            ..self
+        }
+    }
+
     fn zenoh(&self) -> Result<zenoh::Config, BusError> {
         for e in self.connect.iter().chain(&self.listen) {
-            validate_endpoint(e)?;
+            validate_endpoint(e, self.tls.is_some())?;
         }
         let mut c = match &self.file {
             Some(path) => zenoh::Config::from_file(path).map_err(|e| BusError::ConfigFile {
@@ -146,6 +205,32 @@ impl NodeConfig {
         if self.mode != Mode::Router && self.wait_for_router {
             set(&mut c, "connect/timeout_ms", &-1)?;
         }
+        if let Some(t) = &self.tls {
+            // A deployment's file names its endpoints as tcp/…: with certificates they are
+            // the same addresses over TLS.
+            if let Some(path) = &self.file {
+                for key in ["listen/endpoints", "connect/endpoints"] {
+                    let endpoints = file_endpoints(&c, key, path)?;
+                    let endpoints: Vec<String> = endpoints.into_iter().map(|e| tls_endpoint(&e)).collect();
+                    for e in &endpoints {
+                        validate_endpoint(e, true)?;
+                    }
+                    set(&mut c, key, &endpoints)?;
+                }
+            }
+            let path = |p: &PathBuf| p.display().to_string();
+            set(&mut c, "transport/link/tls/root_ca_certificate", &path(&t.ca))?;
+            set(&mut c, "transport/link/tls/listen_certificate", &path(&t.cert))?;
+            set(&mut c, "transport/link/tls/listen_private_key", &path(&t.key))?;
+            set(&mut c, "transport/link/tls/connect_certificate", &path(&t.cert))?;
+            set(&mut c, "transport/link/tls/connect_private_key", &path(&t.key))?;
+            set(&mut c, "transport/link/tls/enable_mtls", &true)?;
+            // A certificate past its end closes the link (so a rotated-out device leaves).
+            set(&mut c, "transport/link/tls/close_link_on_expiration", &true)?;
+        }
+        if let Some(path) = &self.acl {
+            merge_file(&mut c, path)?;
+        }
         Ok(c)
     }
 }
@@ -159,8 +244,51 @@ fn set<T: serde::Serialize>(c: &mut zenoh::Config, key: &'static str, value: &T)
     })
 }
 
-/// `proto/host:port` with a transport this build has (TCP and UDP).
-fn validate_endpoint(e: &str) -> Result<(), BusError> {
+/// `tcp/host:port` as `tls/host:port`; any other endpoint as it is.
+fn tls_endpoint(e: &str) -> String {
+    match e.strip_prefix("tcp/") {
+        Some(rest) => format!("tls/{rest}"),
+        None => e.to_string(),
+    }
+}
+
+/// The endpoints a configuration file gives under `key` (a list, or a list by mode).
+fn file_endpoints(c: &zenoh::Config, key: &str, path: &Path) -> Result<Vec<String>, BusError> {
+    let bad = |reason: String| BusError::ConfigFile {
+        path: path.display().to_string(),
+        reason,
+    };
+    let json = c.get_json(key).map_err(|e| bad(format!("`{key}`: {e}")))?;
+    match serde_json::from_str::<serde_json::Value>(&json).map_err(|e| bad(e.to_string()))? {
+        serde_json::Value::Array(v) => Ok(v.iter().filter_map(|e| e.as_str().map(String::from)).collect()),
+        serde_json::Value::Null => Ok(Vec::new()),
+        other => Err(bad(format!(
+            "`{key}` = {other}: expected a list of endpoints (a list by mode is not taken with --certs)"
+        ))),
+    }
+}
+
+/// The sections of a router's rules file (`driftfleet deploy acl`'s: access control and
+/// the size filter; a zenoh configuration file, read as zenoh reads one) put into `c`.
+const RULE_SECTIONS: [&str; 3] = ["access_control", "low_pass_filter", "downsampling"];
+
+fn merge_file(c: &mut zenoh::Config, path: &Path) -> Result<(), BusError> {
+    let bad = |reason: String| BusError::ConfigFile {
+        path: path.display().to_string(),
+        reason,
+    };
+    let rules = zenoh::Config::from_file(path).map_err(|e| bad(e.to_string()))?;
+    for key in RULE_SECTIONS {
+        let value = rules.get_json(key).map_err(|e| bad(format!("section `{key}`: {e}")))?;
+        c.insert_json5(key, &value)
+            .map_err(|e| bad(format!("section `{key}`: {e}")))?;
+    }
+    Ok(())
+}
+
+/// `proto/host:port` with a transport this build has: TCP and UDP, or TLS when the node
+/// has its certificates (and then TLS only: one plain endpoint would let a stranger in).
+fn validate_endpoint(e: &str, tls: bool) -> Result<(), BusError> {
     let bad = |reason: &str| BusError::Endpoint {
         endpoint: e.to_string(),
         reason: reason.to_string(),
@@ -168,8 +296,15 @@ fn validate_endpoint(e: &str) -> Result<(), BusError> {
     let (proto, addr) = e
         .split_once('/')
         .ok_or_else(|| bad("expected proto/host:port, e.g. tcp/127.0.0.1:7447"))?;
-    if !matches!(proto, "tcp" | "udp") {
-        return Err(bad("this build speaks tcp and udp only"));
+    match (proto, tls) {
+        ("tls", true) | ("tcp" | "udp", false) => {}
+        ("tls", false) => return Err(bad("a TLS endpoint needs the fleet's certificates (--certs DIR)")),
+        (_, true) => {
+            return Err(bad(
+                "with certificates every endpoint is tls/… (a plain one would let anyone in)",
+            ));
+        }
+        _ => return Err(bad("this build speaks tcp, udp and tls only")),
     }
     let addr = addr.split('#').next().unwrap_or(addr);
     let (host, port) = addr
@@ -193,6 +328,8 @@ pub enum BusError {
     },
     #[error("zenoh configuration {path}: {reason}")]
     ConfigFile { path: String, reason: String },
+    #[error("TLS file {path}: {reason}")]
+    Tls { path: String, reason: String },
     #[error("could not open a zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
     Open {
         mode: &'static str,
@@ -214,6 +351,15 @@ pub struct Incoming {
     pub key: String,
     pub format: Format,
     pub payload: Vec<u8>,
+}
+
+/// A sample refused by its size before it was copied or decoded.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("{bytes} bytes on `{key}`, above the cap of {max_bytes} bytes")]
+pub struct TooLarge {
+    pub key: String,
+    pub bytes: usize,
+    pub max_bytes: usize,
 }
 
 /// A liveliness token appearing (`alive`) or going.
@@ -307,8 +453,13 @@ impl Node {
     }
 
     /// Every sample on `key_expr`, into an unbounded channel (the callback never blocks
-    /// Zenoh's threads).
-    pub async fn subscribe(&self, key_expr: &str) -> Result<mpsc::UnboundedReceiver<Incoming>, BusError> {
+    /// Zenoh's threads); one above `max_bytes` arrives as [`TooLarge`], its payload
+    /// neither copied nor decoded.
+    pub async fn subscribe(
+        &self,
+        key_expr: &str,
+        max_bytes: usize,
+    ) -> Result<mpsc::UnboundedReceiver<Result<Incoming, TooLarge>>, BusError> {
         let (tx, rx) = mpsc::unbounded_channel();
         let sub = self
             .session
@@ -317,7 +468,16 @@ impl Node {
                 if s.kind() != SampleKind::Put {
                     return;
                 }
-                let _ = tx.send(incoming(&s));
+                let bytes = s.payload().len();
+                let _ = tx.send(if bytes > max_bytes {
+                    Err(TooLarge {
+                        key: s.key_expr().as_str().to_string(),
+                        bytes,
+                        max_bytes,
+                    })
+                } else {
+                    Ok(incoming(&s))
+                });
             })
             .await
             .map_err(|e| BusError::Zenoh {
@@ -439,15 +599,20 @@ mod tests {
     fn endpoints_are_checked_before_zenoh_sees_them() {
         for (e, want) in [
             ("127.0.0.1:7447", "expected proto/host:port"),
-            ("quic/127.0.0.1:7447", "tcp and udp only"),
+            ("quic/127.0.0.1:7447", "tcp, udp and tls only"),
             ("tcp/127.0.0.1", "expected host:port"),
             ("tcp/127.0.0.1:99999", "a port from 0 to 65535"),
         ] {
-            let err = validate_endpoint(e).unwrap_err().to_string();
+            let err = validate_endpoint(e, false).unwrap_err().to_string();
             assert!(err.contains(e) && err.contains(want), "{e}: {err}");
         }
-        assert!(validate_endpoint("tcp/127.0.0.1:7447").is_ok());
-        assert!(validate_endpoint("tcp/[::1]:7447#iface=lo").is_ok());
+        assert!(validate_endpoint("tcp/127.0.0.1:7447", false).is_ok());
+        assert!(validate_endpoint("tcp/[::1]:7447#iface=lo", false).is_ok());
+        assert!(validate_endpoint("tls/127.0.0.1:7447", true).is_ok());
+        let e = validate_endpoint("tls/127.0.0.1:7447", false).unwrap_err().to_string();
+        assert!(e.contains("needs the fleet's certificates"), "{e}");
+        let e = validate_endpoint("tcp/127.0.0.1:7447", true).unwrap_err().to_string();
+        assert!(e.contains("every endpoint is tls"), "{e}");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -460,6 +625,35 @@ mod tests {
         carries(NodeConfig::mesh_peer).await;
     }
 
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_sample_over_the_cap_is_refused_unread_and_one_at_the_cap_arrives() {
+        let node = Node::open(&NodeConfig::alone()).await.unwrap();
+        let cap = 1000;
+        let mut rx = node.subscribe("s/**", cap).await.unwrap();
+        for (bytes, fits) in [(cap, true), (cap + 1, false), (64 << 20, false), (3, true)] {
+            node.put("s/x", vec![7; bytes], Format::Postcard).await.unwrap();
+            let got = tokio::time::timeout(std::time::Duration::from_secs(10), rx.recv())
+                .await
+                .unwrap()
+                .unwrap();
+            match got {
+                Ok(m) => assert!(fits && m.payload.len() == bytes, "{bytes} arrived"),
+                Err(big) => {
+                    assert!(!fits, "{bytes} refused: {big}");
+                    assert_eq!(
+                        big,
+                        TooLarge {
+                            key: "s/x".into(),
+                            bytes,
+                            max_bytes: cap
+                        }
+                    );
+                }
+            }
+        }
+        node.close().await;
+    }
+
     async fn carries(session: fn(&str) -> NodeConfig) {
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()
@@ -470,7 +664,7 @@ mod tests {
         let router = Node::open(&NodeConfig::router(&ep)).await.unwrap();
         let a = Node::open(&session(&ep)).await.unwrap();
         let b = Node::open(&session(&ep)).await.unwrap();
-        let mut rx = b.subscribe("t/**").await.unwrap();
+        let mut rx = b.subscribe("t/**", usize::MAX).await.unwrap();
         let mut who = b.presence("t/*/alive").await.unwrap();
         a.announce("t/a/alive").await.unwrap();
         let p = tokio::time::timeout(std::time::Duration::from_secs(10), who.recv())
@@ -490,6 +684,7 @@ mod tests {
         let m = tokio::time::timeout(std::time::Duration::from_secs(10), rx.recv())
             .await
             .unwrap()
+            .unwrap()
             .unwrap();
         assert_eq!(
             (m.key.as_str(), m.format, m.payload.as_slice()),
@@ -497,6 +692,7 @@ mod tests {
         );
         let m = tokio::time::timeout(std::time::Duration::from_secs(10), rx.recv())
             .await
+            .unwrap()
             .unwrap()
             .unwrap();
         assert_eq!((m.key.as_str(), m.format), ("t/y", Format::Json));

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use driftfleet_bus::{Format, Node, NodeConfig, Presence};
+use driftfleet_bus::{Format, Node, NodeConfig, Presence, TlsFiles};
 
 fn config(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -33,16 +33,50 @@ fn router(file: &str, listen: &str, connect: &[String]) -> NodeConfig {
     }
 }
 
+/// Each session as it is opened: as given, or over mutual TLS as an identity.
+type Secure<'a> = &'a dyn Fn(NodeConfig, &str) -> NodeConfig;
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_asv_router_reaches_the_shore_router_and_their_clients_each_other() {
+    over_the_deployment(&|c, _| c).await;
+}
+
+/// The same deployment over mutual TLS: the files' endpoints become tls/… with --certs,
+/// and every session presents a certificate of the fleet's CA (deploy/certs/make-certs.sh).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_mutual_tls_the_deployment_reaches_across_both_routers() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/certs/make-certs.sh");
+    let names = ["router-shore", "router-asv", "agent-planner", "agent-asv-0"];
+    let made = std::process::Command::new("bash")
+        .arg(script)
+        .arg(dir.path())
+        .args(names)
+        .output()
+        .unwrap();
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let certs = dir.path().to_path_buf();
+    over_the_deployment(&move |c, id| c.with_tls(TlsFiles::in_folder(&certs, id).unwrap())).await;
+}
+
+async fn over_the_deployment(secure: Secure<'_>) {
     let (shore_ep, asv_ep) = (free_endpoint(), free_endpoint());
-    let _shore = Node::open(&router("shore-router.json5", &shore_ep, &[])).await.unwrap();
-    let _asv = Node::open(&router("asv-router.json5", &asv_ep, std::slice::from_ref(&shore_ep)))
+    let _shore = Node::open(&secure(router("shore-router.json5", &shore_ep, &[]), "router-shore"))
         .await
         .unwrap();
-    let planner = Node::open(&NodeConfig::client(&shore_ep)).await.unwrap();
-    let asv = Node::open(&NodeConfig::client(&asv_ep)).await.unwrap();
-    let mut inbox = planner.subscribe("survey/planner/inbox/**").await.unwrap();
+    let _asv = Node::open(&secure(
+        router("asv-router.json5", &asv_ep, std::slice::from_ref(&shore_ep)),
+        "router-asv",
+    ))
+    .await
+    .unwrap();
+    let planner = Node::open(&secure(NodeConfig::client(&shore_ep), "agent-planner"))
+        .await
+        .unwrap();
+    let asv = Node::open(&secure(NodeConfig::client(&asv_ep), "agent-asv-0"))
+        .await
+        .unwrap();
+    let mut inbox = planner.subscribe("survey/planner/inbox/**", usize::MAX).await.unwrap();
     let mut who = planner.presence("survey/*/alive").await.unwrap();
     asv.announce("survey/asv/alive").await.unwrap();
     let p = tokio::time::timeout(Duration::from_secs(15), who.recv())
@@ -62,7 +96,7 @@ async fn the_asv_router_reaches_the_shore_router_and_their_clients_each_other() 
             asv.put("survey/planner/inbox/asv", vec![7], Format::Postcard)
                 .await
                 .unwrap();
-            if let Ok(Some(m)) = tokio::time::timeout(Duration::from_millis(200), inbox.recv()).await {
+            if let Ok(Some(Ok(m))) = tokio::time::timeout(Duration::from_millis(200), inbox.recv()).await {
                 return m;
             }
         }

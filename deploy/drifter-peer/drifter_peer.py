@@ -20,6 +20,7 @@ import csv
 import datetime as dt
 import json
 import math
+import os
 import sys
 import time
 
@@ -119,9 +120,25 @@ def read_nmea_file(path, uere_m):
     return fixes
 
 
-def open_session(endpoint):
+def open_session(endpoint, certs=None, identity=None):
+    """A client of the router at `endpoint`; with `certs` (a fleet's folder, as
+    deploy/certs/make-certs.sh writes it), over mutual TLS as `identity`."""
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
+    if certs:
+        for name in ("ca.pem", f"{identity}.pem", f"{identity}.key"):
+            if not os.path.isfile(os.path.join(certs, name)):
+                sys.exit(f"--certs {certs}: no {name} (deploy/certs/make-certs.sh {certs} {identity} makes it)")
+        if endpoint.startswith("tcp/"):
+            endpoint = "tls/" + endpoint[len("tcp/"):]
+        tls = {
+            "root_ca_certificate": os.path.join(certs, "ca.pem"),
+            "connect_certificate": os.path.join(certs, f"{identity}.pem"),
+            "connect_private_key": os.path.join(certs, f"{identity}.key"),
+            "enable_mtls": True,
+        }
+        for k, v in tls.items():
+            conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")
     # Wait for the router (the run may not be listening yet; on the water, the WiFi may not
@@ -187,10 +204,15 @@ def main():
     p.add_argument("--baud", type=int, default=9600)
     p.add_argument("--uere-m", type=float, default=5.0, help="GPS range error per unit HDOP (m, default %(default)s)")
     p.add_argument("--epoch-timeout-s", type=float, default=60.0)
+    p.add_argument(
+        "--certs",
+        help="mutual TLS: the fleet's certificate folder (ca.pem, NAME.pem, NAME.key; docs/security.md)",
+    )
+    p.add_argument("--identity", help="the certificate's name (default drifter-ID)")
     a = p.parse_args()
 
     zenoh.try_init_log_from_env()  # RUST_LOG=zenoh=debug shows the session's links and routes
-    session = open_session(a.connect)
+    session = open_session(a.connect, a.certs, a.identity or f"drifter-{a.id}")
     prefix = f"driftfleet/v1/{a.run}/drifter/{a.id}"
     token = session.liveliness().declare_token(f"{prefix}/peer")
     try:

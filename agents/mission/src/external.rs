@@ -35,7 +35,24 @@ pub enum FixRejection {
     Future { t_s: f64, now_s: f64 },
     #[error("before the run started: t = {t_s} s (a fix on deck, before the clock's epoch)")]
     BeforeStart { t_s: f64 },
+    #[error(
+        "implausible: {moved_m:.1} m in {dt_s} s from the last accepted fix, more than {PLAUSIBLE_SPEED_MPS} m/s × {dt_s} s + {PLAUSIBLE_SIGMAS} × ({sd_a_m:.1} + {sd_b_m:.1}) m (a spoofed or glitched GPS)"
+    )]
+    Implausible {
+        moved_m: f64,
+        dt_s: f64,
+        sd_a_m: f64,
+        sd_b_m: f64,
+    },
 }
+
+/// The fastest a drifter moves over ground: the strongest surface currents on this coast
+/// (NorKyst-800m's fields peak near 2 m/s) plus wind and wave drift.
+pub const PLAUSIBLE_SPEED_MPS: f64 = 3.0;
+/// How many standard deviations of both fixes' position error a jump may add to it.
+pub const PLAUSIBLE_SIGMAS: f64 = 3.0;
+/// A fix's standard deviation when it states no accuracy (a consumer receiver's, with room).
+pub const UNSTATED_SD_M: f64 = 10.0;
 
 impl FixRejection {
     /// The class, for counting.
@@ -50,6 +67,7 @@ impl FixRejection {
             FixRejection::Duplicate { .. } => "duplicate",
             FixRejection::Future { .. } => "future",
             FixRejection::BeforeStart { .. } => "before-start",
+            FixRejection::Implausible { .. } => "implausible",
         }
     }
 }
@@ -95,22 +113,34 @@ impl RunEpoch {
 /// (clocks of a GPS and a laptop disagree by a little; more is a wrong clock).
 pub const FUTURE_TOLERANCE_S: f64 = 2.0;
 
-/// One peer's gate: converts to the local frame and refuses what cannot be a new fix.
+/// One peer's gate: converts to the local frame and refuses what cannot be a new fix: a
+/// fix older than the last, from the future, or further from the last accepted one than a
+/// drifter moves: |Δx| > v_max Δt + k (σa + σb) ([`PLAUSIBLE_SPEED_MPS`],
+/// [`PLAUSIBLE_SIGMAS`]; σ the fixes' stated accuracy / √2, or [`UNSTATED_SD_M`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FixGate {
     frame: GeoFrame,
     last_s: Option<f64>,
+    /// The last accepted fix's time, place and σ (m), for the plausibility of the next.
+    last_fix: Option<(f64, Xy, f64)>,
 }
 
 impl FixGate {
     pub fn new(frame: GeoFrame) -> Self {
-        Self { frame, last_s: None }
+        Self {
+            frame,
+            last_s: None,
+            last_fix: None,
+        }
     }
 
-    /// A fix at `t_s` passed this gate before (a process started again reads it back from
-    /// its journal): what comes next must be newer.
-    pub fn accepted(&mut self, t_s: f64) {
-        self.last_s = Some(self.last_s.map_or(t_s, |last| last.max(t_s)));
+    /// `fix` passed this gate before (a process started again reads it back from its
+    /// journal): what comes next must be newer, and plausible from it.
+    pub fn accepted(&mut self, fix: &FixMsg) {
+        if self.last_s.is_none_or(|last| fix.t_s > last) {
+            self.last_s = Some(fix.t_s);
+            self.last_fix = Some((fix.t_s, fix.at, fix.sd_m.unwrap_or(UNSTATED_SD_M)));
+        }
     }
 
     /// Checks `fix`, stamped at mission time `t_s`, arriving when the run is at `now_s`.
@@ -138,13 +168,28 @@ impl FixGate {
             Some(last_s) if t_s < last_s => return Err(FixRejection::Backwards { t_s, last_s }),
             _ => {}
         }
+        let here = Xy {
+            x_m: at.x_m,
+            y_m: at.y_m,
+        };
+        let sd_b_m = sd_m.unwrap_or(UNSTATED_SD_M);
+        if let Some((last_t_s, last_at, sd_a_m)) = self.last_fix {
+            let moved_m = (here.x_m - last_at.x_m).hypot(here.y_m - last_at.y_m);
+            let dt_s = t_s - last_t_s;
+            if moved_m > PLAUSIBLE_SPEED_MPS * dt_s + PLAUSIBLE_SIGMAS * (sd_a_m + sd_b_m) {
+                return Err(FixRejection::Implausible {
+                    moved_m,
+                    dt_s,
+                    sd_a_m,
+                    sd_b_m,
+                });
+            }
+        }
         self.last_s = Some(t_s);
+        self.last_fix = Some((t_s, here, sd_b_m));
         Ok(FixMsg {
             t_s,
-            at: Xy {
-                x_m: at.x_m,
-                y_m: at.y_m,
-            },
+            at: here,
             sd_m,
             scalars: fix.scalars.iter().map(|(k, v)| (k.clone(), *v)).collect(),
         })
@@ -311,6 +356,46 @@ mod tests {
         }
         // None of them moved the gate: the next good fix is accepted.
         assert!(check(&mut gate, good, 11.0).is_ok());
+    }
+
+    #[test]
+    fn a_jump_no_drifter_makes_is_refused_as_implausible_and_the_track_goes_on() {
+        let f = frame();
+        let at = |x_m: f64, y_m: f64, accuracy_m: Option<f64>| {
+            let (lat, lon) = f.geographic(driftfleet_ocean::Point::new(x_m, y_m));
+            ExternalFix {
+                time: driftfleet_wire::FixTime::UnixS(0.0),
+                lat,
+                lon,
+                accuracy_m,
+                scalars: Default::default(),
+            }
+        };
+        let mut gate = FixGate::new(f);
+        // A drifter at 0.5 m/s, a fix every 5 s with 2.5 m accuracy.
+        for k in 0..10 {
+            let t = 5.0 * k as f64;
+            assert!(gate.check(&at(0.5 * t, 0.0, Some(2.5)), t, t).is_ok(), "fix {k}");
+        }
+        // A spoofed fix 500 m off: refused, by the bound it broke.
+        let e = gate.check(&at(22.5 + 500.0, 0.0, Some(2.5)), 50.0, 50.0).unwrap_err();
+        assert_eq!(e.kind(), "implausible", "{e}");
+        let bound = PLAUSIBLE_SPEED_MPS * 5.0 + PLAUSIBLE_SIGMAS * 2.0 * 2.5 / 2f64.sqrt();
+        let FixRejection::Implausible { moved_m, dt_s, .. } = e else {
+            unreachable!()
+        };
+        assert!((moved_m - 500.0).abs() < 0.5 && dt_s == 5.0 && moved_m > bound, "{e}");
+        // The true track goes on from the last accepted fix.
+        assert!(gate.check(&at(27.5, 0.0, Some(2.5)), 55.0, 55.0).is_ok());
+        // Just within the bound passes, just beyond it does not (σ unstated: 10 m).
+        let within = 27.5 + PLAUSIBLE_SPEED_MPS * 5.0 + PLAUSIBLE_SIGMAS * (2.5 / 2f64.sqrt() + UNSTATED_SD_M);
+        assert!(gate.clone().check(&at(within - 0.1, 0.0, None), 60.0, 60.0).is_ok());
+        assert_eq!(
+            gate.check(&at(within + 0.1, 0.0, None), 60.0, 60.0).unwrap_err().kind(),
+            "implausible"
+        );
+        // A drifter heard of again after a long silence may have gone far.
+        assert!(gate.check(&at(27.5 + 3000.0, 0.0, Some(2.5)), 1055.0, 1055.0).is_ok());
     }
 
     #[test]

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod advect;
 mod assimilate;
+mod deploy;
 mod field;
 mod flags;
 mod mission;
@@ -58,6 +59,10 @@ enum Command {
     Replay(net::ReplayArgs),
     /// Run a recorded mission again, in memory, from its recording's scenario and fixes.
     Rerun(net::RerunArgs),
+    /// What a deployment is made from: the fleet's identities (for its certificates) and
+    /// the access control its routers enforce.
+    #[command(subcommand)]
+    Deploy(deploy::DeployCommand),
     /// Show the resolved scenario or check a scenario file.
     #[command(subcommand)]
     Scenario(scenario::ScenarioCommand),
@@ -146,14 +151,22 @@ pub(crate) fn load_scenario_field(s: &driftfleet_scenario::Scenario) -> anyhow::
 }
 
 fn main() -> ExitCode {
-    // Die quietly when the reader of our output goes away (`driftfleet … | head`), as
-    // command-line tools do, instead of panicking in println!.
-    #[cfg(unix)]
-    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
     let cli = Cli::parse();
+    // Die quietly when the reader of our output goes away (`driftfleet … | head`), as
+    // command-line tools do, instead of panicking in println!. Not the commands that hold
+    // sessions: a TLS link writes to its socket with write(2), and a peer that has gone
+    // would kill the process instead of closing the link.
+    let holds_sessions = matches!(
+        cli.command,
+        Command::Run(_) | Command::Router(_) | Command::Status(_) | Command::Agent(_) | Command::Launch(_)
+    );
+    #[cfg(unix)]
+    if !holds_sessions {
+        // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     driftfleet_bus::log_from_env();
     let result = match cli.command {
         Command::Field(c) => field::run(c),
@@ -167,6 +180,7 @@ fn main() -> ExitCode {
         Command::Launch(a) => net::launch(a, &std::env::args().collect::<Vec<_>>()),
         Command::Replay(a) => net::replay(a),
         Command::Rerun(a) => net::rerun(a),
+        Command::Deploy(c) => deploy::run(c),
         Command::Scenario(c) => scenario::run(c),
         Command::Study(c) => study::run(c),
         Command::Report { dir } => study::report(&dir),

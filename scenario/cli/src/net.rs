@@ -44,13 +44,43 @@ pub struct NetArgs {
 }
 
 /// A mission over Zenoh, resolved: the scenario, the truth, the mission, the clock.
-struct Net {
-    scenario: driftfleet_scenario::Scenario,
-    truth: Arc<driftfleet_ocean::FlowField>,
-    cfg: MissionConfig,
+pub(crate) struct Net {
+    pub(crate) scenario: driftfleet_scenario::Scenario,
+    pub(crate) truth: Arc<driftfleet_ocean::FlowField>,
+    pub(crate) cfg: MissionConfig,
     clock: Clock,
-    keys: KeySpace,
+    pub(crate) keys: KeySpace,
     lost_after: Duration,
+}
+
+/// Mutual TLS for a command's session, from a fleet's certificate folder.
+#[derive(Args, Clone, Default)]
+pub struct TlsArgs {
+    /// Mutual TLS with the fleet's certificates: a folder as deploy/certs/make-certs.sh
+    /// writes it (ca.pem, NAME.pem, NAME.key). Every endpoint becomes tls/…; a peer
+    /// without a certificate the fleet's CA signed cannot open a session.
+    #[arg(long, value_name = "DIR")]
+    certs: Option<PathBuf>,
+    /// The identity (certificate common name) this process presents [by role:
+    /// agent-planner, agent-asv-0, agent-clock, drifter-7 for replay-drifter, router, crew
+    /// for status].
+    #[arg(long, value_name = "NAME")]
+    identity: Option<String>,
+}
+
+impl TlsArgs {
+    /// `session` over mutual TLS when --certs is given, as `identity` unless --identity.
+    fn secure(&self, session: NodeConfig, identity: &str) -> anyhow::Result<NodeConfig> {
+        let Some(dir) = &self.certs else {
+            if let Some(i) = &self.identity {
+                bail!("--identity {i}: an identity is a certificate's; give the fleet's folder with --certs DIR");
+            }
+            return Ok(session);
+        };
+        let identity = self.identity.as_deref().unwrap_or(identity);
+        let files = driftfleet_bus::TlsFiles::in_folder(dir, identity).context("--certs")?;
+        Ok(session.with_tls(files))
+    }
 }
 
 impl Net {
@@ -68,7 +98,7 @@ impl Net {
 }
 
 impl NetArgs {
-    fn resolve(&self) -> anyhow::Result<Net> {
+    pub(crate) fn resolve(&self) -> anyhow::Result<Net> {
         let mut scenario = self.settings.scenario()?;
         if let Some(c) = &self.clock {
             scenario.clock.mode = c.clone();
@@ -278,6 +308,9 @@ fn write_bus(
         wall_s,
         envelopes_per_s: stats.envelopes as f64 / wall_s.max(1e-9),
         lockstep_steps: steps,
+        largest_put_bytes: stats.largest_put_bytes,
+        lateness_mean_s: stats.lateness_s().map(|l| l.0),
+        lateness_max_s: stats.lateness_s().map(|l| l.1),
         refused,
     };
     crate::ensure_parent(path)?;
@@ -297,6 +330,12 @@ pub struct RouterArgs {
     /// asv-router.json5); --listen and --connect replace its endpoints.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// Access control and size filters to enforce (`driftfleet deploy acl` writes them
+    /// from the scenario's fleet); needs --certs (the rules name certificates).
+    #[arg(long, value_name = "FILE")]
+    acl: Option<PathBuf>,
+    #[command(flatten)]
+    tls: TlsArgs,
 }
 
 /// `driftfleet router`: a Zenoh router for agents in other processes or machines.
@@ -306,12 +345,17 @@ pub fn router(a: RouterArgs) -> anyhow::Result<()> {
         (true, Some(_)) => Vec::new(),
         (true, None) => vec!["tcp/127.0.0.1:7447".to_string()],
     };
+    if a.acl.is_some() && a.tls.certs.is_none() {
+        bail!("--acl: access control names each member by its certificate; give the fleet's folder with --certs DIR");
+    }
     let cfg = NodeConfig {
         listen,
         connect: a.connect.clone(),
         file: a.config.clone(),
+        acl: a.acl.clone(),
         ..NodeConfig::router("tcp/127.0.0.1:7447")
     };
+    let cfg = a.tls.secure(cfg, driftfleet_runtime::acl::ROUTERS[0])?;
     tokio_runtime()?.block_on(async {
         let node = Node::open(&cfg).await?;
         match &a.config {
@@ -344,6 +388,8 @@ pub struct StatusArgs {
     /// (the clock's token).
     #[arg(long, value_delimiter = ',')]
     expect: Vec<String>,
+    #[command(flatten)]
+    tls: TlsArgs,
 }
 
 /// `driftfleet status`: the run's liveliness tokens (agents, and real drifters' devices on
@@ -354,12 +400,13 @@ pub fn status(a: StatusArgs) -> anyhow::Result<()> {
         bail!("--wait {}: expected seconds in (0, 600]", a.wait);
     }
     tokio_runtime()?.block_on(async {
-        let node = Node::open(&NodeConfig {
+        let session = NodeConfig {
             wait_for_router: false,
             ..NodeConfig::client(&a.connect)
-        })
-        .await
-        .with_context(|| format!("no router answers on {}", a.connect))?;
+        };
+        let node = Node::open(&a.tls.secure(session, driftfleet_runtime::acl::CREW)?)
+            .await
+            .with_context(|| format!("no router answers on {}", a.connect))?;
         let mut tokens = node.presence(&format!("{}/**", keys.prefix())).await?;
         let epoch = node.get(&keys.epoch(), Duration::from_secs_f64(a.wait)).await?;
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(a.wait);
@@ -457,6 +504,8 @@ pub struct AgentArgs {
     /// again replays, stays within N records. 0: no checkpoints (the whole run's journal).
     #[arg(long, value_name = "N", default_value_t = driftfleet_runtime::CHECKPOINT_EVERY)]
     checkpoint_every: u64,
+    #[command(flatten)]
+    tls: TlsArgs,
 }
 
 /// `driftfleet agent replay-drifter TRACK --id N`: a recorded track published as a real
@@ -476,7 +525,8 @@ fn replay_drifter(a: &AgentArgs) -> anyhow::Result<()> {
     let first = fixes.iter().find_map(|f| f.time.unix_s().ok()).unwrap_or(0.0);
     let rt = tokio_runtime()?;
     rt.block_on(async {
-        let node = Node::open(&NodeConfig::client(&a.connect)).await?;
+        let session = a.tls.secure(NodeConfig::client(&a.connect), &driftfleet_runtime::acl::device_identity(id))?;
+        let node = Node::open(&session).await?;
         node.announce(&keys.peer(id)).await?;
         let epoch = driftfleet_runtime::fetch_epoch(&node, &keys, Duration::from_secs(60)).await?;
         if let Some(x) = a.net.speed
@@ -551,6 +601,13 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
     } else {
         NodeConfig::client(&a.connect)
     };
+    if a.peer && a.tls.certs.is_some() {
+        bail!(
+            "--peer with --certs: the router enforces who may say what, so with certificates every agent is its client (drop --peer)"
+        );
+    }
+    let session = a.tls.secure(session, &driftfleet_runtime::acl::agent_identity(id))?;
+    let max_frame_bytes = driftfleet_runtime::limits::frame_cap(&cfg, &truth);
     rt.block_on(async {
         let node = Node::open(&session).await?;
         match id {
@@ -561,6 +618,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                 let opts = ClockOptions {
                     clock,
                     lost_after: net.lost_after,
+                    max_frame_bytes,
                     progress: Some(Arc::new(move |t: f64| {
                         bar.set_position(((t / 60.0).round() as u64).min(bar.length().unwrap_or(0)))
                     })),
@@ -618,6 +676,7 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
                     state_dir: a.state.clone(),
                     lost_after: net.lost_after,
                     checkpoint_every: a.checkpoint_every,
+                    max_frame_bytes,
                 };
                 let out = run_agent_observed(&node, &keys, agent, digest, &opts, &mut observe).await?;
                 if let Some(dir) = &a.out {
@@ -672,6 +731,12 @@ pub struct LaunchArgs {
     /// `agent --checkpoint-every`); 0: never.
     #[arg(long, value_name = "N", default_value_t = driftfleet_runtime::CHECKPOINT_EVERY)]
     checkpoint_every: u64,
+    /// Mutual TLS and access control: every process presents its certificate from this
+    /// folder (deploy/certs/make-certs.sh; `driftfleet deploy identities` lists the names),
+    /// the router enforces the rules `driftfleet deploy acl` makes for the scenario
+    /// (written to OUT/router-rules.json5), and every agent is the router's client.
+    #[arg(long, value_name = "DIR")]
+    certs: Option<PathBuf>,
 }
 
 /// A child process, killed when dropped.
@@ -713,8 +778,18 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     let (truth, cfg) = (net.truth.clone(), net.cfg.clone());
     let exe = std::env::current_exe().context("finding the driftfleet executable")?;
     let port = driftfleet_runtime::free_port().context("finding a free port")?;
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = match a.certs {
+        Some(_) => format!("tls/127.0.0.1:{port}"),
+        None => format!("tcp/127.0.0.1:{port}"),
+    };
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let mut router_args = vec!["router".to_string(), "--listen".into(), endpoint.clone()];
+    if let Some(dir) = &a.certs {
+        let rules = out_dir.join("router-rules.json5");
+        crate::deploy::write_rules(&net, &rules)?;
+        let dir = dir.display().to_string();
+        router_args.extend(["--certs".into(), dir, "--acl".into(), rules.display().to_string()]);
+    }
     // The settings pass through as given: every agent parses the same flags.
     let passthrough = passthrough_args(raw_args);
     let spawn = |role: &str, args: &[String]| -> anyhow::Result<Child> {
@@ -729,7 +804,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             child,
         })
     };
-    let mut router = spawn("router", &["router".into(), "--listen".into(), endpoint.clone()])?;
+    let mut router = spawn("router", &router_args)?;
     wait_for_port(port, Duration::from_secs(20))
         .with_context(|| format!("the router on {endpoint} did not come up"))?;
     let out = out_dir.display().to_string();
@@ -751,7 +826,8 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             other => (other.key(), vec![other.key()]),
         });
     }
-    let mesh = roles.len() <= MESH_MAX;
+    // Under access control every message goes through the router, which enforces it.
+    let mesh = roles.len() <= MESH_MAX && a.certs.is_none();
     let mut children = Vec::new();
     for (role, head) in &roles {
         let mut args = vec!["agent".to_string()];
@@ -759,6 +835,9 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
         args.extend(["--connect".into(), endpoint.clone(), "--out".into(), out.clone()]);
         if mesh {
             args.push("--peer".into());
+        }
+        if let Some(dir) = &a.certs {
+            args.extend(["--certs".into(), dir.display().to_string()]);
         }
         if role != "clock" {
             args.extend([
@@ -784,10 +863,11 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
     println!(
         "launched {} processes on {endpoint} ({}); pids in {}/processes.json",
         children.len() + 1,
-        if mesh {
-            "peers, each meeting the others through the router"
-        } else {
-            "every agent the router's client: a mesh of this many peers does not connect whole"
+        match (mesh, &a.certs) {
+            (true, _) => "peers, each meeting the others through the router",
+            (false, Some(_)) =>
+                "mutual TLS, every agent the client of a router that enforces the fleet's access control",
+            (false, None) => "every agent the router's client: a mesh of this many peers does not connect whole",
         },
         out
     );
@@ -880,10 +960,10 @@ fn passthrough_args(raw: &[String]) -> Vec<String> {
     while let Some(arg) = it.next() {
         match arg.as_str() {
             "--processes" | "--restart-planner" | "--restart-router" | "--restart-asv" | "--restart-drifters" => {}
-            "--out" | "--checkpoint-every" => {
+            "--out" | "--checkpoint-every" | "--certs" => {
                 it.next();
             }
-            s if s.starts_with("--out=") || s.starts_with("--checkpoint-every=") => {}
+            s if s.starts_with("--out=") || s.starts_with("--checkpoint-every=") || s.starts_with("--certs=") => {}
             _ => out.push(arg.clone()),
         }
     }

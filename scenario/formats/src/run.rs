@@ -303,6 +303,14 @@ pub struct BusReport {
     /// The clock's steps under lockstep; null under the realtime clock and for an agent.
     #[serde(deserialize_with = "present")]
     pub lockstep_steps: Option<u64>,
+    /// The largest put (bytes): how far below the frame cap the run's messages stay.
+    pub largest_put_bytes: u64,
+    /// Realtime: how far behind wall × speed the agent's steps ran (mission seconds),
+    /// mean and largest; null under lockstep.
+    #[serde(deserialize_with = "present")]
+    pub lateness_mean_s: Option<f64>,
+    #[serde(deserialize_with = "present")]
+    pub lateness_max_s: Option<f64>,
     pub refused: Vec<RefusedRow>,
 }
 
@@ -1084,6 +1092,9 @@ mod tests {
             wall_s: 1.5,
             envelopes_per_s: 3.3,
             lockstep_steps: None,
+            largest_put_bytes: 300,
+            lateness_mean_s: Some(0.004),
+            lateness_max_s: Some(0.02),
             refused: vec![RefusedRow {
                 receiver: "planner".into(),
                 sender: "drifter/9".into(),

@@ -50,6 +50,9 @@ pub struct AgentOptions {
     /// With a journal: a checkpoint every this many records (0: never), so the journal,
     /// and what a process started again replays, stays within it.
     pub checkpoint_every: u64,
+    /// The largest frame the agent takes ([`crate::limits::max_frame_bytes`] of the
+    /// mission; unbounded by default).
+    pub max_frame_bytes: usize,
 }
 
 /// Records between checkpoints by default: a few seconds of a busy agent's steps, a
@@ -64,6 +67,7 @@ impl Default for AgentOptions {
             state_dir: None,
             lost_after: LOST_AFTER,
             checkpoint_every: CHECKPOINT_EVERY,
+            max_frame_bytes: usize::MAX,
         }
     }
 }
@@ -395,12 +399,12 @@ pub async fn run_agent_observed(
     let (device, mut fixes, mut device_presence) = match (me, opts.real) {
         (AgentId::Drifter(id), Some(frame)) => (
             Some(Device::new(id, frame, FixGate::new(frame), format!("{name}'s device"))),
-            Some(node.subscribe(&keys.fix(id)).await?),
+            Some(node.subscribe(&keys.fix(id), crate::limits::FIX_MAX_BYTES).await?),
             Some(node.presence(&keys.peer(id)).await?),
         ),
         _ => (None, None, None),
     };
-    let mut ep = Endpoint::open(node, keys, me, journal).await?;
+    let mut ep = Endpoint::open(node, keys, me, journal, opts.max_frame_bytes).await?;
     let mut core = Core {
         host: Host::new(agent),
         me,
@@ -465,15 +469,16 @@ pub async fn run_agent_observed(
         if core.p.settle_wanted && settle_at.is_none() {
             settle_at = Some(tokio::time::Instant::now() + REALTIME_QUIET);
         }
-        // Realtime: the next thing due, as a wall-clock deadline.
+        // Realtime: the next thing due (mission time), as a wall-clock deadline.
+        let due_s = match core.p.clocked {
+            Clocked::Realtime(_) if !core.p.leaving => [core.host.next_delivery(), core.host.next_wake()]
+                .into_iter()
+                .flatten()
+                .reduce(f64::min),
+            _ => None,
+        };
         let deadline = match core.p.clocked {
-            Clocked::Realtime(epoch) if !core.p.leaving => {
-                let next = [core.host.next_delivery(), core.host.next_wake()]
-                    .into_iter()
-                    .flatten()
-                    .reduce(f64::min);
-                next.map(|next| instant_at_unix_s(epoch.unix_s(next)))
-            }
+            Clocked::Realtime(epoch) => due_s.map(|next| instant_at_unix_s(epoch.unix_s(next))),
             _ => None,
         };
         let deadline = match (deadline, settle_at) {
@@ -516,6 +521,10 @@ pub async fn run_agent_observed(
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => {
                 let Clocked::Realtime(epoch) = core.p.clocked else { continue };
                 let t_s = epoch.elapsed_s(unix_now_s());
+                // How far behind wall × speed the run's steps fall (a flood's cost).
+                if let Some(due_s) = due_s.filter(|&d| d <= t_s) {
+                    ep.stats.late(t_s - due_s);
+                }
                 core.local_step(&mut ep, t_s, Phase::Round)?;
                 if settle_at.is_some_and(|at| at <= tokio::time::Instant::now()) {
                     settle_at = None;

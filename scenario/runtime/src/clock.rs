@@ -47,6 +47,9 @@ pub struct ClockOptions {
     pub progress: Option<Arc<dyn Fn(f64) + Send + Sync>>,
     /// `run_in_process`: record every message of the run into this MCAP file.
     pub record: Option<record::RecordTo>,
+    /// The largest frame the clock (and the recorder) takes
+    /// ([`crate::limits::max_frame_bytes`] of the mission; unbounded by default).
+    pub max_frame_bytes: usize,
 }
 
 impl Default for ClockOptions {
@@ -58,6 +61,7 @@ impl Default for ClockOptions {
             lost_after: LOST_AFTER,
             progress: None,
             record: None,
+            max_frame_bytes: usize::MAX,
         }
     }
 }
@@ -170,7 +174,7 @@ pub async fn run_clock(
     digest: u64,
     opts: &ClockOptions,
 ) -> Result<ClockOutcome, RuntimeError> {
-    let mut ep = Endpoint::open(node, keys, AgentId::Driver, None).await?;
+    let mut ep = Endpoint::open(node, keys, AgentId::Driver, None, opts.max_frame_bytes).await?;
     // This clock's run, told apart from any other a journal may have been written under.
     let instance = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

@@ -1,13 +1,15 @@
 //! A real drifter's device as its agent hears it: the fixes a GPS peer publishes on
-//! `…/drifter/{id}/fix`, through the gate, placed in mission time; fixes that come before
-//! the realtime start held until it; and the deploy order published for the crew.
+//! `…/drifter/{id}/fix`, within the device's rate and size ([`crate::limits`]), through
+//! the gate, placed in mission time; fixes that come before the realtime start held until
+//! it; and the deploy order published for the crew.
 
-use driftfleet_bus::{Format, Incoming, Node};
+use driftfleet_bus::{Format, Incoming, Node, TooLarge};
 use driftfleet_mission::external::{FixGate, RunEpoch, gate_published};
 use driftfleet_mission::msg::{Envelope, Xy};
 use driftfleet_ocean::{GeoFrame, Point};
 use driftfleet_wire::{DeployOrder, KeySpace, rfc3339};
 
+use crate::limits::DeviceRate;
 use crate::{BadMessages, RuntimeError, unix_now_s};
 
 /// A real drifter's device as its agent hears it: fixes through the gate, presence.
@@ -21,6 +23,8 @@ pub(crate) struct Device {
     /// publish as soon as the epoch is served, and the start order travels apart from
     /// it), with when they came (UTC): placed at that time once the start is here.
     early: Vec<(f64, Vec<u8>)>,
+    /// Its allowance of fixes and bytes a second (wall time: not kept by a checkpoint).
+    rate: DeviceRate,
 }
 
 /// What a checkpoint keeps of a device: its gate, its numbering and what it holds.
@@ -52,6 +56,7 @@ impl Device {
             seq: 0,
             peer,
             early: Vec::new(),
+            rate: DeviceRate::default(),
         }
     }
 
@@ -69,7 +74,7 @@ impl Device {
     pub(crate) fn replayed(&mut self, e: &Envelope) {
         self.seq = self.seq.max(e.seq);
         if let driftfleet_mission::msg::Body::Fix(f) = &e.body {
-            self.gate.accepted(f.t_s);
+            self.gate.accepted(f);
         }
     }
 
@@ -101,7 +106,24 @@ impl Device {
     /// A fix as published → the envelope its agent gets (the fix, or the notice of its
     /// refusal); nothing yet when this agent has not had the realtime start (the fix is
     /// held, [`Device::started`]) or ever, when the run is lockstep.
-    pub(crate) fn take(&mut self, m: &Incoming, clock: DeviceClock, bad: &mut BadMessages) -> Option<Envelope> {
+    /// A fix above the size cap or beyond the device's rate is refused before it is read.
+    pub(crate) fn take(
+        &mut self,
+        m: &Result<Incoming, TooLarge>,
+        clock: DeviceClock,
+        bad: &mut BadMessages,
+    ) -> Option<Envelope> {
+        let m = match m {
+            Ok(m) => m,
+            Err(big) => {
+                bad.note_other(&self.peer, "too-large", &big.to_string());
+                return None;
+            }
+        };
+        if let Err(why) = self.rate.admit(m.payload.len(), unix_now_s()) {
+            bad.note_other(&self.peer, "rate-limited", &why);
+            return None;
+        }
         match clock {
             DeviceClock::Realtime(epoch) => Some(self.place(&m.payload, epoch, unix_now_s(), bad)),
             DeviceClock::NotYet if self.early.len() < EARLY_FIXES => {
@@ -183,6 +205,7 @@ mod tests {
             seq: 0,
             peer: "drifter/7's device".into(),
             early: Vec::new(),
+            rate: DeviceRate::default(),
         }
     }
 
@@ -194,12 +217,12 @@ mod tests {
         }
     }
 
-    fn fix(unix_s: f64) -> Incoming {
-        Incoming {
+    fn fix(unix_s: f64) -> Result<Incoming, TooLarge> {
+        Ok(Incoming {
             key: "driftfleet/v1/r/drifter/7/fix".into(),
             format: Format::Json,
             payload: format!(r#"{{"time": {unix_s}, "lat": 60.401, "lon": 5.301}}"#).into_bytes(),
-        }
+        })
     }
 
     #[test]

@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use driftfleet_bus::{Blob, Format, Incoming, Node, Presence, decode, encode_postcard};
+use driftfleet_bus::{Blob, Format, Incoming, Node, Presence, TooLarge, decode, encode_postcard};
 use driftfleet_wire::AgentId;
 use driftfleet_wire::{Key, KeySpace};
 
@@ -34,7 +34,7 @@ pub enum Event {
 
 /// What [`Endpoint::wait`] received, for [`Endpoint::handle`].
 pub enum Raw {
-    Frame(Incoming),
+    Frame(Result<Incoming, TooLarge>),
     Presence(Presence),
     /// A link has something to do (a probe, a timeout, an acknowledgement).
     Tick,
@@ -45,7 +45,7 @@ pub struct Endpoint<'n> {
     keys: KeySpace,
     me: AgentId,
     name: String,
-    inbox: tokio::sync::mpsc::UnboundedReceiver<Incoming>,
+    inbox: tokio::sync::mpsc::UnboundedReceiver<Result<Incoming, TooLarge>>,
     presence: tokio::sync::mpsc::UnboundedReceiver<Presence>,
     links: BTreeMap<AgentId, Link<Blob>>,
     pub bad: BadMessages,
@@ -56,16 +56,18 @@ pub struct Endpoint<'n> {
 }
 
 impl<'n> Endpoint<'n> {
-    /// Subscribes to `me`'s inbox and to every token, then announces `me`'s own (whoever
-    /// sees the token can reach the inbox: declarations travel in order).
+    /// Subscribes to `me`'s inbox (frames above `max_frame_bytes` refused unread, see
+    /// [`crate::limits`]) and to every token, then announces `me`'s own (whoever sees the
+    /// token can reach the inbox: declarations travel in order).
     pub async fn open(
         node: &'n Node,
         keys: &KeySpace,
         me: AgentId,
         journal: Option<Journal>,
+        max_frame_bytes: usize,
     ) -> Result<Self, RuntimeError> {
         let name = me.key();
-        let inbox = node.subscribe(&keys.inbox_all(me)).await?;
+        let inbox = node.subscribe(&keys.inbox_all(me), max_frame_bytes).await?;
         let presence = node.presence(&keys.alive_all()).await?;
         node.announce(&keys.alive(me)).await?;
         Ok(Self {
@@ -142,8 +144,7 @@ impl<'n> Endpoint<'n> {
         }
         for (peer, frame) in puts {
             let bytes = encode_postcard(self.keys.run(), &frame)?;
-            self.stats.puts += 1;
-            self.stats.bytes += bytes.len() as u64;
+            self.stats.put(bytes.len());
             self.node
                 .put(&self.keys.inbox(peer, self.me), bytes, Format::Postcard)
                 .await?;
@@ -165,7 +166,15 @@ impl<'n> Endpoint<'n> {
     /// What a received thing means, in order.
     pub fn handle(&mut self, raw: Raw) -> Result<Vec<Event>, RuntimeError> {
         match raw {
-            Raw::Frame(m) => self.frame(&m),
+            Raw::Frame(Ok(m)) => self.frame(&m),
+            Raw::Frame(Err(big)) => {
+                let sender = match self.keys.parse(&big.key) {
+                    Some(Key::Inbox { from, .. }) => from,
+                    _ => "?",
+                };
+                self.bad.note_other(sender, "too-large", &big.to_string());
+                Ok(Vec::new())
+            }
             Raw::Presence(p) => {
                 let Some(Key::Alive(a)) = self.keys.parse(&p.key) else {
                     return Ok(Vec::new());

@@ -59,6 +59,7 @@ pub async fn run_in_process(
 ) -> Result<InProcessOutcome, RuntimeError> {
     let keys = KeySpace::new(run)?;
     let digest = digest(cfg, &truth);
+    let max_frame_bytes = crate::limits::frame_cap(cfg, &truth);
     let agents = build_agents(truth.clone(), cfg, stopwatch)?;
     let ids: Vec<AgentId> = agents.iter().map(|a| a.id()).collect();
     let free_endpoint = || -> Result<String, RuntimeError> {
@@ -108,7 +109,7 @@ pub async fn run_in_process(
         }
     }
     let recording = match &opts.record {
-        Some(to) => Some(record::Recording::start(nodes.remove(0), &keys, to).await?),
+        Some(to) => Some(record::Recording::start(nodes.remove(0), &keys, to, max_frame_bytes).await?),
         None => None,
     };
     let clock_node = nodes.pop().expect("one node per agent and the clock");
@@ -121,6 +122,7 @@ pub async fn run_in_process(
             let opts = AgentOptions {
                 real,
                 lost_after,
+                max_frame_bytes,
                 ..AgentOptions::default()
             };
             let r = run_agent(&node, &keys, agent, digest, &opts).await;
@@ -128,7 +130,11 @@ pub async fn run_in_process(
             r
         }));
     }
-    let clock = run_clock(&clock_node, &keys, &ids, digest, opts).await;
+    let clock_opts = ClockOptions {
+        max_frame_bytes,
+        ..opts.clone()
+    };
+    let clock = run_clock(&clock_node, &keys, &ids, digest, &clock_opts).await;
     let mut outcomes = Vec::new();
     let mut first_err = None;
     for t in tasks {

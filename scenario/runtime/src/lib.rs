@@ -25,6 +25,7 @@ use driftfleet_wire::AgentId;
 use driftfleet_wire::KeySpace;
 use thiserror::Error;
 
+pub mod acl;
 pub mod agent;
 pub mod clock;
 mod device;
@@ -32,6 +33,7 @@ pub mod digest;
 pub mod endpoint;
 pub mod in_process;
 pub mod journal;
+pub mod limits;
 pub mod protocol;
 pub mod record;
 pub mod reliable;

@@ -175,7 +175,12 @@ impl Channels {
 
 impl Recording {
     /// Starts recording every message of `keys`' run heard on `node` into `to.path`.
-    pub async fn start(node: Node, keys: &KeySpace, to: &RecordTo) -> Result<Self, RuntimeError> {
+    pub async fn start(
+        node: Node,
+        keys: &KeySpace,
+        to: &RecordTo,
+        max_frame_bytes: usize,
+    ) -> Result<Self, RuntimeError> {
         let path = to.path.clone();
         let file = std::fs::File::create(&path).map_err(|e| mcap_err(&path, e))?;
         let w = mcap::WriteOptions::new()
@@ -201,11 +206,16 @@ impl Recording {
             },
             0,
         )?;
-        let mut rx = node.subscribe(&format!("{}/**", keys.prefix())).await?;
+        // What the agents refuse by its size is not recorded (they count it).
+        let mut rx = node
+            .subscribe(&format!("{}/**", keys.prefix()), max_frame_bytes)
+            .await?;
         let keys = keys.clone();
         let writer = tokio::task::spawn_blocking(move || {
             while let Some(m) = rx.blocking_recv() {
-                ch.take(&keys, &m)?;
+                if let Ok(m) = m {
+                    ch.take(&keys, &m)?;
+                }
             }
             ch.w.finish().map_err(|e| mcap_err(&ch.path, e))?;
             Ok(ch.messages)

@@ -19,6 +19,13 @@ pub struct BusStats {
     /// Probes and acknowledgement-only frames among the puts.
     pub probes: u64,
     pub acks: u64,
+    /// The largest put's bytes (against the frame cap every receiver holds puts to).
+    pub largest_put_bytes: u64,
+    /// Realtime: how far behind its due time (wall × speed) each local step ran, summed
+    /// and at most (µs of mission time), over `late_steps` steps.
+    pub lateness_sum_us: u64,
+    pub lateness_max_us: u64,
+    pub late_steps: u64,
 }
 
 impl BusStats {
@@ -30,6 +37,35 @@ impl BusStats {
         self.bytes_again += o.bytes_again;
         self.probes += o.probes;
         self.acks += o.acks;
+        self.largest_put_bytes = self.largest_put_bytes.max(o.largest_put_bytes);
+        self.lateness_sum_us += o.lateness_sum_us;
+        self.lateness_max_us = self.lateness_max_us.max(o.lateness_max_us);
+        self.late_steps += o.late_steps;
+    }
+
+    /// A put of `bytes`.
+    pub fn put(&mut self, bytes: usize) {
+        self.puts += 1;
+        self.bytes += bytes as u64;
+        self.largest_put_bytes = self.largest_put_bytes.max(bytes as u64);
+    }
+
+    /// A realtime step run `late_s` mission seconds after it was due.
+    pub fn late(&mut self, late_s: f64) {
+        let us = (late_s.max(0.0) * 1e6).round() as u64;
+        self.lateness_sum_us += us;
+        self.lateness_max_us = self.lateness_max_us.max(us);
+        self.late_steps += 1;
+    }
+
+    /// Mean and largest lateness of realtime steps (s), if any ran.
+    pub fn lateness_s(&self) -> Option<(f64, f64)> {
+        (self.late_steps > 0).then(|| {
+            (
+                self.lateness_sum_us as f64 / self.late_steps as f64 / 1e6,
+                self.lateness_max_us as f64 / 1e6,
+            )
+        })
     }
 }
 
