@@ -171,7 +171,7 @@ fn payload_ours(idx: u64, pad: &str) -> Payload {
 async fn sender_ours(ep: String, rate: Option<f64>, p: Arc<Progress>) -> Result<SenderOut> {
     let keys = KeySpace::new(RUN)?;
     let node = Node::open(&NodeConfig::client(&ep)).await?;
-    let mut e = Endpoint::open(&node, &keys, A, None).await?;
+    let mut e = Endpoint::open(&node, &keys, A, None, usize::MAX).await?;
     // The clock starts once B's token is here (the link sends nothing before anyway).
     loop {
         let raw = e.wait().await?;
@@ -243,7 +243,7 @@ async fn receiver_ours_inner(
         }
         None => (None, Vec::new()),
     };
-    let mut e = Endpoint::open(&node, &keys, B, journal).await?;
+    let mut e = Endpoint::open(&node, &keys, B, journal, usize::MAX).await?;
     // What an earlier process took is taken again from the journal, as the runtime's
     // agents do: the link learns how far it had got; nothing is re-delivered.
     e.set_replaying(true);

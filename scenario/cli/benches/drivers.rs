@@ -2,7 +2,8 @@
 //! ASV with 5 drifters, F_n = 15, 2 h): `driftfleet mission` (the in-memory driver),
 //! `driftfleet run` (every agent on its own Zenoh session in one process) and
 //! `driftfleet launch --processes` (a router and one process per agent, with and without
-//! checkpoints), each timed
+//! checkpoints, and over mutual TLS with the router enforcing the fleet's access control,
+//! every agent its client: docs/security.md), each timed
 //! as a whole command, with the traffic through the bus and a check that all three
 //! wrote the same results.
 //!
@@ -21,20 +22,45 @@ fn arg(name: &str) -> Option<String> {
         .and_then(|i| args.get(i + 1).cloned())
 }
 
+/// The default mission's settings, as every driver is given them.
+fn mission(links: &str) -> [&str; 8] {
+    [
+        "--field",
+        "norkyst:0",
+        "--strategy",
+        "adaptive-drifters",
+        "--fn",
+        "15",
+        "--links",
+        links,
+    ]
+}
+
+/// The fleet's certificates for the mission (deploy/certs/make-certs.sh with `driftfleet
+/// deploy identities`), in `dir`.
+fn fleet_certs(dir: &Path, links: &str) {
+    let ids = Command::new(EXE)
+        .args(["deploy", "identities"])
+        .args(mission(links))
+        .output()
+        .expect("driftfleet deploy identities");
+    assert!(ids.status.success(), "deploy identities failed");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/certs/make-certs.sh");
+    let made = Command::new("bash")
+        .arg(script)
+        .arg(dir)
+        .args(String::from_utf8_lossy(&ids.stdout).split_whitespace())
+        .stdout(Stdio::null())
+        .status()
+        .expect("deploy/certs/make-certs.sh (needs openssl)");
+    assert!(made.success(), "make-certs.sh failed");
+}
+
 fn run(head: &[&str], links: &str, out: &Path) -> f64 {
     let started = Instant::now();
     let status = Command::new(EXE)
         .args(head)
-        .args([
-            "--field",
-            "norkyst:0",
-            "--strategy",
-            "adaptive-drifters",
-            "--fn",
-            "15",
-            "--links",
-            links,
-        ])
+        .args(mission(links))
         .arg("--out")
         .arg(out)
         .stdout(Stdio::null())
@@ -74,7 +100,10 @@ fn main() {
     let reps: usize = arg("--reps").and_then(|r| r.parse().ok()).unwrap_or(1).max(1);
     let links = arg("--links").unwrap_or_else(|| "ideal".into());
     let dir = tempfile::tempdir().expect("a temporary directory");
-    let drivers: [(&str, &[&str]); 4] = [
+    let certs = dir.path().join("certs");
+    fleet_certs(&certs, &links);
+    let certs = certs.display().to_string();
+    let drivers: [(&str, &[&str]); 5] = [
         ("in-memory (mission)", &["mission"]),
         ("one process (run)", &["run"]),
         ("processes (launch)", &["launch", "--processes"]),
@@ -82,6 +111,7 @@ fn main() {
             "launch, no checkpoints",
             &["launch", "--processes", "--checkpoint-every", "0"],
         ),
+        ("launch, TLS + ACL", &["launch", "--processes", "--certs", &certs]),
     ];
     let mut walls = vec![Vec::new(); drivers.len()];
     let mut traffic = vec![(0u64, 0u64); drivers.len()];
@@ -136,7 +166,11 @@ fn main() {
             if k == 0 { "-".to_string() } else { env.to_string() }
         );
     }
-    println!("all four wrote identical metrics (wall-time columns aside), samples, drifters and links");
+    let tls = median(&mut walls[4]) / median(&mut walls[2]);
+    println!(
+        "mutual TLS with access control (every agent the router's client) against TCP (a mesh of peers): {tls:.2}× the wall time"
+    );
+    println!("all five wrote identical metrics (wall-time columns aside), samples, drifters and links");
     // What launch's agents keep to be started again (every 4096 records by default).
     println!("launch's state folder at the end (rep 0): per agent, checkpoint bytes and journal records since it");
     let state = dir.path().join("2-0").join("state");

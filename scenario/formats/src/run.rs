@@ -303,13 +303,15 @@ pub struct BusReport {
     /// The clock's steps under lockstep; null under the realtime clock and for an agent.
     #[serde(deserialize_with = "present")]
     pub lockstep_steps: Option<u64>,
-    /// The largest put (bytes): how far below the frame cap the run's messages stay.
+    /// The largest put (bytes): how far below the frame cap the run's messages stay
+    /// (absent from reports written before it was kept: 0).
+    #[serde(default)]
     pub largest_put_bytes: u64,
     /// Realtime: how far behind wall × speed the agent's steps ran (mission seconds),
     /// mean and largest; null under lockstep.
-    #[serde(deserialize_with = "present")]
+    #[serde(default)]
     pub lateness_mean_s: Option<f64>,
-    #[serde(deserialize_with = "present")]
+    #[serde(default)]
     pub lateness_max_s: Option<f64>,
     pub refused: Vec<RefusedRow>,
 }

@@ -45,8 +45,8 @@ pub fn identities(agents: &[AgentId], real_drifters: &[u32]) -> Vec<String> {
 }
 
 /// What a router holds every identity to, for a run: `access_control` (deny by default)
-/// and `low_pass_filter` (frames above `max_frame_bytes`, fixes above `max_fix_bytes`,
-/// dropped at the router), as one JSON5-readable object.
+/// and `low_pass_filter` (frames above `max_frame_bytes`, fixes, deploy orders and the
+/// epoch above `max_fix_bytes`, dropped at the router), as one JSON5-readable object.
 pub fn router_rules(
     keys: &KeySpace,
     agents: &[AgentId],
@@ -174,6 +174,8 @@ pub fn router_rules(
         "low_pass_filter": [
             size_filter("frames", vec![format!("{p}/**/inbox/**")], max_frame_bytes),
             size_filter("fixes", vec![format!("{p}/drifter/*/fix")], max_fix_bytes),
+            // Every other key of the run (deploy orders, the epoch) carries less than a fix.
+            size_filter("others", vec![format!("{p}/drifter/*/deploy"), keys.epoch()], max_fix_bytes),
         ],
     })
 }
