@@ -425,3 +425,73 @@ fn over_tls_a_spoofed_jump_is_refused_and_a_flooding_device_is_rate_limited_with
     eprintln!("mean lateness of the slowest agent: {q:.4} s quiet, {f:.4} s flooded");
     assert!(f <= (1.1 * q).max(q + 0.05), "flooded {f} s against quiet {q} s");
 }
+
+/// `driftfleet ARGS…` that must fail; its stderr.
+fn fails(args: &[&str]) -> String {
+    let out = EXE.command().args(args).output().unwrap();
+    assert!(!out.status.success(), "{args:?} succeeded");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+#[test]
+fn certificates_and_rules_given_wrong_are_errors_that_say_what_to_give() {
+    let dir = tempfile::tempdir().unwrap();
+    let certs = dir.path().join("certs");
+    let c = certs.display().to_string();
+    // A folder without the identity's files names the file and the script that makes it.
+    let e = fails(&["status", "--connect", "tcp/127.0.0.1:9", "--certs", &c]);
+    assert!(
+        e.contains("ca.pem") && e.contains("make-certs.sh") && e.contains("crew"),
+        "{e}"
+    );
+    make_certs(&certs, ["crew", "agent-planner"]);
+    let e = fails(&[
+        "status",
+        "--connect",
+        "tcp/127.0.0.1:9",
+        "--certs",
+        &c,
+        "--identity",
+        "drifter-9",
+    ]);
+    assert!(e.contains("drifter-9.pem"), "{e}");
+    // Rules name certificates: a router without them is refused, and so is an identity
+    // without a folder, and a mesh peer (it would carry messages past the router's rules).
+    let e = fails(&["router", "--acl", "rules.json5"]);
+    assert!(e.contains("--acl") && e.contains("--certs"), "{e}");
+    let e = fails(&["status", "--identity", "crew"]);
+    assert!(e.contains("--identity crew") && e.contains("--certs"), "{e}");
+    let e = fails(&["agent", "planner", "--peer", "--certs", &c]);
+    assert!(e.contains("--peer") && e.contains("client"), "{e}");
+    // A plain endpoint with certificates, a TLS one without.
+    let e = fails(&["router", "--listen", "tls/127.0.0.1:9"]);
+    assert!(e.contains("tls/127.0.0.1:9") && e.contains("certificates"), "{e}");
+    // A rules file that is not one names itself.
+    let bad = dir.path().join("rules.json5");
+    std::fs::write(&bad, "{ access_control: [ }").unwrap();
+    let b = bad.display().to_string();
+    let e = fails(&[
+        "router",
+        "--listen",
+        "tcp/127.0.0.1:9",
+        "--certs",
+        &c,
+        "--identity",
+        "crew",
+        "--acl",
+        &b,
+    ]);
+    assert!(e.contains("rules.json5"), "{e}");
+    // `deploy acl` writes what a router reads: deny by default, one policy per identity.
+    let rules = dir.path().join("ok.json5");
+    EXE.ok(
+        "deploy acl",
+        ["deploy".as_ref(), "acl".as_ref(), "--out".as_ref(), rules.as_os_str()],
+    );
+    let text = std::fs::read_to_string(&rules).unwrap();
+    let v: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
+    assert_eq!(v["access_control"]["default_permission"], "deny");
+    let ids = EXE.ok("deploy identities", ["deploy", "identities"]);
+    let n = String::from_utf8(ids.stdout).unwrap().lines().count();
+    assert_eq!(v["access_control"]["policies"].as_array().unwrap().len(), n);
+}
