@@ -64,6 +64,9 @@ pub struct NodeConfig {
     /// A router's access-control rules and filters (JSON5, as `driftfleet deploy acl`
     /// writes: `access_control`, `low_pass_filter`), merged into its configuration.
     pub acl: Option<std::path::PathBuf>,
+    /// The largest message the session reassembles from fragments (Zenoh's own default is
+    /// 1 GiB): what is larger is dropped by Zenoh before any of it reaches a subscriber.
+    pub max_message_bytes: Option<usize>,
 }
 
 /// One device's TLS identity: its certificate and private key (PEM), and the CA that
@@ -117,6 +120,7 @@ impl NodeConfig {
             file: None,
             tls: None,
             acl: None,
+            max_message_bytes: None,
         }
     }
 
@@ -231,6 +235,9 @@ impl NodeConfig {
         if let Some(path) = &self.acl {
             merge_file(&mut c, path)?;
         }
+        if let Some(n) = self.max_message_bytes {
+            set(&mut c, "transport/link/rx/max_message_size", &n)?;
+        }
         Ok(c)
     }
 }
@@ -269,8 +276,9 @@ fn file_endpoints(c: &zenoh::Config, key: &str, path: &Path) -> Result<Vec<Strin
 }
 
 /// The sections of a router's rules file (`driftfleet deploy acl`'s: access control and
-/// the size filter; a zenoh configuration file, read as zenoh reads one) put into `c`.
-const RULE_SECTIONS: [&str; 3] = ["access_control", "low_pass_filter", "downsampling"];
+/// the size filter; a zenoh configuration file, read as zenoh reads one) put into `c`,
+/// each replacing the configuration's own (the rest of the configuration is kept).
+const RULE_SECTIONS: [&str; 2] = ["access_control", "low_pass_filter"];
 
 fn merge_file(c: &mut zenoh::Config, path: &Path) -> Result<(), BusError> {
     let bad = |reason: String| BusError::ConfigFile {

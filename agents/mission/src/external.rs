@@ -53,6 +53,24 @@ pub const PLAUSIBLE_SPEED_MPS: f64 = 3.0;
 pub const PLAUSIBLE_SIGMAS: f64 = 3.0;
 /// A fix's standard deviation when it states no accuracy (a consumer receiver's, with room).
 pub const UNSTATED_SD_M: f64 = 10.0;
+/// The most a fix's σ widens the bound, whatever accuracy it states: a spoofer cannot
+/// open the bound by claiming a bad fix (the fix keeps its stated accuracy for the GP).
+pub const PLAUSIBLE_SD_MAX_M: f64 = 50.0;
+/// How many refused fixes in a row that agree with each other (each plausible from the
+/// one before) make the gate take the last as the track: then the fix accepted before them
+/// was the glitch (a first fix far off), not they.
+pub const REANCHOR_AFTER: u32 = 5;
+
+/// Whether `b` is within the reach of `a` ((time, place, σ) each), and how far it moved.
+fn plausible(a: (f64, Xy, f64), b: (f64, Xy, f64)) -> (bool, f64, f64) {
+    let moved_m = (b.1.x_m - a.1.x_m).hypot(b.1.y_m - a.1.y_m);
+    let dt_s = b.0 - a.0;
+    (
+        moved_m <= PLAUSIBLE_SPEED_MPS * dt_s + PLAUSIBLE_SIGMAS * (a.2 + b.2),
+        moved_m,
+        dt_s,
+    )
+}
 
 impl FixRejection {
     /// The class, for counting.
@@ -116,13 +134,17 @@ pub const FUTURE_TOLERANCE_S: f64 = 2.0;
 /// One peer's gate: converts to the local frame and refuses what cannot be a new fix: a
 /// fix older than the last, from the future, or further from the last accepted one than a
 /// drifter moves: |Δx| > v_max Δt + k (σa + σb) ([`PLAUSIBLE_SPEED_MPS`],
-/// [`PLAUSIBLE_SIGMAS`]; σ the fixes' stated accuracy / √2, or [`UNSTATED_SD_M`]).
+/// [`PLAUSIBLE_SIGMAS`]; σ the fixes' stated accuracy / √2, or [`UNSTATED_SD_M`], at
+/// most [`PLAUSIBLE_SD_MAX_M`]); [`REANCHOR_AFTER`] refused fixes in a row that agree
+/// with each other re-anchor it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FixGate {
     frame: GeoFrame,
     last_s: Option<f64>,
     /// The last accepted fix's time, place and σ (m), for the plausibility of the next.
     last_fix: Option<(f64, Xy, f64)>,
+    /// The last refused-as-implausible fix and how many in a row agree with it.
+    refused_run: Option<((f64, Xy, f64), u32)>,
 }
 
 impl FixGate {
@@ -131,6 +153,7 @@ impl FixGate {
             frame,
             last_s: None,
             last_fix: None,
+            refused_run: None,
         }
     }
 
@@ -139,7 +162,12 @@ impl FixGate {
     pub fn accepted(&mut self, fix: &FixMsg) {
         if self.last_s.is_none_or(|last| fix.t_s > last) {
             self.last_s = Some(fix.t_s);
-            self.last_fix = Some((fix.t_s, fix.at, fix.sd_m.unwrap_or(UNSTATED_SD_M)));
+            self.last_fix = Some((
+                fix.t_s,
+                fix.at,
+                fix.sd_m.unwrap_or(UNSTATED_SD_M).min(PLAUSIBLE_SD_MAX_M),
+            ));
+            self.refused_run = None;
         }
     }
 
@@ -172,21 +200,29 @@ impl FixGate {
             x_m: at.x_m,
             y_m: at.y_m,
         };
-        let sd_b_m = sd_m.unwrap_or(UNSTATED_SD_M);
-        if let Some((last_t_s, last_at, sd_a_m)) = self.last_fix {
-            let moved_m = (here.x_m - last_at.x_m).hypot(here.y_m - last_at.y_m);
-            let dt_s = t_s - last_t_s;
-            if moved_m > PLAUSIBLE_SPEED_MPS * dt_s + PLAUSIBLE_SIGMAS * (sd_a_m + sd_b_m) {
-                return Err(FixRejection::Implausible {
-                    moved_m,
-                    dt_s,
-                    sd_a_m,
-                    sd_b_m,
-                });
+        let sd_b_m = sd_m.unwrap_or(UNSTATED_SD_M).min(PLAUSIBLE_SD_MAX_M);
+        let this = (t_s, here, sd_b_m);
+        if let Some(last) = self.last_fix {
+            let (ok, moved_m, dt_s) = plausible(last, this);
+            if !ok {
+                let in_a_row = match self.refused_run {
+                    Some((before, n)) if plausible(before, this).0 => n + 1,
+                    _ => 1,
+                };
+                self.refused_run = Some((this, in_a_row));
+                if in_a_row < REANCHOR_AFTER {
+                    return Err(FixRejection::Implausible {
+                        moved_m,
+                        dt_s,
+                        sd_a_m: last.2,
+                        sd_b_m,
+                    });
+                }
             }
         }
+        self.refused_run = None;
         self.last_s = Some(t_s);
-        self.last_fix = Some((t_s, here, sd_b_m));
+        self.last_fix = Some(this);
         Ok(FixMsg {
             t_s,
             at: here,
@@ -396,6 +432,59 @@ mod tests {
         );
         // A drifter heard of again after a long silence may have gone far.
         assert!(gate.check(&at(27.5 + 3000.0, 0.0, Some(2.5)), 1055.0, 1055.0).is_ok());
+        // Claiming a bad accuracy does not open the bound: σ counts at most 50 m.
+        let e = gate
+            .check(&at(27.5 + 3500.0, 0.0, Some(1e6)), 1060.0, 1060.0)
+            .unwrap_err();
+        assert_eq!(e.kind(), "implausible", "{e}");
+    }
+
+    #[test]
+    fn a_first_fix_far_off_gives_way_to_the_track_that_follows_it() {
+        let f = frame();
+        let at = |x_m: f64| {
+            let (lat, lon) = f.geographic(driftfleet_ocean::Point::new(x_m, 0.0));
+            ExternalFix {
+                time: driftfleet_wire::FixTime::UnixS(0.0),
+                lat,
+                lon,
+                accuracy_m: Some(2.5),
+                scalars: Default::default(),
+            }
+        };
+        let mut gate = FixGate::new(f);
+        // A glitched first fix 5 km off, then the drifter's true track at 0.5 m/s.
+        assert!(gate.check(&at(5000.0), 0.0, 0.0).is_ok());
+        let kinds: Vec<&str> = (1..=8)
+            .map(|k| {
+                let t = 5.0 * k as f64;
+                gate.check(&at(0.5 * t), t, t).map_or_else(|e| e.kind(), |_| "ok")
+            })
+            .collect();
+        // Four refused, the fifth in a row that agree with each other re-anchors the gate.
+        assert_eq!(
+            kinds,
+            [
+                "implausible",
+                "implausible",
+                "implausible",
+                "implausible",
+                "ok",
+                "ok",
+                "ok",
+                "ok"
+            ]
+        );
+        // Spoofed fixes that do not agree with each other never re-anchor it.
+        let mut spoofed = 0;
+        for k in 0..20 {
+            let t = 100.0 + 5.0 * k as f64;
+            let off = if k % 2 == 0 { 2000.0 } else { -2000.0 };
+            if gate.check(&at(off), t, t).is_err() {
+                spoofed += 1;
+            }
+        }
+        assert_eq!(spoofed, 20);
     }
 
     #[test]

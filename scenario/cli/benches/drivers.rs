@@ -2,8 +2,9 @@
 //! ASV with 5 drifters, F_n = 15, 2 h): `driftfleet mission` (the in-memory driver),
 //! `driftfleet run` (every agent on its own Zenoh session in one process) and
 //! `driftfleet launch --processes` (a router and one process per agent, with and without
-//! checkpoints, and over mutual TLS with the router enforcing the fleet's access control,
-//! every agent its client: docs/security.md), each timed
+//! checkpoints, with every agent the router's client over TCP, and over mutual TLS with
+//! the router enforcing the fleet's access control, every agent its client:
+//! docs/security.md), each timed
 //! as a whole command, with the traffic through the bus and a check that all three
 //! wrote the same results.
 //!
@@ -103,7 +104,7 @@ fn main() {
     let certs = dir.path().join("certs");
     fleet_certs(&certs, &links);
     let certs = certs.display().to_string();
-    let drivers: [(&str, &[&str]); 5] = [
+    let drivers: [(&str, &[&str]); 6] = [
         ("in-memory (mission)", &["mission"]),
         ("one process (run)", &["run"]),
         ("processes (launch)", &["launch", "--processes"]),
@@ -111,6 +112,7 @@ fn main() {
             "launch, no checkpoints",
             &["launch", "--processes", "--checkpoint-every", "0"],
         ),
+        ("launch, TCP clients", &["launch", "--processes", "--clients"]),
         ("launch, TLS + ACL", &["launch", "--processes", "--certs", &certs]),
     ];
     let mut walls = vec![Vec::new(); drivers.len()];
@@ -166,11 +168,13 @@ fn main() {
             if k == 0 { "-".to_string() } else { env.to_string() }
         );
     }
-    let tls = median(&mut walls[4]) / median(&mut walls[2]);
+    let (mesh, clients, tls) = (median(&mut walls[2]), median(&mut walls[4]), median(&mut walls[5]));
     println!(
-        "mutual TLS with access control (every agent the router's client) against TCP (a mesh of peers): {tls:.2}× the wall time"
+        "mutual TLS with access control against TCP, every agent the router's client in both: {:.2}× the wall time ({:.2}× a TCP mesh of peers, launch's default)",
+        tls / clients,
+        tls / mesh
     );
-    println!("all five wrote identical metrics (wall-time columns aside), samples, drifters and links");
+    println!("all six wrote identical metrics (wall-time columns aside), samples, drifters and links");
     // What launch's agents keep to be started again (every 4096 records by default).
     println!("launch's state folder at the end (rep 0): per agent, checkpoint bytes and journal records since it");
     let state = dir.path().join("2-0").join("state");

@@ -149,6 +149,24 @@ pub struct RunArgs {
     /// (Foxglove opens it; `driftfleet replay FILE` runs the mission again from it).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// With --listen: mutual TLS with the fleet's certificates (every session of the run
+    /// presents its identity's), and the router enforces the access control `deploy acl`
+    /// makes for the scenario (written to OUT/router-rules.json5).
+    #[arg(long, value_name = "DIR")]
+    certs: Option<PathBuf>,
+}
+
+/// A router listening beyond loopback without certificates lets anyone who reaches it
+/// say anything on the run: said once, on stderr.
+fn warn_if_open(listen: &[String], certs: bool) {
+    let beyond_loopback = |e: &String| !(e.contains("/127.") || e.contains("/[::1]") || e.contains("/localhost:"));
+    if let Some(e) = listen.iter().find(|e| beyond_loopback(e))
+        && !certs
+    {
+        eprintln!(
+            "driftfleet: warning: listening on {e} without --certs: anyone who reaches it can say anything on the run (docs/security.md)"
+        );
+    }
 }
 
 fn tokio_runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -179,6 +197,25 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.record {
         crate::ensure_parent(path)?;
     }
+    let topology = match (&a.listen, &a.certs) {
+        (None, None) => Topology::Shared,
+        (None, Some(_)) => {
+            bail!("--certs: `run` listens nowhere without --listen (its sessions share one, in this process)")
+        }
+        (Some(listen), None) => {
+            warn_if_open(std::slice::from_ref(listen), false);
+            Topology::Router(listen.clone())
+        }
+        (Some(listen), Some(certs)) => {
+            let rules = out_dir.join("router-rules.json5");
+            crate::deploy::write_rules(&net, &rules)?;
+            Topology::SecureRouter {
+                listen: listen.clone(),
+                certs: certs.clone(),
+                rules,
+            }
+        }
+    };
     let started = Instant::now();
     let stopwatch: driftfleet_mission::Stopwatch = Box::new(move || started.elapsed().as_secs_f64());
     let out = tokio_runtime()?
@@ -187,7 +224,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             &net.cfg,
             net.keys.run(),
             &opts,
-            &a.listen.clone().map_or(Topology::Shared, Topology::Router),
+            &topology,
             stopwatch,
         ))
         .map_err(by_flag)?;
@@ -356,6 +393,12 @@ pub fn router(a: RouterArgs) -> anyhow::Result<()> {
         ..NodeConfig::router("tcp/127.0.0.1:7447")
     };
     let cfg = a.tls.secure(cfg, driftfleet_runtime::acl::ROUTERS[0])?;
+    warn_if_open(&cfg.listen, a.tls.certs.is_some());
+    if a.tls.certs.is_some() && a.acl.is_none() {
+        eprintln!(
+            "driftfleet: warning: mutual TLS without --acl: every holder of a fleet certificate may say anything on the run (driftfleet deploy acl writes the rules)"
+        );
+    }
     tokio_runtime()?.block_on(async {
         let node = Node::open(&cfg).await?;
         match &a.config {
@@ -608,6 +651,11 @@ pub fn agent(a: AgentArgs) -> anyhow::Result<()> {
     }
     let session = a.tls.secure(session, &driftfleet_runtime::acl::agent_identity(id))?;
     let max_frame_bytes = driftfleet_runtime::limits::frame_cap(&cfg, &truth);
+    // Zenoh drops a larger message at reassembly, before any of it reaches the agent.
+    let session = NodeConfig {
+        max_message_bytes: Some(max_frame_bytes),
+        ..session
+    };
     rt.block_on(async {
         let node = Node::open(&session).await?;
         match id {
@@ -737,6 +785,10 @@ pub struct LaunchArgs {
     /// (written to OUT/router-rules.json5), and every agent is the router's client.
     #[arg(long, value_name = "DIR")]
     certs: Option<PathBuf>,
+    /// Every agent the router's client (as under --certs, and beyond 32 processes) rather
+    /// than a mesh of peers: two hops a message instead of one (the drivers bench compares).
+    #[arg(long)]
+    clients: bool,
 }
 
 /// A child process, killed when dropped.
@@ -827,7 +879,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
         });
     }
     // Under access control every message goes through the router, which enforces it.
-    let mesh = roles.len() <= MESH_MAX && a.certs.is_none();
+    let mesh = roles.len() <= MESH_MAX && a.certs.is_none() && !a.clients;
     let mut children = Vec::new();
     for (role, head) in &roles {
         let mut args = vec!["agent".to_string()];
@@ -867,6 +919,7 @@ pub fn launch(a: LaunchArgs, raw_args: &[String]) -> anyhow::Result<()> {
             (true, _) => "peers, each meeting the others through the router",
             (false, Some(_)) =>
                 "mutual TLS, every agent the client of a router that enforces the fleet's access control",
+            (false, None) if a.clients => "every agent the router's client (--clients)",
             (false, None) => "every agent the router's client: a mesh of this many peers does not connect whole",
         },
         out
@@ -959,7 +1012,8 @@ fn passthrough_args(raw: &[String]) -> Vec<String> {
     let mut it = raw.iter().skip_while(|a| a.as_str() != "launch").skip(1);
     while let Some(arg) = it.next() {
         match arg.as_str() {
-            "--processes" | "--restart-planner" | "--restart-router" | "--restart-asv" | "--restart-drifters" => {}
+            "--processes" | "--restart-planner" | "--restart-router" | "--restart-asv" | "--restart-drifters"
+            | "--clients" => {}
             "--out" | "--checkpoint-every" | "--certs" => {
                 it.next();
             }

@@ -159,6 +159,14 @@ fn with_tls_and_access_control_strangers_cannot_connect_and_a_member_device_says
                 let member = once(&endpoint).with_tls(TlsFiles::in_folder(&certs, "drifter-3").unwrap());
                 let node = Node::open(&member).await.expect("drifter 3's device opens a session");
                 let keys = KeySpace::new("secure").unwrap();
+                // It may neither listen to the run nor pose as an agent.
+                let mut spy = node
+                    .subscribe(&format!("{}/**", keys.prefix()), usize::MAX)
+                    .await
+                    .unwrap();
+                node.announce(&keys.alive(driftfleet_wire::AgentId::Planner(0)))
+                    .await
+                    .unwrap();
                 let fix = br#"{"time": 1797328800, "lat": 60.401, "lon": 5.301}"#.to_vec();
                 node.put(&keys.fix(3), vec![b' '; 64 << 20], Format::Json)
                     .await
@@ -177,7 +185,16 @@ fn with_tls_and_access_control_strangers_cannot_connect_and_a_member_device_says
                     rounds += 1;
                     tokio::time::sleep(Duration::from_millis(100)).await;
                 }
+                let own = [keys.fix(1), keys.fix(3), format!("{}/planner/inbox/env", keys.prefix())];
+                let mut heard = Vec::new();
+                while let Ok(m) = spy.try_recv() {
+                    let key = m.map_or_else(|big| big.key, |m| m.key);
+                    if !own.contains(&key) {
+                        heard.push(key);
+                    }
+                }
                 node.close().await;
+                assert!(heard.is_empty(), "drifter 3's device heard the run: {heard:?}");
                 (e.to_string(), e2.to_string(), rounds)
             })
         })

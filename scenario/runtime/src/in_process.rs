@@ -45,6 +45,26 @@ pub enum Topology {
     /// A router listening on this endpoint and every agent a client of it: two hops a
     /// message, but peers outside the process (a real drifter, a recorder) can join.
     Router(String),
+    /// The same over mutual TLS, every session presenting its identity's certificate from
+    /// the fleet's folder `certs`, the router enforcing the access control in `rules`
+    /// (`acl::router_rules`; docs/security.md).
+    SecureRouter {
+        listen: String,
+        certs: std::path::PathBuf,
+        rules: std::path::PathBuf,
+    },
+}
+
+/// Where this process's own sessions dial a router listening on `listen`: the same
+/// address, or 127.0.0.1 for one listening on every interface (a certificate names
+/// 127.0.0.1, never 0.0.0.0).
+fn local_dial(listen: &str) -> String {
+    for any in ["/0.0.0.0:", "/[::]:"] {
+        if let Some(i) = listen.find(any) {
+            return format!("{}/127.0.0.1:{}", &listen[..i], &listen[i + any.len()..]);
+        }
+    }
+    listen.to_string()
 }
 
 /// Runs every agent of the mission in this process, each on its own Zenoh session, with
@@ -105,6 +125,27 @@ pub async fn run_in_process(
             router = Some(Node::open(&NodeConfig::router(endpoint)).await?);
             for _ in 0..=agents.len() + extra {
                 nodes.push(Node::open(&NodeConfig::client(endpoint)).await?);
+            }
+        }
+        Topology::SecureRouter { listen, certs, rules } => {
+            let tls = |identity: &str| driftfleet_bus::TlsFiles::in_folder(certs, identity);
+            let cfg = NodeConfig {
+                acl: Some(rules.clone()),
+                ..NodeConfig::router(listen)
+            };
+            router = Some(Node::open(&cfg.with_tls(tls(crate::acl::ROUTERS[0])?)).await?);
+            // In the order they are handed out below: the recorder, the agents, the clock.
+            let identities = (0..extra)
+                .map(|_| crate::acl::RECORDER.to_string())
+                .chain(ids.iter().map(|&a| crate::acl::agent_identity(Some(a))))
+                .chain([crate::acl::agent_identity(None)]);
+            let dial = local_dial(listen);
+            for identity in identities {
+                let client = NodeConfig {
+                    max_message_bytes: Some(max_frame_bytes),
+                    ..NodeConfig::client(&dial)
+                };
+                nodes.push(Node::open(&client.with_tls(tls(&identity)?)).await?);
             }
         }
     }

@@ -33,8 +33,10 @@ mod sizes {
     pub const SAMPLE: usize = 8 + 2 * 5 + 10 + 8 * 8 + 2 * 10 + 16;
     /// One position of a track (x, y, time, flags).
     pub const POSITION: usize = 3 * 8 + 2;
-    /// What else a frame holds (its header, a payload's tags, link and decision tables).
+    /// What else a frame holds (its header, a payload's tags, link tables).
     pub const HEAD: usize = 1 << 20;
+    /// A decision's own fields (times, the ASV's cell, its two paths).
+    pub const DECISION_HEAD: usize = 64 << 10;
 }
 
 /// [`max_frame_bytes`] of a mission on `truth`'s grid.
@@ -43,22 +45,34 @@ pub fn frame_cap(cfg: &MissionConfig, truth: &FlowField) -> usize {
     max_frame_bytes(cfg, g.cols * g.rows, g.cell_size_m)
 }
 
-/// The largest frame an agent of this mission takes: four times the largest message the
-/// mission's own agents can send (the planner's report: its every sample and its final
-/// fields over the `cells` of the grid; the environment's: every track; an estimate),
-/// itself bounded from the mission's counts (cells, the most samples and positions its
-/// vehicles and drifters can make) at each part's largest encoding. A frame above it is
-/// refused unread: not copied, not decoded, counted `too-large`.
+/// The largest frame an agent of this mission takes: four times a bound on the largest
+/// message the mission's own agents can send (the planner's report: its every sample, its
+/// final fields over the `cells` of the grid and, with the paper's strategy, a decision
+/// per drifter dropped, each with three fields, its proposals' tracks and every deployed
+/// drifter's predicted track; the environment's: every track; an estimate), from the
+/// mission's counts (cells, the most samples and positions its vehicles and drifters can
+/// make) at each part's largest encoding. A frame above it is refused unread: not copied,
+/// not decoded, counted `too-large`.
 pub fn max_frame_bytes(cfg: &MissionConfig, cells: usize, cell_m: f64) -> usize {
     // A vehicle samples at most once a cell it enters (a cell's width at its speed), a
     // drifter once a fix; every fix is a position too.
     let asv_samples = cfg.asvs.max(1) as f64 * cfg.asv_time_s * cfg.asv_speed_mps / cell_m.max(1e-3);
-    let fixes = cfg.drifters as f64 * cfg.drifter_life_s / cfg.fix_period_s.max(1e-3);
-    let (asv_samples, fixes) = (asv_samples.ceil() as usize, fixes.ceil() as usize);
+    let track_points = (cfg.drifter_life_s / cfg.fix_period_s.max(1e-3)).ceil() as usize;
+    let fixes = cfg.drifters * track_points;
+    let asv_samples = asv_samples.ceil() as usize;
+    let decisions = match cfg.strategy {
+        driftfleet_mission::Strategy::AdaptiveDrifters => cfg.drifters,
+        _ => 0,
+    };
+    let decision = 3 * cells * 8
+        + cfg.proposals.top.max(cfg.proposals.nms_keep) * track_points.min(cells) * 10
+        + cfg.drifters * track_points * sizes::POSITION
+        + sizes::DECISION_HEAD;
     let largest = sizes::HEAD
         + cells * sizes::CELL_FIELDS
         + (asv_samples + fixes) * sizes::SAMPLE
-        + (asv_samples + fixes) * sizes::POSITION;
+        + (asv_samples + fixes) * sizes::POSITION
+        + decisions * decision;
     4 * largest
 }
 
@@ -168,9 +182,16 @@ mod tests {
 
     #[test]
     fn the_frame_cap_sits_above_the_default_missions_messages_and_under_a_flood() {
-        let cfg = MissionConfig::paper(driftfleet_mission::Strategy::Adaptive, 200.0);
-        let cap = max_frame_bytes(&cfg, 100 * 155, 200.0);
-        assert!(cap > 4 * 15_500 * 32, "{cap}");
-        assert!(cap < 64 << 20, "{cap}: a 64 MB put must be refused");
+        use driftfleet_mission::Strategy;
+        let asv_only = max_frame_bytes(&MissionConfig::paper(Strategy::Adaptive, 200.0), 100 * 155, 200.0);
+        let paper = max_frame_bytes(
+            &MissionConfig::paper(Strategy::AdaptiveDrifters, 200.0),
+            100 * 155,
+            200.0,
+        );
+        assert!(asv_only > 4 * 15_500 * 32, "{asv_only}");
+        // The paper's decisions carry three fields each: the cap grows by them.
+        assert!(paper > asv_only + 4 * 5 * 3 * 15_500 * 8, "{paper} against {asv_only}");
+        assert!(paper < 64 << 20, "{paper}: a 64 MB put must be refused");
     }
 }
