@@ -187,10 +187,7 @@ impl NodeConfig {
             validate_endpoint(e, self.tls.is_some())?;
         }
         let mut c = match &self.file {
-            Some(path) => zenoh::Config::from_file(path).map_err(|e| BusError::ConfigFile {
-                path: path.display().to_string(),
-                reason: e.to_string(),
-            })?,
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| config_file(path)(e.to_string()))?,
             None => zenoh::Config::default(),
         };
         set(&mut c, "mode", &self.mode.name())?;
@@ -251,6 +248,14 @@ fn set<T: serde::Serialize>(c: &mut zenoh::Config, key: &'static str, value: &T)
     })
 }
 
+/// What is wrong with the configuration file `path`, as an error naming it.
+fn config_file(path: &Path) -> impl Fn(String) -> BusError + '_ {
+    move |reason| BusError::ConfigFile {
+        path: path.display().to_string(),
+        reason,
+    }
+}
+
 /// `tcp/host:port` as `tls/host:port`; any other endpoint as it is.
 fn tls_endpoint(e: &str) -> String {
     match e.strip_prefix("tcp/") {
@@ -261,10 +266,7 @@ fn tls_endpoint(e: &str) -> String {
 
 /// The endpoints a configuration file gives under `key` (a list, or a list by mode).
 fn file_endpoints(c: &zenoh::Config, key: &str, path: &Path) -> Result<Vec<String>, BusError> {
-    let bad = |reason: String| BusError::ConfigFile {
-        path: path.display().to_string(),
-        reason,
-    };
+    let bad = config_file(path);
     let json = c.get_json(key).map_err(|e| bad(format!("`{key}`: {e}")))?;
     match serde_json::from_str::<serde_json::Value>(&json).map_err(|e| bad(e.to_string()))? {
         serde_json::Value::Array(v) => Ok(v.iter().filter_map(|e| e.as_str().map(String::from)).collect()),
@@ -281,10 +283,7 @@ fn file_endpoints(c: &zenoh::Config, key: &str, path: &Path) -> Result<Vec<Strin
 const RULE_SECTIONS: [&str; 2] = ["access_control", "low_pass_filter"];
 
 fn merge_file(c: &mut zenoh::Config, path: &Path) -> Result<(), BusError> {
-    let bad = |reason: String| BusError::ConfigFile {
-        path: path.display().to_string(),
-        reason,
-    };
+    let bad = config_file(path);
     let rules = zenoh::Config::from_file(path).map_err(|e| bad(e.to_string()))?;
     for key in RULE_SECTIONS {
         let value = rules.get_json(key).map_err(|e| bad(format!("section `{key}`: {e}")))?;

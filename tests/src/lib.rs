@@ -1,6 +1,7 @@
 //! What the CLI package's system tests and benches share: the binary under test, where
 //! the OpenDrift reference data lives and how to compare a trajectory file with it, a
-//! run folder read through the output schema, a `launch` under watch.
+//! run folder read through the output schema, a `launch` under watch, a fleet's
+//! certificates, and a real drifter's recorded track and samples.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -86,6 +87,41 @@ impl Exe {
             .unwrap_or_else(|e| panic!("{what}: {e}"));
         assert!(out.status.success(), "{what}: {}", String::from_utf8_lossy(&out.stderr));
         out
+    }
+
+    /// A fleet's certificates in `dir` for the scenario `args` set
+    /// (`driftfleet deploy identities ARGS…`, then deploy/certs/make-certs.sh).
+    pub fn fleet_certs(&self, args: &[&str], dir: &std::path::Path) {
+        let ids = self.ok("deploy identities", ["deploy", "identities"].iter().chain(args));
+        make_certs(dir, String::from_utf8_lossy(&ids.stdout).split_whitespace());
+    }
+
+    /// `fixes` written as real drifter `drifter`'s track (`dir/track.csv`) and fed to it by
+    /// the in-memory driver: `driftfleet mission --scenario SCENARIO --track ID=… --out
+    /// dir/memory`, the reference a live run is held to; returns the track and the folder.
+    pub fn mission_with_track(
+        &self,
+        scenario: &std::path::Path,
+        drifter: u32,
+        fixes: &[driftfleet_wire::ExternalFix],
+        dir: &std::path::Path,
+    ) -> (PathBuf, PathBuf) {
+        let (track, memory) = (dir.join("track.csv"), dir.join("memory"));
+        driftfleet_formats::track_csv::write(&track, fixes).unwrap_or_else(|e| panic!("{e}"));
+        let track_flag = format!("{drifter}={}", track.display());
+        self.ok(
+            "mission --track",
+            [
+                "mission".as_ref(),
+                "--scenario".as_ref(),
+                scenario.as_os_str(),
+                "--track".as_ref(),
+                std::ffi::OsStr::new(&track_flag),
+                "--out".as_ref(),
+                memory.as_os_str(),
+            ],
+        );
+        (track, memory)
     }
 
     /// Starts `driftfleet launch --processes ARGS… --out OUT` under watch.
@@ -275,4 +311,101 @@ pub fn read_to_end_async(mut pipe: impl std::io::Read + Send + 'static) -> std::
         let _ = pipe.read_to_string(&mut text);
         text
     })
+}
+
+/// A CA (once) and a certificate per name in `dir`, by deploy/certs/make-certs.sh.
+pub fn make_certs<'a>(dir: &std::path::Path, names: impl IntoIterator<Item = &'a str>) {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/certs/make-certs.sh");
+    let out = std::process::Command::new("bash")
+        .arg(script)
+        .arg(dir)
+        .args(names)
+        .output()
+        .expect("deploy/certs/make-certs.sh");
+    assert!(
+        out.status.success(),
+        "make-certs.sh (needs openssl): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Fails the test unless python3 can import zenoh (the example drifter peer's need).
+pub fn assert_python_has_zenoh() {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "python3 cannot import zenoh: run scripts/install-python-deps.sh (pip install eclipse-zenoh==1.10.2)"
+    );
+}
+
+/// A realtime rehearsal at 20× with real drifters `external` in the frame
+/// [`drifter_track`] is recorded in: a lawnmower ASV for 10 min, 5 s sample windows.
+pub fn drifter_scenario(external: &[u32]) -> String {
+    format!(
+        r#"
+seed = 3
+[frame]
+origin_lat_deg = 60.4
+origin_lon_deg = 5.3
+rotation_deg = 20.0
+[fleet]
+asv_time = "10min"
+external_drifters = {external:?}
+[strategy]
+name = "lawnmower"
+# Short windows, so that the live run and the in-memory one are compared sample for
+# sample on many samples (the auto window would make one of this 5 min track).
+[estimate]
+sample_window = "5s"
+[clock]
+mode = "realtime"
+speed = 20.0
+"#
+    )
+}
+
+/// A real drifter's recorded track in the region of the frame 60.4° N 5.3° E rotated 20°:
+/// 60 fixes 5 s apart with its receiver's accuracy; with `spoof = (k, d)`, fix k moved
+/// d metres along x (a spoofed or glitched GPS).
+pub fn drifter_track(spoof: Option<(usize, f64)>) -> Vec<driftfleet_wire::ExternalFix> {
+    let frame = driftfleet_ocean::GeoFrame::new(60.4, 5.3, 20.0).expect("a valid frame");
+    (0..60)
+        .map(|k| {
+            let jump = spoof.filter(|s| s.0 == k).map_or(0.0, |s| s.1);
+            let k = k as f64;
+            let (lat, lon) = frame.geographic(driftfleet_ocean::Point::new(
+                200.0 + 0.6 * k + 3.0 * (k / 5.0).sin() + jump,
+                150.0 + 0.25 * k,
+            ));
+            driftfleet_wire::ExternalFix {
+                time: driftfleet_wire::FixTime::UnixS(1_797_328_800.0 + 5.0 * k),
+                lat,
+                lon,
+                accuracy_m: Some(2.5),
+                scalars: Default::default(),
+            }
+        })
+        .collect()
+}
+
+/// A source's samples in a run folder (position, components, noise, span; not when they
+/// arrived), sorted: what a live run and the same track in memory must share.
+pub fn drifter_samples(dir: &std::path::Path, source: &str) -> Vec<String> {
+    use driftfleet_formats::run;
+    let mut rows: Vec<String> = run::read_samples(&dir.join(run::SAMPLES))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .iter()
+        .filter(|s| s.source.to_string() == source)
+        .map(|s| {
+            format!(
+                "{},{},{},{},{:e},{}",
+                s.x_m, s.y_m, s.u_mps, s.v_mps, s.noise_var, s.dt_s
+            )
+        })
+        .collect();
+    rows.sort();
+    rows
 }

@@ -37,26 +37,6 @@ fn mission(links: &str) -> [&str; 8] {
     ]
 }
 
-/// The fleet's certificates for the mission (deploy/certs/make-certs.sh with `driftfleet
-/// deploy identities`), in `dir`.
-fn fleet_certs(dir: &Path, links: &str) {
-    let ids = Command::new(EXE)
-        .args(["deploy", "identities"])
-        .args(mission(links))
-        .output()
-        .expect("driftfleet deploy identities");
-    assert!(ids.status.success(), "deploy identities failed");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/certs/make-certs.sh");
-    let made = Command::new("bash")
-        .arg(script)
-        .arg(dir)
-        .args(String::from_utf8_lossy(&ids.stdout).split_whitespace())
-        .stdout(Stdio::null())
-        .status()
-        .expect("deploy/certs/make-certs.sh (needs openssl)");
-    assert!(made.success(), "make-certs.sh failed");
-}
-
 fn run(head: &[&str], links: &str, out: &Path) -> f64 {
     let started = Instant::now();
     let status = Command::new(EXE)
@@ -102,7 +82,7 @@ fn main() {
     let links = arg("--links").unwrap_or_else(|| "ideal".into());
     let dir = tempfile::tempdir().expect("a temporary directory");
     let certs = dir.path().join("certs");
-    fleet_certs(&certs, &links);
+    driftfleet_test_support::Exe(EXE).fleet_certs(&mission(&links), &certs);
     let certs = certs.display().to_string();
     let drivers: [(&str, &[&str]); 6] = [
         ("in-memory (mission)", &["mission"]),

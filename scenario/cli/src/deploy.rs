@@ -41,18 +41,16 @@ pub fn run(c: DeployCommand) -> anyhow::Result<()> {
     match c {
         DeployCommand::Acl(a) => {
             let net = a.net.resolve()?;
-            write_rules(&net, &a.out)?;
+            let identities = write_rules(&net, &a.out)?;
             println!(
-                "wrote the access control of run `{}` ({} identities) to {}",
+                "wrote the access control of run `{}` ({identities} identities) to {}",
                 net.keys.run(),
-                fleet(&net)?.1.len(),
                 a.out.display()
             );
         }
         DeployCommand::Identities(a) => {
             let net = a.net.resolve()?;
-            let (agents, _) = fleet(&net)?;
-            for id in driftfleet_runtime::acl::identities(&agents, &net.cfg.external_drifters) {
+            for id in fleet(&net)?.1 {
                 println!("{id}");
             }
         }
@@ -67,15 +65,14 @@ fn fleet(net: &Net) -> anyhow::Result<(Vec<driftfleet_wire::AgentId>, Vec<String
     Ok((agents, ids))
 }
 
-/// The router's rules for the run, written to `path`.
-pub(crate) fn write_rules(net: &Net, path: &Path) -> anyhow::Result<()> {
-    let (agents, _) = fleet(net)?;
+/// The router's rules for the run, written to `path`; how many identities they name.
+pub(crate) fn write_rules(net: &Net, path: &Path) -> anyhow::Result<usize> {
+    let (agents, ids) = fleet(net)?;
     let rules = driftfleet_runtime::acl::router_rules(
         &net.keys,
         &agents,
         &net.cfg.external_drifters,
         driftfleet_runtime::limits::frame_cap(&net.cfg, &net.truth),
-        driftfleet_runtime::limits::FIX_MAX_BYTES,
     );
     crate::ensure_parent(path)?;
     let text = format!(
@@ -83,5 +80,6 @@ pub(crate) fn write_rules(net: &Net, path: &Path) -> anyhow::Result<()> {
         net.keys.run(),
         serde_json::to_string_pretty(&rules)?
     );
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(ids.len())
 }

@@ -334,6 +334,7 @@ fn write_bus(
             })
         })
         .collect();
+    let lateness = stats.lateness_s();
     let report = run::BusReport {
         envelopes: stats.envelopes,
         puts: stats.puts,
@@ -346,8 +347,8 @@ fn write_bus(
         envelopes_per_s: stats.envelopes as f64 / wall_s.max(1e-9),
         lockstep_steps: steps,
         largest_put_bytes: stats.largest_put_bytes,
-        lateness_mean_s: stats.lateness_s().map(|l| l.0),
-        lateness_max_s: stats.lateness_s().map(|l| l.1),
+        lateness_mean_s: lateness.map(|l| l.0),
+        lateness_max_s: lateness.map(|l| l.1),
         refused,
     };
     crate::ensure_parent(path)?;

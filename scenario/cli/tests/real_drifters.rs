@@ -8,68 +8,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use driftfleet_ocean::{GeoFrame, Point};
-use driftfleet_test_support::{Exe, Killed, drifters, read_to_end_async, wait_for_exit};
-use driftfleet_wire::{ExternalFix, FixTime};
+use driftfleet_test_support::{
+    Exe, Killed, assert_python_has_zenoh, drifter_samples, drifter_scenario, drifter_track, drifters,
+    read_to_end_async, wait_for_exit,
+};
 
 const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
-
-const SCENARIO: &str = r#"
-seed = 3
-[frame]
-origin_lat_deg = 60.4
-origin_lon_deg = 5.3
-rotation_deg = 20.0
-[fleet]
-asv_time = "10min"
-external_drifters = [7]
-[strategy]
-name = "lawnmower"
-# Short windows, so that the live run and the in-memory one are compared sample for
-# sample on many samples (the auto window would make one of this 5 min track).
-[estimate]
-sample_window = "5s"
-[clock]
-mode = "realtime"
-speed = 20.0
-"#;
-
-/// A drifter track in the region: 60 fixes 5 s apart, with its receiver's accuracy.
-fn write_track(path: &Path) {
-    let frame = GeoFrame::new(60.4, 5.3, 20.0).unwrap();
-    let fixes: Vec<ExternalFix> = (0..60)
-        .map(|k| {
-            let k = k as f64;
-            let (lat, lon) = frame.geographic(Point::new(200.0 + 0.6 * k + 3.0 * (k / 5.0).sin(), 150.0 + 0.25 * k));
-            ExternalFix {
-                time: FixTime::UnixS(1_797_328_800.0 + 5.0 * k),
-                lat,
-                lon,
-                accuracy_m: Some(2.5),
-                scalars: Default::default(),
-            }
-        })
-        .collect();
-    driftfleet_formats::track_csv::write(path, &fixes).unwrap();
-}
-
-/// The drifter's samples (position, components, noise; not when they arrived), sorted.
-fn drifter_samples(dir: &Path, source: &str) -> Vec<String> {
-    use driftfleet_formats::run;
-    let mut rows: Vec<String> = run::read_samples(&dir.join(run::SAMPLES))
-        .unwrap_or_else(|e| panic!("{e}"))
-        .iter()
-        .filter(|s| s.source.to_string() == source)
-        .map(|s| {
-            format!(
-                "{},{},{},{},{:e},{}",
-                s.x_m, s.y_m, s.u_mps, s.v_mps, s.noise_var, s.dt_s
-            )
-        })
-        .collect();
-    rows.sort();
-    rows
-}
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -122,35 +66,12 @@ fn put_bad_fixes(endpoint: &str, run: &str) {
 
 #[test]
 fn a_python_peer_replaying_a_track_is_assimilated_like_the_same_track_in_memory() {
-    let python_has_zenoh = Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(
-        python_has_zenoh,
-        "python3 cannot import zenoh: run scripts/install-python-deps.sh (pip install eclipse-zenoh==1.10.2)"
-    );
+    assert_python_has_zenoh();
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("real.toml");
-    std::fs::write(&scenario, SCENARIO).unwrap();
-    let track = dir.path().join("track.csv");
-    write_track(&track);
-
+    std::fs::write(&scenario, drifter_scenario(&[7])).unwrap();
     // The reference: the same track fed to drifter 7 by the in-memory driver.
-    let memory = dir.path().join("memory");
-    let track_flag = format!("7={}", track.display());
-    EXE.ok(
-        "mission --track",
-        [
-            "mission".as_ref(),
-            "--scenario".as_ref(),
-            scenario.as_os_str(),
-            "--track".as_ref(),
-            track_flag.as_ref(),
-            "--out".as_ref(),
-            memory.as_os_str(),
-        ],
-    );
+    let (track, memory) = EXE.mission_with_track(&scenario, 7, &drifter_track(None), dir.path());
 
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");

@@ -13,19 +13,19 @@
 //!   of the same track in memory; a device flooding 1,000 fixes a second is rate-limited
 //!   without making the run late.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use driftfleet_bus::{Format, Node, NodeConfig, TlsFiles};
-use driftfleet_formats::run::{self, BusReport};
-use driftfleet_ocean::{GeoFrame, Point};
+use driftfleet_formats::run::BusReport;
 use driftfleet_test_support::{
-    Exe, Killed, deterministic_outputs, drifters, first_differing_output, read_to_end_async, wait_for_exit,
+    Exe, Killed, assert_python_has_zenoh, deterministic_outputs, drifter_samples, drifter_scenario, drifter_track,
+    drifters, first_differing_output, make_certs, read_to_end_async, wait_for_exit,
 };
-use driftfleet_wire::{ExternalFix, FixTime, KeySpace};
+use driftfleet_wire::KeySpace;
 
 const EXE: Exe = Exe(env!("CARGO_BIN_EXE_driftfleet"));
 
@@ -47,30 +47,13 @@ name = "drifters-at-start"
 run = "secure"
 "#;
 
-/// Makes the fleet's certificates for `scenario` in `dir` (deploy/certs/make-certs.sh
-/// with `driftfleet deploy identities`).
-fn fleet_certs(scenario: &Path, dir: &Path) {
-    let ids = EXE.ok(
-        "deploy identities",
-        [
-            "deploy".as_ref(),
-            "identities".as_ref(),
-            "--scenario".as_ref(),
-            scenario.as_os_str(),
-        ],
-    );
-    let ids = String::from_utf8(ids.stdout).unwrap();
-    make_certs(dir, ids.split_whitespace());
-}
-
-fn make_certs<'a>(dir: &Path, names: impl IntoIterator<Item = &'a str>) {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/certs/make-certs.sh");
-    let out = Command::new("bash").arg(script).arg(dir).args(names).output().unwrap();
-    assert!(
-        out.status.success(),
-        "make-certs.sh: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+/// The scenario `toml` as `dir/NAME.toml`, and its fleet's certificates in `dir/certs`.
+fn scenario_with_certs(dir: &Path, name: &str, toml: &str) -> (PathBuf, PathBuf) {
+    let scenario = dir.join(format!("{name}.toml"));
+    std::fs::write(&scenario, toml).unwrap();
+    let certs = dir.join("certs");
+    EXE.fleet_certs(&["--scenario", &scenario.display().to_string()], &certs);
+    (scenario, certs)
 }
 
 /// The router's endpoint, from launch's first line.
@@ -113,10 +96,7 @@ fn once(endpoint: &str) -> NodeConfig {
 #[test]
 fn with_tls_and_access_control_strangers_cannot_connect_and_a_member_device_says_only_its_own() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("secure.toml");
-    std::fs::write(&scenario, LOCKSTEP).unwrap();
-    let certs = dir.path().join("certs");
-    fleet_certs(&scenario, &certs);
+    let (scenario, certs) = scenario_with_certs(dir.path(), "secure", LOCKSTEP);
     // A stranger's certificate with a member's name, from a CA of its own.
     let stranger = dir.path().join("stranger");
     make_certs(&stranger, ["drifter-3"]);
@@ -239,57 +219,6 @@ fn with_tls_and_access_control_strangers_cannot_connect_and_a_member_device_says
     }
 }
 
-const REALTIME: &str = r#"
-seed = 3
-[frame]
-origin_lat_deg = 60.4
-origin_lon_deg = 5.3
-rotation_deg = 20.0
-[fleet]
-asv_time = "10min"
-external_drifters = [3, 7]
-[strategy]
-name = "lawnmower"
-[estimate]
-sample_window = "5s"
-[clock]
-mode = "realtime"
-speed = 20.0
-"#;
-
-/// Drifter 7's track, 60 fixes 5 s apart, with one spoofed fix 500 m off in it (the
-/// 31st): the gate refuses it as implausible, live and in memory alike.
-fn write_spoofed_track(path: &Path) {
-    let frame = GeoFrame::new(60.4, 5.3, 20.0).unwrap();
-    let fixes: Vec<ExternalFix> = (0..60)
-        .map(|k| {
-            let k = k as f64;
-            let jump = if k == 30.0 { 500.0 } else { 0.0 };
-            let (lat, lon) = frame.geographic(Point::new(200.0 + 0.6 * k + jump, 150.0 + 0.25 * k));
-            ExternalFix {
-                time: FixTime::UnixS(1_797_328_800.0 + 5.0 * k),
-                lat,
-                lon,
-                accuracy_m: Some(2.5),
-                scalars: Default::default(),
-            }
-        })
-        .collect();
-    driftfleet_formats::track_csv::write(path, &fixes).unwrap();
-}
-
-/// Drifter 7's samples (position, components, noise), sorted.
-fn drifter7_samples(dir: &Path) -> Vec<String> {
-    let mut rows: Vec<String> = run::read_samples(&dir.join(run::SAMPLES))
-        .unwrap_or_else(|e| panic!("{e}"))
-        .iter()
-        .filter(|s| s.source.to_string() == "drifter7")
-        .map(|s| format!("{},{},{},{},{:e}", s.x_m, s.y_m, s.u_mps, s.v_mps, s.noise_var))
-        .collect();
-    rows.sort();
-    rows
-}
-
 /// The largest mean lateness of any agent's realtime steps (mission seconds).
 fn lateness_s(dir: &Path) -> f64 {
     ["env", "planner", "asv-0", "drifter-3", "drifter-7"]
@@ -383,36 +312,12 @@ fn realtime_run(scenario: &Path, certs: &Path, track: &Path, out: &Path, flood: 
 
 #[test]
 fn over_tls_a_spoofed_jump_is_refused_and_a_flooding_device_is_rate_limited_without_making_the_run_late() {
-    let python_has_zenoh = Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(
-        python_has_zenoh,
-        "python3 cannot import zenoh: run scripts/install-python-deps.sh"
-    );
+    assert_python_has_zenoh();
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("realtime.toml");
-    std::fs::write(&scenario, REALTIME).unwrap();
-    let certs = dir.path().join("certs");
-    fleet_certs(&scenario, &certs);
-    let track = dir.path().join("track.csv");
-    write_spoofed_track(&track);
-    let memory = dir.path().join("memory");
-    let track_flag = format!("7={}", track.display());
-    EXE.ok(
-        "mission --track",
-        [
-            "mission".as_ref(),
-            "--scenario".as_ref(),
-            scenario.as_os_str(),
-            "--track".as_ref(),
-            track_flag.as_ref(),
-            "--out".as_ref(),
-            memory.as_os_str(),
-        ],
-    );
-    let reference = drifter7_samples(&memory);
+    let (scenario, certs) = scenario_with_certs(dir.path(), "realtime", &drifter_scenario(&[3, 7]));
+    // One fix, the 31st, spoofed 500 m off: the gate refuses it, live and in memory alike.
+    let (track, memory) = EXE.mission_with_track(&scenario, 7, &drifter_track(Some((30, 500.0))), dir.path());
+    let reference = drifter_samples(&memory, "drifter7");
     assert_eq!(
         reference.len(),
         29,
@@ -428,7 +333,7 @@ fn over_tls_a_spoofed_jump_is_refused_and_a_flooding_device_is_rate_limited_with
     realtime_run(&scenario, &certs, &track, &quiet, false);
     realtime_run(&scenario, &certs, &track, &flooded, true);
     for out in [&quiet, &flooded] {
-        assert_eq!(drifter7_samples(out), reference, "{}", out.display());
+        assert_eq!(drifter_samples(out, "drifter7"), reference, "{}", out.display());
         assert_eq!(
             spoof_refused(out),
             [("implausible".to_string(), 1)],

@@ -34,26 +34,20 @@ pub fn device_identity(id: u32) -> String {
 /// Every identity a fleet's certificates are made for: the agents and the clock, each
 /// real drifter's device, the routers, the crew and the recorder.
 pub fn identities(agents: &[AgentId], real_drifters: &[u32]) -> Vec<String> {
-    let mut out: Vec<String> = std::iter::once(agent_identity(None))
+    std::iter::once(agent_identity(None))
         .chain(agents.iter().map(|a| agent_identity(Some(*a))))
         .chain(real_drifters.iter().map(|&d| device_identity(d)))
         .chain(ROUTERS.iter().map(|s| s.to_string()))
         .chain([CREW.to_string(), RECORDER.to_string()])
-        .collect();
-    out.dedup();
-    out
+        .collect()
 }
 
 /// What a router holds every identity to, for a run: `access_control` (deny by default)
 /// and `low_pass_filter` (frames above `max_frame_bytes`, fixes, deploy orders and the
-/// epoch above `max_fix_bytes`, dropped at the router), as one JSON5-readable object.
-pub fn router_rules(
-    keys: &KeySpace,
-    agents: &[AgentId],
-    real_drifters: &[u32],
-    max_frame_bytes: usize,
-    max_fix_bytes: usize,
-) -> Value {
+/// epoch above [`crate::limits::FIX_MAX_BYTES`], dropped at the router), as one
+/// JSON5-readable object.
+pub fn router_rules(keys: &KeySpace, agents: &[AgentId], real_drifters: &[u32], max_frame_bytes: usize) -> Value {
+    let max_fix_bytes = crate::limits::FIX_MAX_BYTES;
     let p = keys.prefix();
     let mut rules = Vec::new();
     let mut subjects = Vec::new();
@@ -205,7 +199,7 @@ mod tests {
                 "recorder"
             ]
         );
-        let r = router_rules(&keys, &agents, &[3], 1 << 20, 16 << 10);
+        let r = router_rules(&keys, &agents, &[3], 1 << 20);
         let acl = &r["access_control"];
         assert_eq!(acl["default_permission"], "deny");
         let policies = acl["policies"].as_array().unwrap();

@@ -95,18 +95,12 @@ impl Bucket {
         }
     }
 
-    /// Whether `n` fit at wall time `now_s`, taken if so.
-    fn take(&mut self, n: f64, now_s: f64) -> bool {
+    /// What was saved up by wall time `now_s`.
+    fn refill(&mut self, now_s: f64) {
         if let Some(at) = self.at_s {
             self.level = (self.level + (now_s - at).max(0.0) * self.rate).min(self.capacity);
         }
         self.at_s = Some(now_s);
-        if self.level >= n {
-            self.level -= n;
-            true
-        } else {
-            false
-        }
     }
 }
 
@@ -131,15 +125,14 @@ impl Default for DeviceRate {
 impl DeviceRate {
     /// Whether a fix of `bytes` arriving at wall time `now_unix_s` is within the allowance.
     pub fn admit(&mut self, bytes: usize, now_unix_s: f64) -> Result<(), String> {
-        // Both buckets are asked (and charged) only when both have room.
-        let (fixes, bytes_left) = (self.fixes.clone(), self.bytes.clone());
-        if self.fixes.take(1.0, now_unix_s) && self.bytes.take(bytes as f64, now_unix_s) {
+        self.fixes.refill(now_unix_s);
+        self.bytes.refill(now_unix_s);
+        // Charged only when both have room.
+        if self.fixes.level >= 1.0 && self.bytes.level >= bytes as f64 {
+            self.fixes.level -= 1.0;
+            self.bytes.level -= bytes as f64;
             return Ok(());
         }
-        (self.fixes, self.bytes) = (fixes, bytes_left);
-        // The time moves on even for a refusal: what was saved up meanwhile is kept.
-        self.fixes.take(0.0, now_unix_s);
-        self.bytes.take(0.0, now_unix_s);
         Err(format!(
             "over {FIXES_PER_S} fixes or {FIX_BYTES_PER_S} bytes a second (sustained; {BURST_S} s of either may be saved up)"
         ))
